@@ -1,0 +1,94 @@
+"""The ``isjc-cosim`` command (DESIGN.md section 3): ``fly``, ``run``, ``sweep``.
+
+Each sub-command parses its arguments here and hands them to the module that owns
+the concept.  Bad input ends in one line on stderr and exit status 2, never a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .errors import InputError
+
+
+def _add_fly(sub) -> None:
+    p = sub.add_parser("fly", help="fly one plan in JSBSim and record the truth telemetry")
+    p.add_argument("flightplan", help="QGC WPL 110 .waypoints file, or a library plan name")
+    p.add_argument("--out", required=True, help="output .tlog file")
+    p.add_argument("--aircraft", default=None, help="aircraft: ours in aircraft/ or one JSBSim ships")
+    p.add_argument("--wind", nargs=3, type=float, metavar=("N", "E", "D"), default=None,
+                   help="steady wind towards north, east, down [m/s]")
+    p.add_argument("--turbulence", choices=("none", "light", "moderate", "severe"), default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--rate", type=float, default=None, help="telemetry rate [Hz], 1..50 (default 10)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="flight time limit [s] (default: the scenario's N slots)")
+    p.add_argument("--scenario", default=None, help="scenario TOML for origin and defaults")
+    p.add_argument("--mavlink-out", default=None, help="also stream live, e.g. udpout:127.0.0.1:14550")
+    p.add_argument("--realtime", action="store_true", help="pace the flight to the wall clock")
+
+
+def _add_run(sub) -> None:
+    p = sub.add_parser("run", help="one co-simulation (default: the paper's setup)")
+    p.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: paper)")
+    p.add_argument("--flightplan", default=None, help="E-UAV flight plan for JSBSim")
+    p.add_argument("--eve-source", default=None,
+                   help="truth from a .tlog or a pymavlink connection string instead of JSBSim")
+    p.add_argument("--eve-sysid", type=int, default=None, help="MAVLink system id of the E-UAV")
+    p.add_argument("--scheme", choices=("isjc", "separate"), default=None)
+    p.add_argument("--mse-max", type=float, default=None)
+    p.add_argument("--slots", type=int, default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--solver", choices=("clarabel", "scs"), default=None)
+    p.add_argument("--out", default="out/run", help="output folder (default out/run)")
+    p.add_argument("--mavlink-out", default=None, help="stream the truth live to a ground station")
+    p.add_argument("--realtime", action="store_true", help="live mode: pace slots to the wall clock")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _add_sweep(sub) -> None:
+    p = sub.add_parser("sweep", help="a grid of runs from a study TOML")
+    p.add_argument("study", help="study TOML (see studies/)")
+    p.add_argument("--out", default=None, help="output folder (default out/<study name>)")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes")
+    p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler, tcp://HOST:PORT")
+    p.add_argument("--resume", action="store_true", help="skip runs already stored in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="isjc-cosim", description=__doc__.splitlines()[0])
+    from . import __version__
+    ap.add_argument("--version", action="version", version=f"isjc-cosim {__version__}")
+    sub = ap.add_subparsers(dest="command", required=True)
+    _add_fly(sub)
+    _add_run(sub)
+    _add_sweep(sub)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "fly":
+            from .flight.fly import fly_command
+            return fly_command(args)
+        if args.command == "run":
+            from .cosim import run_command
+            return run_command(args)
+        if args.command == "sweep":
+            from .study import sweep_command
+            return sweep_command(args)
+    except InputError as exc:
+        print(f"isjc-cosim: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("isjc-cosim: interrupted", file=sys.stderr)
+        return 130
+    return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

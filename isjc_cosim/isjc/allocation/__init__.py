@@ -1,0 +1,1 @@
+"""Online robust resource allocation (paper Sec. 4)."""
