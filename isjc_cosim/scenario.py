@@ -105,16 +105,27 @@ class SensingParams:
     parameter_set: str = _f("paper", choices=("paper", "crb"), doc="c_i constants: 'paper' or 'crb'")
     fc_hz: float = _f(5.8e9, lo=0.0, lo_open=True, doc="f_c, carrier frequency [Hz]")
     bandwidth_hz: float = _f(20e6, lo=0.0, lo_open=True, doc="waveform bandwidth [Hz] (crb set)")
+    paper_scale: float = _f(2e-6, lo=0.0, lo_open=True,
+                            doc="c_i of the 'paper' set = paper_scale * the 'crb' set (calibrated)")
 
 
 @dataclass
 class TrackerParams:
     """EKF of paper Sec. 3.3 with the constant-velocity model."""
 
-    accel_psd: float = _f(1.0, lo=0.0, lo_open=True,
+    accel_psd: float = _f(2.0, lo=0.0, lo_open=True,
                           doc="q, white-acceleration PSD of Q_alpha [m^2/s^3]")
     init_pos_std_m: float = _f(10.0, lo=0.0, lo_open=True, doc="initial position std [m]")
-    init_vel_std_mps: float = _f(10.0, lo=0.0, lo_open=True, doc="initial velocity std [m/s]")
+    init_vel_std_mps: float = _f(30.0, lo=0.0, lo_open=True,
+                                 doc="initial cross-range velocity std [m/s] (unobserved by nu)")
+    iterations: int = _f(3, lo=1, hi=50,
+                         doc="measurement-update iterations: 1 = the paper's EKF, >1 iterated EKF")
+    uncertainty_bound: str = _f("mc", choices=("mc", "gamma"),
+                                doc="sigma_h^2: 'mc' quantile of ||dh_be||^2 or the paper's ||gamma^H C||^2")
+    mc_samples: int = _f(200, lo=10, hi=100000, doc="samples of the 'mc' channel-uncertainty bound")
+    mc_quantile: float = _f(0.95, lo=0.5, hi=1.0, doc="quantile of ||dh_be||^2 the bound covers")
+    gamma: list = _f([-2.65427e-06, -4.06186e-06, 1.11642e-06, 7.72074e-06, 9.5018e-06, -2.77444e-06],
+                     doc="gamma of sigma_h^2 = ||gamma^H C_e[n|n-1]||^2 (isjc.tracker.default_gamma)")
 
 
 @dataclass
@@ -135,6 +146,10 @@ class EveParams:
     wind_ned_mps: list = _f([0.0, 0.0, 0.0], doc="steady wind (north, east, down) [m/s]")
     turbulence: str = _f("none", choices=("none", "light", "moderate", "severe"), doc="Milspec/Dryden severity")
     telemetry_hz: float = _f(10.0, lo=1.0, hi=50.0, doc="MAVLink truth rate [Hz]")
+    cruise_speed_mps: float = _f(23.0, lo=5.0, hi=100.0, doc="airspeed of legs without DO_CHANGE_SPEED [m/s]")
+    bank_limit_deg: float = _f(50.0, lo=10.0, hi=70.0, doc="guidance bank-angle limit [deg]")
+    l1_period_s: float = _f(12.0, lo=2.0, hi=60.0, doc="L1 guidance period [s]")
+    fdm_hz: float = _f(100.0, lo=50.0, hi=1000.0, doc="JSBSim integration rate [Hz]")
 
 
 @dataclass

@@ -36,6 +36,8 @@ class SlotProblem:
         J with C_hat^-1 = C_e[n|n-1]^-1 + SNR * J, eq. (14); J = G^T (SNR Q_beta)^+ G.
     p_max, r_min, r_leakage, sigma_k2, sigma_e2, m_e, mse_max
         Paper constants (W, bit/s/Hz, W, MRC gain, C4 bound).
+        ``mse_max = inf`` drops C4/C5 (the separate-sensing baseline's
+        communication sub-slot, see baseline.py).
     """
 
     h_users: np.ndarray
@@ -89,3 +91,9 @@ class FeasibilityResult:
     solve_s: float = 0.0
     n_solves: int = 1
     info: dict = field(default_factory=dict)
+    # added by helper A (issue 5): True when the solver raised or ended with a status
+    # other than optimal/infeasible (e.g. optimal_inaccurate); the scheduler then falls
+    # back to AN only for the whole slot (status "solver_failed").  When ``w_users`` /
+    # ``w_e`` are None on a feasible result the scheduler recovers them from W_users /
+    # W_e with recovery.recover_beamformers.
+    solver_failed: bool = False

@@ -1,0 +1,75 @@
+"""Regenerate the maneuver library flightplans/*.waypoints from its ENU designs.
+
+QGC WPL 110, frame 3 (relative altitude), home at the default scenario origin.
+The geometry and its reasoning are in docs/calibration.md.  Usage:
+``python3 flightplans/make_library.py [NAME ...]``.
+"""
+import sys
+from pathlib import Path
+
+from isjc_cosim.frames import LocalFrame
+from isjc_cosim.scenario import GeometryParams
+
+_G = GeometryParams()
+LAT0, LON0, ALT0 = _G.origin_lat_deg, _G.origin_lon_deg, _G.origin_alt_m
+F = LocalFrame(LAT0, LON0, ALT0)
+OUT = Path(__file__).resolve().parent
+
+def wp(x, y, z, acc=0.0, hold=0.0):
+    return (16, 3, hold, acc, 0.0, 0.0, x, y, z)
+def lturns(x, y, z, turns, r):
+    return (18, 3, turns, 0.0, r, 0.0, x, y, z)
+def ltime(x, y, z, secs, r):
+    return (19, 3, secs, 0.0, r, 0.0, x, y, z)
+def lunlim(x, y, z, r):
+    return (17, 3, 0.0, 0.0, r, 0.0, x, y, z)
+def jump(row, rep):
+    return (177, 2, float(row), float(rep), 0.0, 0.0, None, None, None)
+def speed(v, kind=0):
+    return (178, 2, float(kind), float(v), -1.0, 0.0, None, None, None)
+
+def write(name, rows):
+    lines = ["QGC WPL 110",
+             f"0\t1\t0\t16\t0.000000\t0.000000\t0.000000\t0.000000\t{LAT0:.8f}\t{LON0:.8f}\t{ALT0:.6f}\t1"]
+    for seq, (cmd, frame, p1, p2, p3, p4, x, y, z) in enumerate(rows, start=1):
+        if x is None:
+            lat = lon = alt = 0.0
+        else:
+            lat, lon, _ = F.enu_to_geodetic([x, y, 0.0])
+            alt = z
+        lines.append(f"{seq}\t0\t{frame}\t{cmd}\t{p1:.6f}\t{p2:.6f}\t{p3:.6f}\t{p4:.6f}\t"
+                     f"{float(lat):.8f}\t{float(lon):.8f}\t{alt:.6f}\t1")
+    (OUT / f"{name}.waypoints").write_text("\n".join(lines) + "\n")
+
+PLANS = {}
+PLANS["straight"] = [wp(-1060, 110, 120), wp(1450, 110, 120)]
+PLANS["paper_intercept"] = [
+    wp(-403, 328, 120), wp(-170, 110, 120), wp(-40, 220, 120), wp(170, 150, 120),
+    wp(160, -60, 120), wp(0, -190, 120), wp(-170, -80, 120), wp(-60, 80, 120),
+    wp(120, 60, 120), wp(230, -40, 120)]
+PLANS["racetrack"] = [
+    wp(-200, 140, 110), wp(200, 140, 110), wp(300, 0, 110), wp(200, -140, 110),
+    wp(-200, -140, 110), wp(-300, 0, 110), jump(1, 2)]
+def zig(xs, ya, yb, z, za=None):
+    out = []
+    for i, x in enumerate(xs):
+        y = ya if i % 2 == 0 else yb
+        zz = z if (za is None or i % 2 == 0) else za
+        out.append(wp(x, y, zz))
+    return out
+PLANS["s_turns"] = zig([-200, -100, 0, 100, 200], -220, -60, 110) + [wp(280, -80, 110), wp(120, 20, 110), wp(280, 120, 110), wp(120, 220, 110)]
+PLANS["evasive_jinks"] = (zig([-275, -165, -55, 55, 165, 275], -65, -155, 100, 115)
+                          + zig([275, 165, 55, -55, -165, -275], 65, 155, 100, 115))
+PLANS["figure8"] = [wp(-250, 230, 100), lturns(-100, 130, 100, 1, 100), lturns(100, 130, 100, 1, -100),
+                    jump(2, 3)]
+PLANS["climbing_spiral"] = [wp(-300, -150, 60), lturns(40, -20, 100, 1, 110), lturns(40, -20, 140, 1, 110),
+                            lunlim(40, -20, 150, 110)]
+PLANS["speed_change"] = [
+    wp(-350, -150, 110), speed(28), wp(250, -150, 110), speed(18), wp(250, 150, 110),
+    ltime(180, 190, 110, 12, -70), speed(28), wp(-300, 120, 110), speed(-2), wp(-300, -100, 110)]
+
+if __name__ == "__main__":
+    names = sys.argv[1:] or list(PLANS)
+    for n in names:
+        write(n, PLANS[n])
+        print("wrote", n)

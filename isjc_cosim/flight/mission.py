@@ -1,0 +1,675 @@
+"""Flight plans: QGC WPL 110 missions and their execution.
+
+A flight plan is a QGroundControl / Mission Planner ``.waypoints`` file (format
+``QGC WPL 110``), read with pymavlink's :class:`pymavlink.mavwp.MAVWPLoader` after the
+text has been checked line by line here (mavwp raises bare exceptions on some malformed
+rows and silently accepts others), so every error names the file and the line.
+
+Row layout (tab separated, 12 columns)::
+
+    seq  current  frame  command  param1  param2  param3  param4  x(lat)  y(lon)  z(alt)  autocontinue
+
+Row 0 is home (frame 0, altitude above MSL).  Supported commands:
+
+* MAV_CMD_NAV_WAYPOINT (16): p1 hold [s] (loiter about the point), p2 acceptance [m];
+* MAV_CMD_NAV_LOITER_UNLIM (17): p3 radius [m] (>= 0 clockwise, < 0 counter-clockwise),
+  until the run's duration;
+* MAV_CMD_NAV_LOITER_TURNS (18): p1 turns (> 0), p3 radius as above;
+* MAV_CMD_NAV_LOITER_TIME (19): p1 time [s] (> 0), p3 radius as above;
+* MAV_CMD_DO_JUMP (177): p1 target row, p2 repeat count (-1 = for ever);
+* MAV_CMD_DO_CHANGE_SPEED (178): p1 type (0 air, 1 ground), p2 speed [m/s] (-1 no
+  change, -2 back to cruise).
+
+Frames of navigation rows: 0 global (altitude MSL), 3 global relative altitude
+(altitude above home), 5/6 their ``_INT`` twins, 1 local NED and 4 local ENU (metres
+from home, axes of the tangent plane at home).  Every position becomes local ENU about
+the scenario origin (:class:`isjc_cosim.frames.LocalFrame`), z = metres above the
+origin's ground level.  The defaults and the execution rules are documented in
+``docs/parts/flightplans-calibration.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pymavlink import mavutil, mavwp
+
+from ..errors import InputError
+from ..frames import LocalFrame, ned_to_enu
+
+_M = mavutil.mavlink
+
+CMD_WAYPOINT = _M.MAV_CMD_NAV_WAYPOINT            # 16
+CMD_LOITER_UNLIM = _M.MAV_CMD_NAV_LOITER_UNLIM    # 17
+CMD_LOITER_TURNS = _M.MAV_CMD_NAV_LOITER_TURNS    # 18
+CMD_LOITER_TIME = _M.MAV_CMD_NAV_LOITER_TIME      # 19
+CMD_DO_JUMP = _M.MAV_CMD_DO_JUMP                  # 177
+CMD_DO_CHANGE_SPEED = _M.MAV_CMD_DO_CHANGE_SPEED  # 178
+
+COMMAND_NAMES = {
+    CMD_WAYPOINT: "NAV_WAYPOINT", CMD_LOITER_UNLIM: "NAV_LOITER_UNLIM",
+    CMD_LOITER_TURNS: "NAV_LOITER_TURNS", CMD_LOITER_TIME: "NAV_LOITER_TIME",
+    CMD_DO_JUMP: "DO_JUMP", CMD_DO_CHANGE_SPEED: "DO_CHANGE_SPEED",
+}
+NAV_COMMANDS = (CMD_WAYPOINT, CMD_LOITER_UNLIM, CMD_LOITER_TURNS, CMD_LOITER_TIME)
+LOITER_COMMANDS = (CMD_LOITER_UNLIM, CMD_LOITER_TURNS, CMD_LOITER_TIME)
+
+FRAME_GLOBAL, FRAME_LOCAL_NED, FRAME_MISSION, FRAME_GLOBAL_REL = 0, 1, 2, 3
+FRAME_LOCAL_ENU, FRAME_GLOBAL_INT, FRAME_GLOBAL_REL_INT = 4, 5, 6
+NAV_FRAMES = {FRAME_GLOBAL: "global (MSL)", FRAME_GLOBAL_INT: "global (MSL)",
+              FRAME_GLOBAL_REL: "global relative altitude", FRAME_GLOBAL_REL_INT:
+              "global relative altitude", FRAME_LOCAL_NED: "local NED", FRAME_LOCAL_ENU: "local ENU"}
+
+HEADER = "QGC WPL 110"
+N_COLUMNS = 12
+COLUMN_NAMES = ("seq", "current", "frame", "command", "param1", "param2", "param3", "param4",
+                "x/latitude", "y/longitude", "z/altitude", "autocontinue")
+_INT_COLUMNS = (0, 1, 2, 3, 11)
+
+#: acceptance radius used when a NAV_WAYPOINT's param2 is 0 [m]
+DEFAULT_ACCEPTANCE_M = 15.0
+#: loiter radius used when a loiter's param3 is 0, and for holds and the end-of-mission loiter [m]
+DEFAULT_LOITER_RADIUS_M = 80.0
+#: a loiter counts as "on the circle" within max(this, 10 % of the radius) of it [m]
+LOITER_CAPTURE_M = 10.0
+#: navigation rows farther than this from the scenario origin are refused [m]
+MAX_RANGE_M = 100e3
+
+
+# --------------------------------------------------------------------------- the mission
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One row of a mission, decoded.  ``enu`` is set for navigation rows only."""
+
+    index: int
+    line: int
+    command: int
+    frame: int
+    params: tuple
+    xyz: tuple
+    current: int = 0
+    autocontinue: int = 1
+    enu: np.ndarray | None = None
+
+    @property
+    def name(self) -> str:
+        return COMMAND_NAMES.get(self.command, str(self.command))
+
+    @property
+    def is_nav(self) -> bool:
+        return self.command in NAV_COMMANDS
+
+    @property
+    def is_loiter(self) -> bool:
+        return self.command in LOITER_COMMANDS
+
+    @property
+    def capture_m(self) -> float:
+        """A loiter is "on the circle" within this of its radius [m]."""
+        return max(LOITER_CAPTURE_M, 0.1 * self.loiter_radius_m)
+
+    @property
+    def hold_s(self) -> float:
+        """NAV_WAYPOINT hold time (param1) [s]."""
+        return float(self.params[0]) if self.command == CMD_WAYPOINT else 0.0
+
+    @property
+    def acceptance_m(self) -> float:
+        """NAV_WAYPOINT acceptance radius (param2; 0 -> :data:`DEFAULT_ACCEPTANCE_M`)."""
+        if self.command == CMD_WAYPOINT and self.params[1] > 0:
+            return float(self.params[1])
+        return DEFAULT_ACCEPTANCE_M
+
+    @property
+    def loiter_radius_m(self) -> float:
+        """|param3| of a loiter (0 -> :data:`DEFAULT_LOITER_RADIUS_M`)."""
+        r = abs(self.params[2]) if self.command in LOITER_COMMANDS else 0.0
+        return float(r) if r > 0 else DEFAULT_LOITER_RADIUS_M
+
+    @property
+    def loiter_cw(self) -> bool:
+        """Clockwise seen from above: param3 >= 0 (MAVLink: negative radius = counter-cw)."""
+        return not (self.command in LOITER_COMMANDS and self.params[2] < 0)
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A validated flight plan; ``items[i]`` is mission row ``i`` (row 0 = home)."""
+
+    source: str
+    home_enu: np.ndarray
+    home_geodetic: tuple
+    items: tuple
+
+    @property
+    def nav_items(self) -> list[MissionItem]:
+        return [it for it in self.items[1:] if it.is_nav]
+
+    def first_leg(self) -> tuple[np.ndarray, np.ndarray]:
+        """ENU positions of the first two navigation rows (the second repeats the first
+        when the mission has a single one): the flight begins heading to the first."""
+        nav = self.nav_items
+        return nav[0].enu.copy(), (nav[1] if len(nav) > 1 else nav[0]).enu.copy()
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _err(path, line, msg):
+    return InputError(msg, source=str(path), line=line)
+
+
+def _read_rows(path: Path) -> list[tuple[int, list]]:
+    """Check the text line by line; return (line number, 12 parsed values) per row."""
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise InputError(f"cannot read flight plan: {e.strerror or e}", source=str(path)) from None
+    if raw.startswith(b"\xef\xbb\xbf"):
+        raise _err(path, 1, "the file starts with a UTF-8 byte-order mark, which pymavlink's "
+                            "reader refuses: save it without one")
+    lines = raw.split(b"\n")
+    text_lines = []
+    for n, b in enumerate(lines, start=1):
+        try:
+            text_lines.append(b.decode("utf-8").rstrip("\r"))
+        except UnicodeDecodeError:
+            raise _err(path, n, "not UTF-8 text (is this a QGC WPL 110 .waypoints file?)") from None
+    if not text_lines or text_lines[0].strip() != HEADER:
+        got = text_lines[0].strip()[:40] if text_lines else ""
+        hint = " (QGC WPL 100 and .plan JSON are not supported)" if got else ""
+        raise _err(path, 1, f"expected the header {HEADER!r}, got {got!r}{hint}")
+    rows = []
+    for n, line in enumerate(text_lines[1:], start=2):
+        if line.startswith("#") or not line.strip():
+            continue  # comments and blank lines, as mavwp skips them
+        cols = line.split()
+        if len(cols) != N_COLUMNS:
+            raise _err(path, n, f"expected {N_COLUMNS} tab-separated columns, got {len(cols)}")
+        vals = []
+        for c, tok in enumerate(cols):
+            try:
+                v = int(tok) if c in _INT_COLUMNS else float(tok)
+            except ValueError:
+                kind = "an integer" if c in _INT_COLUMNS else "a number"
+                raise _err(path, n, f"column {c + 1} ({COLUMN_NAMES[c]}) must be {kind}, "
+                                    f"got {tok!r}") from None
+            if c not in _INT_COLUMNS and math.isinf(v):
+                raise _err(path, n, f"column {c + 1} ({COLUMN_NAMES[c]}) is infinite")
+            vals.append(v)
+        rows.append((n, vals))
+    if not rows:
+        raise _err(path, len(text_lines), "no mission rows (row 0, home, is required)")
+    return rows
+
+
+def _check_finite(path, line, name, value, what):
+    if not math.isfinite(value):
+        raise _err(path, line, f"{name}: {what} must be a finite number, got {value!r}")
+
+
+def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows):
+    """Value checks of one row (command, frame, parameters); raises InputError."""
+    if current not in (0, 1):
+        raise _err(path, line, f"column 2 (current) must be 0 or 1, got {current}")
+    if autocont not in (0, 1):
+        raise _err(path, line, f"column 12 (autocontinue) must be 0 or 1, got {autocont}")
+    if cmd not in COMMAND_NAMES:
+        name = _M.enums["MAV_CMD"][cmd].name if cmd in _M.enums["MAV_CMD"] else "unknown"
+        raise _err(path, line, f"unsupported command {cmd} ({name}); supported: " + ", ".join(
+            f"{k} {v}" for k, v in COMMAND_NAMES.items()))
+    name = COMMAND_NAMES[cmd]
+    if cmd in NAV_COMMANDS:
+        if frame not in NAV_FRAMES:
+            raise _err(path, line, f"{name}: unsupported frame {frame}; supported: 0 global, "
+                                   "3 global relative altitude, 5, 6, 1 local NED, 4 local ENU")
+        for v, what in zip(xyz, ("x/latitude", "y/longitude", "z/altitude")):
+            _check_finite(path, line, name, v, what)
+        if frame in (FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_REL, FRAME_GLOBAL_REL_INT):
+            if not -90.0 <= xyz[0] <= 90.0:
+                raise _err(path, line, f"{name}: latitude {xyz[0]} is outside [-90, 90]")
+            if not -180.0 <= xyz[1] <= 180.0:
+                raise _err(path, line, f"{name}: longitude {xyz[1]} is outside [-180, 180]")
+    if cmd == CMD_WAYPOINT:
+        _check_finite(path, line, name, p[0], "param1 (hold time)")
+        _check_finite(path, line, name, p[1], "param2 (acceptance radius)")
+        if p[0] < 0:
+            raise _err(path, line, f"{name}: negative hold time {p[0]} s (param1)")
+        if p[1] < 0:
+            raise _err(path, line, f"{name}: negative acceptance radius {p[1]} m (param2)")
+    elif cmd in LOITER_COMMANDS:
+        _check_finite(path, line, name, p[2], "param3 (radius)")
+        if cmd == CMD_LOITER_TURNS:
+            _check_finite(path, line, name, p[0], "param1 (turns)")
+            if p[0] <= 0:
+                raise _err(path, line, f"{name}: number of turns must be > 0, got {p[0]} (param1)")
+        if cmd == CMD_LOITER_TIME:
+            _check_finite(path, line, name, p[0], "param1 (time)")
+            if p[0] <= 0:
+                raise _err(path, line, f"{name}: loiter time must be > 0 s, got {p[0]} (param1)")
+    elif cmd == CMD_DO_JUMP:
+        _check_finite(path, line, name, p[0], "param1 (target row)")
+        _check_finite(path, line, name, p[1], "param2 (repeat count)")
+        if p[0] != int(p[0]) or not 1 <= p[0] < n_rows:
+            raise _err(path, line, f"{name}: jump to row {p[0]:g}, which does not exist "
+                                   f"(rows 1..{n_rows - 1})")
+        if int(p[0]) == idx:
+            raise _err(path, line, f"{name}: jumps to itself")
+        if p[1] != int(p[1]) or p[1] < -1:
+            raise _err(path, line, f"{name}: repeat count must be an integer >= 0 "
+                                   f"(or -1 for ever), got {p[1]:g} (param2)")
+    elif cmd == CMD_DO_CHANGE_SPEED:
+        _check_finite(path, line, name, p[0], "param1 (speed type)")
+        _check_finite(path, line, name, p[1], "param2 (speed)")
+        if p[0] not in (0, 1):
+            raise _err(path, line, f"{name}: speed type {p[0]:g} not supported (param1: "
+                                   "0 airspeed or 1 ground speed)")
+        if p[1] <= 0 and p[1] not in (-1, -2):
+            raise _err(path, line, f"{name}: speed must be > 0 m/s (or -1 no change, -2 "
+                                   f"default), got {p[1]:g} (param2)")
+
+
+def load_mission(path: str | os.PathLike, frame: LocalFrame) -> Mission:
+    """Read a QGC WPL 110 flight plan into local ENU about ``frame``'s origin.
+
+    Parameters
+    ----------
+    path : the ``.waypoints`` file.
+    frame : the scenario's local tangent frame (ground level = its origin altitude).
+
+    Raises
+    ------
+    InputError
+        naming the file and line: bad header, wrong column count, non-numeric field,
+        unsupported command or frame, or an impossible value (latitude out of range,
+        negative acceptance radius, turns or time <= 0, jump to a missing row, speed <= 0,
+        a navigation row at or below ground or over 100 km away).
+    """
+    path = Path(path)
+    rows = _read_rows(path)
+
+    # the text is sound: now let pymavlink's own reader parse it
+    loader = mavwp.MAVWPLoader()
+    try:
+        count = loader.load(str(path))
+    except Exception as e:  # mavwp raises MAVWPError, ValueError, ... -- all unexpected here
+        raise InputError(f"pymavlink could not read the mission: {e}", source=str(path)) from None
+    if count != len(rows):
+        raise InputError(f"pymavlink read {count} rows, the text has {len(rows)}", source=str(path))
+    wps = [loader.wp(i) for i in range(count)]
+
+    # row 0: home
+    line0, _ = rows[0]
+    w0 = wps[0]
+    if rows[0][1][0] != 0:
+        raise _err(path, line0, f"the first row must be row 0 (home), got sequence {rows[0][1][0]}")
+    if w0.command != CMD_WAYPOINT or w0.frame not in (FRAME_GLOBAL, FRAME_GLOBAL_INT):
+        raise _err(path, line0, "row 0 (home) must be a NAV_WAYPOINT (16) in frame 0 "
+                                f"(global, altitude MSL); got command {w0.command}, frame {w0.frame}")
+    for v, what in zip((w0.x, w0.y, w0.z), ("latitude", "longitude", "altitude")):
+        _check_finite(path, line0, "home", v, what)
+    if not -90 <= w0.x <= 90 or not -180 <= w0.y <= 180:
+        raise _err(path, line0, f"home latitude/longitude ({w0.x}, {w0.y}) out of range")
+    home_geo = (float(w0.x), float(w0.y), float(w0.z))
+    home_enu = np.asarray(frame.geodetic_to_enu(*home_geo), dtype=float)
+    if np.hypot(home_enu[0], home_enu[1]) > MAX_RANGE_M:
+        raise _err(path, line0, f"home is {np.hypot(*home_enu[:2]) / 1e3:.0f} km from the scenario "
+                                f"origin (limit {MAX_RANGE_M / 1e3:.0f} km): a plan for another place?")
+    home_frame = LocalFrame(*home_geo)
+
+    items = [MissionItem(0, line0, CMD_WAYPOINT, int(w0.frame), (w0.param1, w0.param2, w0.param3,
+                         w0.param4), home_geo, int(w0.current), int(w0.autocontinue), home_enu)]
+    n_rows = len(rows)
+    for i, ((line, vals), w) in enumerate(zip(rows[1:], wps[1:]), start=1):
+        if vals[0] != i:
+            raise _err(path, line, f"sequence number {vals[0]}, expected {i} (rows must be "
+                                   "numbered 0, 1, 2, ... in order)")
+        p = (float(w.param1), float(w.param2), float(w.param3), float(w.param4))
+        xyz = (float(w.x), float(w.y), float(w.z))
+        cmd, fr = int(w.command), int(w.frame)
+        _check_row(path, line, i, fr, cmd, p, xyz, int(w.current), int(w.autocontinue), n_rows)
+        enu = None
+        if cmd in NAV_COMMANDS:
+            if fr in (FRAME_GLOBAL, FRAME_GLOBAL_INT):
+                enu = frame.geodetic_to_enu(*xyz)
+            elif fr in (FRAME_GLOBAL_REL, FRAME_GLOBAL_REL_INT):
+                enu = frame.geodetic_to_enu(xyz[0], xyz[1], home_geo[2] + xyz[2])
+            else:
+                off = ned_to_enu(xyz) if fr == FRAME_LOCAL_NED else np.asarray(xyz, dtype=float)
+                enu = frame.geodetic_to_enu(*home_frame.enu_to_geodetic(off))
+            enu = np.asarray(enu, dtype=float)
+            rng = float(np.hypot(enu[0], enu[1]))
+            if rng > MAX_RANGE_M:
+                raise _err(path, line, f"{COMMAND_NAMES[cmd]}: {rng / 1e3:.0f} km from the scenario "
+                                       f"origin (limit {MAX_RANGE_M / 1e3:.0f} km)")
+            if enu[2] <= 0.0:
+                raise _err(path, line, f"{COMMAND_NAMES[cmd]}: at or below ground ({enu[2]:.1f} m "
+                                       "above the scenario origin)")
+        items.append(MissionItem(i, line, cmd, fr, p, xyz, int(w.current), int(w.autocontinue), enu))
+
+    nav = [it for it in items[1:] if it.is_nav]
+    if not nav:
+        raise _err(path, rows[-1][0], "no navigation command after home (need a NAV_WAYPOINT "
+                                      "or a loiter)")
+    # DO rows that jump round for ever without a navigation row would never let go
+    for start in range(1, len(items)):
+        seen: list[int] = []
+        j = start
+        while j < len(items) and not items[j].is_nav and j not in seen:
+            seen.append(j)
+            j = int(items[j].params[0]) if items[j].command == CMD_DO_JUMP else j + 1
+        if j < len(items) and j in seen:
+            loop = seen[seen.index(j):]
+            jumps = [items[k] for k in loop if items[k].command == CMD_DO_JUMP]
+            if all(int(it.params[1]) == -1 for it in jumps):
+                raise _err(path, jumps[-1].line, f"DO_JUMP: rows {min(loop)}..{max(loop)} loop for "
+                                                 "ever (repeat -1) without a navigation command")
+    return Mission(str(path), home_enu, home_geo, tuple(items))
+
+
+# --------------------------------------------------------------------------- execution
+
+
+@dataclass
+class NavTarget:
+    """What guidance flies this step (contract: ``docs/contracts``, flight side).
+
+    ``mode`` "track": follow the line ``prev_enu`` -> ``target_enu``; "loiter": circle
+    ``target_enu`` (the centre) at ``loiter_radius_m``, clockwise seen from above if
+    ``loiter_cw``.  ``altitude_m`` is the ENU z to hold now (on a track, interpolated
+    along the leg from the leg's start altitude to the target's, as ArduPlane does).
+    """
+
+    mode: str
+    prev_enu: np.ndarray
+    target_enu: np.ndarray
+    altitude_m: float
+    airspeed_mps: float
+    loiter_radius_m: float
+    loiter_cw: bool
+    acceptance_m: float
+    index: int
+
+
+@dataclass
+class WaypointPass:
+    """Passes of one mission row: every pass's miss distance and time."""
+
+    index: int
+    command: int
+    misses_m: list = field(default_factory=list)
+    times_s: list = field(default_factory=list)
+    acceptance_m: float = DEFAULT_ACCEPTANCE_M
+
+    @property
+    def count(self) -> int:
+        return len(self.times_s)
+
+    @property
+    def miss_m(self) -> float:
+        """The worst pass's miss distance [m] (a test asserts it against acceptance_m)."""
+        return max(self.misses_m)
+
+    @property
+    def t_s(self) -> float:
+        """Time of the first pass [s]."""
+        return self.times_s[0]
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _closest_on_segment(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[float, float]:
+    """Fraction s in [0, 1] of the point of segment a->b closest to c, and that distance."""
+    ab = b - a
+    den = float(ab @ ab)
+    s = 0.0 if den <= 0.0 else min(1.0, max(0.0, float((c - a) @ ab) / den))
+    return s, float(np.linalg.norm(a + s * ab - c))
+
+
+class MissionExecutor:
+    """Sequencer of a :class:`Mission`: which leg or loiter to fly at each guidance step.
+
+    Rules (``docs/parts/flightplans-calibration.md``):
+
+    * NAV_WAYPOINT is reached when the horizontal distance falls within its acceptance
+      radius, or when the aircraft crosses the plane through the waypoint perpendicular to
+      the leg (ArduPlane's "past the finish line"); either way the pass, with its
+      horizontal miss distance (closest approach, interpolated between steps), goes to
+      :attr:`events`.  A hold time (param1) is flown as a loiter about the waypoint at
+      :data:`DEFAULT_LOITER_RADIUS_M`, timed from the acceptance.  The next leg starts at
+      the waypoint (after a hold: where the aircraft leaves the circle).
+    * Loiters are commanded from the moment they become current; the aircraft is "on the
+      circle" when its horizontal distance from the centre is within
+      max(:data:`LOITER_CAPTURE_M`, 0.1 R) of R (or crosses R between steps).  Turns count
+      the accumulated angle about the centre in the commanded direction from then on;
+      time runs from then on; NAV_LOITER_UNLIM lasts until ``duration_s``.  The leg after a
+      loiter starts where the aircraft left the circle.
+    * DO_JUMP jumps ``repeat`` times (the loop body is flown repeat + 1 times; -1 = for
+      ever); counters are not reset by outer loops (as in ArduPilot).
+    * DO_CHANGE_SPEED sets the airspeed of the following legs (-2: back to cruise).
+    * After the last row the aircraft keeps circling the last navigation position (the
+      last loiter's circle, or :data:`DEFAULT_LOITER_RADIUS_M` clockwise) and
+      :attr:`done` is True; :attr:`done` is also True once ``t_s >= duration_s``.
+    """
+
+    _MAX_DO_STEPS = 10000
+
+    def __init__(self, mission: Mission, *, cruise_speed_mps: float, duration_s: float | None = None):
+        if not cruise_speed_mps > 0:
+            raise ValueError(f"cruise_speed_mps must be > 0, got {cruise_speed_mps}")
+        self.mission = mission
+        self.cruise_speed_mps = float(cruise_speed_mps)
+        self.duration_s = math.inf if duration_s is None else float(duration_s)
+        self.airspeed_mps = self.cruise_speed_mps
+        self.events: list[dict] = []
+        self._passes: dict[int, WaypointPass] = {}
+        self._jumps_left = {it.index: int(it.params[1]) for it in mission.items
+                            if it.command == CMD_DO_JUMP}
+        self._cursor = 1
+        self._cur: MissionItem | None = None
+        self._prev: np.ndarray | None = None
+        self._last_pos: np.ndarray | None = None
+        self._last_t: float | None = None
+        self.finished = False          # past the last row
+        self._end_loiter: tuple | None = None
+        self._trail: list | None = None
+        self._reset_item_state()
+
+    # -------------------------------------------------------------- public
+    @property
+    def done(self) -> bool:
+        """Mission finished (now circling the last point) or the run's duration reached."""
+        return self.finished or (self._last_t is not None and self._last_t >= self.duration_s)
+
+    @property
+    def current_index(self) -> int:
+        return self._cur.index if self._cur is not None else -1
+
+    def waypoint_passes(self) -> dict[int, WaypointPass]:
+        """Mission row -> :class:`WaypointPass` for every navigation row reached so far."""
+        return dict(self._passes)
+
+    def update(self, t_s: float, pos_enu, vel_enu=None) -> NavTarget:
+        """Advance the sequencer with the aircraft's state; return the target to fly."""
+        pos = np.asarray(pos_enu, dtype=float).reshape(3)
+        t = float(t_s)
+        if self._last_pos is None:
+            self._prev = pos.copy()
+            self._last_pos, self._last_t = pos.copy(), t
+            self._advance(t, pos)
+        if self._trail is not None:
+            self._follow_trail(t, pos)
+        for _ in range(len(self.mission.items) + 2):
+            if self.finished or not self._step(t, pos):
+                break
+        self._last_pos, self._last_t = pos.copy(), t
+        return self._target(pos)
+
+    # -------------------------------------------------------------- internals
+    def _reset_item_state(self):
+        self._leg_min = (math.inf, math.nan)  # (horizontal distance, time)
+        self._t_arrive: float | None = None    # loiter: on the circle since
+        self._angle_prev = 0.0
+        self._angle_done = 0.0
+        self._hold_since: float | None = None  # waypoint hold: passed at
+
+    def _event(self, kind: str, t: float, **kw):
+        ev = {"kind": kind, "t_s": float(t)}
+        if self._cur is not None:
+            ev["index"] = self._cur.index
+        ev.update(kw)
+        self.events.append(ev)
+
+    def _advance(self, t: float, pos: np.ndarray):
+        """Move the cursor to the next navigation row, executing DO rows on the way."""
+        for _ in range(self._MAX_DO_STEPS):
+            if self._cursor >= len(self.mission.items):
+                self._finish(t, pos)
+                return
+            it = self.mission.items[self._cursor]
+            if it.command == CMD_DO_CHANGE_SPEED:
+                sp = it.params[1]
+                if sp == -2:
+                    self.airspeed_mps = self.cruise_speed_mps
+                elif sp > 0:
+                    self.airspeed_mps = float(sp)
+                self.events.append({"kind": "change_speed", "t_s": t, "index": it.index,
+                                    "airspeed_mps": self.airspeed_mps})
+                self._cursor += 1
+            elif it.command == CMD_DO_JUMP:
+                left = self._jumps_left[it.index]
+                if left != 0:
+                    if left > 0:
+                        self._jumps_left[it.index] = left - 1
+                    self.events.append({"kind": "jump", "t_s": t, "index": it.index,
+                                        "to": int(it.params[0]), "left": self._jumps_left[it.index]})
+                    self._cursor = int(it.params[0])
+                else:
+                    self._cursor += 1
+            else:
+                self._cur = it
+                self._reset_item_state()
+                self._event("start", t)
+                return
+        raise InputError(f"more than {self._MAX_DO_STEPS} DO commands in a row without a navigation "
+                         "command (a DO_JUMP loop?)", source=self.mission.source,
+                         line=self.mission.items[min(self._cursor, len(self.mission.items) - 1)].line)
+
+    def _finish(self, t: float, pos: np.ndarray):
+        last = self._cur if self._cur is not None else self.mission.nav_items[-1]
+        if last.command in LOITER_COMMANDS:
+            self._end_loiter = (last.enu.copy(), last.loiter_radius_m, last.loiter_cw, last.index)
+        else:
+            self._end_loiter = (last.enu.copy(), DEFAULT_LOITER_RADIUS_M, True, last.index)
+        self.finished = True
+        self.events.append({"kind": "mission_complete", "t_s": t, "index": last.index})
+
+    def _record_pass(self, it: MissionItem, miss: float, t: float, how: str, t_accept=None):
+        acc = it.capture_m if it.is_loiter else it.acceptance_m
+        wp = self._passes.setdefault(it.index, WaypointPass(it.index, it.command, acceptance_m=acc))
+        wp.misses_m.append(float(miss))
+        wp.times_s.append(float(t))
+        self._event("pass", t, miss_m=float(miss), by=how, command=it.command,
+                    t_accept_s=float(t if t_accept is None else t_accept))
+        if it.command == CMD_WAYPOINT:
+            # keep following the closest approach after the switch to the next leg
+            self._trail = [it.enu[:2].copy(), wp, len(wp.misses_m) - 1, self.events[-1]]
+
+    def _follow_trail(self, t: float, pos: np.ndarray):
+        """Refine the last waypoint pass: closest approach may come after the leg switch."""
+        c, wp, k, ev = self._trail
+        s, d = _closest_on_segment(self._last_pos[:2], pos[:2], c)
+        if d < wp.misses_m[k]:
+            tc = self._last_t + s * (t - self._last_t)
+            wp.misses_m[k], wp.times_s[k] = d, tc
+            ev["miss_m"], ev["t_s"] = d, tc
+        if s < 1.0:   # the distance is growing again: the closest approach is behind us
+            self._trail = None
+
+    def _complete(self, t: float, pos: np.ndarray, next_prev: np.ndarray):
+        self._event("done", t)
+        self._prev = next_prev.copy()
+        self._cursor = self._cur.index + 1
+        self._advance(t, pos)
+
+    def _step(self, t: float, pos: np.ndarray) -> bool:
+        """Check the current row's completion; True if it completed (check the next)."""
+        it = self._cur
+        a, b = self._last_pos, pos
+        if it.command == CMD_WAYPOINT and self._hold_since is None:
+            c = it.enu
+            s, d = _closest_on_segment(a[:2], b[:2], c[:2])
+            if d < self._leg_min[0]:
+                tc = self._last_t + s * (t - self._last_t)
+                self._leg_min = (d, tc)
+            leg = c[:2] - self._prev[:2]
+            L = float(np.hypot(*leg))
+            crossed = L > 1e-6 and float((b[:2] - self._prev[:2]) @ leg) / L >= L
+            if self._leg_min[0] <= it.acceptance_m or crossed:
+                how = "radius" if self._leg_min[0] <= it.acceptance_m else "plane"
+                self._record_pass(it, self._leg_min[0], self._leg_min[1], how, t_accept=t)
+                if it.hold_s > 0:
+                    self._hold_since = t
+                    return False
+                self._complete(t, pos, c)
+                return True
+            return False
+        if it.command == CMD_WAYPOINT:  # holding
+            if t - self._hold_since >= it.hold_s:
+                self._complete(t, pos, pos)
+                return True
+            return False
+
+        # loiters
+        c = it.enu[:2]
+        r = it.loiter_radius_m
+        d_now = float(np.hypot(*(b[:2] - c)))
+        if self._t_arrive is None:
+            tol = it.capture_m
+            d_last = float(np.hypot(*(a[:2] - c)))
+            if abs(d_now - r) <= tol or (d_last - r) * (d_now - r) < 0:
+                self._t_arrive = t
+                self._angle_prev = math.atan2(b[1] - c[1], b[0] - c[0])
+                self._record_pass(it, abs(d_now - r), t, "circle")
+            return False
+        ang = math.atan2(b[1] - c[1], b[0] - c[0])
+        dang = _wrap(ang - self._angle_prev)
+        self._angle_prev = ang
+        self._angle_done += -dang if it.loiter_cw else dang
+        if it.command == CMD_LOITER_TURNS and self._angle_done >= 2 * math.pi * it.params[0]:
+            self._event("loiter_turns_done", t, angle_rad=self._angle_done)
+            self._complete(t, pos, pos)
+            return True
+        if it.command == CMD_LOITER_TIME and t - self._t_arrive >= it.params[0]:
+            self._event("loiter_time_done", t, loitered_s=t - self._t_arrive)
+            self._complete(t, pos, pos)
+            return True
+        return False  # NAV_LOITER_UNLIM: until the run's duration
+
+    def _target(self, pos: np.ndarray) -> NavTarget:
+        if self.finished:
+            centre, r, cw, idx = self._end_loiter
+            return NavTarget("loiter", centre.copy(), centre.copy(), float(centre[2]),
+                             self.airspeed_mps, float(r), bool(cw), DEFAULT_ACCEPTANCE_M, idx)
+        it = self._cur
+        if it.command in LOITER_COMMANDS or self._hold_since is not None:
+            hold = it.command == CMD_WAYPOINT
+            r = DEFAULT_LOITER_RADIUS_M if hold else it.loiter_radius_m
+            cw = True if hold else it.loiter_cw
+            return NavTarget("loiter", self._prev.copy(), it.enu.copy(), float(it.enu[2]),
+                             self.airspeed_mps, float(r), bool(cw), it.acceptance_m, it.index)
+        p, c = self._prev, it.enu
+        leg = c[:2] - p[:2]
+        L2 = float(leg @ leg)
+        s = 1.0 if L2 <= 1e-12 else min(1.0, max(0.0, float((pos[:2] - p[:2]) @ leg) / L2))
+        alt = float(p[2] + s * (c[2] - p[2]))
+        return NavTarget("track", p.copy(), c.copy(), alt, self.airspeed_mps,
+                         DEFAULT_LOITER_RADIUS_M, True, it.acceptance_m, it.index)

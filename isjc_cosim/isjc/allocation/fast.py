@@ -1,0 +1,552 @@
+"""Fast exact solver of the fixed-user-set feasibility problem (17), paper Sec. 4.2.
+
+The problem for a user set S: Hermitian PSD W_k (k in S) and W_e with
+
+- C1  sum_k tr W_k + tr W_e <= p_max,
+- C2  h_k^H W_k h_k >= Gamma (sum_{k' != k} h_k^H W_k' h_k + h_k^H W_e h_k + sigma_k^2),
+- C3  for all ||Delta||^2 <= sigma_h^2, h = h_be_hat + Delta:
+      M_e h^H W_k h <= Gamma_e (M_e h^H W_e h + sigma_e^2)   (S-procedure LMI),
+- C4  Tr(C_hat) <= MSE_max with C_hat^-1 = C_pred^-1 + snr_per_w (a^H W_e a) J   (eq. 14).
+
+It is solved here, with the same verdict as the straightforward full-space model, in a
+much smaller conic programme fed directly to Clarabel (or SCS):
+
+1. **Span reduction (exact).**  Let U be an orthonormal basis of span{h_k (k in S), h_be_hat,
+   a_sense} (r <= |S| + 1 for steering-vector channels, since a_sense is parallel to
+   h_be_hat).  Every constraint is invariant under unitaries acting on the orthogonal
+   complement only (the uncertainty ball is too), and the feasible set is convex, so
+   averaging over them maps any feasible point to one of the form
+   W = U X U^H + mu (I - U U^H).  mu_k = 0 loses nothing (it only adds power and leakage);
+   mu_e > 0 only lowers the eavesdropper's gain for errors outside the span, while the
+   worst-case error of C3 lies inside it (the inner maximum over a larger in-span ball is
+   larger), so mu_e = 0 too.  Hence W = U X U^H with X of size r, and C3 becomes the
+   S-procedure LMI of size r + 1 on the projected ball -- exactly, not as a relaxation.
+2. **C4 as a scalar.**  Tr((C_pred^-1 + s J)^-1) decreases in s, so C4 <=> s >= s_min,
+   i.e. a^H W_e a >= s_min / snr_per_w, one linear inequality in place of six LMIs.
+3. **Scaling.**  Powers in units of p_max, channels normalised; C3 written on the unit
+   ball, basis chosen with h_be_hat as its first vector so each LMI is sparse.
+4. **Direct conic data.**  Hermitian X as r^2 real parameters, PSD through the real
+   embedding [[Re, -Im], [Im, Re]] in the solver's scaled triangle format.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sp
+
+from .problem import FeasibilityResult, SlotProblem
+
+SQRT2 = np.sqrt(2.0)
+
+__all__ = [
+    "required_snr",
+    "c4_sensing_fraction",
+    "span_basis",
+    "solve_feasibility_fast",
+    "quick_infeasible",
+    "schedule_bisect",
+]
+
+
+# --------------------------------------------------------------------------- C4 as a scalar
+
+def _required_snr_local(c_pred: np.ndarray, J: np.ndarray, mse_max: float) -> float:
+    """Smallest SNR s with Tr((C_pred^-1 + s J)^-1) <= mse_max (eq. 14, C4); inf if none.
+
+    With C^{1/2} J C^{1/2} = V diag(mu) V^T, Tr((C^-1 + sJ)^-1) = sum_i d_i / (1 + s mu_i),
+    d_i = v_i^T C v_i: a decreasing rational function of s, solved by bracketing.
+    """
+    from scipy.optimize import brentq
+
+    C = 0.5 * (np.asarray(c_pred, float) + np.asarray(c_pred, float).T)
+    Jm = 0.5 * (np.asarray(J, float) + np.asarray(J, float).T)
+    ec, vc = np.linalg.eigh(C)
+    Ch = (vc * np.sqrt(np.clip(ec, 0.0, None))) @ vc.T
+    mu, V = np.linalg.eigh(Ch @ Jm @ Ch)
+    mu = np.clip(mu, 0.0, None)
+    d = np.einsum("ij,ij->j", V, C @ V)
+    f0 = d.sum()
+    if f0 <= mse_max:
+        return 0.0
+    tol = 1e-12 * max(mu.max(initial=0.0), 1e-300)
+    if d[mu <= tol].sum() >= mse_max:
+        return float("inf")
+
+    def f(s):
+        return np.sum(d / (1.0 + s * mu)) - mse_max
+
+    hi = 1.0 / max(mu.max(), 1e-300)
+    while f(hi) > 0.0:
+        hi *= 4.0
+    return float(brentq(f, 0.0, hi, xtol=1e-14 * hi, rtol=1e-13))
+
+
+def required_snr(c_pred: np.ndarray, J: np.ndarray, mse_max: float) -> float:
+    """s_min of C4 (eq. 14): the sensing module's implementation where it exists."""
+    try:  # one implementation in the tree: helper P's sensing module
+        from ..sensing import required_snr as _rs  # type: ignore[attr-defined]
+    except ImportError:
+        _rs = _required_snr_local
+    return float(_rs(c_pred, J, mse_max))
+
+
+def c4_sensing_fraction(problem: SlotProblem) -> float:
+    """tau = s_min / (snr_per_w ||a||^2 p_max): the share of the MRT sensing SNR C4 needs.
+
+    C4 holds iff a^H W_e a >= tau ||a||^2 p_max; tau > 1 means C4 cannot be met at all.
+    """
+    s_min = required_snr(problem.c_pred, problem.fisher_per_snr, problem.mse_max)
+    a2 = float(np.vdot(problem.a_sense, problem.a_sense).real)
+    return s_min / (problem.snr_per_w * a2 * problem.p_max)
+
+
+# --------------------------------------------------------------------------- span
+
+def _exchange_unitary(n: int) -> np.ndarray:
+    """Unitary T with T^H v real for every v with Pi v = conj(v) (Pi reverses the order).
+
+    The "unitary ESPRIT" transform: for n = 2p, T = [[I, jI], [Pi, -jPi]] / sqrt(2)
+    (an extra real middle row for odd n).
+    """
+    p = n // 2
+    I = np.eye(p)
+    Pi = I[::-1]
+    T = np.zeros((n, n), complex)
+    T[:p, :p] = I
+    T[:p, n - p:] = 1j * I
+    T[n - p:, :p] = Pi
+    T[n - p:, n - p:] = -1j * Pi
+    T /= np.sqrt(2.0)
+    if n % 2:
+        T[p, p] = 1.0
+    return T
+
+
+def _realify(vectors, tol: float = 1e-9):
+    """Real coordinates of conjugate-centro-symmetric vectors (each up to a phase), or None.
+
+    A UPA steering vector with phases pi (m_x u_x + m_y u_y) satisfies
+    Pi a = e^{j psi} conj(a) (Pi reverses the stacked elements), so after a phase and
+    the unitary T of :func:`_exchange_unitary` it is real.  Only v v^H enters (17), so the
+    phase is free.
+    """
+    V = np.asarray(vectors)
+    n = V.shape[1]
+    PV = V[:, ::-1]
+    nrm2 = np.einsum("ij,ij->i", V.conj(), V).real
+    c = np.einsum("ij,ij->i", V, PV) / nrm2
+    err = np.linalg.norm(PV - c[:, None] * V.conj(), axis=1) / np.sqrt(nrm2)
+    if np.any(err > tol) or np.any(np.abs(np.abs(c) - 1.0) > tol):
+        return None
+    alpha = np.exp(-0.5j * np.angle(c))
+    T = _exchange_unitary(n)
+    R = (alpha[:, None] * V) @ T.conj()          # rows: T^H (alpha v)
+    if np.any(np.abs(R.imag) > 1e-8 * np.sqrt(nrm2)[:, None]):
+        return None
+    return T, R.real
+
+
+def span_basis(problem: SlotProblem, users, *, rtol: float = 1e-9, field: str = "auto"):
+    """Orthonormal basis of span{h_be_hat, a_sense, h_k (k in users)}, h_be_hat first.
+
+    Returns (B, coords, field): B (Nt, r) complex with W = B X B^H; coords (2+m, r) the
+    coordinates B^H v / ||v|| of [h_be_hat, a_sense, h_k...] (real when field == "real").
+    ``field="auto"`` picks "real" when every vector is conjugate-centro-symmetric (UPA
+    steering vectors: then X may be taken real symmetric without loss, see module doc).
+    """
+    cols = [problem.h_be_hat, problem.a_sense] + [problem.h_users[k] for k in users]
+    V = np.stack([c / np.linalg.norm(c) for c in cols])
+    T = None
+    if field in ("auto", "real"):
+        got = _realify(V)
+        if got is None and field == "real":
+            raise ValueError("channels are not conjugate-centro-symmetric; use field='complex'")
+        if got is not None:
+            T, Vr = got
+            M = Vr.T
+            field = "real"
+    if T is None:
+        field = "complex"
+        M = V.T
+    e0 = M[:, 0] / np.linalg.norm(M[:, 0])
+    R = M[:, 1:] - np.outer(e0, e0.conj() @ M[:, 1:])
+    u, s, _ = np.linalg.svd(R, full_matrices=False)
+    u = u[:, s > rtol * max(1.0, s.max(initial=0.0))]
+    Uc = np.concatenate([e0[:, None], u], axis=1)          # basis in working coordinates
+    coords = M.T @ Uc.conj()                               # rows: Uc^H v
+    B = Uc if T is None else T @ Uc
+    if field == "real":
+        coords = coords.real
+    return B, coords, field
+
+
+# --------------------------------------------------------------------------- conic data
+
+@lru_cache(maxsize=64)
+def _sym_basis(r: int, field: str):
+    """Basis E (n_par, r, r) of r x r Hermitian (complex) or real symmetric (real) matrices.
+
+    x = (diag, then for i < l: Re X_il [, Im X_il]), X = sum_p x_p E_p.
+    """
+    npar = r * r if field == "complex" else r * (r + 1) // 2
+    E = np.zeros((npar, r, r), complex)
+    p = 0
+    for i in range(r):
+        E[p, i, i] = 1.0
+        p += 1
+    for i in range(r):
+        for l in range(i + 1, r):
+            E[p, i, l] = 1.0
+            E[p, l, i] = 1.0
+            p += 1
+            if field == "complex":
+                E[p, i, l] = 1j
+                E[p, l, i] = -1j
+                p += 1
+    return E
+
+
+def _coeffs(V: np.ndarray, field: str) -> np.ndarray:
+    """c with c . x = tr(V X) for Hermitian V (stacked in leading axes ok)."""
+    E = _sym_basis(V.shape[-1], field)
+    return np.einsum("...il,pli->...p", V, E).real
+
+
+def matrix_from_params(x: np.ndarray, r: int, field: str) -> np.ndarray:
+    """X = sum_p x_p E_p."""
+    return np.tensordot(x, _sym_basis(r, field), axes=(0, 0))
+
+
+@lru_cache(maxsize=128)
+def _tri_index(n: int, solver: str):
+    """Row/column of each entry of the scaled triangle vector of an n x n symmetric matrix."""
+    if solver == "clarabel":   # upper triangle, column by column
+        ij = [(i, j) for j in range(n) for i in range(j + 1)]
+    else:                      # scs: lower triangle, column by column
+        ij = [(i, j) for j in range(n) for i in range(j, n)]
+    ii = np.array([a for a, _ in ij])
+    jj = np.array([b for _, b in ij])
+    scale = np.where(ii == jj, 1.0, SQRT2)
+    return ii, jj, scale
+
+
+def _svec(H: np.ndarray, solver: str, field: str) -> np.ndarray:
+    """Scaled triangle vector of H (real) or of [[Re H, -Im H], [Im H, Re H]] (complex)."""
+    if field == "complex":
+        Re, Im = H.real, H.imag
+        M = np.concatenate([np.concatenate([Re, -Im], axis=-1),
+                            np.concatenate([Im, Re], axis=-1)], axis=-2)
+    else:
+        M = H.real
+    ii, jj, sc = _tri_index(M.shape[-1], solver)
+    return M[..., ii, jj] * sc
+
+
+def _sparse(G: np.ndarray) -> sp.csc_matrix:
+    return sp.csc_matrix(np.where(np.abs(G) > 1e-14, G, 0.0))
+
+
+@lru_cache(maxsize=64)
+def _psd_block(r: int, solver: str, field: str):
+    """G with svec(X) = G x (real embedding for complex X)."""
+    return _sparse(_svec(_sym_basis(r, field), solver, field).T)
+
+
+@lru_cache(maxsize=256)
+def _lmi_blocks(r: int, solver: str, field: str, rho: float):
+    """S-procedure LMI of C3 on the unit ball, with h_be_hat the first basis vector:
+
+    L = diag(lam I_r, c - lam) - Q B Q^H, Q = [rho I_r; e_0^T], B = X_k - Gamma_e X_e.
+    Returns (GB, Glam, gc) with svec(L) = gc c + Glam lam - GB x_B.
+    """
+    E = _sym_basis(r, field)
+    Q = np.zeros((r + 1, r))
+    Q[:r, :r] = rho * np.eye(r)
+    Q[r, 0] = 1.0
+    QEQ = np.einsum("ai,pij,bj->pab", Q, E, Q)
+    GB = _svec(QEQ, solver, field).T
+    D = np.eye(r + 1, dtype=complex)
+    D[r, r] = -1.0
+    Ec = np.zeros((r + 1, r + 1), complex)
+    Ec[r, r] = 1.0
+    return _sparse(GB), _svec(D, solver, field), _svec(Ec, solver, field)
+
+
+@dataclass
+class ConicData:
+    """min q.x s.t. A x + s = b, s in (R_+^n_lin x PSD cones); plus what recovery needs."""
+
+    A: sp.csc_matrix
+    b: np.ndarray
+    q: np.ndarray
+    n_lin: int
+    psd_dims: list
+    r: int
+    m: int
+    B: np.ndarray
+    field: str
+    scale: dict
+    margin_index: int | None = None
+
+
+def build_conic(problem: SlotProblem, users, *, solver: str = "clarabel",
+                objective: str = "margin", tau: float | None = None,
+                field: str = "auto") -> ConicData:
+    """Conic data of the span-reduced, scaled problem (17) for ``users``.
+
+    Variables x = [X_k params (k in users) ..., X_e params, lambda_k ...], X r x r
+    (real symmetric or Hermitian) with W = p_max B X B^H.  Rows: C1, C2 (one per user),
+    C4, lambda >= 0, then PSD cones X_k, X_e, and one C3 LMI of size r + 1 per user.
+    """
+    users = tuple(users)
+    m = len(users)
+    Bas, coords, field = span_basis(problem, users, field=field)
+    r = Bas.shape[1]
+    npar = _sym_basis(r, field).shape[0]
+    margin = objective == "margin"
+    nx = (m + 1) * npar + m + (1 if margin else 0)
+    it = (m + 1) * npar + m                               # index of the margin t
+    ie = m * npar
+    il = (m + 1) * npar
+    gam = problem.gamma_min
+    gam_e = problem.gamma_leak
+    if tau is None:
+        tau = c4_sensing_fraction(problem)
+    hb2 = float(np.vdot(problem.h_be_hat, problem.h_be_hat).real)
+    rho = float(np.sqrt(problem.sigma_h2 / hb2))
+    c3 = gam_e * problem.sigma_e2 / (problem.p_max * hb2 * problem.m_e)
+
+    trc = _coeffs(np.eye(r), field)
+    rows, rhs = [], []
+    row = np.zeros(nx)                                    # C1: sum tr X <= 1
+    row[:il] = np.tile(trc, m + 1)
+    rows.append(row)
+    rhs.append(1.0)
+    for a, k in enumerate(users):                         # C2, scaled by p ||h_k||^2
+        h2 = float(np.vdot(problem.h_users[k], problem.h_users[k]).real)
+        g = coords[2 + a]
+        cg = _coeffs(np.outer(g, g.conj()), field)
+        row = np.zeros(nx)
+        row[:il] = np.tile(-gam * cg, m + 1)
+        row[a * npar:(a + 1) * npar] = cg
+        if margin:
+            row[it] = -1.0                                # C2_k - rhs_k >= t
+        rows.append(-row)
+        rhs.append(-gam * problem.sigma_k2 / (problem.p_max * h2))
+    if tau > 0.0:                                         # C4: a^H X_e a >= tau (scaled)
+        ga = coords[1]
+        row = np.zeros(nx)
+        row[ie:ie + npar] = _coeffs(np.outer(ga, ga.conj()), field)
+        rows.append(-row)
+        rhs.append(-tau)
+    if margin:                                            # t <= 1 keeps it bounded
+        row = np.zeros(nx)
+        row[it] = 1.0
+        rows.append(row)
+        rhs.append(1.0)
+    A_lin = sp.csr_matrix(np.array(rows))
+    A_lam = sp.hstack([sp.csr_matrix((m, il)), -sp.identity(m, format="csr"),
+                       sp.csr_matrix((m, nx - il - m))])
+    n_lin = A_lin.shape[0] + m
+    blocks = [A_lin, A_lam]
+    b_parts = [np.array(rhs), np.zeros(m)]
+    psd_dims = []
+    G = _psd_block(r, solver, field)                      # X_j PSD: s = G x_j
+    dim = r if field == "real" else 2 * r
+    for j in range(m + 1):
+        blocks.append(sp.hstack([sp.csc_matrix((G.shape[0], j * npar)), -G,
+                                 sp.csc_matrix((G.shape[0], nx - (j + 1) * npar))]))
+        b_parts.append(np.zeros(G.shape[0]))
+        psd_dims.append(dim)
+    GB, Glam, gc = _lmi_blocks(r, solver, field, round(rho, 15))
+    nt = GB.shape[0]
+    for a in range(m):                                    # C3: s = c3 gc + lam Glam - GB x_B
+        parts = []
+        if a > 0:
+            parts.append(sp.csc_matrix((nt, a * npar)))
+        parts.append(GB)
+        if m - a - 1 > 0:
+            parts.append(sp.csc_matrix((nt, (m - a - 1) * npar)))
+        parts.append(-gam_e * GB)
+        lam_col = np.zeros((nt, nx - il))
+        lam_col[:, a] = -Glam
+        parts.append(sp.csc_matrix(lam_col))
+        blocks.append(sp.hstack(parts))
+        b_parts.append(c3 * gc)
+        psd_dims.append(dim + (1 if field == "real" else 2))
+    A = sp.vstack(blocks, format="csc")
+    q = np.zeros(nx)
+    if objective == "power":
+        q[:il] = np.tile(trc, m + 1)
+    elif margin:
+        q[it] = -1.0
+    return ConicData(A=A, b=np.concatenate(b_parts), q=q, n_lin=n_lin, psd_dims=psd_dims,
+                     r=r, m=m, B=Bas, field=field,
+                     scale={"rho": rho, "c3": c3, "tau": tau},
+                     margin_index=it if margin else None)
+
+
+# --------------------------------------------------------------------------- solvers
+
+def _run_clarabel(cd: ConicData, settings: dict | None):
+    import clarabel
+
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    for k, v in (settings or {}).items():
+        setattr(st, k, v)
+    cones = [clarabel.NonnegativeConeT(cd.n_lin)] + [clarabel.PSDTriangleConeT(n)
+                                                       for n in cd.psd_dims]
+    P = sp.csc_matrix((cd.A.shape[1], cd.A.shape[1]))
+    sol = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st).solve()
+    status = str(sol.status)
+    if status in ("Solved", "AlmostSolved"):
+        return np.asarray(sol.x), status, "feasible", sol.iterations
+    if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
+        return None, status, "infeasible", sol.iterations
+    return np.asarray(sol.x), status, "unknown", sol.iterations
+
+
+def _run_scs(cd: ConicData, settings: dict | None):
+    import scs
+
+    kw = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, max_iters=20000)
+    kw.update(settings or {})
+    data = {"A": cd.A, "b": cd.b, "c": cd.q}
+    cone = {"l": cd.n_lin, "s": list(cd.psd_dims)}
+    sol = scs.SCS(data, cone, **kw).solve()
+    status = sol["info"]["status"]
+    if status in ("solved", "solved_inaccurate"):
+        return np.asarray(sol["x"]), status, "feasible", sol["info"]["iter"]
+    if status in ("infeasible", "infeasible_inaccurate"):
+        return None, status, "infeasible", sol["info"]["iter"]
+    return np.asarray(sol["x"]), status, "unknown", sol["info"]["iter"]
+
+
+# --------------------------------------------------------------------------- public API
+
+def quick_infeasible(problem: SlotProblem, users, *, tau: float | None = None) -> str | None:
+    """Cheap necessary conditions of (17); a reason string when ``users`` is hopeless.
+
+    - C4 alone: tau > 1 (even all power on the sensing beam misses s_min).
+    - C1 + C2 alone, ignoring interference, AN and C3: sum_k Gamma sigma_k^2 / ||h_k||^2
+      plus the sensing power tau p_max must fit in p_max.
+    """
+    if tau is None:
+        tau = c4_sensing_fraction(problem)
+    if not np.isfinite(tau) or tau > 1.0:
+        return "c4_unreachable"
+    need = sum(problem.gamma_min * problem.sigma_k2 / float(np.vdot(problem.h_users[k],
+                                                                     problem.h_users[k]).real)
+               for k in users)
+    if need / problem.p_max + max(tau, 0.0) > 1.0:
+        return "power_bound"
+    return None
+
+
+def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarabel",
+                           objective: str = "margin", settings: dict | None = None,
+                           precheck: bool = True, field: str = "auto",
+                           margin_tol: float = 1e-9) -> FeasibilityResult:
+    """Exact fixed-user-set feasibility of (17) on the span-reduced conic model.
+
+    Parameters
+    ----------
+    problem : SlotProblem
+    users : tuple of int
+        Indices into ``problem.h_users``.
+    solver : "clarabel" or "scs"
+    objective : "margin" (default: maximise a common margin t of the scaled C2 rows; this
+        form is always feasible, so the verdict is sign(t*) >= -margin_tol and never
+        rests on the solver's infeasibility detection), "power" (minimise total power)
+        or "none" (pure feasibility).
+    field : "auto" (real symmetric X when the channels allow it, see module doc),
+        "real" or "complex".
+
+    Returns
+    -------
+    FeasibilityResult
+        ``W_users`` (m, Nt, Nt) and ``W_e`` (Nt, Nt) in watts when feasible; ``info`` holds
+        the reduced dimension ``r``, the solver iterations and the C4 share ``tau``.
+    """
+    if solver not in ("clarabel", "scs"):
+        from ...errors import InputError
+        raise InputError(f"unknown solver {solver!r} (expected 'clarabel' or 'scs')",
+                         key="allocation.solver")
+    t0 = time.perf_counter()
+    users = tuple(int(k) for k in users)
+    tau = c4_sensing_fraction(problem)
+    if precheck:
+        why = quick_infeasible(problem, users, tau=tau)
+        if why is not None:
+            return FeasibilityResult(users=users, feasible=False, status=why,
+                                     solve_s=time.perf_counter() - t0, n_solves=0,
+                                     info={"tau": tau, "precheck": why})
+    if not np.isfinite(tau):
+        return FeasibilityResult(users=users, feasible=False, status="c4_unreachable",
+                                 solve_s=time.perf_counter() - t0, n_solves=0,
+                                 info={"tau": tau})
+    cd = build_conic(problem, users, solver=solver, objective=objective, tau=tau, field=field)
+    t1 = time.perf_counter()
+    run = _run_clarabel if solver == "clarabel" else _run_scs
+    x, status, verdict, iters = run(cd, settings)
+    t2 = time.perf_counter()
+    info = {"r": cd.r, "field": cd.field, "tau": tau, "iterations": iters, "build_s": t1 - t0,
+            "solver_s": t2 - t1, "solver": solver}
+    if cd.margin_index is not None:
+        # max-margin form is always feasible: the verdict is the sign of the optimal margin
+        if verdict == "feasible":
+            t_opt = float(x[cd.margin_index])
+            info["margin"] = t_opt
+            verdict = "feasible" if t_opt >= -margin_tol else "infeasible"
+        else:
+            info["solver_failed"] = True
+    if verdict != "feasible":
+        return FeasibilityResult(users=users, feasible=False, status=status,
+                                 solve_s=time.perf_counter() - t0, info=info)
+    r, m, Bas = cd.r, cd.m, cd.B
+    n2 = _sym_basis(r, cd.field).shape[0]
+    Xs = [matrix_from_params(x[j * n2:(j + 1) * n2], r, cd.field) for j in range(m + 1)]
+    Ws = np.stack([problem.p_max * (Bas @ X @ Bas.conj().T) for X in Xs])
+    Ws = 0.5 * (Ws + np.conj(np.swapaxes(Ws, -1, -2)))
+    info["lambda"] = x[(m + 1) * n2:(m + 1) * n2 + m].copy()
+    return FeasibilityResult(users=users, feasible=True, W_users=Ws[:m], W_e=Ws[m],
+                             status=status, solve_s=time.perf_counter() - t0, info=info)
+
+
+def schedule_bisect(problem: SlotProblem, order, *, solver: str = "clarabel",
+                    solve=None, **kw):
+    """Paper Sec. 4.2 scheduling by bisection over the de-selection order.
+
+    ``order`` lists the users highest correlation first; candidate j drops order[:j].
+    Feasibility only improves as users are removed (a feasible point stays feasible with
+    W_k = 0), so the smallest feasible j found by bisection is the one sequential
+    de-selection finds.  Returns (result or None, list of results tried).
+    """
+    solve = solve or (lambda p, u: solve_feasibility_fast(p, u, solver=solver, **kw))
+    order = tuple(order)
+    K = len(order)
+    tried = {}
+
+    def feas(j):
+        if j not in tried:
+            users = tuple(sorted(order[j:]))
+            tried[j] = solve(problem, users)
+        return tried[j].feasible
+
+    lo, hi = 0, K - 1        # search j in [0, K-1]: at least one user scheduled
+    if not feas(hi):
+        return None, list(tried.values())
+    if feas(lo):
+        return tried[lo], list(tried.values())
+    while hi - lo > 1:       # invariant: lo infeasible, hi feasible
+        mid = (lo + hi) // 2
+        if feas(mid):
+            hi = mid
+        else:
+            lo = mid
+    return tried[hi], list(tried.values())

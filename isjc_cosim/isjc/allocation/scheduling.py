@@ -1,0 +1,211 @@
+"""Channel-correlation user scheduling and the per-slot allocation (paper Sec. 4.2).
+
+Users are ordered by rho_k = |h_be_hat^H h_k| / (||h_be_hat|| ||h_k||) with the
+*predicted* E-UAV channel, highest first (highest leakage risk).  All users are
+selected first; while (17) is infeasible the user with the highest correlation still
+selected is de-selected.  When no non-empty set is feasible the I-UAV sends AN only by
+maximum ratio transmission, w_e = sqrt(p_max) h_be_hat / ||h_be_hat||.
+
+A feasible SDR solution is turned into beamformers (:mod:`recovery`) and checked in
+numpy (:mod:`verify`); one that fails the check is not used: the failure is recorded
+and the search goes on as if that set were infeasible (de-selecting more users).
+Solver failures (exceptions, inaccurate statuses) end the search: the slot falls back
+to AN only with status ``solver_failed``.
+
+The feasibility routine is pluggable: ``method="fast"`` is issue 7's
+``fast.solve_feasibility_fast``, ``method="reference"`` the cvxpy model of
+:mod:`reference`, or pass ``feasibility=callable(problem, users, solver=...)``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ...errors import InputError
+from .problem import FeasibilityResult, SlotProblem
+from .recovery import recover_beamformers
+from .verify import predicted_mse, sensing_snr, verify_allocation
+
+SCHEMES = ("isjc", "separate")
+METHODS = ("fast", "reference")
+SEARCHES = ("linear", "bisect")
+
+
+@dataclass
+class Allocation:
+    """One slot's resource allocation (the row data of slots.parquet)."""
+
+    scheduled: tuple[int, ...]
+    w_users: np.ndarray             # (K, Nt), zero rows for unscheduled users
+    w_e: np.ndarray                 # (Nt,)
+    status: str                     # "optimal" | "an_only" | "solver_failed"
+    pred_mse: float                 # Tr(C_hat) with the SNR delivered by w_e (baseline: rho * probe)
+    p_info_w: float
+    p_an_w: float
+    n_solves: int = 0
+    solve_s: float = 0.0
+    rank_one: bool | None = None
+    eig_ratio: float | None = None
+    verify_failures: list = field(default_factory=list)
+    rho: float = 0.0                # sensing sub-slot share (separate baseline); 0 for isjc
+    sensing_snr: float = 0.0        # predicted MF SNR of the sensing echo (eq. 7, times sense_gain)
+    # the beam whose echo is used for sensing and the factor on its eq. (7) SNR: isjc: w_e
+    # and 1; separate: the probe beam sqrt(p_max) a/||a|| and rho (MF gain scaled by rho).
+    # The runner draws the radar measurement with SNR = sense_gain * eq7(true geometry, w_sense).
+    w_sense: np.ndarray | None = None
+    sense_gain: float = 1.0
+    scheme: str = "isjc"
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_scheduled(self) -> int:
+        return len(self.scheduled)
+
+
+def correlation_order(problem: SlotProblem) -> np.ndarray:
+    """User indices by descending |h_be_hat^H h_k| / (||h_be_hat|| ||h_k||) (Sec. 4.2)."""
+    h = problem.h_be_hat
+    H = problem.h_users
+    corr = np.abs(np.conj(H) @ h) / (np.linalg.norm(H, axis=1) * np.linalg.norm(h))
+    return np.argsort(-corr, kind="stable")
+
+
+def mrt_an(problem: SlotProblem) -> np.ndarray:
+    """AN-only fallback: w_e = sqrt(p_max) h_be_hat / ||h_be_hat||."""
+    h = problem.h_be_hat
+    return math.sqrt(problem.p_max) * h / np.linalg.norm(h)
+
+
+def _feasibility_fn(method: str, feasibility: Callable | None) -> Callable:
+    if feasibility is not None:
+        return feasibility
+    if method == "fast":
+        from .fast import solve_feasibility_fast
+        return solve_feasibility_fast
+    if method == "reference":
+        from .reference import solve_feasibility_reference
+        return solve_feasibility_reference
+    raise InputError(f"unknown allocation method {method!r} (expected one of {METHODS})",
+                     key="allocation.method")
+
+
+def an_only(problem: SlotProblem, status: str = "an_only", **kw) -> Allocation:
+    """The MRT AN-only allocation (no user scheduled)."""
+    w_e = mrt_an(problem)
+    snr = sensing_snr(problem, w_e)
+    return Allocation(scheduled=(), w_users=np.zeros_like(problem.h_users), w_e=w_e,
+                      status=status, pred_mse=predicted_mse(problem, snr), p_info_w=0.0,
+                      p_an_w=float(np.sum(np.abs(w_e) ** 2)), sensing_snr=snr, w_sense=w_e,
+                      **kw)
+
+
+def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "fast",
+             search: str = "linear", rng: np.random.Generator | None = None,
+             feasibility: Callable | None = None) -> Allocation:
+    """The ISJC allocation of one slot: correlation scheduling over (17) (module docstring).
+
+    ``search="bisect"`` bisects over the fixed de-selection order (feasibility only
+    improves as users are removed); in both searches a set whose recovered beamformers
+    fail verification counts as infeasible (recorded in ``verify_failures``).
+    """
+    if search not in SEARCHES:
+        raise InputError(f"unknown search {search!r} (expected one of {SEARCHES})")
+    feas = _feasibility_fn(method, feasibility)
+    rng = rng if rng is not None else np.random.default_rng(0)
+    order = [int(k) for k in correlation_order(problem)]
+    K = len(order)
+    t0 = time.perf_counter()
+    n_solves = 0
+    failures: list[str] = []
+    tried: dict[int, tuple[bool, object]] = {}
+    failed_solver: list[FeasibilityResult] = []
+
+    def attempt(j: int):
+        """(ok, payload) for the set order[j:]: payload = (result, recovered) when ok."""
+        nonlocal n_solves
+        if j in tried:
+            return tried[j]
+        users = tuple(sorted(order[j:]))
+        res: FeasibilityResult = feas(problem, users, solver=solver)
+        n_solves += int(res.n_solves)
+        if res.solver_failed:
+            failed_solver.append(res)
+            tried[j] = (False, None)
+            return tried[j]
+        if not res.feasible:
+            tried[j] = (False, None)
+            return tried[j]
+        if res.w_users is not None and res.w_e is not None:
+            w, we = np.asarray(res.w_users), np.asarray(res.w_e)
+            rank_one, ratio = res.rank_one, res.eig_ratio
+            rep = verify_allocation(problem, users, w, we)
+        else:
+            rec = recover_beamformers(problem, users, res.W_users, res.W_e, rng=rng)
+            w, we, rank_one, ratio, rep = rec.w_users, rec.w_e, rec.rank_one, rec.eig_ratio, rec.report
+        if not rep.ok:
+            failures.append(f"users={users}: " + ", ".join(rep.failures()))
+            tried[j] = (False, None)
+            return tried[j]
+        tried[j] = (True, (users, w, we, rank_one, ratio, rep))
+        return tried[j]
+
+    found = None
+    if search == "linear":
+        for j in range(K):
+            ok, payload = attempt(j)
+            if failed_solver:
+                break
+            if ok:
+                found = payload
+                break
+    else:
+        lo, hi = -1, K - 1            # invariant: attempt(lo) not ok (lo=-1 virtual), hi tested last
+        ok_hi, payload = attempt(hi)
+        if ok_hi and not failed_solver:
+            while hi - lo > 1 and not failed_solver:
+                mid = (lo + hi) // 2
+                ok, p = attempt(mid)
+                if ok:
+                    hi, payload = mid, p
+                else:
+                    lo = mid
+            found = payload
+        elif not failed_solver:
+            found = None
+    dt = time.perf_counter() - t0
+    common = dict(n_solves=n_solves, solve_s=dt, verify_failures=failures)
+    if failed_solver:
+        a = an_only(problem, status="solver_failed", **common)
+        a.info["solver_status"] = failed_solver[0].status
+        return a
+    if found is None:
+        return an_only(problem, **common)
+    users, w, we, rank_one, ratio, rep = found
+    W = np.zeros_like(problem.h_users, dtype=complex)
+    W[list(users)] = w
+    snr = sensing_snr(problem, we)
+    return Allocation(scheduled=tuple(users), w_users=W, w_e=np.asarray(we, complex),
+                      status="optimal", pred_mse=predicted_mse(problem, snr),
+                      p_info_w=float(np.sum(np.abs(w) ** 2)), p_an_w=float(np.sum(np.abs(we) ** 2)),
+                      rank_one=rank_one, eig_ratio=ratio, sensing_snr=snr,
+                      w_sense=np.asarray(we, complex),
+                      info={"max_residual": rep.max_residual}, **common)
+
+
+def allocate(problem: SlotProblem, *, scheme: str = "isjc", solver: str = "clarabel",
+             method: str = "fast", search: str = "linear", rng: np.random.Generator | None = None,
+             feasibility: Callable | None = None) -> Allocation:
+    """One slot's allocation: ``scheme="isjc"`` (paper Sec. 4) or ``"separate"`` (baseline)."""
+    if scheme == "isjc":
+        return schedule(problem, solver=solver, method=method, search=search, rng=rng,
+                        feasibility=feasibility)
+    if scheme == "separate":
+        from .baseline import allocate_separate
+        return allocate_separate(problem, solver=solver, method=method, search=search, rng=rng,
+                                 feasibility=feasibility)
+    raise InputError(f"unknown scheme {scheme!r} (expected one of {SCHEMES})", key="allocation.scheme")

@@ -1,0 +1,59 @@
+"""Scoring one slot's allocation against the truth (DESIGN.md section 3).
+
+With the TRUE E-UAV channel h_be (true position from MAVLink, eq. (12) evaluated at the
+truth, via ``channel.channel_vector``) the true rate (eq. 3) and the true leakage
+(eq. 4) of every scheduled user are evaluated.  For the separate-sensing baseline both
+are slot averages over the 1 - rho communication share (the same reading as its
+constraints, see baseline.py).
+
+``n_secure_true`` counts scheduled users with true rate >= R_min and true leakage
+<= R_Leakage; ``secrecy_outage_rate_slot`` is the share of scheduled users whose true
+leakage exceeds R_Leakage (0 when nobody is scheduled).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..channel import leakage_rate, user_rate
+from .problem import SlotProblem
+from .scheduling import Allocation
+
+
+def score(allocation: Allocation, problem: SlotProblem, h_be_true: np.ndarray,
+          h_users_true: np.ndarray | None = None) -> dict:
+    """True-channel figures of one slot.
+
+    Parameters
+    ----------
+    allocation : the slot's :class:`Allocation`.
+    problem : its :class:`SlotProblem` (constants; GU channels unless ``h_users_true``).
+    h_be_true : (Nt,) true I-UAV -> E-UAV channel.
+
+    Returns
+    -------
+    dict with n_secure_true, max_true_leakage, min_true_rate (bit/s/Hz; NaN when nobody
+    is scheduled), secrecy_outage_rate_slot, and true_rates / true_leakage per scheduled user.
+    """
+    H = problem.h_users if h_users_true is None else h_users_true
+    sched = list(allocation.scheduled)
+    if not sched:
+        return {"n_secure_true": 0, "max_true_leakage": math.nan, "min_true_rate": math.nan,
+                "secrecy_outage_rate_slot": 0.0, "true_rates": [], "true_leakage": []}
+    K = H.shape[0]
+    u = np.zeros(K)
+    u[sched] = 1.0
+    f = 1.0 - float(allocation.rho)
+    rates = f * user_rate(H, allocation.w_users, allocation.w_e, problem.sigma_k2, u)[sched]
+    leak = f * leakage_rate(h_be_true, allocation.w_users, allocation.w_e, problem.m_e,
+                            problem.sigma_e2, u)[sched]
+    # tiny relative tolerance: a constraint met with equality must not count as an outage
+    tol = 1e-9
+    ok_rate = rates >= problem.r_min * (1 - tol)
+    ok_leak = leak <= problem.r_leakage * (1 + tol)
+    return {"n_secure_true": int(np.sum(ok_rate & ok_leak)),
+            "max_true_leakage": float(leak.max()), "min_true_rate": float(rates.min()),
+            "secrecy_outage_rate_slot": float(np.mean(~ok_leak)),
+            "true_rates": rates.tolist(), "true_leakage": leak.tolist()}

@@ -1,0 +1,235 @@
+"""Independent numpy checks of C1-C4 on recovered beamformers (paper eq. (16)/(17)).
+
+Nothing here uses a conic solver: the rates are evaluated from eqs. (3)/(4), the
+worst-case leakage over the uncertainty ball ||Delta h_be||^2 <= sigma_h^2 is found
+by solving the trust-region subproblem exactly (secular equation), and C4 from the
+closed form C_hat = (C_e[n|n-1]^-1 + SNR J)^-1 of eq. (14).
+
+Residual convention: every residual is *relative* and <= 0 when the constraint holds;
+a recovered allocation passes when every residual is <= ``VERIFY_TOL`` (1e-6).
+
+* C1: (sum ||w_k||^2 + ||w_e||^2) / p_max - 1
+* C2: 1 - SINR_k / Gamma, per scheduled user (Gamma = 2^R_min - 1)
+* C3: max_{ball} SINR_e^k / Gamma_e - 1, per scheduled user (Gamma_e = 2^R_Leakage - 1)
+* C4: Tr(C_hat) / MSE_max - 1 (only when MSE_max is finite)
+
+The models (reference and fast) tighten their constraints by ``MODEL_MARGIN`` so that
+solver tolerance and rank-one truncation do not push a recovered solution past
+``VERIFY_TOL``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+
+from ..channel import sinr_leakage, sinr_user
+from .problem import SlotProblem
+
+#: relative tolerance of the numpy verification (issue 7: "no constraint violated beyond 1e-6")
+VERIFY_TOL = 1e-6
+#: relative tightening of C1-C4 inside the conic models (reference and fast paths share it)
+MODEL_MARGIN = 1e-5
+
+
+# ------------------------------------------------------------------ C4 (eq. 14)
+
+def predicted_mse(problem: SlotProblem, snr: float) -> float:
+    """Tr(C_hat_e[n]) with C_hat^-1 = C_e[n|n-1]^-1 + SNR J (eq. 14), C4's left side."""
+    from ..sensing import posterior_mse
+    return float(posterior_mse(problem.c_pred, problem.fisher_per_snr, float(snr)))
+
+
+def sensing_snr(problem: SlotProblem, w_e: np.ndarray) -> float:
+    """Predicted MF output SNR of eq. (7) delivered by the AN beamformer w_e."""
+    return float(problem.snr_per_w * abs(np.vdot(problem.a_sense, w_e)) ** 2)
+
+
+# ------------------------------------------------------------------ rates (eqs. 3, 4)
+
+def user_sinrs(problem: SlotProblem, users, w_users: np.ndarray, w_e: np.ndarray,
+               h_users: np.ndarray | None = None) -> np.ndarray:
+    """SINR of each user in ``users`` (eq. 3); ``w_users`` rows align with ``users``."""
+    H = problem.h_users if h_users is None else h_users
+    users = list(users)
+    if not users:
+        return np.zeros(0)
+    return sinr_user(H[users], w_users, w_e, problem.sigma_k2)
+
+
+def leakage_sinr(problem: SlotProblem, h_be: np.ndarray, w_k: np.ndarray, w_e: np.ndarray) -> float:
+    """SINR inside eq. (4): M_e |h^H w_k|^2 / (M_e |h^H w_e|^2 + sigma_e^2)."""
+    return float(sinr_leakage(h_be, w_k[None, :], w_e, problem.m_e, problem.sigma_e2)[0])
+
+
+def _trs_max(B: np.ndarray, c: np.ndarray, rho: float) -> tuple[float, np.ndarray]:
+    """max z^H B z over ||z - c|| <= rho (B Hermitian); returns (value, maximiser).
+
+    In B's eigenbasis (B = Q diag(mu) Q^H, z = Q y) the KKT point is
+    y_i = eta c_i / (eta - mu_i) with eta >= max(mu_max, 0) solving the secular equation
+    sum |c_i|^2 mu_i^2 / (eta - mu_i)^2 = rho^2; the hard case (top eigenvector
+    orthogonal to c) fills the radius along that eigenvector.
+    """
+    mu, Q = np.linalg.eigh(0.5 * (B + B.conj().T))
+    cy = Q.conj().T @ c
+    mu_max = mu[-1]
+    lo = max(mu_max, 0.0)
+    w2 = np.abs(cy) ** 2 * mu ** 2
+
+    def phi(eta):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(w2 > 0, w2 / (eta - mu) ** 2, 0.0)
+        return float(np.sum(r))
+
+    scale = max(abs(mu).max(), 1e-300)
+    if rho <= 0:
+        y = cy
+    else:
+        eps = 1e-13 * scale
+        if phi(lo + eps) <= rho ** 2:
+            # interior (mu_max <= 0) or hard case: eta = lo
+            eta = lo
+            with np.errstate(divide="ignore", invalid="ignore"):
+                y = np.where(np.abs(eta - mu) > eps, eta * cy / (eta - mu), cy)
+            if mu_max > 0:
+                rest = rho ** 2 - float(np.sum(np.abs(y - cy) ** 2))
+                if rest > 0:
+                    top = int(np.argmax(mu))
+                    y = y.copy()
+                    # add along the top eigenvector, same phase as its current entry
+                    ph = y[top] / abs(y[top]) if abs(y[top]) > 0 else 1.0
+                    y[top] = y[top] + ph * math.sqrt(rest)
+        else:
+            a, b = lo + eps, lo + math.sqrt(float(w2.sum())) / rho + scale + eps
+            while phi(b) > rho ** 2:
+                b = lo + 2 * (b - lo)
+            # phi is convex decreasing on (lo, inf): solve 1/sqrt(phi) = 1/rho (nearly linear)
+            eta = brentq(lambda e: 1.0 / math.sqrt(phi(e)) - 1.0 / rho, a, b,
+                         xtol=1e-15 * b, rtol=1e-15, maxiter=200)
+            y = eta * cy / (eta - mu)
+    z = Q @ y
+    return float(np.real(np.vdot(z, B @ z))), z
+
+
+def worst_case_leakage_sinr(problem: SlotProblem, w_k: np.ndarray, w_e: np.ndarray,
+                            h_be_hat: np.ndarray | None = None, sigma_h2: float | None = None,
+                            ) -> tuple[float, np.ndarray]:
+    """max over ||h - h_be_hat||^2 <= sigma_h^2 of the leakage SINR of eq. (4), and the maximiser.
+
+    The ratio's maximum Gamma* is the smallest Gamma with
+    max_ball h^H (w_k w_k^H - Gamma w_e w_e^H) h <= Gamma sigma_e^2 / M_e
+    (the C3 constraint family); found by bisection on Gamma with the exact
+    trust-region maximum at each step.
+    """
+    h0 = problem.h_be_hat if h_be_hat is None else h_be_hat
+    s2 = problem.sigma_h2 if sigma_h2 is None else sigma_h2
+    s = np.linalg.norm(h0)
+    u = h0 / s
+    rho = math.sqrt(max(s2, 0.0)) / s
+    # unit-free: h = s (u + delta); ratio = a^H(...)...
+    wk = w_k * s * math.sqrt(problem.m_e / problem.sigma_e2)
+    we = w_e * s * math.sqrt(problem.m_e / problem.sigma_e2)
+    Pk = np.outer(wk, wk.conj())
+    Pe = np.outer(we, we.conj())
+
+    def ratio(z):
+        return float(abs(np.vdot(z, wk)) ** 2 / (abs(np.vdot(z, we)) ** 2 + 1.0))
+
+    # Dinkelbach: g <- N(z*)/D(z*) with z* the exact maximiser of N - g D on the ball;
+    # g increases monotonically to the global maximum of the ratio.
+    z = u
+    g = ratio(z)
+    for _ in range(100):
+        val, z_new = _trs_max(Pk - g * Pe, u, rho)
+        if val - g <= 1e-13 * max(g, 1e-300):
+            break
+        g_new = ratio(z_new)
+        if g_new <= g:
+            break
+        z, g = z_new, g_new
+    h = s * z
+    return leakage_sinr(problem, h, w_k, w_e), h
+
+
+def c3_excess(problem: SlotProblem, w_k: np.ndarray, w_e: np.ndarray) -> float:
+    """max_ball h^H (w_k w_k^H - Gamma_e w_e w_e^H) h - Gamma_e sigma_e^2 / M_e, relative.
+
+    Returned in units of Gamma_e sigma_e^2 / M_e (<= 0 iff C3 holds); one exact
+    trust-region solve, no bisection (used to screen candidates in recovery).
+    """
+    s = np.linalg.norm(problem.h_be_hat)
+    u = problem.h_be_hat / s
+    rho = math.sqrt(max(problem.sigma_h2, 0.0)) / s
+    f = s * math.sqrt(problem.m_e / problem.sigma_e2)
+    wk, we = w_k * f, w_e * f
+    B = np.outer(wk, wk.conj()) - problem.gamma_leak * np.outer(we, we.conj())
+    val, _ = _trs_max(B, u, rho)
+    return val / problem.gamma_leak - 1.0
+
+
+# ------------------------------------------------------------------ the whole check
+
+@dataclass
+class VerifyReport:
+    """Relative residuals (<= 0 holds) of C1-C4 on recovered beamformers."""
+
+    c1: float
+    c2: np.ndarray
+    c3: np.ndarray
+    c4: float
+    worst_leakage_rate: np.ndarray          # bit/s/Hz at the worst case on the ball
+    rates: np.ndarray                       # bit/s/Hz, eq. (3)
+    pred_mse: float
+    tol: float = VERIFY_TOL
+    worst_h: list = field(default_factory=list)
+
+    @property
+    def max_residual(self) -> float:
+        vals = [self.c1, self.c4] + list(self.c2) + list(self.c3)
+        vals = [v for v in vals if np.isfinite(v)]
+        return float(max(vals)) if vals else -math.inf
+
+    @property
+    def ok(self) -> bool:
+        return self.max_residual <= self.tol
+
+    def failures(self) -> list[str]:
+        out = []
+        if self.c1 > self.tol:
+            out.append(f"C1 {self.c1:.2e}")
+        out += [f"C2[{j}] {v:.2e}" for j, v in enumerate(self.c2) if v > self.tol]
+        out += [f"C3[{j}] {v:.2e}" for j, v in enumerate(self.c3) if v > self.tol]
+        if self.c4 > self.tol:
+            out.append(f"C4 {self.c4:.2e}")
+        return out
+
+
+def verify_allocation(problem: SlotProblem, users, w_users: np.ndarray, w_e: np.ndarray,
+                      *, tol: float = VERIFY_TOL) -> VerifyReport:
+    """Check C1-C4 of (16) for beamformers ``w_users`` (rows align with ``users``) and ``w_e``.
+
+    C3 is checked at the analytic worst case on the uncertainty ball
+    (:func:`worst_case_leakage_sinr`); C4 uses the SNR actually delivered by ``w_e``.
+    """
+    users = list(users)
+    w_users = np.asarray(w_users, complex).reshape(len(users), problem.n_tx)
+    w_e = np.asarray(w_e, complex)
+    p = float(np.sum(np.abs(w_users) ** 2) + np.sum(np.abs(w_e) ** 2))
+    c1 = p / problem.p_max - 1.0
+    sinr = user_sinrs(problem, users, w_users, w_e)
+    c2 = 1.0 - sinr / problem.gamma_min
+    c3 = np.empty(len(users))
+    leak = np.empty(len(users))
+    hs = []
+    for j in range(len(users)):
+        g, h = worst_case_leakage_sinr(problem, w_users[j], w_e)
+        c3[j] = g / problem.gamma_leak - 1.0
+        leak[j] = math.log2(1.0 + g)
+        hs.append(h)
+    mse = predicted_mse(problem, sensing_snr(problem, w_e))
+    c4 = mse / problem.mse_max - 1.0 if math.isfinite(problem.mse_max) else -math.inf
+    return VerifyReport(c1=c1, c2=c2, c3=c3, c4=c4, worst_leakage_rate=leak,
+                        rates=np.log2(1.0 + sinr), pred_mse=mse, tol=tol, worst_h=hs)

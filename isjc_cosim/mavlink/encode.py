@@ -1,0 +1,260 @@
+"""TruthState <-> MAVLink 2 messages (``common`` dialect), units and frames.
+
+The ISJC side is ENU about the scenario origin; MAVLink is NED and geodetic
+(DESIGN.md section 1).  One recorded state becomes (MAVLink ``common`` field units):
+
+=======================  ==========================================================
+HEARTBEAT                MAV_TYPE of the aircraft, once per second of simulation time
+SYSTEM_TIME              ``time_unix_usec`` = :data:`EPOCH_US` + t, once per second
+GPS_GLOBAL_ORIGIN        the scenario origin (degE7, mm), once per second: the origin
+                         of LOCAL_POSITION_NED, so the log describes itself
+GPS_RAW_INT              truth fix (fix_type 3D), so ground stations and ``mavtogpx``
+                         see a GPS lock; lat/lon degE7, alt mm MSL, vel/cog cm/s, cdeg
+GLOBAL_POSITION_INT      lat/lon degE7, alt mm MSL, ``relative_alt`` mm above the
+                         scenario origin, vx/vy/vz cm/s NED, hdg cdeg
+LOCAL_POSITION_NED       x/y/z m, vx/vy/vz m/s NED about the scenario origin (float32)
+ATTITUDE                 roll/pitch/yaw rad, body rates rad/s (only when known)
+HIL_STATE_QUATERNION     the whole truth: quaternion, rates, lat/lon/alt, velocity,
+                         airspeeds cm/s, specific force mG (``time_usec`` = t in us)
+=======================  ==========================================================
+
+Time stamps: ``time_boot_ms`` = round(1000 t_s) and ``time_usec`` = round(1e6 t_s):
+simulation time is "time since boot".  We import ``pymavlink.dialects.v20.common``
+directly and never set ``MAVLINK20`` or call ``mavutil.set_dialect`` (no global state).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from ..errors import InputError
+from ..frames import LocalFrame, enu_to_ned, ned_to_enu
+from ..truth import TruthState
+
+#: Fixed epoch of simulation time t = 0 (2022-05-22T00:00:00Z, the week of ICASSP 2022),
+#: used for SYSTEM_TIME and the 8-byte .tlog record stamps, so that the same flight
+#: always gives the same bytes.
+EPOCH_US = 1_653_177_600 * 1_000_000
+
+G0 = 9.80665  # standard gravity [m/s^2], 1 mG = G0 / 1000
+
+_INT16 = 32767
+_UINT16_MAX = 65535
+
+#: the position-carrying messages the reader understands, best first
+POSITION_MESSAGES = ("HIL_STATE_QUATERNION", "GLOBAL_POSITION_INT", "LOCAL_POSITION_NED")
+
+
+def mav_type_id(mav_type: str | int) -> int:
+    """``"FIXED_WING"`` / ``"MAV_TYPE_QUADROTOR"`` / 1 -> the MAV_TYPE enum value."""
+    if isinstance(mav_type, (int, np.integer)):
+        value = int(mav_type)
+        if value not in mavlink2.enums["MAV_TYPE"]:
+            raise InputError(f"unknown MAV_TYPE {value}", key="mav_type")
+        return value
+    name = str(mav_type).upper()
+    if not name.startswith("MAV_TYPE_"):
+        name = "MAV_TYPE_" + name
+    value = getattr(mavlink2, name, None)
+    if not isinstance(value, int) or name.endswith("_ENUM_END"):
+        known = ", ".join(e.name[9:] for k, e in mavlink2.enums["MAV_TYPE"].items()
+                          if not e.name.endswith("ENUM_END"))
+        raise InputError(f"unknown MAV_TYPE '{mav_type}' (expected one of {known})", key="mav_type")
+    return value
+
+
+def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Aerospace ZYX Euler angles [rad] -> unit quaternion (w, x, y, z), body to NED."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return np.array([cr * cp * cy + sr * sp * sy,
+                     sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy,
+                     cr * cp * sy - sr * sp * cy])
+
+
+def quaternion_to_euler(q) -> tuple[float, float, float]:
+    """Unit quaternion (w, x, y, z) -> (roll, pitch, yaw) [rad], inverse of the above."""
+    w, x, y, z = (float(v) for v in q)
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def isa_density(alt_msl_m: float) -> float:
+    """ISA troposphere air density [kg/m^3] (for indicated airspeed from true airspeed)."""
+    return 1.225 * (1.0 - 2.25577e-5 * alt_msl_m) ** 4.2559
+
+
+def _round(x: float, what: str, lo: int, hi: int) -> int:
+    v = int(round(float(x)))
+    if not lo <= v <= hi:
+        raise InputError(f"{what} = {x} does not fit the MAVLink field [{lo}, {hi}]", key=what)
+    return v
+
+
+def _cms(v_mps: float, what: str) -> int:
+    return _round(100.0 * v_mps, what, -_INT16, _INT16)
+
+
+def _nan0(x: float) -> float:
+    return 0.0 if not np.isfinite(x) else float(x)
+
+
+def _cdeg(angle_rad: float) -> int:
+    """Heading/course in centi-degrees 0..35999, UINT16_MAX if unknown."""
+    if not np.isfinite(angle_rad):
+        return _UINT16_MAX
+    return int(round(math.degrees(angle_rad) % 360.0 * 100.0)) % 36000
+
+
+class TruthEncoder:
+    """Turns :class:`TruthState` samples into MAVLink 2 packets (bytes).
+
+    Parameters
+    ----------
+    frame : LocalFrame
+        Scenario origin; ENU positions are converted to geodetic through it.
+    sysid, compid : int
+        MAVLink system and component id of the E-UAV.
+    mav_type : str or int
+        HEARTBEAT type (``"FIXED_WING"``, ``"QUADROTOR"``, ...).
+    """
+
+    def __init__(self, frame: LocalFrame, *, sysid: int = 1, compid: int = 1,
+                 mav_type: str | int = "FIXED_WING"):
+        self.frame = frame
+        self.mav_type = mav_type_id(mav_type)
+        if not (1 <= int(sysid) <= 255 and 0 <= int(compid) <= 255):
+            raise InputError(f"MAVLink ids out of range (sysid {sysid}, compid {compid})", key="sysid")
+        self.mav = mavlink2.MAVLink(None, srcSystem=int(sysid), srcComponent=int(compid))
+        self._last_second: int | None = None
+
+    def messages(self, state: TruthState) -> list:
+        """The MAVLink messages of one state (HEARTBEAT / SYSTEM_TIME once per second)."""
+        m = mavlink2
+        t = float(state.t_s)
+        if not np.isfinite(t) or t < 0 or t * 1000 > 2**32 - 1:
+            raise InputError(f"simulation time t_s = {t} must be in [0, 49 days)", key="t_s")
+        t_ms, t_us = int(round(t * 1e3)), int(round(t * 1e6))
+        pos = np.asarray(state.pos_enu, dtype=float)
+        vel = np.asarray(state.vel_enu, dtype=float)
+        if pos.shape != (3,) or vel.shape != (3,) or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+            raise InputError(f"state at t = {t} s needs finite pos_enu and vel_enu (3,)", key="pos_enu")
+        lat, lon, alt = self.frame.enu_to_geodetic(pos)
+        lat_e7 = _round(float(lat) * 1e7, "lat", -900_000_000, 900_000_000)
+        lon_e7 = _round(float(lon) * 1e7, "lon", -1_800_000_000, 1_800_000_000)
+        alt_mm = _round(float(alt) * 1e3, "alt", -2**31, 2**31 - 1)
+        rel_mm = _round((float(alt) - self.frame.alt0_m) * 1e3, "relative_alt", -2**31, 2**31 - 1)
+        pn, pe, pd = (float(v) for v in enu_to_ned(pos))
+        vn, ve, vd = (float(v) for v in enu_to_ned(vel))
+        vn_c, ve_c, vd_c = _cms(vn, "vx"), _cms(ve, "vy"), _cms(vd, "vz")
+        roll, pitch, yaw = float(state.roll_rad), float(state.pitch_rad), float(state.yaw_rad)
+        att_known = all(np.isfinite([roll, pitch, yaw]))
+        rates = np.asarray(state.rates_rps, dtype=float)
+        gspeed = math.hypot(vn, ve)
+        course = math.atan2(ve, vn) if gspeed > 0 else float("nan")
+
+        out = []
+        second = int(t)
+        if second != self._last_second:
+            self._last_second = second
+            out.append(m.MAVLink_heartbeat_message(
+                self.mav_type, m.MAV_AUTOPILOT_GENERIC,
+                m.MAV_MODE_FLAG_SAFETY_ARMED | m.MAV_MODE_FLAG_AUTO_ENABLED | m.MAV_MODE_FLAG_GUIDED_ENABLED,
+                0, m.MAV_STATE_ACTIVE, 3))
+            out.append(m.MAVLink_system_time_message(EPOCH_US + t_us, t_ms))
+            out.append(m.MAVLink_gps_global_origin_message(
+                int(round(self.frame.lat0_deg * 1e7)), int(round(self.frame.lon0_deg * 1e7)),
+                int(round(self.frame.alt0_m * 1e3)), t_us))
+        out.append(m.MAVLink_gps_raw_int_message(
+            t_us, m.GPS_FIX_TYPE_3D_FIX, lat_e7, lon_e7, alt_mm, 100, 100,
+            _round(100 * gspeed, "vel", 0, _UINT16_MAX - 1), _cdeg(course), 255))
+        out.append(m.MAVLink_global_position_int_message(
+            t_ms, lat_e7, lon_e7, alt_mm, rel_mm, vn_c, ve_c, vd_c,
+            _cdeg(yaw if att_known else course)))
+        out.append(m.MAVLink_local_position_ned_message(t_ms, pn, pe, pd, vn, ve, vd))
+        if att_known:
+            out.append(m.MAVLink_attitude_message(t_ms, roll, pitch, yaw, *(float(r) for r in rates)))
+        quat = euler_to_quaternion(roll, pitch, yaw) if att_known else np.full(4, np.nan)
+        tas = float(state.airspeed_mps)
+        tas_c = _round(100 * tas, "true_airspeed", 0, _UINT16_MAX) if np.isfinite(tas) else 0
+        ias_c = (_round(100 * tas * math.sqrt(isa_density(float(alt)) / 1.225), "ind_airspeed", 0, _UINT16_MAX)
+                 if np.isfinite(tas) else 0)
+        acc = [_round(_nan0(a) / G0 * 1e3, "acc", -_INT16, _INT16) for a in state.accel_body_mps2]
+        out.append(m.MAVLink_hil_state_quaternion_message(
+            t_us, [float(v) for v in quat], *(float(r) for r in rates),
+            lat_e7, lon_e7, alt_mm, vn_c, ve_c, vd_c, ias_c, tas_c, *acc))
+        return out
+
+    def pack(self, msg) -> bytes:
+        """One message -> MAVLink 2 packet bytes (sequence number advances)."""
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return bytes(buf)
+
+    def encode(self, state: TruthState) -> list[bytes]:
+        """One state -> its packets, in order."""
+        return [self.pack(msg) for msg in self.messages(state)]
+
+
+# ------------------------------------------------------------------ decoding
+def decode_position(msg, frame: LocalFrame, *, local_origin: LocalFrame | None = None):
+    """A position message -> (t_s, pos_enu, vel_enu, extras dict) in ``frame``.
+
+    ``HIL_STATE_QUATERNION`` and ``GLOBAL_POSITION_INT`` are geodetic (alt MSL);
+    ``LOCAL_POSITION_NED`` is about ``local_origin`` (GPS_GLOBAL_ORIGIN if the source sent
+    one, else assumed to be ``frame``'s origin).  Returns None for a message that
+    carries no fix (lat = lon = 0).
+    """
+    kind = msg.get_type()
+    extras: dict = {}
+    if kind == "HIL_STATE_QUATERNION":
+        if msg.lat == 0 and msg.lon == 0:
+            return None
+        t = msg.time_usec * 1e-6
+        pos = frame.geodetic_to_enu(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
+        vel = ned_to_enu(np.array([msg.vx, msg.vy, msg.vz], dtype=float) * 1e-2)
+        q = np.asarray(msg.attitude_quaternion, dtype=float)
+        if np.all(np.isfinite(q)) and np.linalg.norm(q) > 0.5:
+            extras["att"] = np.array(quaternion_to_euler(q / np.linalg.norm(q)))
+            extras["rates"] = np.array([msg.rollspeed, msg.pitchspeed, msg.yawspeed], dtype=float)
+        extras["accel"] = np.array([msg.xacc, msg.yacc, msg.zacc], dtype=float) * (G0 / 1e3)
+        extras["airspeed"] = msg.true_airspeed * 1e-2 if msg.true_airspeed else float("nan")
+    elif kind == "GLOBAL_POSITION_INT":
+        if msg.lat == 0 and msg.lon == 0:
+            return None
+        t = msg.time_boot_ms * 1e-3
+        pos = frame.geodetic_to_enu(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
+        vel = ned_to_enu(np.array([msg.vx, msg.vy, msg.vz], dtype=float) * 1e-2)
+        extras["home_alt"] = (msg.alt - msg.relative_alt) * 1e-3
+    elif kind == "LOCAL_POSITION_NED":
+        t = msg.time_boot_ms * 1e-3
+        ned = np.array([msg.x, msg.y, msg.z], dtype=float)
+        pos = ned_to_enu(ned)
+        if local_origin is not None:
+            pos = frame.geodetic_to_enu(*local_origin.enu_to_geodetic(pos))
+        vel = ned_to_enu(np.array([msg.vx, msg.vy, msg.vz], dtype=float))
+    else:
+        raise ValueError(f"not a position message: {kind}")
+    return float(t), np.asarray(pos, dtype=float), np.asarray(vel, dtype=float), extras
+
+
+def decode_state(msg, frame: LocalFrame) -> TruthState:
+    """One position message -> :class:`TruthState` (NaN where the message is silent)."""
+    r = decode_position(msg, frame)
+    if r is None:
+        raise ValueError("message carries no position fix")
+    t, pos, vel, ex = r
+    lat, lon, alt = frame.enu_to_geodetic(pos)
+    att = ex.get("att", np.full(3, np.nan))
+    return TruthState(t_s=t, pos_enu=pos, vel_enu=vel, lat_deg=float(lat), lon_deg=float(lon),
+                      alt_msl_m=float(alt), roll_rad=float(att[0]), pitch_rad=float(att[1]),
+                      yaw_rad=float(att[2]), rates_rps=ex.get("rates", np.full(3, np.nan)),
+                      accel_body_mps2=ex.get("accel", np.full(3, np.nan)),
+                      airspeed_mps=float(ex.get("airspeed", np.nan)))

@@ -1,0 +1,255 @@
+"""Result records of a co-simulation: the per-slot table, the run summary, safe writing.
+
+The column and key names are the interface contract of DESIGN.md section 3:
+
+* ``slots.parquet`` -- one row per slot, columns :data:`SLOT_COLUMNS` in that order;
+  ``scheduled`` is a string of the 1-based indices of the scheduled ground users in
+  the paper's numbering (``"1,4,7"``; ``""`` when none is scheduled).
+* ``summary.json`` -- the keys :data:`SUMMARY_KEYS` (:func:`summarise`).
+* ``runs.parquet`` (sweeps) -- the summary keys plus ``flightplan``, ``seed`` and the
+  study's grid parameters.
+
+Every file is written atomically (a temporary file in the same folder, then
+:func:`os.replace`), so a reader sees either the old complete file or the new complete
+file, never a partial one.  A whole output folder is assembled next to its final place
+and renamed into it (:func:`staged_dir`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Iterator
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from .errors import InputError
+
+#: DESIGN.md section 3, ``slots.parquet`` columns, in order.
+SLOT_COLUMNS: tuple[str, ...] = (
+    "scheme", "mse_max", "seed", "flightplan", "slot", "t_s",
+    "true_x", "true_y", "true_z", "true_vx", "true_vy", "true_vz",
+    "est_x", "est_y", "est_z", "est_vx", "est_vy", "est_vz",
+    "pred_mse", "post_mse", "sq_err", "nees", "nis",
+    "n_scheduled", "scheduled", "n_secure_true", "max_true_leakage", "min_true_rate",
+    "p_info_w", "p_an_w", "sensing_snr_db", "solve_s", "status",
+)
+
+#: DESIGN.md section 3, ``summary.json`` keys, in order.
+SUMMARY_KEYS: tuple[str, ...] = (
+    "scheme", "mse_max", "slots", "avg_scheduled", "avg_secure_true", "secrecy_outage_rate",
+    "pos_rmse_m", "vel_rmse_mps", "anees", "median_solve_s", "p95_solve_s", "wall_s",
+)
+
+#: Allowed values of the ``status`` column.
+STATUSES: tuple[str, ...] = ("optimal", "an_only", "solver_failed")
+
+_STR_COLS = ("scheme", "flightplan", "scheduled", "status")
+_INT_COLS = ("seed", "slot", "n_scheduled", "n_secure_true")
+
+#: Parquet schema-metadata key under which a run file stores its summary and parameters.
+RUN_META_KEY = b"isjc_cosim.run"
+
+
+def format_scheduled(users: Iterable[int]) -> str:
+    """0-based user indices -> the ``scheduled`` column text, 1-based, ascending (``"1,4,7"``)."""
+    return ",".join(str(int(u) + 1) for u in sorted(users))
+
+
+def parse_scheduled(text: str) -> list[int]:
+    """The ``scheduled`` column text -> 0-based user indices."""
+    return [int(s) - 1 for s in text.split(",") if s.strip()] if text else []
+
+
+def slots_frame(rows: list[dict]) -> pd.DataFrame:
+    """Rows (dicts with exactly :data:`SLOT_COLUMNS`) -> the typed ``slots`` table."""
+    for i, row in enumerate(rows):
+        missing = [c for c in SLOT_COLUMNS if c not in row]
+        extra = [c for c in row if c not in SLOT_COLUMNS]
+        if missing or extra:
+            raise ValueError(f"slot row {i}: missing {missing}, unexpected {extra}")
+    df = pd.DataFrame(rows, columns=list(SLOT_COLUMNS))
+    return _typed(df)
+
+
+def _typed(df: pd.DataFrame) -> pd.DataFrame:
+    df = df.copy()
+    for c in df.columns:
+        if c in _STR_COLS:
+            df[c] = df[c].astype(str)
+        elif c in _INT_COLS:
+            df[c] = df[c].astype("int64")
+        elif c in SLOT_COLUMNS:
+            df[c] = df[c].astype("float64")
+    return df
+
+
+def _finite(a) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    return a[np.isfinite(a)]
+
+
+def _mean(a) -> float:
+    a = _finite(a)
+    return float(a.mean()) if a.size else float("nan")
+
+
+def summarise(slots: pd.DataFrame, *, n_leaking: Iterable[int] | None = None,
+              wall_s: float = float("nan"), state_dim: int = 6) -> dict[str, Any]:
+    """The run summary of DESIGN.md section 3 from one run's ``slots`` table.
+
+    Parameters
+    ----------
+    slots : DataFrame
+        One run's rows (:data:`SLOT_COLUMNS`).
+    n_leaking : iterable of int, optional
+        Per slot, the scheduled users whose leakage rate with the TRUE E-UAV channel
+        exceeds R_Leakage.  ``secrecy_outage_rate`` = sum(n_leaking) / sum(n_scheduled)
+        (NaN when no user was ever scheduled).  Without it the rate counts every
+        scheduled user that was not securely served (rate or leakage failed).
+    wall_s : float
+        Wall-clock time of the run.
+    state_dim : int
+        Dimension of alpha_e; ``anees`` = mean NEES / state_dim (1 for a consistent
+        filter, Li & Bar-Shalom's normalisation).
+
+    Notes
+    -----
+    ``pos_rmse_m`` / ``vel_rmse_mps`` are sqrt(mean_n ||q_hat[n] - q[n]||^2) over slots
+    (posterior estimates); solve-time statistics are over slots that ran the allocator
+    (``solve_s`` finite, i.e. all but the initialisation slot).
+    """
+    n_sched = slots["n_scheduled"].to_numpy(dtype=float)
+    total = float(n_sched.sum())
+    if n_leaking is not None:
+        leak = float(np.sum(np.asarray(list(n_leaking), dtype=float)))
+    else:
+        leak = float((slots["n_scheduled"] - slots["n_secure_true"]).sum())
+    est = slots[["est_x", "est_y", "est_z"]].to_numpy(float)
+    tru = slots[["true_x", "true_y", "true_z"]].to_numpy(float)
+    estv = slots[["est_vx", "est_vy", "est_vz"]].to_numpy(float)
+    truv = slots[["true_vx", "true_vy", "true_vz"]].to_numpy(float)
+    solve = _finite(slots["solve_s"])
+    out = {
+        "scheme": str(slots["scheme"].iloc[0]) if len(slots) else "",
+        "mse_max": float(slots["mse_max"].iloc[0]) if len(slots) else float("nan"),
+        "slots": int(len(slots)),
+        "avg_scheduled": _mean(n_sched),
+        "avg_secure_true": _mean(slots["n_secure_true"]),
+        "secrecy_outage_rate": leak / total if total > 0 else float("nan"),
+        "pos_rmse_m": math.sqrt(_mean(np.sum((est - tru) ** 2, axis=1))),
+        "vel_rmse_mps": math.sqrt(_mean(np.sum((estv - truv) ** 2, axis=1))),
+        "anees": _mean(slots["nees"]) / state_dim,
+        "median_solve_s": float(np.median(solve)) if solve.size else float("nan"),
+        "p95_solve_s": float(np.percentile(solve, 95)) if solve.size else float("nan"),
+        "wall_s": float(wall_s),
+    }
+    assert tuple(out) == SUMMARY_KEYS
+    return out
+
+
+# --------------------------------------------------------------------------- atomic writing
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def _atomic_path(path: Path, suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; on success move it into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix + ".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(tmp)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def write_json(path: str | Path, data: Any) -> None:
+    """Write JSON atomically (NaN written as ``null``)."""
+    with _atomic_path(Path(path)) as tmp:
+        tmp.write_text(json.dumps(_json_safe(data), indent=2) + "\n", encoding="utf-8")
+
+
+def _json_safe(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    if isinstance(x, np.ndarray):
+        return _json_safe(x.tolist())
+    return x
+
+
+def write_parquet(path: str | Path, df: pd.DataFrame, *, metadata: dict | None = None) -> None:
+    """Write a DataFrame as Parquet atomically; ``metadata`` (JSON-able) goes in the schema."""
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    if metadata is not None:
+        meta = dict(table.schema.metadata or {})
+        meta[RUN_META_KEY] = json.dumps(_json_safe(metadata)).encode("utf-8")
+        table = table.replace_schema_metadata(meta)
+    with _atomic_path(Path(path)) as tmp:
+        pq.write_table(table, tmp)
+
+
+def read_run_file(path: str | Path) -> tuple[pd.DataFrame, dict]:
+    """A run file written by :func:`write_parquet` with metadata -> (slots, metadata)."""
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowInvalid) as exc:
+        raise InputError(f"unreadable run file ({exc})", source=str(path)) from None
+    meta = (table.schema.metadata or {}).get(RUN_META_KEY)
+    if meta is None:
+        raise InputError("not a run file (no run metadata)", source=str(path))
+    df = table.to_pandas()
+    return df, json.loads(meta.decode("utf-8"))
+
+
+@contextlib.contextmanager
+def staged_dir(final: str | Path) -> Iterator[Path]:
+    """Build an output folder next to ``final`` and rename it into place on success.
+
+    On an exception the staging folder is removed and ``final`` is untouched, so a
+    failed run never leaves a half-written result.  An existing ``final`` is replaced
+    only once the new folder is complete.
+    """
+    final = Path(final).resolve()
+    final.parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".partial", dir=final.parent))
+    os.chmod(stage, 0o777 & ~_umask())
+    try:
+        yield stage
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    old = None
+    if final.exists():
+        old = final.parent / f".{final.name}.old.{os.getpid()}"
+        if old.exists():
+            shutil.rmtree(old)
+        os.replace(final, old)
+    os.replace(stage, final)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

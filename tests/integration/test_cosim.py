@@ -1,0 +1,130 @@
+"""The slot loop: causality, determinism, C4, and the run command's outputs.
+
+The loop runs on truth tracks built here or recorded in tests/data (MAVLink only);
+``test_run_default_writes_every_output`` flies JSBSim through the real command.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from isjc_cosim import cosim, results
+from isjc_cosim.mavlink import TruthTrack, read_truth
+from isjc_cosim.resources import TEST_DATA_DIR
+from isjc_cosim.scenario import Scenario
+
+TIMING = ["solve_s"]
+
+
+def _track(n=10, turn_from=None, t0=3.0):
+    """A 22 m/s pass over the users at 120 m; from ``turn_from`` s on, a hard turn."""
+    sc = Scenario()
+    t = t0 + np.arange(0.0, n + 0.01, 0.1)
+    pos = np.zeros((len(t), 3))
+    vel = np.zeros((len(t), 3))
+    for i, ti in enumerate(t - t0):
+        pos[i] = [-150.0 + 22.0 * ti, 40.0, 120.0]
+        vel[i] = [22.0, 0.0, 0.0]
+        if turn_from is not None and ti > turn_from:
+            dt = ti - turn_from
+            pos[i, 1] += 0.5 * 8.0 * dt * dt
+            vel[i, 1] = 8.0 * dt
+    return TruthTrack(t, pos, vel, cosim.scenario_frame(sc), source="synthetic")
+
+
+def test_allocation_is_causal():
+    """Changing the truth from slot k on changes nothing the I-UAV decided for slot k
+    (it used only estimates up to k-1) and nothing before k."""
+    sc = Scenario().replace(**{"system.n_slots": 8})
+    a, _ = cosim.simulate(sc, _track(), n_slots=8)
+    b, _ = cosim.simulate(sc, _track(turn_from=4.5), n_slots=8)
+    k = 6                                          # slot 6 at t0 + 5 s: first changed truth
+    assert np.allclose(a.loc[:k - 2, "true_y"], b.loc[:k - 2, "true_y"])
+    assert not np.isclose(a.loc[k - 1, "true_y"], b.loc[k - 1, "true_y"])
+    decided = ["n_scheduled", "scheduled", "p_info_w", "p_an_w", "pred_mse", "status"]
+    pd.testing.assert_frame_equal(a.loc[:k - 1, decided], b.loc[:k - 1, decided])
+    pd.testing.assert_frame_equal(a.drop(columns=TIMING).loc[:k - 2],
+                                  b.drop(columns=TIMING).loc[:k - 2])
+    assert not np.isclose(a.loc[k - 1, "est_y"], b.loc[k - 1, "est_y"])   # the echo saw it
+
+
+def test_loop_is_deterministic_and_meets_c4():
+    sc = Scenario().replace(**{"seed": 5})
+    a, sa = cosim.simulate(sc, _track(), n_slots=8, flightplan="synthetic")
+    b, sb = cosim.simulate(sc, _track(), n_slots=8, flightplan="synthetic")
+    pd.testing.assert_frame_equal(a.drop(columns=TIMING), b.drop(columns=TIMING))
+    c, _ = cosim.simulate(sc.replace(seed=6), _track(), n_slots=8)
+    assert not np.allclose(a["est_x"], c["est_x"])              # the seed reaches the noise
+    assert tuple(a.columns) == results.SLOT_COLUMNS and tuple(sa) == results.SUMMARY_KEYS
+    assert a["slot"].tolist() == list(range(1, 9))
+    assert np.allclose(np.diff(a["t_s"]), sc.system.slot_s)
+    assert set(a["status"]) <= set(results.STATUSES)
+    assert a.loc[0, "status"] == "an_only" and a.loc[0, "n_scheduled"] == 0
+    served = a[a["n_scheduled"] > 0]
+    assert (served["pred_mse"] <= served["mse_max"] + 1e-6).all()       # C4
+    assert (a["n_secure_true"] <= a["n_scheduled"]).all()
+    assert (a["p_info_w"] + a["p_an_w"] <= sc.system.p_max_w * (1 + 1e-6)).all()   # C1
+    for r in a.itertuples():
+        assert len(results.parse_scheduled(r.scheduled)) == r.n_scheduled
+    # the truth columns are the track at the slot instants
+    tr = _track()
+    pos, vel = tr.sample(a["t_s"].to_numpy())
+    assert np.allclose(a[["true_x", "true_y", "true_z"]], pos)
+    assert np.allclose(a[["true_vx", "true_vy", "true_vz"]], vel)
+
+
+def test_separate_scheme_runs():
+    sc = Scenario().replace(**{"allocation.scheme": "separate"})
+    s, summ = cosim.simulate(sc, _track(), n_slots=5)
+    assert (s["scheme"] == "separate").all() and summ["scheme"] == "separate"
+    assert np.isfinite(s["sq_err"]).all()
+
+
+def _cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "isjc_cosim.cli", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_run_default_writes_every_output(tmp_path):
+    """``isjc-cosim run`` (paper defaults; 8 slots for speed) writes DESIGN.md section 3."""
+    out = tmp_path / "run"
+    p = _cli("run", "--slots", "8", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "MSE_max 14" in p.stdout and "scheduled" in p.stdout
+    slots = pd.read_parquet(out / "slots.parquet")
+    assert tuple(slots.columns) == results.SLOT_COLUMNS and len(slots) == 8
+    assert (slots["flightplan"] == "paper_intercept").all() and (slots["scheme"] == "isjc").all()
+    summary = json.loads((out / "summary.json").read_text())
+    assert tuple(summary) == results.SUMMARY_KEYS and summary["slots"] == 8
+    assert summary["mse_max"] == 14.0
+    track = read_truth(out / "telemetry.tlog", cosim.scenario_frame(Scenario()))
+    assert track.duration >= 7.0
+    pos, _ = track.sample(slots["t_s"].to_numpy())
+    assert np.allclose(slots[["true_x", "true_y", "true_z"]], pos)   # the truth is the tlog's
+    figs = sorted(f.name for f in (out / "figures").iterdir())
+    assert figs == ["scene.png", "scene.svg", "slots.png", "slots.svg"]
+    assert not [f for f in tmp_path.iterdir() if f.name != "run"]    # no staging left
+
+
+def test_run_on_a_recorded_tlog(tmp_path):
+    src = TEST_DATA_DIR / "synthetic_turn.tlog"
+    track = read_truth(src, cosim.scenario_frame(Scenario()))
+    out = tmp_path / "r"
+    p = _cli("run", "--eve-source", str(src), "--slots", "6", "--out", str(out), "--seed", "2")
+    assert p.returncode == 0, p.stderr
+    slots = pd.read_parquet(out / "slots.parquet")
+    assert len(slots) == 6 and (slots["seed"] == 2).all()
+    assert (out / "telemetry.tlog").read_bytes() == src.read_bytes()
+    too_many = int(track.duration) + 5
+    bad = tmp_path / "bad"
+    p = _cli("run", "--eve-source", str(src), "--slots", str(too_many), "--out", str(bad))
+    assert p.returncode == 2 and "slots" in p.stderr and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    assert not bad.exists() and sorted(f.name for f in tmp_path.iterdir()) == ["r"]

@@ -1,0 +1,103 @@
+"""The reader's command line: a summary on success; damaged or unreachable sources give
+one clear line on stderr, a non-zero exit status, no traceback, well within 30 s."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+READER = [sys.executable, "-m", "isjc_cosim.mavlink.reader"]
+
+
+def _run(*args, timeout=30):
+    t0 = time.monotonic()
+    p = subprocess.run([*READER, *map(str, args)], capture_output=True, text=True, timeout=timeout)
+    return p, time.monotonic() - t0
+
+
+def _one_line(p, status, *words):
+    lines = p.stderr.strip().splitlines()
+    assert p.returncode == status, p.stderr
+    assert len(lines) == 1, p.stderr
+    assert "Traceback" not in p.stderr + p.stdout
+    for w in words:
+        assert w in lines[0], lines[0]
+    return lines[0]
+
+
+def _closed_tcp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()  # bound, never listened, closed: connections are refused
+    return port
+
+
+def _free_udp_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def test_summary_of_a_good_log(recorded_tlog):
+    p, _ = _run(recorded_tlog("synthetic_turn"))
+    assert p.returncode == 0 and p.stderr == ""
+    assert "duration 92.000 s" in p.stdout and "samples  921" in p.stdout
+
+
+def test_corrupt_log(tmp_path, recorded_tlog):
+    data = bytearray(recorded_tlog("synthetic_turn").read_bytes())
+    data[100_000:100_400] = np.random.default_rng(2).integers(0, 256, 400, dtype=np.uint8).tobytes()
+    (tmp_path / "c.tlog").write_bytes(bytes(data))
+    p, dt = _run(tmp_path / "c.tlog")
+    _one_line(p, 1, "warning", "c.tlog", "corrupt bytes")
+    assert "samples" in p.stdout and dt < 30
+    p, dt = _run(tmp_path / "c.tlog", "--strict")
+    _one_line(p, 2, "error", "c.tlog", "corrupt bytes")
+    assert p.stdout == ""
+
+
+def test_truncated_log(tmp_path, recorded_tlog):
+    data = recorded_tlog("ardupilot_copter").read_bytes()
+    (tmp_path / "t.tlog").write_bytes(data[:-3])
+    p, _ = _run(tmp_path / "t.tlog", "--origin-from-first-fix")
+    _one_line(p, 1, "warning", "t.tlog", "truncated")
+
+
+def test_a_log_truncated_to_nothing_useful(tmp_path, recorded_tlog):
+    (tmp_path / "t.tlog").write_bytes(recorded_tlog("synthetic_turn").read_bytes()[:300])
+    p, _ = _run(tmp_path / "t.tlog")
+    _one_line(p, 2, "error", "t.tlog")
+
+
+@pytest.mark.parametrize("content", [b"", b"this is not a telemetry log\n" * 100])
+def test_not_a_log(tmp_path, content):
+    (tmp_path / "x.tlog").write_bytes(content)
+    p, _ = _run(tmp_path / "x.tlog")
+    _one_line(p, 2, "error", "x.tlog", "no MAVLink packet")
+
+
+def test_unreachable_tcp(tmp_path):
+    port = _closed_tcp_port()
+    p, dt = _run(f"tcp:127.0.0.1:{port}", "--timeout", "2")
+    _one_line(p, 2, "error", f"tcp:127.0.0.1:{port}", "cannot connect")
+    assert dt < 30
+
+
+def test_silent_udp_source():
+    port = _free_udp_port()
+    p, dt = _run(f"udpin:127.0.0.1:{port}", "--timeout", "1")
+    _one_line(p, 2, "error", "no position message within 1 s")
+    assert dt < 30
+
+
+def test_missing_file_and_bad_scenario(tmp_path):
+    p, _ = _run(tmp_path / "nope.tlog")
+    _one_line(p, 2, "error", "no such file")

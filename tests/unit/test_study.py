@@ -1,0 +1,123 @@
+"""Study files: schema validation naming the key, grid expansion, order-free seeding."""
+
+from __future__ import annotations
+
+import itertools
+
+import pytest
+
+from isjc_cosim.errors import InputError
+from isjc_cosim.study import load_study, run_id, run_seed, study_from_dict
+
+
+def _study(**grid):
+    return {"study": {"name": "t", "seeds": 2, "slots": 5}, "grid": grid}
+
+
+def test_library_studies_load_and_cover_the_issue():
+    fig4 = load_study("paper_fig4")
+    assert fig4.axes["allocation.mse_max"][0] == 5 and fig4.axes["allocation.mse_max"][-1] == 26
+    assert set(fig4.axes["allocation.scheme"]) == {"isjc", "separate"}
+    assert fig4.base["eve"]["flightplan"] == "paper_intercept" and len(fig4.replicates) > 1
+    man = load_study("maneuvers")
+    from isjc_cosim.resources import FLIGHTPLAN_DIR
+    plans = {p.stem for p in FLIGHTPLAN_DIR.glob("*.waypoints")}
+    assert plans and set(man.axes["eve.flightplan"]) == plans
+    assert man.axes["allocation.mse_max"] == [8, 14, 20]
+    assert set(man.axes["eve.turbulence"]) == {"none", "moderate"}
+
+
+def test_grid_is_the_product_of_axes_and_replicates():
+    st = study_from_dict(_study(**{"allocation.mse_max": [5, 14], "allocation.scheme":
+                                   ["isjc", "separate"], "eve.turbulence": ["none", "light"]}))
+    runs = st.runs()
+    assert len(runs) == 2 * 2 * 2 * 2
+    assert len({r.run_id for r in runs}) == len(runs)
+    combos = {(r.params["allocation.mse_max"], r.params["allocation.scheme"],
+               r.params["eve.turbulence"], r.replicate) for r in runs}
+    assert combos == set(itertools.product([5, 14], ["isjc", "separate"], ["none", "light"], [0, 1]))
+    for r in runs:
+        sc = r.build_scenario()
+        assert sc.allocation.mse_max == r.params["allocation.mse_max"]
+        assert sc.system.n_slots == 5 and sc.seed == r.seed
+
+
+def test_seeds_depend_on_parameters_not_order():
+    a = study_from_dict(_study(**{"allocation.mse_max": [5, 14], "eve.turbulence": ["none", "light"]}))
+    b = study_from_dict(_study(**{"eve.turbulence": ["light", "none"], "allocation.mse_max": [14, 5]}))
+    sa = {r.run_id: r.seed for r in a.runs()}
+    sb = {r.run_id: r.seed for r in b.runs()}
+    # the same runs, listed in another order, get the same ids only when the params
+    # dicts compare equal irrespective of key order
+    key = lambda r: (r.params["allocation.mse_max"], r.params["eve.turbulence"], r.replicate)
+    assert {key(r): r.seed for r in a.runs()} == {key(r): r.seed for r in b.runs()}
+    assert sa == sb
+    # common random numbers over allocation settings; distinct seeds otherwise
+    by = {key(r): r.seed for r in a.runs()}
+    assert by[(5, "none", 0)] == by[(14, "none", 0)]
+    assert by[(5, "none", 0)] != by[(5, "light", 0)]
+    assert by[(5, "none", 0)] != by[(5, "none", 1)]
+    # and the master seed changes every seed
+    c = study_from_dict({"study": {"seeds": 2, "slots": 5, "seed": 1},
+                         "grid": {"allocation.mse_max": [5, 14], "eve.turbulence": ["none", "light"]}})
+    assert not set(r.seed for r in c.runs()) & set(sa.values())
+
+
+def test_run_id_and_seed_are_pure_functions():
+    assert run_id({"a": 1, "b": "x"}, 0) == run_id({"b": "x", "a": 1}, 0)
+    assert run_id({"a": 1}, 0) != run_id({"a": 1}, 1)
+    d = {"seed": 0, "allocation": {"mse_max": 5}, "eve": {"turbulence": "none"}}
+    e = {"seed": 9, "allocation": {"mse_max": 26}, "eve": {"turbulence": "none"}}
+    assert run_seed(0, 0, d) == run_seed(0, 0, e)
+    assert 0 <= run_seed(0, 0, d) < 2 ** 31
+
+
+def test_range_axis_is_inclusive():
+    st = study_from_dict(_study(**{"allocation.mse_max": {"start": 5, "stop": 26, "step": 3}}))
+    assert st.axes["allocation.mse_max"] == [5, 8, 11, 14, 17, 20, 23, 26]
+
+
+def test_nested_tables_equal_dotted_keys():
+    a = study_from_dict({"study": {"seeds": 1}, "base": {"eve": {"turbulence": "light"}},
+                         "grid": {"allocation": {"mse_max": [5, 6]}}})
+    b = study_from_dict({"study": {"seeds": 1}, "base": {"eve.turbulence": "light"},
+                         "grid": {"allocation.mse_max": [5, 6]}})
+    assert [r.run_id for r in a.runs()] == [r.run_id for r in b.runs()]
+    assert [r.seed for r in a.runs()] == [r.seed for r in b.runs()]
+
+
+@pytest.mark.parametrize("data, key", [
+    ({"study": {"seedz": 3}}, "study.seedz"),
+    ({"studdy": {}}, "studdy"),
+    ({"grid": {"allocation.mse_mx": [5]}}, "grid.allocation.mse_mx"),
+    ({"grid": {"allocation.mse_max": [-1]}}, "allocation.mse_max"),
+    ({"grid": {"allocation.mse_max": 14}}, "grid.allocation.mse_max"),
+    ({"grid": {"allocation.mse_max": []}}, "grid.allocation.mse_max"),
+    ({"grid": {"allocation.mse_max": [5, 5]}}, "grid.allocation.mse_max"),
+    ({"grid": {"allocation.scheme": ["isjc", "joint"]}}, "allocation.scheme"),
+    ({"grid": {"seed": [1, 2]}}, "grid.seed"),
+    ({"base": {"eve.turbulance": "none"}}, "base.eve.turbulance"),
+    ({"study": {"seeds": 0}}, "study.seeds"),
+    ({"study": {"seeds": [1, 1]}}, "study.seeds"),
+    ({"study": {"slots": 0}}, "study.slots"),
+    ({"study": {"figures": ["fig5"]}}, "study.figures"),
+    ({"grid": {"allocation.mse_max": {"start": 5, "stop": 1}}}, "grid.allocation.mse_max"),
+])
+def test_bad_study_keys_give_one_clear_error(data, key):
+    with pytest.raises(InputError) as exc:
+        study_from_dict(data, source="s.toml")
+    msg = str(exc.value)
+    assert "s.toml" in msg and f"'{key}'" in msg and "\n" not in msg
+
+
+def test_bad_study_file(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("[study]\nseeds = \n")
+    with pytest.raises(InputError, match="bad.toml.*invalid TOML"):
+        load_study(p)
+    with pytest.raises(InputError, match="no such study"):
+        load_study(tmp_path / "missing.toml")
+    base = tmp_path / "base.toml"
+    base.write_text("[allocation]\nmse_max = 9.0\n")
+    p.write_text('[study]\nscenario = "base.toml"\n[grid]\n"allocation.scheme" = ["isjc"]\n')
+    assert load_study(p).runs()[0].build_scenario().allocation.mse_max == 9.0
