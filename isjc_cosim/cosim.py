@@ -305,13 +305,13 @@ def run_spec(spec) -> tuple[pd.DataFrame, dict]:
     n = sc.system.n_slots
     dur = flight_duration(sc, n)
     if spec.cache_dir:
-        tlog = cached_flight(sc, spec.cache_dir, duration_s=dur)
+        track = read_source(cached_flight(sc, spec.cache_dir, duration_s=dur), sc)
     else:
         import tempfile
-        tmp = Path(tempfile.mkdtemp(prefix="isjc-flight-"))
-        tlog = tmp / "telemetry.tlog"
-        record_flight(sc, tlog, duration_s=dur)
-    track = read_source(tlog, sc)
+        with tempfile.TemporaryDirectory(prefix="isjc-flight-") as tmp:
+            tlog = Path(tmp) / "telemetry.tlog"
+            record_flight(sc, tlog, duration_s=dur)
+            track = read_source(tlog, sc)
     return simulate(sc, track, n_slots=n, flightplan=plan_label(sc.eve.flightplan))
 
 

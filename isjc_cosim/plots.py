@@ -141,7 +141,9 @@ def scene_figure(scenario, slots: pd.DataFrame, out_dir, name: str = "scene") ->
     ax.scatter(*tru[proj].T, marker="x", s=45, color="C3", label="projection points")
     for k, i in enumerate(proj):
         ax.plot(*np.stack([users[k], tru[i]]).T, ":", color="C3", lw=0.6)
-        ax.text(*tru[i], f" n={n[i]}", fontsize=7, color="C3")
+    for i in np.unique(proj):
+        ks = ",".join(str(k + 1) for k in np.flatnonzero(proj == i))
+        ax.text(*tru[i], f" n={n[i]} (GU {ks})", fontsize=7, color="C3")
     ax.scatter(*tru[0], marker="*", s=80, color="k")
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
@@ -181,7 +183,8 @@ def slot_figure(slots: pd.DataFrame, out_dir, name: str = "slots") -> list[Path]
     ax.legend(fontsize=7)
     ax = axs[3]
     shade_maneuvers(ax, slots, label=False)
-    ax.plot(n, slots["sensing_snr_db"], color="C4")
+    snr_db = slots["sensing_snr_db"].to_numpy(float)
+    ax.plot(n, np.where(np.isfinite(snr_db), snr_db, np.nan), color="C4")
     ax.set_ylabel("sensing SNR [dB]")
     ax.set_xlabel("slot n")
     fig.suptitle(f"{slots['flightplan'].iloc[0]}, {slots['scheme'].iloc[0]}, seed "

@@ -124,7 +124,7 @@ class TrackerParams:
                                 doc="sigma_h^2: 'mc' quantile of ||dh_be||^2 or the paper's ||gamma^H C||^2")
     mc_samples: int = _f(200, lo=10, hi=100000, doc="samples of the 'mc' channel-uncertainty bound")
     mc_quantile: float = _f(0.95, lo=0.5, hi=1.0, doc="quantile of ||dh_be||^2 the bound covers")
-    gamma: list = _f([-2.65427e-06, -4.06186e-06, 1.11642e-06, 7.72074e-06, 9.5018e-06, -2.77444e-06],
+    gamma: list = _f([-2.61083e-06, -4.10159e-06, 1.11497e-06, 7.498e-06, 9.37784e-06, -2.74643e-06],
                      doc="gamma of sigma_h^2 = ||gamma^H C_e[n|n-1]||^2 (isjc.tracker.default_gamma)")
 
 

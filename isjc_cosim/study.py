@@ -363,25 +363,38 @@ RunFn = Callable[[RunSpec], "tuple[pd.DataFrame, dict]"]
 
 def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
             dask_address: str | None = None,
-            on_result: Callable[[RunSpec, pd.DataFrame, dict], None]) -> None:
+            on_result: Callable[[RunSpec, pd.DataFrame, dict], None],
+            on_error: Callable[[RunSpec, BaseException], None] | None = None) -> None:
     """Run ``run_fn`` on every spec; call ``on_result`` in this process as each finishes.
 
     ``workers == 1`` (or one spec) runs in this process; otherwise a local
     :class:`~concurrent.futures.ProcessPoolExecutor` with ``workers`` processes
     (default: the CPU count), or a Dask cluster when ``dask_address`` is given.
-    Results always travel back to this process, which alone writes the store.
+    Results always travel back to this process, which alone writes the store.  A run
+    that raises is passed to ``on_error`` (the others go on); without ``on_error``
+    the exception propagates.
     """
     if not specs:
         return
+
+    def failed(spec, exc):
+        if on_error is None or isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise exc
+        on_error(spec, exc)
+
     if dask_address is not None:
-        _execute_dask(specs, run_fn, dask_address, on_result)
+        _execute_dask(specs, run_fn, dask_address, on_result, failed)
         return
     n = workers or os.cpu_count() or 1
     if n < 1:
         raise InputError(f"expected at least 1 worker, got {n}", key="--workers")
     if n == 1 or len(specs) == 1:
         for spec in specs:
-            slots, summary = run_fn(spec)
+            try:
+                slots, summary = run_fn(spec)
+            except Exception as exc:
+                failed(spec, exc)
+                continue
             on_result(spec, slots, summary)
         return
     with ProcessPoolExecutor(max_workers=min(n, len(specs))) as pool:
@@ -391,7 +404,11 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
                     spec = pending.pop(fut)
-                    slots, summary = fut.result()
+                    try:
+                        slots, summary = fut.result()
+                    except Exception as exc:
+                        failed(spec, exc)
+                        continue
                     on_result(spec, slots, summary)
         except BaseException:
             for fut in pending:
@@ -399,7 +416,7 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
             raise
 
 
-def _execute_dask(specs, run_fn, address, on_result) -> None:
+def _execute_dask(specs, run_fn, address, on_result, failed) -> None:
     try:
         from dask.distributed import Client, as_completed
     except ImportError:
@@ -414,7 +431,11 @@ def _execute_dask(specs, run_fn, address, on_result) -> None:
         futures = {client.submit(run_fn, s, key=f"isjc-run-{s.run_id}", pure=False): s
                    for s in specs}
         for fut in as_completed(list(futures)):
-            slots, summary = fut.result()
+            try:
+                slots, summary = fut.result()
+            except Exception as exc:
+                failed(futures[fut], exc)
+                continue
             on_result(futures[fut], slots, summary)
     finally:
         client.close()
@@ -556,12 +577,35 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
             store.rebuild(specs)
             last[0] = time.monotonic()
 
+    errors: list[tuple[RunSpec, BaseException]] = []
+
+    def on_error(spec: RunSpec, exc: BaseException) -> None:
+        errors.append((spec, exc))
+        if bar is not None:
+            bar.update(1)
+
     try:
-        execute(todo, run_fn, workers=workers, dask_address=dask_address, on_result=on_result)
+        execute(todo, run_fn, workers=workers, dask_address=dask_address, on_result=on_result,
+                on_error=on_error)
     finally:
         if bar is not None:
             bar.close()
-    return store.rebuild(specs)
+    tables = store.rebuild(specs)
+    if errors:
+        spec, exc = errors[0]
+        raise RunsFailed(f"{len(errors)} of {len(specs)} runs failed (first: run {spec.run_id} "
+                         f"{spec.params} replicate {spec.replicate}: {type(exc).__name__}: "
+                         f"{exc}); the {len(tables[0])} finished runs are stored, "
+                         f"--resume retries the others", [s.run_id for s, _ in errors])
+    return tables
+
+
+class RunsFailed(RuntimeError):
+    """Some runs of a sweep raised; the others are stored (``run_ids``: the failed ones)."""
+
+    def __init__(self, message: str, run_ids: list[str]):
+        super().__init__(message)
+        self.run_ids = run_ids
 
 
 # --------------------------------------------------------------------------- CLI
@@ -591,8 +635,12 @@ def sweep_command(args) -> int:
     n = len(study.replicates) * math.prod(len(v) for v in study.axes.values())
     print(f"study {study.name}: {n} runs -> {out}", file=sys.stderr)
     t0 = time.monotonic()
-    runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
-                            resume=args.resume, progress=progress)
+    try:
+        runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
+                                resume=args.resume, progress=progress)
+    except RunsFailed as exc:
+        print(f"isjc-cosim: sweep incomplete: {exc}", file=sys.stderr)
+        return 1
     from . import plots
     written = plots.study_figures(study, runs, slots, out / "figures")
     print(format_study_table(runs))

@@ -23,29 +23,21 @@ import math
 import numpy as np
 
 from isjc_cosim.isjc.allocation.problem import SlotProblem
-from isjc_cosim.scenario import Scenario
-
 from isjc_cosim.isjc.array import angles, upa_steering
 from isjc_cosim.isjc.channel import channel_vector, mf_snr_per_w
-
+from isjc_cosim.isjc.sensing import posterior_mse
+from isjc_cosim.isjc.tracker import process_covariance, transition_matrix
+from isjc_cosim.scenario import Scenario
 
 def _cv_prediction_cov(rng: np.random.Generator, delta: float = 1.0, q: float = 1.0) -> np.ndarray:
     """C[n|n-1] = F C F^T + Q_alpha (eq. 11) from a plausible posterior C[n-1]."""
-    F = np.eye(6)
-    F[0:3, 3:6] = delta * np.eye(3)
+    F = transition_matrix(delta)
     pos = rng.uniform(0.5, 3.0, 3)
     vel = rng.uniform(0.3, 1.5, 3)
     L = np.diag(np.sqrt(np.r_[pos, vel]))
     R = np.eye(6) + 0.15 * rng.standard_normal((6, 6))
-    C = L @ R @ R.T @ L
-    Qa = q * np.block([[delta ** 3 / 3 * np.eye(3), delta ** 2 / 2 * np.eye(3)],
-                       [delta ** 2 / 2 * np.eye(3), delta * np.eye(3)]])
-    C = F @ C @ F.T + Qa
+    C = F @ (L @ R @ R.T @ L) @ F.T + process_covariance(delta, q)
     return 0.5 * (C + C.T)
-
-
-def _trace_post(c_pred: np.ndarray, J: np.ndarray, snr: float) -> float:
-    return float(np.trace(np.linalg.inv(np.linalg.inv(c_pred) + snr * J)))
 
 
 def make_slot_problems(n: int, seed: int, *, n_users: int | None = None, array=(4, 4),
@@ -99,7 +91,7 @@ def make_slot_problems(n: int, seed: int, *, n_users: int | None = None, array=(
         lo, hi = 1e-12, 1e12
         for _ in range(200):
             mid = math.sqrt(lo * hi)
-            if _trace_post(c_pred, mid * J0, frac * snr_max) > mse_max:
+            if posterior_mse(c_pred, mid * J0, frac * snr_max) > mse_max:
                 lo = mid
             else:
                 hi = mid

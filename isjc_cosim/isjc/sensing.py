@@ -200,7 +200,7 @@ def fisher_per_snr(alpha, q_b, consts: SensingConstants, fc: float) -> np.ndarra
     return H.T @ H
 
 
-def _sqrt_factor(c):
+def covariance_factor(c):
     """L with L L^T = C from the symmetric eigendecomposition (robust to near-singular C)."""
     C = 0.5 * (np.asarray(c, float) + np.asarray(c, float).T)
     lam, V = np.linalg.eigh(C)
@@ -209,7 +209,7 @@ def _sqrt_factor(c):
 
 def _mse_terms(c_pred, J):
     """w, mu with Tr((C^-1 + s J)^-1) = sum_i w_i / (1 + s mu_i)."""
-    L = _sqrt_factor(c_pred)
+    L = covariance_factor(c_pred)
     M = L.T @ (0.5 * (J + J.T)) @ L
     mu, U = np.linalg.eigh(M)
     mu = np.clip(mu, 0.0, None)
@@ -226,7 +226,7 @@ def posterior_mse(c_pred, J, snr) -> float:
 
 def posterior_covariance(c_pred, J, snr) -> np.ndarray:
     """C_hat = (C_pred^-1 + SNR J)^-1, eq. (18), as L (I + SNR L^T J L)^-1 L^T with L L^T = C_pred."""
-    L = _sqrt_factor(c_pred)
+    L = covariance_factor(c_pred)
     mu, U = np.linalg.eigh(L.T @ (0.5 * (J + J.T)) @ L)
     B = L @ U                                   # in the eigenbasis: robust for huge SNR
     return (B / (1.0 + snr * np.clip(mu, 0.0, None))[None, :]) @ B.T

@@ -23,8 +23,9 @@ from .array import angles, upa_steering
 from .channel import channel_vector, mf_snr_per_w
 from .consistency import nees, nis, squared_error
 from .sensing import (MEASUREMENT_SCALE, SPEED_OF_LIGHT, RadarSensor, SensingConstants,
-                      fisher_per_snr, measurement_covariance, measurement_function, measurement_jacobian,
-                      posterior_covariance, posterior_mse, required_snr)
+                      covariance_factor, fisher_per_snr, measurement_covariance,
+                      measurement_function, measurement_jacobian, posterior_covariance,
+                      posterior_mse, required_snr)
 
 
 def transition_matrix(delta: float) -> np.ndarray:
@@ -53,7 +54,7 @@ def range_projection(alpha, q_b) -> np.ndarray:
 
 def channel_error_samples(x, c, q_b, beta0, tx_array, z) -> np.ndarray:
     """||h_be(alpha_i) - h_be(x)||^2 for alpha_i = x + L z_i, L L^T = C (positions only)."""
-    L = np.linalg.cholesky(0.5 * (c + c.T))
+    L = covariance_factor(c)
     pos = x[:3] + z @ L[:3, :].T
     h0 = channel_vector(q_b, x[:3], beta0, tx_array)
     dh = channel_vector(q_b, pos, beta0, tx_array) - h0

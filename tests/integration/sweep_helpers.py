@@ -38,3 +38,10 @@ def fake_run(spec):
 def slow_fake_run(spec):
     time.sleep(0.4)
     return fake_run(spec)
+
+
+def flaky_run(spec):
+    """Fails for MSE_max = 14 (a stand-in for a crashing run), else ``fake_run``."""
+    if spec.scenario["allocation"]["mse_max"] == 14:
+        raise ValueError("boom")
+    return fake_run(spec)

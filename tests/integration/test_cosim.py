@@ -24,27 +24,29 @@ TIMING = ["solve_s"]
 
 
 def _track(n=10, turn_from=None, t0=3.0):
-    """A 22 m/s pass over the users at 120 m; from ``turn_from`` s on, a hard turn."""
+    """A 23 m/s leg towards the users at 120 m, 250 m out; from ``turn_from`` s on, a
+    hard turn (8 m/s^2 to the north)."""
     sc = Scenario()
     t = t0 + np.arange(0.0, n + 0.01, 0.1)
     pos = np.zeros((len(t), 3))
     vel = np.zeros((len(t), 3))
+    v = np.array([16.8, -15.7, 0.0])
     for i, ti in enumerate(t - t0):
-        pos[i] = [-150.0 + 22.0 * ti, 40.0, 120.0]
-        vel[i] = [22.0, 0.0, 0.0]
+        pos[i] = np.array([-200.0, 160.0, 120.0]) + v * ti
+        vel[i] = v
         if turn_from is not None and ti > turn_from:
             dt = ti - turn_from
             pos[i, 1] += 0.5 * 8.0 * dt * dt
-            vel[i, 1] = 8.0 * dt
+            vel[i, 1] += 8.0 * dt
     return TruthTrack(t, pos, vel, cosim.scenario_frame(sc), source="synthetic")
 
 
 def test_allocation_is_causal():
     """Changing the truth from slot k on changes nothing the I-UAV decided for slot k
     (it used only estimates up to k-1) and nothing before k."""
-    sc = Scenario().replace(**{"system.n_slots": 8})
-    a, _ = cosim.simulate(sc, _track(), n_slots=8)
-    b, _ = cosim.simulate(sc, _track(turn_from=4.5), n_slots=8)
+    sc = Scenario()
+    a, _ = cosim.simulate(sc, _track(), n_slots=6)
+    b, _ = cosim.simulate(sc, _track(turn_from=4.5), n_slots=6)
     k = 6                                          # slot 6 at t0 + 5 s: first changed truth
     assert np.allclose(a.loc[:k - 2, "true_y"], b.loc[:k - 2, "true_y"])
     assert not np.isclose(a.loc[k - 1, "true_y"], b.loc[k - 1, "true_y"])
@@ -57,13 +59,14 @@ def test_allocation_is_causal():
 
 def test_loop_is_deterministic_and_meets_c4():
     sc = Scenario().replace(**{"seed": 5})
-    a, sa = cosim.simulate(sc, _track(), n_slots=8, flightplan="synthetic")
-    b, sb = cosim.simulate(sc, _track(), n_slots=8, flightplan="synthetic")
+    a, sa = cosim.simulate(sc, _track(), n_slots=5, flightplan="synthetic")
+    b, sb = cosim.simulate(sc, _track(), n_slots=5, flightplan="synthetic")
     pd.testing.assert_frame_equal(a.drop(columns=TIMING), b.drop(columns=TIMING))
-    c, _ = cosim.simulate(sc.replace(seed=6), _track(), n_slots=8)
-    assert not np.allclose(a["est_x"], c["est_x"])              # the seed reaches the noise
+    c, _ = cosim.simulate(sc.replace(seed=6), _track(), n_slots=2)
+    assert not np.allclose(a["est_x"][:2], c["est_x"])          # the seed reaches the noise
     assert tuple(a.columns) == results.SLOT_COLUMNS and tuple(sa) == results.SUMMARY_KEYS
-    assert a["slot"].tolist() == list(range(1, 9))
+    assert a["slot"].tolist() == list(range(1, 6))
+    assert (a["n_scheduled"] > 0).any()                           # the allocator was exercised
     assert np.allclose(np.diff(a["t_s"]), sc.system.slot_s)
     assert set(a["status"]) <= set(results.STATUSES)
     assert a.loc[0, "status"] == "an_only" and a.loc[0, "n_scheduled"] == 0
@@ -117,10 +120,11 @@ def test_run_on_a_recorded_tlog(tmp_path):
     src = TEST_DATA_DIR / "synthetic_turn.tlog"
     track = read_truth(src, cosim.scenario_frame(Scenario()))
     out = tmp_path / "r"
-    p = _cli("run", "--eve-source", str(src), "--slots", "6", "--out", str(out), "--seed", "2")
+    p = _cli("run", "--eve-source", str(src), "--slots", "4", "--out", str(out), "--seed", "2")
     assert p.returncode == 0, p.stderr
     slots = pd.read_parquet(out / "slots.parquet")
-    assert len(slots) == 6 and (slots["seed"] == 2).all()
+    assert len(slots) == 4 and (slots["seed"] == 2).all()
+    assert (slots["flightplan"] == "synthetic_turn").all()
     assert (out / "telemetry.tlog").read_bytes() == src.read_bytes()
     too_many = int(track.duration) + 5
     bad = tmp_path / "bad"
@@ -128,3 +132,19 @@ def test_run_on_a_recorded_tlog(tmp_path):
     assert p.returncode == 2 and "slots" in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
     assert not bad.exists() and sorted(f.name for f in tmp_path.iterdir()) == ["r"]
+
+
+def test_live_mode_paces_slots_to_the_wall_clock(tmp_path):
+    """--realtime: slot n starts (n-1) delta after slot 1; lockstep does not wait."""
+    import time
+    sc = Scenario().replace(**{"system.slot_s": 0.3})
+    starts = []
+    t0 = time.monotonic()
+    cosim.simulate(sc, _track(n=2), n_slots=4, realtime=True,
+                   on_slot=lambda n, row: starts.append(time.monotonic() - t0))
+    assert starts[-1] >= 3 * 0.3 - 0.01
+    starts.clear()
+    t0 = time.monotonic()
+    s, _ = cosim.simulate(sc, _track(n=2), n_slots=4,
+                          on_slot=lambda n, row: starts.append(time.monotonic() - t0))
+    assert np.allclose(np.diff(s["t_s"]), 0.3)

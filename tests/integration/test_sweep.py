@@ -152,3 +152,16 @@ def test_study_figures_are_written_as_png_and_svg(tmp_path):
     for k, i in enumerate(idx):
         d = [np.linalg.norm(users[k] - p) for p in track]
         assert i == int(np.argmin(d))
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_failing_run_does_not_stop_the_others(tmp_path, workers):
+    from isjc_cosim.study import RunsFailed
+    st = _study(seeds=1)
+    with pytest.raises(RunsFailed, match="2 of 6 runs failed.*ValueError: boom") as exc:
+        run_sweep(st, tmp_path / "o", sweep_helpers.flaky_run, workers=workers)
+    assert len(exc.value.run_ids) == 2
+    runs = pd.read_parquet(tmp_path / "o" / "runs.parquet")
+    assert len(runs) == 4 and 14.0 not in set(runs["mse_max"])
+    runs, _ = run_sweep(st, tmp_path / "o", sweep_helpers.fake_run, workers=1, resume=True)
+    assert len(runs) == 6

@@ -25,8 +25,17 @@ much smaller conic programme fed directly to Clarabel (or SCS):
    i.e. a^H W_e a >= s_min / snr_per_w, one linear inequality in place of six LMIs.
 3. **Scaling.**  Powers in units of p_max, channels normalised; C3 written on the unit
    ball, basis chosen with h_be_hat as its first vector so each LMI is sparse.
-4. **Direct conic data.**  Hermitian X as r^2 real parameters, PSD through the real
-   embedding [[Re, -Im], [Im, Re]] in the solver's scaled triangle format.
+4. **Real symmetric X (exact).**  UPA steering vectors satisfy Pi a = e^{j psi} conj(a)
+   (Pi reverses the stacked elements); with a free phase and the unitary
+   T = [[I, jI], [Pi, -jPi]] / sqrt(2) every channel becomes real.  The problem is then
+   invariant under W -> conj(W) (the complex ball is too), so Re W is feasible whenever W
+   is: X real symmetric, PSD cones of size r and r + 1 instead of the 2r, 2r + 2 real
+   embeddings [[Re, -Im], [Im, Re]] of Hermitian matrices (kept as ``field="complex"``
+   for channels without that symmetry).
+5. **Margin form.**  maximise t with every scaled C2 row >= t: always feasible, so the
+   verdict is sign(t*) and never rests on infeasibility detection.
+6. **Direct conic data** in the solver's scaled triangle format (Clarabel: upper
+   triangle by columns; SCS: lower triangle by columns; off-diagonals times sqrt 2).
 """
 
 from __future__ import annotations
@@ -39,67 +48,39 @@ import numpy as np
 import scipy.sparse as sp
 
 from .problem import FeasibilityResult, SlotProblem
+from .verify import MODEL_MARGIN
 
 SQRT2 = np.sqrt(2.0)
 
 __all__ = [
     "required_snr",
+    "build_conic",
     "c4_sensing_fraction",
     "span_basis",
     "solve_feasibility_fast",
     "quick_infeasible",
-    "schedule_bisect",
+    "sdr_residuals",
 ]
 
 
 # --------------------------------------------------------------------------- C4 as a scalar
 
-def _required_snr_local(c_pred: np.ndarray, J: np.ndarray, mse_max: float) -> float:
-    """Smallest SNR s with Tr((C_pred^-1 + s J)^-1) <= mse_max (eq. 14, C4); inf if none.
-
-    With C^{1/2} J C^{1/2} = V diag(mu) V^T, Tr((C^-1 + sJ)^-1) = sum_i d_i / (1 + s mu_i),
-    d_i = v_i^T C v_i: a decreasing rational function of s, solved by bracketing.
-    """
-    from scipy.optimize import brentq
-
-    C = 0.5 * (np.asarray(c_pred, float) + np.asarray(c_pred, float).T)
-    Jm = 0.5 * (np.asarray(J, float) + np.asarray(J, float).T)
-    ec, vc = np.linalg.eigh(C)
-    Ch = (vc * np.sqrt(np.clip(ec, 0.0, None))) @ vc.T
-    mu, V = np.linalg.eigh(Ch @ Jm @ Ch)
-    mu = np.clip(mu, 0.0, None)
-    d = np.einsum("ij,ij->j", V, C @ V)
-    f0 = d.sum()
-    if f0 <= mse_max:
-        return 0.0
-    tol = 1e-12 * max(mu.max(initial=0.0), 1e-300)
-    if d[mu <= tol].sum() >= mse_max:
-        return float("inf")
-
-    def f(s):
-        return np.sum(d / (1.0 + s * mu)) - mse_max
-
-    hi = 1.0 / max(mu.max(), 1e-300)
-    while f(hi) > 0.0:
-        hi *= 4.0
-    return float(brentq(f, 0.0, hi, xtol=1e-14 * hi, rtol=1e-13))
-
-
 def required_snr(c_pred: np.ndarray, J: np.ndarray, mse_max: float) -> float:
-    """s_min of C4 (eq. 14): the sensing module's implementation where it exists."""
-    try:  # one implementation in the tree: helper P's sensing module
-        from ..sensing import required_snr as _rs  # type: ignore[attr-defined]
-    except ImportError:
-        _rs = _required_snr_local
+    """s_min of C4 (eq. 14): helper P's :func:`isjc_cosim.isjc.sensing.required_snr`."""
+    from ..sensing import required_snr as _rs
     return float(_rs(c_pred, J, mse_max))
 
 
-def c4_sensing_fraction(problem: SlotProblem) -> float:
+def c4_sensing_fraction(problem: SlotProblem, margin: float = 0.0) -> float:
     """tau = s_min / (snr_per_w ||a||^2 p_max): the share of the MRT sensing SNR C4 needs.
 
-    C4 holds iff a^H W_e a >= tau ||a||^2 p_max; tau > 1 means C4 cannot be met at all.
+    C4 (Tr C_hat <= MSE_max (1 - margin)) holds iff a^H W_e a >= tau ||a||^2 p_max;
+    tau > 1 means C4 cannot be met at all.  MSE_max = inf gives tau = 0.
     """
-    s_min = required_snr(problem.c_pred, problem.fisher_per_snr, problem.mse_max)
+    if not np.isfinite(problem.mse_max):
+        return 0.0
+    s_min = required_snr(problem.c_pred, problem.fisher_per_snr,
+                         problem.mse_max * (1.0 - margin))
     a2 = float(np.vdot(problem.a_sense, problem.a_sense).real)
     return s_min / (problem.snr_per_w * a2 * problem.p_max)
 
@@ -295,9 +276,11 @@ class ConicData:
 
 def build_conic(problem: SlotProblem, users, *, solver: str = "clarabel",
                 objective: str = "margin", tau: float | None = None,
-                field: str = "auto") -> ConicData:
+                field: str = "auto", model_margin: float = MODEL_MARGIN) -> ConicData:
     """Conic data of the span-reduced, scaled problem (17) for ``users``.
 
+    Every constraint is tightened by ``model_margin`` (relative) exactly as in
+    :mod:`reference` (C1 <= 1 - m, Gamma (1 + m), Gamma_e (1 - m), MSE_max (1 - m)).
     Variables x = [X_k params (k in users) ..., X_e params, lambda_k ...], X r x r
     (real symmetric or Hermitian) with W = p_max B X B^H.  Rows: C1, C2 (one per user),
     C4, lambda >= 0, then PSD cones X_k, X_e, and one C3 LMI of size r + 1 per user.
@@ -312,20 +295,21 @@ def build_conic(problem: SlotProblem, users, *, solver: str = "clarabel",
     it = (m + 1) * npar + m                               # index of the margin t
     ie = m * npar
     il = (m + 1) * npar
-    gam = problem.gamma_min
-    gam_e = problem.gamma_leak
+    mg = float(model_margin)                              # same tightening as reference.py
+    gam = problem.gamma_min * (1.0 + mg)
+    gam_e = problem.gamma_leak * (1.0 - mg)
     if tau is None:
-        tau = c4_sensing_fraction(problem)
+        tau = c4_sensing_fraction(problem, mg)
     hb2 = float(np.vdot(problem.h_be_hat, problem.h_be_hat).real)
     rho = float(np.sqrt(problem.sigma_h2 / hb2))
-    c3 = gam_e * problem.sigma_e2 / (problem.p_max * hb2 * problem.m_e)
+    c3 = problem.gamma_leak * (1.0 - mg) * problem.sigma_e2 / (problem.p_max * hb2 * problem.m_e)
 
     trc = _coeffs(np.eye(r), field)
     rows, rhs = [], []
     row = np.zeros(nx)                                    # C1: sum tr X <= 1
     row[:il] = np.tile(trc, m + 1)
     rows.append(row)
-    rhs.append(1.0)
+    rhs.append(1.0 - mg)
     for a, k in enumerate(users):                         # C2, scaled by p ||h_k||^2
         h2 = float(np.vdot(problem.h_users[k], problem.h_users[k]).real)
         g = coords[2 + a]
@@ -414,15 +398,17 @@ def _run_clarabel(cd: ConicData, settings: dict | None):
 def _run_scs(cd: ConicData, settings: dict | None):
     import scs
 
-    kw = dict(verbose=False, eps_abs=1e-7, eps_rel=1e-7, max_iters=20000)
+    kw = dict(verbose=False, eps_abs=1e-6, eps_rel=1e-6, max_iters=50000, scale=0.01)
     kw.update(settings or {})
     data = {"A": cd.A, "b": cd.b, "c": cd.q}
     cone = {"l": cd.n_lin, "s": list(cd.psd_dims)}
     sol = scs.SCS(data, cone, **kw).solve()
     status = sol["info"]["status"]
-    if status in ("solved", "solved_inaccurate"):
+    if status == "solved":
         return np.asarray(sol["x"]), status, "feasible", sol["info"]["iter"]
-    if status in ("infeasible", "infeasible_inaccurate"):
+    if status.startswith("solved"):       # inaccurate: usable only when the margin is clear
+        return np.asarray(sol["x"]), status, "inaccurate", sol["info"]["iter"]
+    if status.startswith("infeasible"):
         return None, status, "infeasible", sol["info"]["iter"]
     return np.asarray(sol["x"]), status, "unknown", sol["info"]["iter"]
 
@@ -449,7 +435,7 @@ def quick_infeasible(problem: SlotProblem, users, *, tau: float | None = None) -
 
 
 def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarabel",
-                           objective: str = "margin", settings: dict | None = None,
+                           objective: str | None = None, settings: dict | None = None,
                            precheck: bool = True, field: str = "auto",
                            margin_tol: float = 1e-9) -> FeasibilityResult:
     """Exact fixed-user-set feasibility of (17) on the span-reduced conic model.
@@ -460,7 +446,7 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
     users : tuple of int
         Indices into ``problem.h_users``.
     solver : "clarabel" or "scs"
-    objective : "margin" (default: maximise a common margin t of the scaled C2 rows; this
+    objective : None or "margin" (default): maximise a common margin t of the scaled C2 rows; this
         form is always feasible, so the verdict is sign(t*) >= -margin_tol and never
         rests on the solver's infeasibility detection), "power" (minimise total power)
         or "none" (pure feasibility).
@@ -478,8 +464,10 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
         raise InputError(f"unknown solver {solver!r} (expected 'clarabel' or 'scs')",
                          key="allocation.solver")
     t0 = time.perf_counter()
+    if objective is None:
+        objective = "margin"
     users = tuple(int(k) for k in users)
-    tau = c4_sensing_fraction(problem)
+    tau = c4_sensing_fraction(problem, MODEL_MARGIN)
     if precheck:
         why = quick_infeasible(problem, users, tau=tau)
         if why is not None:
@@ -499,15 +487,21 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
             "solver_s": t2 - t1, "solver": solver}
     if cd.margin_index is not None:
         # max-margin form is always feasible: the verdict is the sign of the optimal margin
-        if verdict == "feasible":
+        if verdict in ("feasible", "inaccurate"):
             t_opt = float(x[cd.margin_index])
             info["margin"] = t_opt
-            verdict = "feasible" if t_opt >= -margin_tol else "infeasible"
+            if verdict == "inaccurate":
+                verdict = "failed"        # measured: inaccurate SCS margins can have the wrong sign
+            else:
+                verdict = "feasible" if t_opt >= -margin_tol else "infeasible"
         else:
-            info["solver_failed"] = True
+            verdict = "failed"
+    elif verdict in ("unknown", "inaccurate"):
+        verdict = "failed"
     if verdict != "feasible":
         return FeasibilityResult(users=users, feasible=False, status=status,
-                                 solve_s=time.perf_counter() - t0, info=info)
+                                 solve_s=time.perf_counter() - t0, info=info,
+                                 solver_failed=verdict == "failed")
     r, m, Bas = cd.r, cd.m, cd.B
     n2 = _sym_basis(r, cd.field).shape[0]
     Xs = [matrix_from_params(x[j * n2:(j + 1) * n2], r, cd.field) for j in range(m + 1)]
@@ -518,35 +512,46 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
                              status=status, solve_s=time.perf_counter() - t0, info=info)
 
 
-def schedule_bisect(problem: SlotProblem, order, *, solver: str = "clarabel",
-                    solve=None, **kw):
-    """Paper Sec. 4.2 scheduling by bisection over the de-selection order.
+def sdr_residuals(problem: SlotProblem, users, W_users: np.ndarray, W_e: np.ndarray) -> dict:
+    """Relative residuals (<= 0 holds) of C1-C4 on SDR matrices, checked in numpy.
 
-    ``order`` lists the users highest correlation first; candidate j drops order[:j].
-    Feasibility only improves as users are removed (a feasible point stays feasible with
-    W_k = 0), so the smallest feasible j found by bisection is the one sequential
-    de-selection finds.  Returns (result or None, list of results tried).
+    Same conventions as :mod:`verify` (which checks beamformers): C1 power / p_max - 1;
+    C2 1 - SINR_k / Gamma with traces h^H W h; C3 the worst-case leakage SINR over the
+    full Nt-dimensional uncertainty ball (Dinkelbach on the exact trust-region maximum)
+    / Gamma_e - 1; C4 Tr(C_hat) / MSE_max - 1 at the SNR a^H W_e a delivers.
     """
-    solve = solve or (lambda p, u: solve_feasibility_fast(p, u, solver=solver, **kw))
-    order = tuple(order)
-    K = len(order)
-    tried = {}
+    from .verify import _trs_max, predicted_mse
 
-    def feas(j):
-        if j not in tried:
-            users = tuple(sorted(order[j:]))
-            tried[j] = solve(problem, users)
-        return tried[j].feasible
-
-    lo, hi = 0, K - 1        # search j in [0, K-1]: at least one user scheduled
-    if not feas(hi):
-        return None, list(tried.values())
-    if feas(lo):
-        return tried[lo], list(tried.values())
-    while hi - lo > 1:       # invariant: lo infeasible, hi feasible
-        mid = (lo + hi) // 2
-        if feas(mid):
-            hi = mid
-        else:
-            lo = mid
-    return tried[hi], list(tried.values())
+    users = list(users)
+    W_users = np.asarray(W_users)
+    quad = lambda v, W: float(np.real(np.vdot(v, W @ v)))  # noqa: E731
+    c1 = (sum(np.trace(W).real for W in W_users) + np.trace(W_e).real) / problem.p_max - 1.0
+    c2 = []
+    for a, k in enumerate(users):
+        h = problem.h_users[k]
+        interf = sum(quad(h, W_users[j]) for j in range(len(users)) if j != a)
+        interf += quad(h, W_e) + problem.sigma_k2
+        c2.append(1.0 - quad(h, W_users[a]) / (problem.gamma_min * interf))
+    s = np.linalg.norm(problem.h_be_hat)
+    u = problem.h_be_hat / s
+    rho = float(np.sqrt(problem.sigma_h2)) / s
+    f = s * s * problem.m_e / problem.sigma_e2
+    Pe = f * W_e
+    c3 = []
+    for a in range(len(users)):
+        Pk = f * W_users[a]
+        g, z = 0.0, u
+        for _ in range(100):                      # Dinkelbach: max N / (D + 1) on the ball
+            val, z = _trs_max(Pk - g * Pe, u, rho)
+            if val - g <= 1e-12 * max(g, 1e-300):
+                break
+            g = quad(z, Pk) / (quad(z, Pe) + 1.0)
+        c3.append(g / problem.gamma_leak - 1.0)
+    if np.isfinite(problem.mse_max):
+        c4 = predicted_mse(problem, problem.snr_per_w * quad(problem.a_sense, W_e)) \
+            / problem.mse_max - 1.0
+    else:
+        c4 = -np.inf
+    psd = min([float(np.linalg.eigvalsh(W)[0]) for W in list(W_users) + [W_e]]) / problem.p_max
+    return {"c1": c1, "c2": np.array(c2), "c3": np.array(c3), "c4": c4, "psd": -psd,
+            "max": float(max([c1, c4, -psd] + c2 + c3))}

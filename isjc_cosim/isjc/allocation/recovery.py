@@ -10,8 +10,8 @@ xi ~ CN(0, W) (seeded ``numpy.random.Generator``) and each gets the same power s
 The first candidate that passes :func:`verify.verify_allocation` is kept (else the one
 with the smallest largest residual, which the caller then rejects).
 
-The caller (:mod:`scheduling`) verifies the result again and does not use it when it
-fails.
+The caller (:mod:`scheduling`) reads ``Recovered.report`` and does not use a result
+whose report fails.
 """
 
 from __future__ import annotations
@@ -88,8 +88,8 @@ def power_scan(problem: SlotProblem, users, dirs: np.ndarray, v_e: np.ndarray, *
                p_e_hint: float | None = None, n_grid: int = 24):
     """Powers for fixed unit directions meeting C1-C4, or None.
 
-    The AN power p_e is scanned (geometric grid from the C4 minimum, or 1e-6 p_max
-    without C4, to p_max, plus ``p_e_hint``); for each p_e the user powers are the C2
+    The AN power p_e is scanned (geometric grid from the C4 minimum, at least 1e-6
+    p_max, to p_max, plus ``p_e_hint``); for each p_e the user powers are the C2
     minimum (:func:`min_power_c2`, SINR target raised by 1e-7 relative), and C1 and C3
     (one exact trust-region solve per user, :func:`verify.c3_excess`) are checked.
     Returns (w_users, w_e) of the feasible point with the least total power.
@@ -100,7 +100,7 @@ def power_scan(problem: SlotProblem, users, dirs: np.ndarray, v_e: np.ndarray, *
         s_min = required_snr(problem.c_pred, problem.fisher_per_snr, problem.mse_max)
         if not math.isfinite(s_min) or ae <= 0:
             return None
-        pe_min = s_min / ae * (1 + 1e-7)
+        pe_min = max(s_min / ae * (1 + 1e-7), 1e-6 * problem.p_max)
     else:
         pe_min = 1e-6 * problem.p_max
     if pe_min > problem.p_max:

@@ -105,7 +105,7 @@ def _solve(prob, solver: str, verbose: bool):
 
 
 def build_model(problem: SlotProblem, users, *, margin: float = MODEL_MARGIN,
-                phase_one: bool = False):
+                phase_one: bool = False, objective: str = "power"):
     """The cvxpy problem (17) for ``users``; returns (problem, X dict, Xe, slack or None).
 
     ``phase_one=False``: minimise total power subject to C1-C5.
@@ -161,8 +161,10 @@ def build_model(problem: SlotProblem, users, *, margin: float = MODEL_MARGIN,
     if phase_one:
         cons.append(s >= -1.0)
         prob = cp.Problem(cp.Minimize(s), cons)
-    else:
+    elif objective == "power":
         prob = cp.Problem(cp.Minimize(total), cons)
+    else:
+        prob = cp.Problem(cp.Minimize(0), cons)
     return prob, X, Xe, (s if phase_one else None)
 
 
@@ -196,7 +198,9 @@ def solve_feasibility_reference(problem: SlotProblem, users, *, solver: str = "c
     import cvxpy as cp
 
     if solver not in SOLVERS:
-        raise ValueError(f"unknown solver {solver!r} (expected one of {SOLVERS})")
+        from ...errors import InputError
+        raise InputError(f"unknown solver {solver!r} (expected one of {SOLVERS})",
+                         key="allocation.solver")
     users = tuple(int(k) for k in users)
     nt = problem.n_tx
     t0 = time.perf_counter()
@@ -211,7 +215,8 @@ def solve_feasibility_reference(problem: SlotProblem, users, *, solver: str = "c
             res.W_e = np.asarray(Xe.value) * problem.p_max
         return res
 
-    prob, X, Xe, _ = build_model(problem, users, margin=margin, phase_one=False)
+    objective = "power" if solver == "clarabel" else "none"
+    prob, X, Xe, _ = build_model(problem, users, margin=margin, objective=objective)
     st = _run(prob, solver, verbose)
     info = {"solver": solver, "power_status": st}
     if st == cp.OPTIMAL:

@@ -140,13 +140,20 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
         if not res.feasible:
             tried[j] = (False, None)
             return tried[j]
-        if res.w_users is not None and res.w_e is not None:
-            w, we = np.asarray(res.w_users), np.asarray(res.w_e)
-            rank_one, ratio = res.rank_one, res.eig_ratio
-            rep = verify_allocation(problem, users, w, we)
-        else:
-            rec = recover_beamformers(problem, users, res.W_users, res.W_e, rng=rng)
-            w, we, rank_one, ratio, rep = rec.w_users, rec.w_e, rec.rank_one, rec.eig_ratio, rec.report
+        try:
+            if res.w_users is not None and res.w_e is not None:
+                w, we = np.asarray(res.w_users), np.asarray(res.w_e)
+                rank_one, ratio = res.rank_one, res.eig_ratio
+                rep = verify_allocation(problem, users, w, we)
+            else:
+                rec = recover_beamformers(problem, users, res.W_users, res.W_e, rng=rng)
+                w, we, rank_one, ratio, rep = (rec.w_users, rec.w_e, rec.rank_one,
+                                               rec.eig_ratio, rec.report)
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            # numerical trouble in recovery/verification: this set is not used
+            failures.append(f"users={users}: recovery error {exc}")
+            tried[j] = (False, None)
+            return tried[j]
         if not rep.ok:
             failures.append(f"users={users}: " + ", ".join(rep.failures()))
             tried[j] = (False, None)

@@ -10,7 +10,8 @@ a recovered allocation passes when every residual is <= ``VERIFY_TOL`` (1e-6).
 
 * C1: (sum ||w_k||^2 + ||w_e||^2) / p_max - 1
 * C2: 1 - SINR_k / Gamma, per scheduled user (Gamma = 2^R_min - 1)
-* C3: max_{ball} SINR_e^k / Gamma_e - 1, per scheduled user (Gamma_e = 2^R_Leakage - 1)
+* C3: max_{ball} SINR_e^k / Gamma_e - 1, per scheduled user (Gamma_e = 2^R_Leakage - 1),
+  the maximum over the ball found exactly (trust-region subproblem + Dinkelbach)
 * C4: Tr(C_hat) / MSE_max - 1 (only when MSE_max is finite)
 
 The models (reference and fast) tighten their constraints by ``MODEL_MARGIN`` so that
@@ -121,15 +122,15 @@ def worst_case_leakage_sinr(problem: SlotProblem, w_k: np.ndarray, w_e: np.ndarr
 
     The ratio's maximum Gamma* is the smallest Gamma with
     max_ball h^H (w_k w_k^H - Gamma w_e w_e^H) h <= Gamma sigma_e^2 / M_e
-    (the C3 constraint family); found by bisection on Gamma with the exact
-    trust-region maximum at each step.
+    (the C3 constraint family); found by Dinkelbach's iteration with the exact
+    trust-region maximum (:func:`_trs_max`) at each step.
     """
     h0 = problem.h_be_hat if h_be_hat is None else h_be_hat
     s2 = problem.sigma_h2 if sigma_h2 is None else sigma_h2
     s = np.linalg.norm(h0)
     u = h0 / s
     rho = math.sqrt(max(s2, 0.0)) / s
-    # unit-free: h = s (u + delta); ratio = a^H(...)...
+    # unit-free: h = s z, ||z - u|| <= rho; SINR = |z^H wk|^2 / (|z^H we|^2 + 1)
     wk = w_k * s * math.sqrt(problem.m_e / problem.sigma_e2)
     we = w_e * s * math.sqrt(problem.m_e / problem.sigma_e2)
     Pk = np.outer(wk, wk.conj())

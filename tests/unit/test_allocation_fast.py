@@ -1,0 +1,147 @@
+"""Fast allocation path (issue 7): exact reductions checked against independent forms."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from allocation_cases import make_slot_problems  # noqa: E402
+
+from isjc_cosim.isjc.allocation import fast  # noqa: E402
+from isjc_cosim.isjc.allocation.verify import VERIFY_TOL, predicted_mse  # noqa: E402
+from isjc_cosim.isjc.array import upa_steering  # noqa: E402
+
+
+def test_steering_vectors_become_real():
+    rng = np.random.default_rng(0)
+    V = np.array([upa_steering(t, f, 4, 4) * np.exp(1j * ph) for t, f, ph in
+                  zip(rng.uniform(-np.pi, np.pi, 8), rng.uniform(-1.5, 1.5, 8),
+                      rng.uniform(0, 6, 8))])
+    T, R = fast._realify(V)
+    assert np.allclose(T.conj().T @ T, np.eye(16), atol=1e-13)
+    # R holds T^H (alpha v): same Gram moduli as V (phases are free in v v^H)
+    G_v = np.abs(V.conj() @ V.T)
+    G_r = np.abs(R @ R.T)
+    assert np.allclose(G_v, G_r, atol=1e-10)
+    assert fast._realify(rng.standard_normal((3, 16)) + 1j * rng.standard_normal((3, 16))) is None
+
+
+def test_real_and_complex_span_models_agree():
+    """The real-symmetric reduction (conjugation symmetry) loses nothing: same optimum."""
+    for p in make_slot_problems(4, 11, n_users=4):
+        users = (0, 1, 2, 3)
+        rr = fast.solve_feasibility_fast(p, users, field="real")
+        rc = fast.solve_feasibility_fast(p, users, field="complex")
+        assert rr.info["field"] == "real" and rc.info["field"] == "complex"
+        assert rr.feasible == rc.feasible
+        assert rr.info["margin"] == pytest.approx(rc.info["margin"], rel=1e-4, abs=1e-7)
+
+
+def test_scalar_c4_equals_lmi_form():
+    """C4 as a^H W_e a >= s_min / snr_per_w equals the C5 LMIs' smallest feasible SNR."""
+    import cvxpy as cp
+
+    for p in make_slot_problems(3, 5, n_users=2):
+        d = np.sqrt(np.diag(p.c_pred))
+        Ci = np.linalg.inv(p.c_pred) * np.outer(d, d)
+        Js = p.fisher_per_snr * np.outer(d, d)
+        s = cp.Variable(nonneg=True)
+        t = cp.Variable(6)
+        cons = [cp.sum(cp.multiply(d ** 2, t)) <= p.mse_max]
+        for i in range(6):
+            e = np.zeros((6, 1))
+            e[i] = 1.0
+            L = cp.bmat([[Ci + s * Js, e], [e.T, cp.reshape(t[i], (1, 1), order="C")]])
+            cons.append(0.5 * (L + L.T) >> 0)
+        cp.Problem(cp.Minimize(s), cons).solve(solver=cp.CLARABEL)
+        s_min = fast.required_snr(p.c_pred, p.fisher_per_snr, p.mse_max)
+        assert s.value == pytest.approx(s_min, rel=1e-5)
+        # and the share tau reproduces Tr(C_hat) = MSE_max at the MRT sensing SNR
+        tau = fast.c4_sensing_fraction(p)
+        snr = tau * p.snr_per_w * p.p_max * np.vdot(p.a_sense, p.a_sense).real
+        assert predicted_mse(p, snr) == pytest.approx(p.mse_max, rel=1e-8)
+
+
+def _ref():
+    from isjc_cosim.isjc.allocation.reference import solve_feasibility_reference
+    return solve_feasibility_reference
+
+
+def _check_against_reference(p, users):
+    rf = fast.solve_feasibility_fast(p, users)
+    rr = _ref()(p, users)
+    assert not rr.solver_failed
+    assert rf.feasible == rr.feasible
+    if rf.feasible:
+        res = fast.sdr_residuals(p, users, rf.W_users, rf.W_e)
+        assert res["max"] <= VERIFY_TOL, res           # C3 checked on the full 16-dim ball
+    return rf.feasible
+
+
+def test_fast_agrees_with_reference_small():
+    """Same verdict as the full 16-dim cvxpy model; returned W's pass the numpy check."""
+    p_feas = make_slot_problems(1, 3, n_users=2)[0]
+    assert _check_against_reference(p_feas, (0, 1))
+    p_inf = dataclasses.replace(make_slot_problems(1, 4, n_users=3)[0], r_min=12.8)
+    assert not _check_against_reference(p_inf, (0, 1, 2))
+
+
+@pytest.mark.slow
+def test_fast_agrees_with_reference_more():
+    verdicts = []
+    for i, p in enumerate(make_slot_problems(6, 21, n_users=3)):
+        p = dataclasses.replace(p, r_min=[5.0, 12.5, 13.5][i % 3])
+        verdicts.append(_check_against_reference(p, (0, 1, 2)))
+    assert any(verdicts)
+
+
+@pytest.mark.slow
+def test_clarabel_and_scs_agree_on_20_slot_problems():
+    """Issue 5: same feasibility verdict from both solvers (fast path, K=3 user sets).
+
+    Every verdict SCS reaches must match Clarabel's.  Measured (issue 7 note): SCS stops
+    at max_iters, unconverged, on 7 of these 20 problems (recorded as ``solver_failed``,
+    which the scheduler turns into an AN-only slot); it must still decide most of them.
+    """
+    probs = make_slot_problems(20, 8, n_users=3)
+    verdicts, failed = [], 0
+    for i, p in enumerate(probs):
+        p = dataclasses.replace(p, r_min=[5.0, 12.0][i % 2])
+        users = (0, 1, 2)
+        rc = fast.solve_feasibility_fast(p, users, solver="clarabel")
+        rs = fast.solve_feasibility_fast(p, users, solver="scs")
+        assert not rc.solver_failed
+        verdicts.append(rc.feasible)
+        if rs.solver_failed:
+            failed += 1
+            continue
+        assert rc.feasible == rs.feasible, (i, rc.info.get("margin"), rs.info.get("margin"))
+    assert any(verdicts) and not all(verdicts)
+    assert failed < len(probs) / 2
+
+
+def test_residual_check_detects_violations():
+    p = make_slot_problems(1, 3, n_users=2)[0]
+    r = fast.solve_feasibility_fast(p, (0, 1))
+    assert r.feasible
+    ok = fast.sdr_residuals(p, (0, 1), r.W_users, r.W_e)
+    assert ok["max"] <= VERIFY_TOL
+    bad = fast.sdr_residuals(p, (0, 1), r.W_users * 1.5, r.W_e * 0.2)
+    assert bad["c1"] > 0 or bad["c3"].max() > 0 or bad["c4"] > 0
+
+
+def test_precheck_is_sound():
+    """When a cheap necessary condition fires, the SDP agrees that the set is infeasible."""
+    base = make_slot_problems(2, 9, n_users=3)
+    cases = [dataclasses.replace(base[0], mse_max=1e-3),        # C4 unreachable
+             dataclasses.replace(base[1], sigma_k2=base[1].sigma_k2 * 1e6)]  # power bound
+    for p in cases:
+        assert fast.quick_infeasible(p, (0, 1, 2)) is not None
+        r = fast.solve_feasibility_fast(p, (0, 1, 2), precheck=False)
+        assert not r.feasible
