@@ -1,11 +1,19 @@
 """Real-time allocation benchmark (issue 7): fast path vs the straightforward cvxpy model.
 
-Builds slot problems with ``tests/allocation_cases.make_slot_problems`` (default scenario,
-fixed seed), then
+Builds its slot problems from a RECORDED trajectory: the co-simulation slot loop
+(``isjc_cosim.cosim.simulate``, default scenario, fixed seed) runs on
+``tests/data/paper_intercept.tlog`` (read with ``isjc_cosim.mavlink.read_truth``) and every
+SlotProblem it hands to ``allocate`` is captured (a wrapper around
+``scheduling.allocate``; the loop itself is unchanged).  That run is the whole-run
+real-time check (wall time vs the trajectory's duration).  The slots that need an SDP
+(``--slots`` of them, spread over the run) are the benchmark's problems.  Only when the
+tlog cannot be read or yields too few such slots does it fall back, with a printed note,
+to ``tests/allocation_cases.make_slot_problems`` (synthetic, fixed seed).  Then
 
 1. times one slot's whole ISJC allocation (scheduling search, recovery and numpy
-   verification included) with ``scheduling.schedule(method="fast")``, linear and
-   bisection search;
+   verification included) with ``scheduling.schedule(method="fast")``: linear search,
+   bisection, and linear warm-started at the previous slot's count (``start_size``),
+   A/B in this process;
 2. picks feasibility problems at the feasibility boundary of each slot (the set the
    search ends on and the next larger one) and solves each with the reference model
    (``reference.solve_feasibility_reference``, full 16-dim Hermitian cvxpy) and the fast
@@ -14,7 +22,7 @@ fixed seed), then
 4. checks every fast SDR solution in numpy (``fast.sdr_residuals``, full-space C3).
 
 Ends with one line ``median_slot_s=... p95_slot_s=... speedup=... agreement=...
-max_residual=...``.  Run: ``python3 benchmarks/allocator.py [--slots 24] [--ref 20]``.
+max_residual=...``.  Run: ``python3 benchmarks/allocator.py [--slots 24] [--ref 20] [--synthetic]``.
 Takes several minutes (the reference needs ~20-60 s per solve on 2 cores).
 """
 
@@ -36,6 +44,47 @@ from isjc_cosim.isjc.allocation import fast  # noqa: E402
 from isjc_cosim.isjc.allocation.scheduling import correlation_order, schedule  # noqa: E402
 
 
+def recorded_problems(tlog: str, n: int, seed: int | None):
+    """Run the slot loop on ``tlog`` and capture its SlotProblems (module docstring).
+
+    Returns (problems, hints): ``n`` problems that need an SDP, evenly spread over the
+    run, and for each the previous slot's scheduled count (the warm-start hint).
+    """
+    import isjc_cosim.isjc.allocation.scheduling as scheduling
+    from isjc_cosim import cosim
+    from isjc_cosim.mavlink import read_truth
+    from isjc_cosim.scenario import Scenario
+
+    sc = Scenario() if seed is None else Scenario().replace(seed=seed)
+    track = read_truth(tlog, cosim.scenario_frame(sc))
+    real, captured = scheduling.allocate, []
+
+    def capture(problem, **kw):
+        t0 = time.perf_counter()
+        a = real(problem, **kw)
+        captured.append((problem, a, time.perf_counter() - t0))
+        return a
+
+    scheduling.allocate = capture
+    try:
+        t0 = time.perf_counter()
+        slots, _ = cosim.simulate(sc, track, flightplan=Path(tlog).stem)
+        wall = time.perf_counter() - t0
+    finally:
+        scheduling.allocate = real
+    dur = len(slots) * sc.system.slot_s
+    ts = [dt for _, _, dt in captured]
+    print(f"# whole run: {len(slots)} slots of {Path(tlog).name} (seed {sc.seed}) in {wall:.1f} s "
+          f"wall = {wall / dur:.2f} x real time ({dur:.0f} s); in-loop allocation median "
+          f"{np.median(ts):.3f} s p95 {pct(ts, 95):.3f} s; scheduled per slot "
+          f"{np.mean([a.n_scheduled for _, a, _ in captured]):.2f}")
+    prev = [None] + [a.n_scheduled for _, a, _ in captured[:-1]]
+    idx = [i for i, (_, a, _) in enumerate(captured) if a.n_solves > 0]
+    if len(idx) > n:
+        idx = [idx[int(round(j))] for j in np.linspace(0, len(idx) - 1, n)]
+    return [captured[i][0] for i in idx], [prev[i] for i in idx]
+
+
 def pct(x, q):
     return float(np.percentile(np.asarray(x, float), q)) if len(x) else float("nan")
 
@@ -44,40 +93,65 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--slots", type=int, default=24, help="slot problems (K=10)")
     ap.add_argument("--ref", type=int, default=20, help="feasibility problems for the reference")
-    ap.add_argument("--seed", type=int, default=7)
+    ap.add_argument("--seed", type=int, default=None,
+                    help="scenario seed of the recorded run (default: the scenario's); "
+                         "synthetic: make_slot_problems seed (default 7)")
     ap.add_argument("--users", type=int, default=None, help="K (default: the scenario's 10)")
     ap.add_argument("--solver", default="clarabel", choices=("clarabel", "scs"))
+    ap.add_argument("--tlog", default=str(ROOT / "tests" / "data" / "paper_intercept.tlog"),
+                    help="recorded E-UAV trajectory (MAVLink tlog)")
+    ap.add_argument("--synthetic", action="store_true",
+                    help="use make_slot_problems instead of the recorded trajectory")
     args = ap.parse_args(argv)
 
-    probs = make_slot_problems(args.slots, args.seed, n_users=args.users)
+    probs, hints = None, None
+    if args.seed is None and (args.synthetic or args.users is not None):
+        args.seed = 7
+    if not args.synthetic and args.users is None:
+        try:
+            probs, hints = recorded_problems(args.tlog, args.slots, args.seed)
+        except Exception as exc:  # noqa: BLE001 -- any failure: fall back, said loudly
+            print(f"# NOTE: recorded trajectory unavailable ({type(exc).__name__}: {exc})")
+        if probs is not None and len(probs) < args.slots:
+            print(f"# NOTE: only {len(probs)} slots of {args.tlog} need an SDP (< {args.slots})")
+            probs = None
+    if probs is None:
+        print(f"# NOTE: falling back to synthetic problems make_slot_problems(seed={args.seed})")
+        probs = make_slot_problems(args.slots, args.seed, n_users=args.users)
+        hints = [None] * len(probs)
+        src = f"make_slot_problems(seed={args.seed})"
+    else:
+        src = f"recorded {Path(args.tlog).name} (scenario seed {args.seed})"
     K = probs[0].n_users
-    print(f"# {len(probs)} slot problems, make_slot_problems(seed={args.seed}), K={K}, "
-          f"Nt={probs[0].n_tx}, solver={args.solver}")
+    print(f"# {len(probs)} slot problems from {src}, K={K}, Nt={probs[0].n_tx}, "
+          f"solver={args.solver}")
 
     # ---- 1. whole-slot allocation, linear vs bisection search
-    slot_t = {"linear": [], "bisect": []}
-    n_solves = {"linear": [], "bisect": []}
+    searches = {"linear": {}, "bisect": {"search": "bisect"}, "warm": None}
+    slot_t = {k: [] for k in searches}
+    n_solves = {k: [] for k in searches}
     sched = {}
     resid_bf = []
-    print("\n slot  tau   n_lin t_lin[s] n_bis t_bis[s] scheduled status  rank1")
+    print("\n slot  tau   n_lin t_lin[s] n_bis t_bis[s] n_warm t_warm[s] scheduled status  rank1")
     for i, p in enumerate(probs):
         row = []
-        for search in ("linear", "bisect"):
+        for name, kw in searches.items():
+            kw = {"start_size": hints[i]} if kw is None else kw
             t0 = time.perf_counter()
-            a = schedule(p, solver=args.solver, method="fast", search=search,
-                         rng=np.random.default_rng(i))
+            a = schedule(p, solver=args.solver, method="fast", rng=np.random.default_rng(i), **kw)
             dt = time.perf_counter() - t0
-            slot_t[search].append(dt)
-            n_solves[search].append(a.n_solves)
+            slot_t[name].append(dt)
+            n_solves[name].append(a.n_solves)
             row.append((a, dt))
-        a_lin, a_bis = row[0][0], row[1][0]
-        sched[i] = a_bis
-        if a_bis.info.get("max_residual") is not None:
-            resid_bf.append(a_bis.info["max_residual"])
-        same = "" if a_lin.scheduled == a_bis.scheduled else " MISMATCH"
+        a_lin, a_bis, a_warm = (x[0] for x in row)
+        sched[i] = a_lin
+        if a_lin.info.get("max_residual") is not None:
+            resid_bf.append(a_lin.info["max_residual"])
+        same = "" if a_lin.scheduled == a_bis.scheduled == a_warm.scheduled else " MISMATCH"
         tau = fast.c4_sensing_fraction(p)
         print(f" {i:4d} {tau:5.2f} {a_lin.n_solves:5d} {row[0][1]:8.3f} {a_bis.n_solves:5d} "
-              f"{row[1][1]:8.3f} {len(a_bis.scheduled):9d} {a_bis.status:7s} {a_bis.rank_one}{same}")
+              f"{row[1][1]:8.3f} {a_warm.n_solves:6d} {row[2][1]:9.3f} {len(a_lin.scheduled):9d} "
+              f"{a_lin.status:7s} {a_lin.rank_one}{same}")
 
     # ---- 2. boundary feasibility problems
     cases = []
@@ -123,6 +197,10 @@ def main(argv=None) -> int:
         "objective=power": {"objective": "power"},
         "objective=none": {"objective": "none"},
         "no precheck": {"precheck": False},
+        "clarabel tol 1e-6 (gap), 1e-7 (feas)": {"settings": {"tol_gap_abs": 1e-6,
+                                                               "tol_gap_rel": 1e-6,
+                                                               "tol_feas": 1e-7}},
+        "clarabel qdldl (default: faer)": {"settings": {"direct_solve_method": "qdldl"}},
     }
     for name, kw in variants.items():
         ts, its, same = [], [], 0
@@ -136,17 +214,17 @@ def main(argv=None) -> int:
     pre = sum(1 for p in probs for j in range(K)
               if fast.quick_infeasible(p, tuple(correlation_order(p)[j:])) is not None)
     print(f" precheck rules out {pre} of {len(probs) * K} candidate sets without an SDP")
-    print(f"\n solves per slot: linear mean {np.mean(n_solves['linear']):.2f}, "
-          f"bisect mean {np.mean(n_solves['bisect']):.2f}")
-    print(f" slot time: linear median {np.median(slot_t['linear']):.3f} s p95 "
-          f"{pct(slot_t['linear'], 95):.3f} s; bisect median {np.median(slot_t['bisect']):.3f} s "
-          f"p95 {pct(slot_t['bisect'], 95):.3f} s")
+    print(f"\n solves per slot: " + ", ".join(f"{k} mean {np.mean(v):.2f}"
+                                              for k, v in n_solves.items()))
+    print(" slot time: " + "; ".join(f"{k} median {np.median(v):.3f} s p95 {pct(v, 95):.3f} s "
+                                     f"(sum ratio to linear {np.sum(v) / np.sum(slot_t['linear']):.2f})"
+                                     for k, v in slot_t.items()))
     print(f" span model per solve: real median {np.median(t_fast):.3f} s, complex median "
           f"{np.median(t_cplx):.3f} s; reference median {np.median(t_ref):.2f} s")
     print(f" recovered-beamformer max residual (verify.py) over slots: "
           f"{max(resid_bf) if resid_bf else float('nan'):.1e}")
 
-    best = "bisect" if np.median(slot_t["bisect"]) <= np.median(slot_t["linear"]) else "linear"
+    best = "linear"                 # what the runner (cosim.simulate) calls: the production path
     speedup = float(np.sum(t_ref) / np.sum(t_fast))
     max_res = max([r for r in resid if np.isfinite(r)] + resid_bf + [-np.inf])
     print(f"median_slot_s={np.median(slot_t[best]):.2f} p95_slot_s={pct(slot_t[best], 95):.2f} "

@@ -52,16 +52,11 @@ import pandas as pd
 
 from . import results
 from .errors import InputError
-from .frames import LocalFrame
 from .resources import resolve_flightplan
 from .scenario import Scenario, load_scenario
 
 _STREAM_CUE, _STREAM_RADAR, _STREAM_ALLOC, _STREAM_TRACKER = 1, 2, 3, 4
 
-
-def scenario_frame(sc: Scenario) -> LocalFrame:
-    g = sc.geometry
-    return LocalFrame(g.origin_lat_deg, g.origin_lon_deg, g.origin_alt_m)
 
 
 def _rng(seed: int, stream: int) -> np.random.Generator:
@@ -260,7 +255,7 @@ def record_flight(sc: Scenario, tlog_path: str | Path, *, duration_s: float,
     plan = resolve_flightplan(sc.eve.flightplan)
     wind = sc.eve.wind_ned_mps if any(sc.eve.wind_ned_mps) else None
     states = []
-    with TelemetryRecorder(scenario_frame(sc), tlog_path=tlog_path,
+    with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog_path,
                            mavlink_out=mavlink_out) as rec:
         for st in fly(plan, scenario=sc, aircraft=sc.eve.aircraft, wind_ned=wind,
                       turbulence=sc.eve.turbulence, seed=sc.seed, duration_s=duration_s,
@@ -290,8 +285,8 @@ def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
     ``duration_s`` bounds a live source (stop once the track covers it)."""
     from .mavlink import read_truth
     if Path(str(source)).is_file():
-        return read_truth(str(source), scenario_frame(sc), eve_sysid=eve_sysid)
-    return read_truth(str(source), scenario_frame(sc), eve_sysid=eve_sysid,
+        return read_truth(str(source), sc.geometry.frame(), eve_sysid=eve_sysid)
+    return read_truth(str(source), sc.geometry.frame(), eve_sysid=eve_sysid,
                       duration_s=duration_s)
 
 
@@ -353,7 +348,7 @@ def _scenario_from_args(args) -> Scenario:
 def _replay(states, sc: Scenario, conn: str, stop: threading.Event) -> None:
     """Stream recorded truth states to a live MAVLink link, paced to the wall clock."""
     from .mavlink import TelemetryRecorder
-    with TelemetryRecorder(scenario_frame(sc), mavlink_out=conn, realtime=True) as rec:
+    with TelemetryRecorder(sc.geometry.frame(), mavlink_out=conn, realtime=True) as rec:
         for st in states:
             if stop.is_set():
                 break
@@ -399,7 +394,7 @@ def run_command(args) -> int:
                 shutil.copyfile(src, tlog)
             else:
                 from .mavlink import TelemetryRecorder
-                with TelemetryRecorder(scenario_frame(sc), tlog_path=tlog) as rec:
+                with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog) as rec:
                     for st in track.states():
                         rec.record(st)
             frame_label = Path(src).stem if Path(src).is_file() else str(src)

@@ -16,13 +16,24 @@ STUDIES_DIR = ROOT / "studies"
 TEST_DATA_DIR = ROOT / "tests" / "data"
 
 
-def resolve_flightplan(name_or_path: str | os.PathLike) -> Path:
-    """A flight-plan path, or the stem of a file in ``flightplans/`` (``"s_turns"``)."""
+def resolve_library_file(name_or_path: str | os.PathLike, folder: Path, suffix: str,
+                         what: str) -> Path:
+    """A path, or the stem of a ``suffix`` file in the library ``folder``."""
     p = Path(name_or_path)
     if p.is_file():
         return p
-    for cand in (FLIGHTPLAN_DIR / p, FLIGHTPLAN_DIR / f"{p}.waypoints"):
+    for cand in (folder / p, folder / f"{p}{suffix}"):
         if cand.is_file():
             return cand
-    known = ", ".join(sorted(f.stem for f in FLIGHTPLAN_DIR.glob("*.waypoints")))
-    raise InputError(f"no such flight plan (library plans: {known})", source=str(name_or_path))
+    known = ", ".join(sorted(f.stem for f in folder.glob(f"*{suffix}")))
+    raise InputError(f"no such {what} (library: {known})", source=str(name_or_path))
+
+
+def resolve_flightplan(name_or_path: str | os.PathLike) -> Path:
+    """A flight-plan path, or the stem of a file in ``flightplans/`` (``"s_turns"``)."""
+    return resolve_library_file(name_or_path, FLIGHTPLAN_DIR, ".waypoints", "flight plan")
+
+
+def resolve_study(name_or_path: str | os.PathLike) -> Path:
+    """A study path, or the stem of a file in ``studies/`` (``"paper_fig4"``)."""
+    return resolve_library_file(name_or_path, STUDIES_DIR, ".toml", "study file")

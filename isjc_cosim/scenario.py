@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InputError
+from .frames import LocalFrame
 
 
 def _f(default, *, lo=None, hi=None, lo_open=False, choices=None, doc=""):
@@ -96,6 +97,10 @@ class GeometryParams:
         [120.0, 60.0], [160.0, -40.0], [90.0, -140.0], [-30.0, -170.0], [-140.0, -110.0],
         [-180.0, 20.0], [-120.0, 130.0], [0.0, 170.0], [80.0, 150.0], [200.0, 100.0],
     ], doc="q_k = [x_k, y_k, 0], ground-user positions [m]; K rows")
+
+    def frame(self) -> LocalFrame:
+        """The local ENU frame about the scenario origin."""
+        return LocalFrame(self.origin_lat_deg, self.origin_lon_deg, self.origin_alt_m)
 
 
 @dataclass

@@ -53,7 +53,7 @@ import pandas as pd
 
 from . import results
 from .errors import InputError
-from .resources import STUDIES_DIR
+from .resources import resolve_study
 from .scenario import Scenario, load_scenario, scenario_from_dict
 
 _STUDY_KEYS = ("name", "description", "scenario", "seed", "seeds", "slots", "figures")
@@ -190,18 +190,6 @@ def _flatten(d: dict, prefix: str = "") -> dict:
 
 
 # --------------------------------------------------------------------------- loading
-
-def resolve_study(name_or_path: str | os.PathLike) -> Path:
-    """A study path, or the stem of a file in ``studies/`` (``"paper_fig4"``)."""
-    p = Path(name_or_path)
-    if p.is_file():
-        return p
-    for cand in (STUDIES_DIR / p, STUDIES_DIR / f"{p}.toml"):
-        if cand.is_file():
-            return cand
-    known = ", ".join(sorted(f.stem for f in STUDIES_DIR.glob("*.toml")))
-    raise InputError(f"no such study file (library studies: {known})", source=str(name_or_path))
-
 
 def load_study(path: str | os.PathLike) -> Study:
     """Read and validate a study TOML; every error names the file and the key."""
@@ -596,16 +584,17 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
         raise RunsFailed(f"{len(errors)} of {len(specs)} runs failed (first: run {spec.run_id} "
                          f"{spec.params} replicate {spec.replicate}: {type(exc).__name__}: "
                          f"{exc}); the {len(tables[0])} finished runs are stored, "
-                         f"--resume retries the others", [s.run_id for s, _ in errors])
+                         f"--resume retries the others", [s.run_id for s, _ in errors], tables)
     return tables
 
 
 class RunsFailed(RuntimeError):
     """Some runs of a sweep raised; the others are stored (``run_ids``: the failed ones)."""
 
-    def __init__(self, message: str, run_ids: list[str]):
+    def __init__(self, message: str, run_ids: list[str], tables=None):
         super().__init__(message)
         self.run_ids = run_ids
+        self.tables = tables          # (runs, slots) of the finished runs
 
 
 # --------------------------------------------------------------------------- CLI
@@ -635,15 +624,19 @@ def sweep_command(args) -> int:
     n = len(study.replicates) * math.prod(len(v) for v in study.axes.values())
     print(f"study {study.name}: {n} runs -> {out}", file=sys.stderr)
     t0 = time.monotonic()
+    failed = None
     try:
         runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
                                 resume=args.resume, progress=progress)
     except RunsFailed as exc:
-        print(f"isjc-cosim: sweep incomplete: {exc}", file=sys.stderr)
-        return 1
+        failed = exc
+        runs, slots = exc.tables
     from . import plots
     written = plots.study_figures(study, runs, slots, out / "figures")
     print(format_study_table(runs))
     print(f"\n{len(runs)} runs in {time.monotonic() - t0:.1f} s; wrote {out / 'runs.parquet'}, "
           f"{out / 'slots.parquet'}, {len(written)} figure files in {out / 'figures'}")
+    if failed is not None:
+        print(f"isjc-cosim: sweep incomplete: {failed}", file=sys.stderr)
+        return 1
     return 0

@@ -34,11 +34,9 @@ def _tlog_path(name: str) -> Path:
 @pytest.fixture(scope="session")
 def scenario_frame():
     """The default scenario's LocalFrame (origin 49.5730 N, 11.0270 E, 280 m)."""
-    from isjc_cosim.frames import LocalFrame
     from isjc_cosim.scenario import Scenario
 
-    g = Scenario().geometry
-    return LocalFrame(g.origin_lat_deg, g.origin_lon_deg, g.origin_alt_m)
+    return Scenario().geometry.frame()
 
 
 @pytest.fixture(scope="session")

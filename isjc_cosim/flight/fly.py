@@ -26,7 +26,6 @@ from typing import Iterator
 import numpy as np
 
 from ..errors import InputError
-from ..frames import LocalFrame
 from ..resources import resolve_flightplan
 from ..scenario import Scenario, load_scenario
 from ..truth import TruthState
@@ -56,10 +55,6 @@ class _Leg:
     index: int = -1
 
 
-def scenario_frame(sc: Scenario) -> LocalFrame:
-    g = sc.geometry
-    return LocalFrame(g.origin_lat_deg, g.origin_lon_deg, g.origin_alt_m)
-
 
 class Flight:
     """One lockstep flight; iterate :meth:`states`.  :attr:`executor` holds the mission's
@@ -81,7 +76,7 @@ class Flight:
         sc = scenario if scenario is not None else Scenario()
         ev = sc.eve
         self.scenario = sc
-        self.frame = scenario_frame(sc)
+        self.frame = sc.geometry.frame()
         self.spec: AircraftSpec = resolve_aircraft(aircraft or ev.aircraft)
         self.rate_hz = float(rate_hz if rate_hz is not None else ev.telemetry_hz)
         if not 1.0 <= self.rate_hz <= 50.0:

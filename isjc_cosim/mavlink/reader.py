@@ -309,7 +309,7 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
     if frame is None:
         from ..scenario import Scenario
         g = Scenario().geometry
-        frame = LocalFrame(g.origin_lat_deg, g.origin_lon_deg, g.origin_alt_m)
+        frame = g.frame()
     if not (max_gap_s > 0 and timeout_s > 0):
         raise InputError("max_gap_s and timeout_s must be positive", key="max_gap_s")
     name = str(source)
@@ -420,7 +420,7 @@ def main(argv=None) -> int:
     try:
         from ..scenario import load_scenario
         g = load_scenario(args.scenario).geometry
-        frame = LocalFrame(g.origin_lat_deg, g.origin_lon_deg, g.origin_alt_m)
+        frame = g.frame()
 
         def _ready():
             print(f"listening on {args.source}", flush=True)

@@ -25,8 +25,7 @@ SEED = 2026
 
 
 def scenario_frame() -> LocalFrame:
-    g = Scenario().geometry
-    return LocalFrame(g.origin_lat_deg, g.origin_lon_deg, g.origin_alt_m)
+    return Scenario().geometry.frame()
 
 
 def main(out: Path = HERE) -> None:

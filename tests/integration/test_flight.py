@@ -110,10 +110,9 @@ def test_aerosonde_trims_and_flies_hands_off():
     from isjc_cosim.flight.aircraft import resolve_aircraft
     from isjc_cosim.flight.autopilot import Autopilot
     from isjc_cosim.flight.fdm import FlightDynamics
-    from isjc_cosim.flight.fly import scenario_frame
 
     spec = resolve_aircraft("aerosonde")
-    dyn = FlightDynamics(spec, scenario_frame(Scenario()))
+    dyn = FlightDynamics(spec, Scenario().geometry.frame())
     V, h = 23.0, 100.0
     dyn.initialise([0.0, 0.0, h], 0.0, V, spec.throttle0)
     ap = Autopilot(spec.gains, dyn.dt, throttle0=spec.throttle0, alpha0=spec.alpha0_rad)
@@ -181,8 +180,7 @@ def test_truth_covers_every_slot_instant_and_is_complete():
 
 
 def test_truth_geodetic_and_enu_agree():
-    from isjc_cosim.flight.fly import scenario_frame
-    frame = scenario_frame(Scenario())
+    frame = Scenario().geometry.frame()
     for s in list(fly("racetrack", duration_s=5.0))[::10]:
         enu = frame.geodetic_to_enu(s.lat_deg, s.lon_deg, s.alt_msl_m)
         assert np.allclose(enu, s.pos_enu, atol=1e-6)
@@ -232,12 +230,11 @@ def test_a_shipped_jsbsim_aircraft_flies_the_same_guidance():
 
 def test_tlog_reads_back_as_the_flown_truth(tmp_path):
     """What fly_command records is what fly() yields (through helper M's reader)."""
-    from isjc_cosim.flight.fly import scenario_frame
     from isjc_cosim.mavlink import read_truth
 
     out = tmp_path / "f8.tlog"
     assert cli_main(["fly", "figure8", "--out", str(out), "--duration", "20", "--rate", "20"]) == 0
-    track = read_truth(str(out), scenario_frame(Scenario()))
+    track = read_truth(str(out), Scenario().geometry.frame())
     st = list(fly("figure8", duration_s=20.0, rate_hz=20.0))
     assert len(track.t) == len(st) == 401
     assert np.max(np.abs(track.pos - np.array([s.pos_enu for s in st]))) < 1e-3

@@ -55,3 +55,19 @@ def test_separate_allocation_meets_slot_average_targets():
             s = score(a, p, p.h_be_hat)
             assert s["min_true_rate"] >= p.r_min * (1 - 1e-6)
             assert s["max_true_leakage"] <= p.r_leakage * (1 + 1e-6)
+
+
+def test_data_subslot_too_short_for_any_user_is_an_only_without_sdp():
+    """rho just below 1: R_min/(1-rho) exceeds every user's single-user capacity."""
+    from isjc_cosim.isjc.allocation.baseline import max_single_user_rate
+    p = make_slot_problems(1, 43, sense_fraction=(0.999999, 0.9999995))[0]
+    rho = sensing_share(p)
+    assert 0 < rho < 1
+    assert p.r_min / (1 - rho) > max_single_user_rate(p)
+
+    def no_sdp(*args, **kwargs):  # the bound must decide before any solve
+        raise AssertionError("an SDP was solved for a hopeless sub-slot")
+
+    a = allocate_separate(p, feasibility=no_sdp)
+    assert a.scheduled == () and a.rho == pytest.approx(rho)
+    assert predicted_mse(p, a.sensing_snr) <= p.mse_max * (1 + 1e-9)

@@ -145,3 +145,52 @@ def test_precheck_is_sound():
         assert fast.quick_infeasible(p, (0, 1, 2)) is not None
         r = fast.solve_feasibility_fast(p, (0, 1, 2), precheck=False)
         assert not r.feasible
+
+
+class PanicException(BaseException):
+    """Stand-in for ``pyo3_runtime.PanicException`` (a BaseException, not an Exception)."""
+
+
+def test_solver_panic_is_a_solver_failure(monkeypatch):
+    """Clarabel's Rust panics (e.g. "SVD error") end as solver_failed, in both models."""
+    import clarabel
+
+    import isjc_cosim.isjc.allocation.reference as ref
+    from isjc_cosim.isjc.allocation.scheduling import allocate
+
+    p = make_slot_problems(1, 4, n_users=3, array=(2, 2))[0]
+
+    def panic(*a, **k):
+        raise PanicException("SVD error")
+    monkeypatch.setattr(ref, "_solve", panic)
+    r = ref.solve_feasibility_reference(p, (0, 1, 2))
+    assert r.solver_failed and not r.feasible and "panic" in r.info["phase_one_status"]
+    assert allocate(p, method="reference").status == "solver_failed"
+
+    class PanickingSolver:
+        def __init__(self, *a, **k):
+            pass
+
+        def solve(self):
+            raise PanicException("SVD error")
+    monkeypatch.setattr(clarabel, "DefaultSolver", PanickingSolver)
+    rf = fast.solve_feasibility_fast(p, (0, 1, 2), precheck=False)
+    assert rf.solver_failed and not rf.feasible and "panic" in rf.status
+    assert allocate(p).status == "solver_failed"
+    # anything else deriving from BaseException still propagates
+    monkeypatch.setattr(ref, "_solve", lambda *a, **k: (_ for _ in ()).throw(KeyboardInterrupt()))
+    with pytest.raises(KeyboardInterrupt):
+        ref.solve_feasibility_reference(p, (0, 1, 2))
+
+
+def test_matrix_from_params_matches_the_basis_sum():
+    """The index fill used on the solver output equals X = sum_p x_p E_p."""
+    rng = np.random.default_rng(3)
+    for field in ("real", "complex"):
+        for r in (1, 4, 11):
+            E = fast._sym_basis(r, field)
+            x = rng.standard_normal((3, E.shape[0]))
+            np.testing.assert_array_equal(fast.matrix_from_params(x, r, field),
+                                          np.tensordot(x, E, axes=(1, 0)))
+            np.testing.assert_array_equal(fast.matrix_from_params(x[0], r, field),
+                                          np.tensordot(x[0], E, axes=(0, 0)))

@@ -171,3 +171,40 @@ def test_recovery_power_scan_when_c4_is_slack(problems):
         assert verify_allocation(p, users, *found).ok
     a = allocate(p, rng=np.random.default_rng(0))
     assert a.status == "optimal" and a.scheduled
+
+
+class MemoFeasibility:
+    """The real fast solver, each user set solved once (the searches below share it)."""
+
+    def __init__(self):
+        from isjc_cosim.isjc.allocation.fast import solve_feasibility_fast
+        self.solve, self.cache, self.calls = solve_feasibility_fast, {}, []
+
+    def __call__(self, problem, users, *, solver="clarabel"):
+        users = tuple(users)
+        self.calls.append(users)
+        if users not in self.cache:
+            self.cache[users] = self.solve(problem, users, solver=solver)
+        return self.cache[users]
+
+
+def test_warm_start_size_returns_the_plain_linear_answer():
+    """start_size (issue 7 warm scheduling) finds the same set as the search from all users,
+    from every starting size, and needs at most 2 solves when the hint is right."""
+    probs = (make_slot_problems(3, 41, array=(2, 2)) + make_slot_problems(3, 42, array=(3, 3))
+             + make_slot_problems(2, 43, array=(3, 3), n_users=6))
+    sizes = set()
+    for p in probs:
+        K = p.n_users
+        memo = MemoFeasibility()
+        plain = allocate(p, feasibility=memo, rng=np.random.default_rng(0))
+        n = len(plain.scheduled)
+        sizes.add(n)
+        for hint in [None, -1] + list(range(K + 2)):
+            memo.calls = []
+            a = allocate(p, feasibility=memo, rng=np.random.default_rng(0), start_size=hint)
+            assert a.scheduled == plain.scheduled, (hint, a.scheduled, plain.scheduled)
+            assert a.status == plain.status
+            if hint is not None and hint == n and 0 < n < K:
+                assert len(memo.calls) == 2          # the answer and the next larger set
+    assert len(sizes) >= 3                           # answers at several depths were tested

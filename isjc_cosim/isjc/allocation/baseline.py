@@ -48,6 +48,17 @@ def sensing_share(problem: SlotProblem) -> float:
     return float(rho) if rho <= 1.0 else math.inf
 
 
+def max_single_user_rate(problem: SlotProblem) -> float:
+    """Upper bound on any user's rate: log2(1 + p_max max_k ||h_k||^2 / sigma_k^2).
+
+    No beamformer does better (Cauchy-Schwarz, no interference, no AN), so a
+    time-scaled target R_min / (1 - rho) above it makes the sub-slot's problem
+    infeasible without any SDP (and keeps 2^(R_min/(1-rho)) from overflowing).
+    """
+    g = float(np.max(np.sum(np.abs(problem.h_users) ** 2, axis=1)))
+    return math.log2(1.0 + problem.p_max * g / problem.sigma_k2)
+
+
 def communication_problem(problem: SlotProblem, rho: float) -> SlotProblem:
     """The 1 - rho sub-slot's problem: targets time-scaled, C4 dropped (mse_max = inf)."""
     f = 1.0 - rho
@@ -65,6 +76,9 @@ def allocate_separate(problem: SlotProblem, *, solver: str = "clarabel", method:
     if not math.isfinite(rho) or rho >= 1.0:
         a = an_only(problem)
         rho_used = 1.0
+    elif problem.r_min / (1.0 - rho) > max_single_user_rate(problem):
+        a = an_only(problem)  # the short data sub-slot cannot carry R_min for anyone
+        rho_used = rho
     else:
         a = schedule(communication_problem(problem, rho), solver=solver, method=method,
                      search=search, rng=rng, feasibility=feasibility)

@@ -197,9 +197,33 @@ def _coeffs(V: np.ndarray, field: str) -> np.ndarray:
     return np.einsum("...il,pli->...p", V, E).real
 
 
+@lru_cache(maxsize=64)
+def _param_index(r: int, field: str):
+    """Positions of the parameters of :func:`_sym_basis` in X: (rows, cols, is_imag)."""
+    ii, jj, im = list(range(r)), list(range(r)), [False] * r
+    for i in range(r):
+        for l in range(i + 1, r):
+            ii.append(i)
+            jj.append(l)
+            im.append(False)
+            if field == "complex":
+                ii.append(i)
+                jj.append(l)
+                im.append(True)
+    return np.array(ii), np.array(jj), np.array(im)
+
+
 def matrix_from_params(x: np.ndarray, r: int, field: str) -> np.ndarray:
-    """X = sum_p x_p E_p."""
-    return np.tensordot(x, _sym_basis(r, field), axes=(0, 0))
+    """X = sum_p x_p E_p, filled by index (stacked: x (..., n_par) -> X (..., r, r))."""
+    x = np.asarray(x, float)
+    ii, jj, im = _param_index(r, field)
+    X = np.zeros(x.shape[:-1] + (r, r), complex)
+    re = ~im                                   # each (i, l) once among the real parts
+    X[..., ii[re], jj[re]] = x[..., re]
+    X[..., ii[im], jj[im]] += 1j * x[..., im]
+    off = ii != jj
+    X[..., jj[off & re], ii[off & re]] = np.conj(X[..., ii[off & re], jj[off & re]])
+    return X
 
 
 @lru_cache(maxsize=128)
@@ -386,7 +410,13 @@ def _run_clarabel(cd: ConicData, settings: dict | None):
     cones = [clarabel.NonnegativeConeT(cd.n_lin)] + [clarabel.PSDTriangleConeT(n)
                                                        for n in cd.psd_dims]
     P = sp.csc_matrix((cd.A.shape[1], cd.A.shape[1]))
-    sol = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st).solve()
+    try:
+        sol = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st).solve()
+    except BaseException as exc:  # noqa: B036 -- a Rust panic derives from BaseException
+        from .reference import is_solver_panic
+        if is_solver_panic(exc):
+            return None, f"solver_panic: {exc}", "unknown", 0
+        raise
     status = str(sol.status)
     if status in ("Solved", "AlmostSolved"):
         return np.asarray(sol.x), status, "feasible", sol.iterations
@@ -504,8 +534,8 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
                                  solver_failed=verdict == "failed")
     r, m, Bas = cd.r, cd.m, cd.B
     n2 = _sym_basis(r, cd.field).shape[0]
-    Xs = [matrix_from_params(x[j * n2:(j + 1) * n2], r, cd.field) for j in range(m + 1)]
-    Ws = np.stack([problem.p_max * (Bas @ X @ Bas.conj().T) for X in Xs])
+    Xs = matrix_from_params(x[:(m + 1) * n2].reshape(m + 1, n2), r, cd.field)
+    Ws = problem.p_max * (Bas @ Xs @ Bas.conj().T)
     Ws = 0.5 * (Ws + np.conj(np.swapaxes(Ws, -1, -2)))
     info["lambda"] = x[(m + 1) * n2:(m + 1) * n2 + m].copy()
     return FeasibilityResult(users=users, feasible=True, W_users=Ws[:m], W_e=Ws[m],

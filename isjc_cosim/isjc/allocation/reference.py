@@ -168,6 +168,15 @@ def build_model(problem: SlotProblem, users, *, margin: float = MODEL_MARGIN,
     return prob, X, Xe, (s if phase_one else None)
 
 
+def is_solver_panic(exc: BaseException) -> bool:
+    """True for a Rust panic surfacing from Clarabel (``pyo3_runtime.PanicException``).
+
+    PyO3 derives it from ``BaseException`` (not ``Exception``), so ``except Exception``
+    misses it; seen as "SVD error" inside Clarabel on hard infeasible slots.
+    """
+    return type(exc).__name__ == "PanicException"
+
+
 def _run(prob, solver, verbose):
     import cvxpy as cp
     try:
@@ -177,6 +186,10 @@ def _run(prob, solver, verbose):
         return f"solver_error: {str(exc).splitlines()[0]}"
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:  # numerical trouble
         return f"error: {exc}"
+    except BaseException as exc:  # noqa: B036 -- only a solver panic, anything else re-raised
+        if is_solver_panic(exc):
+            return f"solver_panic: {str(exc).splitlines()[0] if str(exc) else 'panic'}"
+        raise
 
 
 def solve_feasibility_reference(problem: SlotProblem, users, *, solver: str = "clarabel",

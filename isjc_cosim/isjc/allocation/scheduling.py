@@ -106,12 +106,21 @@ def an_only(problem: SlotProblem, status: str = "an_only", **kw) -> Allocation:
 
 def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "fast",
              search: str = "linear", rng: np.random.Generator | None = None,
-             feasibility: Callable | None = None) -> Allocation:
+             feasibility: Callable | None = None, start_size: int | None = None) -> Allocation:
     """The ISJC allocation of one slot: correlation scheduling over (17) (module docstring).
 
     ``search="bisect"`` bisects over the fixed de-selection order (feasibility only
     improves as users are removed); in both searches a set whose recovered beamformers
     fail verification counts as infeasible (recorded in ``verify_failures``).
+
+    ``start_size`` (linear search only; e.g. the previous slot's scheduled count) is a
+    warm start along the same de-selection order: the set of the ``start_size`` users
+    with the lowest correlation is tried first; if it is feasible, users are added back
+    (highest correlation last) until the next larger set fails, otherwise users are
+    de-selected as usual.  Feasibility is monotone along the order, so this returns the
+    set the plain search from all users returns (the largest feasible prefix removal);
+    only a verification failure or solver failure on a set the plain search would not
+    have tried can make them differ.  ``None`` (default) or ``>= K``: start from all users.
     """
     if search not in SEARCHES:
         raise InputError(f"unknown search {search!r} (expected one of {SEARCHES})")
@@ -162,7 +171,25 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
         return tried[j]
 
     found = None
-    if search == "linear":
+    j0 = 0 if start_size is None else min(max(K - int(start_size), 0), K - 1)
+    if search == "linear" and j0 > 0:
+        ok, payload = attempt(j0)
+        if ok and not failed_solver:          # grow: add users back while still feasible
+            found = payload
+            for j in range(j0 - 1, -1, -1):
+                ok, p = attempt(j)
+                if failed_solver or not ok:
+                    break
+                found = p
+        elif not failed_solver:               # shrink: the plain search from j0 on
+            for j in range(j0 + 1, K):
+                ok, payload = attempt(j)
+                if failed_solver:
+                    break
+                if ok:
+                    found = payload
+                    break
+    elif search == "linear":
         for j in range(K):
             ok, payload = attempt(j)
             if failed_solver:
@@ -206,11 +233,15 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
 
 def allocate(problem: SlotProblem, *, scheme: str = "isjc", solver: str = "clarabel",
              method: str = "fast", search: str = "linear", rng: np.random.Generator | None = None,
-             feasibility: Callable | None = None) -> Allocation:
-    """One slot's allocation: ``scheme="isjc"`` (paper Sec. 4) or ``"separate"`` (baseline)."""
+             feasibility: Callable | None = None, start_size: int | None = None) -> Allocation:
+    """One slot's allocation: ``scheme="isjc"`` (paper Sec. 4) or ``"separate"`` (baseline).
+
+    ``start_size``: warm start of the ISJC linear search (see :func:`schedule`); the
+    separate-sensing baseline ignores it.
+    """
     if scheme == "isjc":
         return schedule(problem, solver=solver, method=method, search=search, rng=rng,
-                        feasibility=feasibility)
+                        feasibility=feasibility, start_size=start_size)
     if scheme == "separate":
         from .baseline import allocate_separate
         return allocate_separate(problem, solver=solver, method=method, search=search, rng=rng,
