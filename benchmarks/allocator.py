@@ -56,7 +56,7 @@ def recorded_problems(tlog: str, n: int, seed: int | None):
     from isjc_cosim.scenario import Scenario
 
     sc = Scenario() if seed is None else Scenario().replace(seed=seed)
-    track = read_truth(tlog, cosim.scenario_frame(sc))
+    track = read_truth(tlog, sc.geometry.frame())
     real, captured = scheduling.allocate, []
 
     def capture(problem, **kw):
@@ -100,6 +100,9 @@ def main(argv=None) -> int:
     ap.add_argument("--solver", default="clarabel", choices=("clarabel", "scs"))
     ap.add_argument("--tlog", default=str(ROOT / "tests" / "data" / "paper_intercept.tlog"),
                     help="recorded E-UAV trajectory (MAVLink tlog)")
+    ap.add_argument("--ref-scs", action="store_true",
+                    help="when the reference fails with Clarabel, let it decide with SCS "
+                         "(slow: minutes per K=10 solve at eps 1e-8)")
     ap.add_argument("--synthetic", action="store_true",
                     help="use make_slot_problems instead of the recorded trajectory")
     args = ap.parse_args(argv)
@@ -116,12 +119,14 @@ def main(argv=None) -> int:
             print(f"# NOTE: only {len(probs)} slots of {args.tlog} need an SDP (< {args.slots})")
             probs = None
     if probs is None:
+        args.seed = 7 if args.seed is None else args.seed
         print(f"# NOTE: falling back to synthetic problems make_slot_problems(seed={args.seed})")
         probs = make_slot_problems(args.slots, args.seed, n_users=args.users)
         hints = [None] * len(probs)
         src = f"make_slot_problems(seed={args.seed})"
     else:
-        src = f"recorded {Path(args.tlog).name} (scenario seed {args.seed})"
+        src = f"recorded {Path(args.tlog).name} (scenario seed "\
+              f"{'default' if args.seed is None else args.seed})"
     K = probs[0].n_users
     print(f"# {len(probs)} slot problems from {src}, K={K}, Nt={probs[0].n_tx}, "
           f"solver={args.solver}")
@@ -166,26 +171,36 @@ def main(argv=None) -> int:
 
     print("\n slot |S|  ref  fast  t_ref[s] t_fast[s] t_cplx[s] ratio  margin     resid_fast")
     t_ref, t_fast, t_cplx, agree, resid = [], [], [], [], []
+    ref_clarabel_failed = ref_failed = 0
     for i, users in cases:
         p = probs[i]
         t0 = time.perf_counter()
         rr = solve_feasibility_reference(p, users, solver=args.solver)
         t1 = time.perf_counter()
+        ref_clarabel_failed += int(rr.solver_failed and args.solver == "clarabel")
+        if rr.solver_failed and args.solver == "clarabel" and args.ref_scs:
+            # the straightforward model with its other solver (issue 5: SCS the
+            # alternative) decides; only Clarabel's failed attempt is timed (t_ref)
+            rr = solve_feasibility_reference(p, users, solver="scs")
+            rr.status = "scs:" + str(rr.status)
+        t1f = time.perf_counter()
         rf = fast.solve_feasibility_fast(p, users, solver=args.solver)
         t2 = time.perf_counter()
         rc = fast.solve_feasibility_fast(p, users, solver=args.solver, field="complex")
         t3 = time.perf_counter()
         t_ref.append(t1 - t0)
-        t_fast.append(t2 - t1)
+        t_fast.append(t2 - t1f)
         t_cplx.append(t3 - t2)
         agree.append(rr.feasible == rf.feasible and not rr.solver_failed)
+        ref_failed += int(rr.solver_failed)
         res = fast.sdr_residuals(p, users, rf.W_users, rf.W_e)["max"] if rf.feasible else np.nan
         if rf.feasible:
             resid.append(res)
         print(f" {i:4d} {len(users):3d} {'F' if rr.feasible else '-':>4} {'F' if rf.feasible else '-':>5}"
-              f" {t1 - t0:9.2f} {t2 - t1:9.3f} {t3 - t2:9.3f} {(t1 - t0) / (t2 - t1):6.0f}"
+              f" {t1 - t0:9.2f} {t2 - t1f:9.3f} {t3 - t2:9.3f} {(t1 - t0) / (t2 - t1f):6.0f}"
               f" {rf.info.get('margin', np.nan):+.2e} {res:+.2e}"
               f"{'' if rc.feasible == rf.feasible else ' REAL/COMPLEX MISMATCH'}"
+              f"{' (reference: ' + rr.status + ')' if rr.status.startswith('scs:') else ''}"
               f"{'' if agree[-1] else ' DISAGREE ' + rr.status}")
 
     # ---- 3. levers on the same boundary problems (fast path only)
@@ -197,9 +212,10 @@ def main(argv=None) -> int:
         "objective=power": {"objective": "power"},
         "objective=none": {"objective": "none"},
         "no precheck": {"precheck": False},
-        "clarabel tol 1e-6 (gap), 1e-7 (feas)": {"settings": {"tol_gap_abs": 1e-6,
-                                                               "tol_gap_rel": 1e-6,
-                                                               "tol_feas": 1e-7}},
+        "clarabel tol 1e-8 (Clarabel default)": {"settings": {"tol_gap_abs": 1e-8,
+                                                               "tol_gap_rel": 1e-8,
+                                                               "tol_feas": 1e-8}},
+        "no early infeasibility stop": {"early_stop": False},
         "clarabel qdldl (default: faer)": {"settings": {"direct_solve_method": "qdldl"}},
     }
     for name, kw in variants.items():
@@ -214,7 +230,7 @@ def main(argv=None) -> int:
     pre = sum(1 for p in probs for j in range(K)
               if fast.quick_infeasible(p, tuple(correlation_order(p)[j:])) is not None)
     print(f" precheck rules out {pre} of {len(probs) * K} candidate sets without an SDP")
-    print(f"\n solves per slot: " + ", ".join(f"{k} mean {np.mean(v):.2f}"
+    print("\n solves per slot: " + ", ".join(f"{k} mean {np.mean(v):.2f}"
                                               for k, v in n_solves.items()))
     print(" slot time: " + "; ".join(f"{k} median {np.median(v):.3f} s p95 {pct(v, 95):.3f} s "
                                      f"(sum ratio to linear {np.sum(v) / np.sum(slot_t['linear']):.2f})"
@@ -224,6 +240,11 @@ def main(argv=None) -> int:
     print(f" recovered-beamformer max residual (verify.py) over slots: "
           f"{max(resid_bf) if resid_bf else float('nan'):.1e}")
 
+    print(f" reference: Clarabel failed on {ref_clarabel_failed} of {len(cases)}"
+          f"{' (then SCS decided)' if args.ref_scs else ''}; no reference verdict on "
+          f"{ref_failed} (counted as disagreement); "
+          f"agreement where the reference decided: "
+          f"{np.sum(agree) / max(len(cases) - ref_failed, 1):.2f}")
     best = "linear"                 # what the runner (cosim.simulate) calls: the production path
     speedup = float(np.sum(t_ref) / np.sum(t_fast))
     max_res = max([r for r in resid if np.isfinite(r)] + resid_bf + [-np.inf])

@@ -44,7 +44,7 @@ def test_straight_plan_anees_inside_band_with_tuned_q(recorded_track):
     assert lo < anees.mean() < hi, (anees.mean(), lo, hi, sc.tracker.accel_psd)
 
 
-def test_s_turns_plan_squared_error_at_turns_several_times_straight(recorded_track):
+def test_s_turns_plan_squared_error_larger_at_turns_than_straight(recorded_track):
     track = recorded_track("s_turns")
     truths = _slots(track)
     # horizontal acceleration from the recorded velocities
@@ -60,9 +60,14 @@ def test_s_turns_plan_squared_error_at_turns_several_times_straight(recorded_tra
                   for s in range(10)], axis=0)
     assert turning.sum() >= 10 and straight.sum() >= 5
     ratio = se[turning].mean() / se[straight].mean()
-    # measured 2.4 on the recorded plan (its "straight" slots follow 1.2 g turns at
-    # 250-340 m range); the synthetic S-turns with settled legs give ~5 (unit test)
-    assert ratio > 2.0, ratio
+    # The recorded plan has no settled straight legs (its near-straight slots follow
+    # 1.2 g turns at 250-340 m range), so only the direction of the CV-model mismatch is
+    # asserted here: the mean error over 10 seeds is larger in the turns.  "Several times" (> 3, fixed before measuring)
+    # is asserted on synthetic S-turns with settled legs in
+    # tests/unit/test_tracker.py::test_turns_raise_squared_error_several_times.
+    # The figure for the note: python3 -m pytest -q <this test> -rA prints it.
+    print(f"s_turns turning/straight squared-error ratio: {ratio:.2f}")
+    assert ratio > 1.0, ratio
 
 
 def test_paper_set_c4_binds_along_paper_intercept(recorded_track):

@@ -171,6 +171,9 @@ def test_solver_panic_is_a_solver_failure(monkeypatch):
         def __init__(self, *a, **k):
             pass
 
+        def set_termination_callback(self, f):
+            pass
+
         def solve(self):
             raise PanicException("SVD error")
     monkeypatch.setattr(clarabel, "DefaultSolver", PanickingSolver)
@@ -194,3 +197,52 @@ def test_matrix_from_params_matches_the_basis_sum():
                                           np.tensordot(x, E, axes=(1, 0)))
             np.testing.assert_array_equal(fast.matrix_from_params(x[0], r, field),
                                           np.tensordot(x[0], E, axes=(0, 0)))
+
+
+def _clarabel_optimum(cd):
+    import clarabel
+    import scipy.sparse as sp
+
+    st = clarabel.DefaultSettings()
+    st.verbose = False
+    cones = [clarabel.NonnegativeConeT(cd.n_lin)] + [clarabel.PSDTriangleConeT(n)
+                                                       for n in cd.psd_dims]
+    P = sp.csc_matrix((cd.A.shape[1], cd.A.shape[1]))
+    sol = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st).solve()
+    assert str(sol.status) == "Solved"
+    return float(np.asarray(sol.x)[cd.margin_index]), np.asarray(sol.z)
+
+
+def test_margin_dual_bound_is_weak_duality_and_tight():
+    """The early-stop certificate never exceeds -t* (any dual point) and reaches it at the
+    dual optimum (strong duality), for feasible and infeasible sets alike."""
+    rng = np.random.default_rng(5)
+    for i, p in enumerate(make_slot_problems(4, 12, n_users=4)):
+        p = dataclasses.replace(p, r_min=[5.0, 12.5][i % 2])
+        cd = fast.build_conic(p, (0, 1, 2, 3))
+        t_opt, z = _clarabel_optimum(cd)
+        lb = fast.margin_dual_bound(cd, z, p, t_floor=-1.0)
+        assert lb <= -t_opt + 1e-7
+        assert lb >= -t_opt - 1e-5
+        for _ in range(5):                                    # arbitrary (non-optimal) duals
+            zz = z * rng.uniform(0.5, 1.5, z.size) + 0.01 * rng.standard_normal(z.size)
+            assert fast.margin_dual_bound(cd, zz, p, t_floor=-1.0) <= -t_opt + 1e-7
+
+
+def test_early_infeasibility_stop_keeps_the_verdict():
+    """early_stop (default) returns the full solve's verdict; infeasible ones certified."""
+    certified = 0
+    for i, p in enumerate(make_slot_problems(6, 13, n_users=4)):
+        p = dataclasses.replace(p, r_min=[6.0, 12.0, 13.0][i % 3])
+        users = (0, 1, 2, 3)
+        full = fast.solve_feasibility_fast(p, users, early_stop=False, precheck=False)
+        early = fast.solve_feasibility_fast(p, users, precheck=False)
+        assert not full.solver_failed and not early.solver_failed
+        assert early.feasible == full.feasible, (i, full.info.get("margin"))
+        if early.info.get("certified_infeasible"):
+            certified += 1
+            assert full.info["margin"] < 0
+            assert early.info["iterations"] < full.info["iterations"]
+        if full.feasible:
+            np.testing.assert_allclose(early.W_e, full.W_e)
+    assert certified >= 1

@@ -60,6 +60,7 @@ __all__ = [
     "solve_feasibility_fast",
     "quick_infeasible",
     "sdr_residuals",
+    "margin_dual_bound",
 ]
 
 
@@ -400,29 +401,102 @@ def build_conic(problem: SlotProblem, users, *, solver: str = "clarabel",
 
 # --------------------------------------------------------------------------- solvers
 
-def _run_clarabel(cd: ConicData, settings: dict | None):
+def _project_dual_cone(cd: ConicData, z: np.ndarray, solver: str = "clarabel") -> np.ndarray:
+    """Nearest point of K* = K (R_+ x PSD cones, scaled triangle vectors) to ``z``."""
+    out = np.empty_like(z)
+    out[:cd.n_lin] = np.clip(z[:cd.n_lin], 0.0, None)
+    o = cd.n_lin
+    for n in cd.psd_dims:
+        k = n * (n + 1) // 2
+        ii, jj, sc = _tri_index(n, solver)
+        M = np.zeros((n, n))
+        M[ii, jj] = z[o:o + k] / sc
+        M[jj, ii] = z[o:o + k] / sc
+        lam, V = np.linalg.eigh(M)
+        M = (V * np.clip(lam, 0.0, None)) @ V.T
+        out[o:o + k] = M[ii, jj] * sc
+        o += k
+    return out
+
+
+def margin_dual_bound(cd: ConicData, z: np.ndarray, problem: SlotProblem, *,
+                      solver: str = "clarabel", t_floor: float = 0.0) -> float:
+    """Certified lower bound on -t over the margin problem's points with t >= t_floor.
+
+    Weak duality with any dual point: for z~ in K* (``z`` projected) and r = q + A^T z~,
+    every feasible x has q.x = r.x - b.z~ + z~.s >= r.x - b.z~; r.x is bounded below
+    exactly on the bounded feasible set (sum tr X <= 1, X PSD: sum_j tr(R_j X_j) >=
+    min(0, min_j lambda_min(R_j)); 0 <= lambda_k <= c3 + Gamma_e from the C3 LMI's
+    corner; t_floor <= t <= 1).  A result > -t_floor proves t* < t_floor, i.e. the
+    user set is infeasible, whatever the iterate ``z`` is (exact, no solver tolerance).
+    """
+    zt = _project_dual_cone(cd, np.asarray(z, float), solver)
+    r = cd.q + cd.A.T @ zt
+    m, rr = cd.m, cd.r
+    E = _sym_basis(rr, cd.field)
+    npar = E.shape[0]
+    nrm = np.einsum("pij,pij->p", E.conj(), E).real          # tr(E_p E_p)
+    R = matrix_from_params(r[:(m + 1) * npar].reshape(m + 1, npar) / nrm, rr, cd.field)
+    lmin = float(np.linalg.eigvalsh(R)[:, 0].min())
+    lam_max = cd.scale["c3"] + problem.gamma_leak
+    r_lam = r[(m + 1) * npar:(m + 1) * npar + m]
+    r_t = float(r[cd.margin_index])
+    return float(-cd.b @ zt + min(0.0, lmin) + np.minimum(r_lam, 0.0).sum() * lam_max
+                 + min(t_floor * r_t, r_t))
+
+
+def _early_stop(info) -> bool:
+    """Clarabel termination callback: stop once the iterate looks clearly infeasible
+    (both cost estimates say t < 0 and the dual residual is small against them); the
+    verdict is then only accepted with a certificate (:func:`margin_dual_bound`)."""
+    return (info.iterations >= 4 and info.cost_primal > 0.0 and info.cost_dual > 0.0
+            and info.res_dual < 0.5 * info.cost_dual)
+
+
+#: Clarabel settings of the fast path (overridden key by key by ``settings=``): duality gap
+#: 1e-6 and feasibility 1e-7 instead of 1e-8 -- measured 9 % less slot time, same scheduled
+#: sets and numpy residuals <= 1e-6 (the model is tightened by MODEL_MARGIN = 1e-5, so the
+#: looser stop cannot push a verified beamformer past VERIFY_TOL); faer (Clarabel's
+#: default) is 2x faster than qdldl here.
+CLARABEL_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7}
+
+
+def _run_clarabel(cd: ConicData, settings: dict | None, certify=None):
+    """Solve with Clarabel.  ``certify(z) -> bool`` (margin form only) enables the early
+    infeasibility stop: when the callback fires and ``certify`` proves t* < 0 the verdict
+    is "infeasible"; otherwise the problem is solved again to the end."""
     import clarabel
 
     st = clarabel.DefaultSettings()
     st.verbose = False
-    for k, v in (settings or {}).items():
+    for k, v in {**CLARABEL_SETTINGS, **(settings or {})}.items():
         setattr(st, k, v)
     cones = [clarabel.NonnegativeConeT(cd.n_lin)] + [clarabel.PSDTriangleConeT(n)
                                                        for n in cd.psd_dims]
     P = sp.csc_matrix((cd.A.shape[1], cd.A.shape[1]))
+    extra = 0
     try:
-        sol = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st).solve()
+        solver = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st)
+        if certify is not None:
+            solver.set_termination_callback(_early_stop)
+        sol = solver.solve()
+        if str(sol.status) == "CallbackTerminated":
+            if certify(np.asarray(sol.z)):
+                return None, "DualCertificate", "infeasible", sol.iterations
+            extra = sol.iterations                # not proven: solve to the end
+            sol = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st).solve()
     except BaseException as exc:  # noqa: B036 -- a Rust panic derives from BaseException
         from .reference import is_solver_panic
         if is_solver_panic(exc):
-            return None, f"solver_panic: {exc}", "unknown", 0
+            return None, f"solver_panic: {exc}", "unknown", extra
         raise
     status = str(sol.status)
+    iters = sol.iterations + extra
     if status in ("Solved", "AlmostSolved"):
-        return np.asarray(sol.x), status, "feasible", sol.iterations
+        return np.asarray(sol.x), status, "feasible", iters
     if status in ("PrimalInfeasible", "AlmostPrimalInfeasible"):
-        return None, status, "infeasible", sol.iterations
-    return np.asarray(sol.x), status, "unknown", sol.iterations
+        return None, status, "infeasible", iters
+    return np.asarray(sol.x), status, "unknown", iters
 
 
 def _run_scs(cd: ConicData, settings: dict | None):
@@ -467,7 +541,8 @@ def quick_infeasible(problem: SlotProblem, users, *, tau: float | None = None) -
 def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarabel",
                            objective: str | None = None, settings: dict | None = None,
                            precheck: bool = True, field: str = "auto",
-                           margin_tol: float = 1e-9) -> FeasibilityResult:
+                           margin_tol: float = 1e-9, early_stop: bool = True
+                           ) -> FeasibilityResult:
     """Exact fixed-user-set feasibility of (17) on the span-reduced conic model.
 
     Parameters
@@ -482,6 +557,11 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
         or "none" (pure feasibility).
     field : "auto" (real symmetric X when the channels allow it, see module doc),
         "real" or "complex".
+    early_stop : Clarabel, margin form: stop the interior point method as soon as the
+        iterate looks infeasible and accept "infeasible" only with a weak-duality
+        certificate t* < -margin_tol (:func:`margin_dual_bound`; status
+        ``DualCertificate``); if the certificate fails the problem is solved to the end.
+        Feasible sets are always solved to full accuracy (recovery needs the W's).
 
     Returns
     -------
@@ -510,8 +590,13 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
                                  info={"tau": tau})
     cd = build_conic(problem, users, solver=solver, objective=objective, tau=tau, field=field)
     t1 = time.perf_counter()
-    run = _run_clarabel if solver == "clarabel" else _run_scs
-    x, status, verdict, iters = run(cd, settings)
+    if solver == "clarabel":
+        def certify(z):
+            return margin_dual_bound(cd, z, problem, t_floor=-margin_tol) > margin_tol
+        use = early_stop and cd.margin_index is not None
+        x, status, verdict, iters = _run_clarabel(cd, settings, certify if use else None)
+    else:
+        x, status, verdict, iters = _run_scs(cd, settings)
     t2 = time.perf_counter()
     info = {"r": cd.r, "field": cd.field, "tau": tau, "iterations": iters, "build_s": t1 - t0,
             "solver_s": t2 - t1, "solver": solver}
@@ -524,6 +609,8 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
                 verdict = "failed"        # measured: inaccurate SCS margins can have the wrong sign
             else:
                 verdict = "feasible" if t_opt >= -margin_tol else "infeasible"
+        elif verdict == "infeasible" and status == "DualCertificate":
+            info["certified_infeasible"] = True   # early stop, proven by weak duality
         else:
             verdict = "failed"
     elif verdict in ("unknown", "inaccurate"):
