@@ -17,13 +17,13 @@ import time
 
 from isjc_cosim.flight.aircraft import resolve_aircraft
 from isjc_cosim.flight.fdm import FlightDynamics
-from isjc_cosim.flight.fly import RUN_IN_S, Flight, scenario_frame
+from isjc_cosim.flight.fly import RUN_IN_S, Flight
 from isjc_cosim.scenario import Scenario
 
 
 def bare_jsbsim_rtf(seconds: float, fdm_hz: float) -> float:
     sc = Scenario()
-    dyn = FlightDynamics(resolve_aircraft(sc.eve.aircraft), scenario_frame(sc), fdm_hz=fdm_hz)
+    dyn = FlightDynamics(resolve_aircraft(sc.eve.aircraft), sc.geometry.frame(), fdm_hz=fdm_hz)
     dyn.initialise([0.0, 0.0, 100.0], 0.0, 23.0, 0.7)
     n = int(seconds * fdm_hz)
     t0 = time.perf_counter()

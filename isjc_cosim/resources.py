@@ -17,7 +17,7 @@ TEST_DATA_DIR = ROOT / "tests" / "data"
 
 
 def resolve_library_file(name_or_path: str | os.PathLike, folder: Path, suffix: str,
-                         what: str) -> Path:
+                         what: str, kinds: str) -> Path:
     """A path, or the stem of a ``suffix`` file in the library ``folder``."""
     p = Path(name_or_path)
     if p.is_file():
@@ -26,14 +26,14 @@ def resolve_library_file(name_or_path: str | os.PathLike, folder: Path, suffix: 
         if cand.is_file():
             return cand
     known = ", ".join(sorted(f.stem for f in folder.glob(f"*{suffix}")))
-    raise InputError(f"no such {what} (library: {known})", source=str(name_or_path))
+    raise InputError(f"no such {what} (library {kinds}: {known})", source=str(name_or_path))
 
 
 def resolve_flightplan(name_or_path: str | os.PathLike) -> Path:
     """A flight-plan path, or the stem of a file in ``flightplans/`` (``"s_turns"``)."""
-    return resolve_library_file(name_or_path, FLIGHTPLAN_DIR, ".waypoints", "flight plan")
+    return resolve_library_file(name_or_path, FLIGHTPLAN_DIR, ".waypoints", "flight plan", "plans")
 
 
 def resolve_study(name_or_path: str | os.PathLike) -> Path:
     """A study path, or the stem of a file in ``studies/`` (``"paper_fig4"``)."""
-    return resolve_library_file(name_or_path, STUDIES_DIR, ".toml", "study file")
+    return resolve_library_file(name_or_path, STUDIES_DIR, ".toml", "study file", "studies")

@@ -13,7 +13,7 @@
   aero/bi2vel = b/(2V) and aero/ci2vel = c/(2V), exactly as in the book's eq. (4.14)-(4.15).
 
   This file is generated: edit aerosonde.xml.in and run make_aerosonde.py (which
-  tabulates the nonlinear lift and drag curves).  See docs/parts/flight-model.md.
+  tabulates the nonlinear lift and drag curves).  See docs/model.md.
 -->
 <fdm_config name="aerosonde" version="2.0" release="ALPHA">
   <fileheader>

@@ -20,7 +20,7 @@ same loops fly our Aerosonde and any JSBSim aircraft with the standard FCS input
 
 Signs follow JSBSim (positive elevator nose down, positive aileron roll right, positive
 rudder nose left as in c172x and Beard).  Integrators stop while their output saturates.
-Gains: :class:`AutopilotGains` (values and reasoning in ``docs/parts/flight-calibration.md``).
+Gains: :class:`AutopilotGains` (values and reasoning in ``docs/calibration.md``).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ One :class:`FlightDynamics` owns one ``jsbsim.FGFDMExec``.  It is stepped at the
 (default 100 Hz, so that the 10, 20, 25 and 50 Hz telemetry instants and every 1 s slot
 instant fall exactly on FDM steps).
 
-Environment (``docs/parts/flight-calibration.md``):
+Environment (``docs/calibration.md``):
 
 * steady wind: ``atmosphere/wind-{north,east,down}-fps`` (the velocity of the air mass,
   towards north / east / down);

@@ -31,7 +31,7 @@ G0 = 9.80665
 
 @dataclass
 class GuidanceParams:
-    """Lateral guidance settings (``docs/parts/flight-calibration.md``)."""
+    """Lateral guidance settings (``docs/calibration.md``)."""
 
     bank_limit_deg: float = 50.0    #: |phi_cmd| limit [deg]
     l1_period_s: float = 12.0       #: L1 period T [s]

@@ -25,7 +25,7 @@ Frames of navigation rows: 0 global (altitude MSL), 3 global relative altitude
 from home, axes of the tangent plane at home).  Every position becomes local ENU about
 the scenario origin (:class:`isjc_cosim.frames.LocalFrame`), z = metres above the
 origin's ground level.  The defaults and the execution rules are documented in
-``docs/parts/flightplans-calibration.md``.
+``docs/calibration.md``.
 """
 
 from __future__ import annotations
@@ -437,7 +437,7 @@ def _closest_on_segment(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[fl
 class MissionExecutor:
     """Sequencer of a :class:`Mission`: which leg or loiter to fly at each guidance step.
 
-    Rules (``docs/parts/flightplans-calibration.md``):
+    Rules (``docs/calibration.md``):
 
     * NAV_WAYPOINT is reached when the horizontal distance falls within its acceptance
       radius, or when the aircraft crosses the plane through the waypoint perpendicular to

@@ -88,7 +88,7 @@ def measurement_jacobian(alpha, q_b, fc: float) -> np.ndarray:
 class SensingConstants:
     """c_tau [s^2], c_nu [Hz^2], c_theta [rad^2], c_phi [rad^2] of sigma_i^2 = c_i / SNR (Sec. 3.1).
 
-    Two named sets (docs/parts/isjc-calibration.md):
+    Two named sets (docs/calibration.md):
 
     ``crb``
         Cramer-Rao bounds of a stated waveform and the receive UPA: AN with a flat

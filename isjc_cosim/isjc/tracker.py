@@ -260,7 +260,7 @@ def c4_steady_state(scenario, q_e, v_e, mse_max: float, consts: SensingConstants
     the SNR of the whole power on a perfect beam (16 p_max kappa).  Returns the final
     slot's required SNR ``s_min``, the cap ``s_max``, the AN power a perfectly aimed MRT
     beam needs (``p_needed_w``), and Tr(C_pred), Tr(C_hat).  Used for the calibration of
-    the ``paper`` set (docs/parts/isjc-calibration.md).
+    the ``paper`` set (docs/calibration.md).
     """
     consts = consts or SensingConstants.from_scenario(scenario)
     sy = scenario.system
@@ -406,7 +406,7 @@ def c4_power_table(scenario, truths, mse_values=(5, 8, 11, 14, 17, 20, 23, 26),
     For each slot's true position and velocity, :func:`c4_steady_state` without a power
     cap; reports the median and quartiles of the power a perfectly aimed MRT beam needs
     [W], the median s_min, and the share of slots where 0 < p_needed < p_max (C4 binds
-    and is attainable).  The calibration table of docs/parts/isjc-calibration.md.
+    and is attainable).  The calibration table of docs/calibration.md.
     """
     p_max = scenario.system.p_max_w
     rows = []

@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from isjc_cosim.flight.fly import fly, scenario_frame
+from isjc_cosim.flight.fly import fly
 from isjc_cosim.mavlink import TelemetryRecorder
 from isjc_cosim.scenario import Scenario
 
@@ -26,7 +26,7 @@ DURATION_S, RATE_HZ = 92.0, 10.0
 def record(plan: str, out: Path, scenario: Scenario | None = None) -> Path:
     sc = scenario or Scenario()
     path = out / f"{plan}.tlog"
-    with TelemetryRecorder(scenario_frame(sc), tlog_path=path) as rec:
+    with TelemetryRecorder(sc.geometry.frame(), tlog_path=path) as rec:
         for state in fly(plan, scenario=sc, duration_s=DURATION_S, rate_hz=RATE_HZ):
             rec.record(state)
     return path

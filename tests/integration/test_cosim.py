@@ -38,7 +38,7 @@ def _track(n=10, turn_from=None, t0=3.0):
             dt = ti - turn_from
             pos[i, 1] += 0.5 * 8.0 * dt * dt
             vel[i, 1] += 8.0 * dt
-    return TruthTrack(t, pos, vel, cosim.scenario_frame(sc), source="synthetic")
+    return TruthTrack(t, pos, vel, sc.geometry.frame(), source="synthetic")
 
 
 def test_allocation_is_causal():
@@ -107,7 +107,7 @@ def test_run_default_writes_every_output(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert tuple(summary) == results.SUMMARY_KEYS and summary["slots"] == 8
     assert summary["mse_max"] == 14.0
-    track = read_truth(out / "telemetry.tlog", cosim.scenario_frame(Scenario()))
+    track = read_truth(out / "telemetry.tlog", Scenario().geometry.frame())
     assert track.duration >= 7.0
     pos, _ = track.sample(slots["t_s"].to_numpy())
     assert np.allclose(slots[["true_x", "true_y", "true_z"]], pos)   # the truth is the tlog's
@@ -118,7 +118,7 @@ def test_run_default_writes_every_output(tmp_path):
 
 def test_run_on_a_recorded_tlog(tmp_path):
     src = TEST_DATA_DIR / "synthetic_turn.tlog"
-    track = read_truth(src, cosim.scenario_frame(Scenario()))
+    track = read_truth(src, Scenario().geometry.frame())
     out = tmp_path / "r"
     p = _cli("run", "--eve-source", str(src), "--slots", "4", "--out", str(out), "--seed", "2")
     assert p.returncode == 0, p.stderr

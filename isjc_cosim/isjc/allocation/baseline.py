@@ -1,6 +1,6 @@
 """The separate-sensing baseline the paper compares with (Sec. 5, "separate jamming and sensing").
 
-Reading used (docs/parts/allocation-model.md): each slot is split in time.
+Reading used (docs/model.md): each slot is split in time.
 
 * A sensing sub-slot of share rho: all power p_max on a probing beam towards the
   predicted E-UAV, w_s = sqrt(p_max) a / ||a||; the matched filter integrates only
