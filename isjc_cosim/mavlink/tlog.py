@@ -238,13 +238,19 @@ def iter_tlog(path, stats: FrameStats | None = None):
         if stats.first_bad_offset is None:
             stats.first_bad_offset = at
 
+    def _tail(at: int) -> None:
+        """The data ends inside a record at ``at``: truncated after good records,
+        otherwise the end of a corrupt stretch."""
+        nonlocal bad_start
+        if bad_start is None:
+            stats.truncated = at
+        else:
+            stats.skipped_bytes += n - bad_start
+            bad_start = None
+
     while i < n:
         if i + 8 >= n:
-            if bad_start is None:
-                stats.truncated = i
-            else:
-                stats.skipped_bytes += n - bad_start
-                bad_start = None
+            _tail(i)
             break
         length = _packet_length(data, i + 8)
         if length is None:
@@ -252,13 +258,7 @@ def iter_tlog(path, stats: FrameStats | None = None):
             i += 1
             continue
         if length < 0 or i + 8 + length > n:
-            # cut off by the end of the file: truncated if it follows good records,
-            # otherwise part of a corrupt stretch
-            if bad_start is None:
-                stats.truncated = i
-            else:
-                stats.skipped_bytes += n - bad_start
-                bad_start = None
+            _tail(i)  # cut off by the end of the file
             break
         pkt = data[i + 8:i + 8 + length]
         msgid = _msgid(pkt)

@@ -170,6 +170,16 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
         tried[j] = (True, (users, w, we, rank_one, ratio, rep))
         return tried[j]
 
+    def first_feasible_from(j_start: int):
+        """The paper's de-selection: order[j:] for j = j_start, j_start + 1, ..."""
+        for j in range(j_start, K):
+            ok, payload = attempt(j)
+            if failed_solver:
+                return None
+            if ok:
+                return payload
+        return None
+
     found = None
     j0 = 0 if start_size is None else min(max(K - int(start_size), 0), K - 1)
     if search == "linear" and j0 > 0:
@@ -182,21 +192,9 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
                     break
                 found = p
         elif not failed_solver:               # shrink: the plain search from j0 on
-            for j in range(j0 + 1, K):
-                ok, payload = attempt(j)
-                if failed_solver:
-                    break
-                if ok:
-                    found = payload
-                    break
+            found = first_feasible_from(j0 + 1)
     elif search == "linear":
-        for j in range(K):
-            ok, payload = attempt(j)
-            if failed_solver:
-                break
-            if ok:
-                found = payload
-                break
+        found = first_feasible_from(0)
     else:
         lo, hi = -1, K - 1            # invariant: attempt(lo) not ok (lo=-1 virtual), hi tested last
         ok_hi, payload = attempt(hi)
