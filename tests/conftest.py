@@ -27,7 +27,7 @@ def _tlog_path(name: str) -> Path:
     path = DATA_DIR / f"{name}.tlog"
     if not path.is_file():
         maker = "make_recorded.py" if name in RECORDED else "make_synthetic.py"
-        pytest.skip(f"{path.name} missing: run python3 tests/data/{maker}")
+        pytest.fail(f"{path.name} missing: run python3 tests/data/{maker}")
     return path
 
 
@@ -60,3 +60,15 @@ def recorded_track(scenario_frame):
         return cache[key]
 
     return _get
+
+
+@pytest.fixture
+def free_udp_port() -> int:
+    """A UDP port on the loopback that was free a moment ago (for live-link tests)."""
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port

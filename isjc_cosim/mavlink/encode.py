@@ -204,6 +204,13 @@ class TruthEncoder:
 
 
 # ------------------------------------------------------------------ decoding
+def _geodetic_fix(frame: LocalFrame, msg) -> tuple[np.ndarray, np.ndarray]:
+    """ENU position and velocity of a message with lat/lon degE7, alt mm, vx/vy/vz cm/s NED."""
+    pos = frame.geodetic_to_enu(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
+    vel = ned_to_enu(np.array([msg.vx, msg.vy, msg.vz], dtype=float) * 1e-2)
+    return pos, vel
+
+
 def decode_position(msg, frame: LocalFrame, *, local_origin: LocalFrame | None = None):
     """A position message -> (t_s, pos_enu, vel_enu, extras dict) in ``frame``.
 
@@ -218,8 +225,7 @@ def decode_position(msg, frame: LocalFrame, *, local_origin: LocalFrame | None =
         if msg.lat == 0 and msg.lon == 0:
             return None
         t = msg.time_usec * 1e-6
-        pos = frame.geodetic_to_enu(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
-        vel = ned_to_enu(np.array([msg.vx, msg.vy, msg.vz], dtype=float) * 1e-2)
+        pos, vel = _geodetic_fix(frame, msg)
         q = np.asarray(msg.attitude_quaternion, dtype=float)
         if np.all(np.isfinite(q)) and np.linalg.norm(q) > 0.5:
             extras["att"] = np.array(quaternion_to_euler(q / np.linalg.norm(q)))
@@ -230,8 +236,7 @@ def decode_position(msg, frame: LocalFrame, *, local_origin: LocalFrame | None =
         if msg.lat == 0 and msg.lon == 0:
             return None
         t = msg.time_boot_ms * 1e-3
-        pos = frame.geodetic_to_enu(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3)
-        vel = ned_to_enu(np.array([msg.vx, msg.vy, msg.vz], dtype=float) * 1e-2)
+        pos, vel = _geodetic_fix(frame, msg)
         extras["home_alt"] = (msg.alt - msg.relative_alt) * 1e-3
     elif kind == "LOCAL_POSITION_NED":
         t = msg.time_boot_ms * 1e-3

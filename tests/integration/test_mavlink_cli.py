@@ -38,14 +38,6 @@ def _closed_tcp_port() -> int:
     return port
 
 
-def _free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 def test_summary_of_a_good_log(recorded_tlog):
     p, _ = _run(recorded_tlog("synthetic_turn"))
     assert p.returncode == 0 and p.stderr == ""
@@ -91,8 +83,8 @@ def test_unreachable_tcp(tmp_path):
     assert dt < 30
 
 
-def test_silent_udp_source():
-    port = _free_udp_port()
+def test_silent_udp_source(free_udp_port):
+    port = free_udp_port
     p, dt = _run(f"udpin:127.0.0.1:{port}", "--timeout", "1")
     _one_line(p, 2, "error", "no position message within 1 s")
     assert dt < 30

@@ -20,14 +20,6 @@ from isjc_cosim.mavlink import TelemetryRecorder, read_truth
 from isjc_cosim.mavlink import synthetic as syn
 
 
-def _free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
 def _start_reader(port, out_npz, *extra):
     cmd = [sys.executable, "-m", "isjc_cosim.mavlink.reader", f"udpin:127.0.0.1:{port}",
            "--timeout", "3", "--save-npz", str(out_npz), *extra]
@@ -45,8 +37,8 @@ def _compare(npz, tlog, frame):
     return ref
 
 
-def test_udp_stream_equals_the_tlog(tmp_path, scenario_frame):
-    port = _free_udp_port()
+def test_udp_stream_equals_the_tlog(tmp_path, scenario_frame, free_udp_port):
+    port = free_udp_port
     npz, tlog = tmp_path / "live.npz", tmp_path / "sent.tlog"
     states = syn.coordinated_turn().states(10.0, 10.0)
     proc = _start_reader(port, npz, "--duration", "10")
@@ -67,13 +59,9 @@ def test_udp_stream_equals_the_tlog(tmp_path, scenario_frame):
 
 
 @pytest.mark.skipif(shutil.which("isjc-cosim") is None, reason="isjc-cosim not installed")
-def test_fly_mavlink_out_equals_its_tlog(tmp_path, scenario_frame):
+def test_fly_mavlink_out_equals_its_tlog(tmp_path, scenario_frame, free_udp_port):
     """The real command: ``isjc-cosim fly --mavlink-out`` in one process, the reader in another."""
-    try:
-        import isjc_cosim.flight.fly  # noqa: F401
-    except ImportError:
-        pytest.skip("isjc_cosim.flight.fly not available yet")
-    port = _free_udp_port()
+    port = free_udp_port
     npz, tlog = tmp_path / "live.npz", tmp_path / "fly.tlog"
     proc = _start_reader(port, npz, "--duration", "3")
     try:
