@@ -11,19 +11,21 @@ tlog cannot be read or yields too few such slots does it fall back, with a print
 to ``tests/allocation_cases.make_slot_problems`` (synthetic, fixed seed).  Then
 
 1. times one slot's whole ISJC allocation (scheduling search, recovery and numpy
-   verification included) with ``scheduling.schedule(method="fast")``: linear search,
-   bisection, and linear warm-started at the previous slot's count (``start_size``),
-   A/B in this process;
+   verification included) with ``scheduling.schedule(method="fast")``: linear search
+   (the production path), bisection, linear warm-started at the previous slot's count
+   (``start_size``), and the linear search over the margin form alone with the previous
+   Clarabel settings (``margin_only``), A/B in this process;
 2. picks feasibility problems at the feasibility boundary of each slot (the set the
    search ends on and the next larger one) and solves each with the reference model
-   (``reference.solve_feasibility_reference``, full 16-dim Hermitian cvxpy) and the fast
-   path, comparing verdicts and times in this process;
+   (``reference.solve_feasibility_reference(objective="margin")``, the full 16-dim
+   Hermitian cvxpy model, max-margin form) and the fast path, comparing verdicts, optimal
+   margins and times in this process;
 3. measures the levers (real vs complex span model, objective forms, precheck);
 4. checks every fast SDR solution in numpy (``fast.sdr_residuals``, full-space C3).
 
 Ends with one line ``median_slot_s=... p95_slot_s=... speedup=... agreement=...
 max_residual=...``.  Run: ``python3 benchmarks/allocator.py [--slots 24] [--ref 20] [--synthetic]``.
-Takes several minutes (the reference needs ~20-60 s per solve on 2 cores).
+Takes about half an hour (the reference needs 37-89 s per K = 10 solve on 2 cores).
 """
 
 from __future__ import annotations
@@ -85,6 +87,11 @@ def recorded_problems(tlog: str, n: int, seed: int | None):
     return [captured[i][0] for i in idx], [prev[i] for i in idx]
 
 
+#: the fast path's Clarabel settings before this benchmark's last round of levers
+PREVIOUS_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7,
+                     "iterative_refinement_enable": True}
+
+
 def pct(x, q):
     return float(np.percentile(np.asarray(x, float), q)) if len(x) else float("nan")
 
@@ -132,12 +139,18 @@ def main(argv=None) -> int:
           f"solver={args.solver}")
 
     # ---- 1. whole-slot allocation, linear vs bisection search
-    searches = {"linear": {}, "bisect": {"search": "bisect"}, "warm": None}
+    from functools import partial
+    margin_only = partial(fast.solve_feasibility_fast, objective="margin", screen=False,
+                          settings=PREVIOUS_SETTINGS)
+    searches = {"linear": {}, "bisect": {"search": "bisect"}, "warm": None,
+                "margin_only": {"feasibility": margin_only}}
     slot_t = {k: [] for k in searches}
     n_solves = {k: [] for k in searches}
     sched = {}
     resid_bf = []
-    print("\n slot  tau   n_lin t_lin[s] n_bis t_bis[s] n_warm t_warm[s] scheduled status  rank1")
+    print("\n (n_* = conic solves; margin_only = the margin form alone with the previous "
+          "settings, i.e. before the nominal screen and the feasibility form)")
+    print(" slot  tau   n_lin t_lin[s] n_bis t_bis[s] n_warm t_warm[s] t_mrg[s] scheduled status  rank1")
     for i, p in enumerate(probs):
         row = []
         for name, kw in searches.items():
@@ -148,15 +161,16 @@ def main(argv=None) -> int:
             slot_t[name].append(dt)
             n_solves[name].append(a.n_solves)
             row.append((a, dt))
-        a_lin, a_bis, a_warm = (x[0] for x in row)
+        a_lin, a_bis, a_warm, a_mrg = (x[0] for x in row)
         sched[i] = a_lin
         if a_lin.info.get("max_residual") is not None:
             resid_bf.append(a_lin.info["max_residual"])
-        same = "" if a_lin.scheduled == a_bis.scheduled == a_warm.scheduled else " MISMATCH"
+        same = ("" if a_lin.scheduled == a_bis.scheduled == a_warm.scheduled == a_mrg.scheduled
+                else " MISMATCH")
         tau = fast.c4_sensing_fraction(p)
         print(f" {i:4d} {tau:5.2f} {a_lin.n_solves:5d} {row[0][1]:8.3f} {a_bis.n_solves:5d} "
-              f"{row[1][1]:8.3f} {a_warm.n_solves:6d} {row[2][1]:9.3f} {len(a_lin.scheduled):9d} "
-              f"{a_lin.status:7s} {a_lin.rank_one}{same}")
+              f"{row[1][1]:8.3f} {a_warm.n_solves:6d} {row[2][1]:9.3f} {row[3][1]:8.3f} "
+              f"{len(a_lin.scheduled):9d} {a_lin.status:7s} {a_lin.rank_one}{same}")
 
     # ---- 2. boundary feasibility problems
     cases = []
@@ -169,25 +183,30 @@ def main(argv=None) -> int:
     cases = cases[: args.ref]
     from isjc_cosim.isjc.allocation.reference import solve_feasibility_reference
 
-    print("\n slot |S|  ref  fast  t_ref[s] t_fast[s] t_cplx[s] ratio  margin     resid_fast")
+    print("\n reference: the full 16-dim Hermitian cvxpy model, max-margin form; t*: its margin "
+          "and the fast margin form's (same scaling)")
+    print(" slot |S|  ref  fast  t_ref[s] t_fast[s] t_cplx[s] ratio  t*_ref     t*_fast    "
+          "stage        resid_fast")
     t_ref, t_fast, t_cplx, agree, resid = [], [], [], [], []
     ref_clarabel_failed = ref_failed = 0
     for i, users in cases:
         p = probs[i]
         t0 = time.perf_counter()
-        rr = solve_feasibility_reference(p, users, solver=args.solver)
+        rr = solve_feasibility_reference(p, users, solver=args.solver, objective="margin")
         t1 = time.perf_counter()
         ref_clarabel_failed += int(rr.solver_failed and args.solver == "clarabel")
         if rr.solver_failed and args.solver == "clarabel" and args.ref_scs:
             # the straightforward model with its other solver (issue 5: SCS the
             # alternative) decides; only Clarabel's failed attempt is timed (t_ref)
-            rr = solve_feasibility_reference(p, users, solver="scs")
+            rr = solve_feasibility_reference(p, users, solver="scs", objective="margin")
             rr.status = "scs:" + str(rr.status)
         t1f = time.perf_counter()
         rf = fast.solve_feasibility_fast(p, users, solver=args.solver)
         t2 = time.perf_counter()
         rc = fast.solve_feasibility_fast(p, users, solver=args.solver, field="complex")
         t3 = time.perf_counter()
+        rm = fast.solve_feasibility_fast(p, users, solver=args.solver, objective="margin",
+                                         screen=False, early_stop=False)
         t_ref.append(t1 - t0)
         t_fast.append(t2 - t1f)
         t_cplx.append(t3 - t2)
@@ -198,7 +217,8 @@ def main(argv=None) -> int:
             resid.append(res)
         print(f" {i:4d} {len(users):3d} {'F' if rr.feasible else '-':>4} {'F' if rf.feasible else '-':>5}"
               f" {t1 - t0:9.2f} {t2 - t1f:9.3f} {t3 - t2:9.3f} {(t1 - t0) / (t2 - t1f):6.0f}"
-              f" {rf.info.get('margin', np.nan):+.2e} {res:+.2e}"
+              f" {rr.info.get('margin', np.nan):+.2e} {rm.info.get('margin', np.nan):+.2e}"
+              f" {rf.info.get('stage', ''):12s} {res:+.2e}"
               f"{'' if rc.feasible == rf.feasible else ' REAL/COMPLEX MISMATCH'}"
               f"{' (reference: ' + rr.status + ')' if rr.status.startswith('scs:') else ''}"
               f"{'' if agree[-1] else ' DISAGREE ' + rr.status}")
@@ -207,15 +227,18 @@ def main(argv=None) -> int:
     print("\n lever                                  median_s  mean_iter  verdicts_as_default")
     base = [fast.solve_feasibility_fast(probs[i], u, solver=args.solver) for i, u in cases]
     variants = {
-        "default (real span, margin, precheck)": {},
+        "default (screen, feasibility, margin)": {},
+        "margin form only (no screen)": {"objective": "margin", "screen": False},
+        "margin form, previous settings": {"objective": "margin", "screen": False,
+                                           "settings": PREVIOUS_SETTINGS},
+        "no nominal screen": {"screen": False},
         "complex span (2r real embedding)": {"field": "complex"},
         "objective=power": {"objective": "power"},
-        "objective=none": {"objective": "none"},
         "no precheck": {"precheck": False},
-        "clarabel tol 1e-8 (Clarabel default)": {"settings": {"tol_gap_abs": 1e-8,
-                                                               "tol_gap_rel": 1e-8,
-                                                               "tol_feas": 1e-8}},
-        "no early infeasibility stop": {"early_stop": False},
+        "Clarabel defaults (tol 1e-8, refine)": {"settings": {
+            "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8,
+            "iterative_refinement_enable": True}},
+        "no early infeasibility stops": {"early_stop": False},
         "clarabel qdldl (default: faer)": {"settings": {"direct_solve_method": "qdldl"}},
     }
     for name, kw in variants.items():
@@ -235,6 +258,9 @@ def main(argv=None) -> int:
     print(" slot time: " + "; ".join(f"{k} median {np.median(v):.3f} s p95 {pct(v, 95):.3f} s "
                                      f"(sum ratio to linear {np.sum(v) / np.sum(slot_t['linear']):.2f})"
                                      for k, v in slot_t.items()))
+    stages = [fast.solve_feasibility_fast(probs[i], u).info.get("stage", "-") for i, u in cases]
+    print(" deciding stage on the boundary problems: " + ", ".join(
+        f"{k} {stages.count(k)}" for k in sorted(set(stages))))
     print(f" span model per solve: real median {np.median(t_fast):.3f} s, complex median "
           f"{np.median(t_cplx):.3f} s; reference median {np.median(t_ref):.2f} s")
     print(f" recovered-beamformer max residual (verify.py) over slots: "

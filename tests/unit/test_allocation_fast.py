@@ -36,8 +36,8 @@ def test_real_and_complex_span_models_agree():
     """The real-symmetric reduction (conjugation symmetry) loses nothing: same optimum."""
     for p in make_slot_problems(4, 11, n_users=4):
         users = (0, 1, 2, 3)
-        rr = fast.solve_feasibility_fast(p, users, field="real")
-        rc = fast.solve_feasibility_fast(p, users, field="complex")
+        rr = fast.solve_feasibility_fast(p, users, field="real", objective="margin")
+        rc = fast.solve_feasibility_fast(p, users, field="complex", objective="margin")
         assert rr.info["field"] == "real" and rc.info["field"] == "complex"
         assert rr.feasible == rc.feasible
         assert rr.info["margin"] == pytest.approx(rc.info["margin"], rel=1e-4, abs=1e-7)
@@ -235,8 +235,10 @@ def test_early_infeasibility_stop_keeps_the_verdict():
     for i, p in enumerate(make_slot_problems(6, 13, n_users=4)):
         p = dataclasses.replace(p, r_min=[6.0, 12.0, 13.0][i % 3])
         users = (0, 1, 2, 3)
-        full = fast.solve_feasibility_fast(p, users, early_stop=False, precheck=False)
-        early = fast.solve_feasibility_fast(p, users, precheck=False)
+        full = fast.solve_feasibility_fast(p, users, early_stop=False, precheck=False,
+                                           objective="margin", screen=False)
+        early = fast.solve_feasibility_fast(p, users, precheck=False, objective="margin",
+                                            screen=False)
         assert not full.solver_failed and not early.solver_failed
         assert early.feasible == full.feasible, (i, full.info.get("margin"))
         if early.info.get("certified_infeasible"):
@@ -246,3 +248,67 @@ def test_early_infeasibility_stop_keeps_the_verdict():
         if full.feasible:
             np.testing.assert_allclose(early.W_e, full.W_e)
     assert certified >= 1
+
+
+def test_nominal_c3_is_a_relaxation_of_the_robust_lmi():
+    """C3 at h_be_hat only (robust=False) can only raise the optimal margin; all-robust is
+    the default model; one robust user sits in between."""
+    for p in make_slot_problems(3, 17, n_users=4):
+        users = (0, 1, 2, 3)
+        margins = []
+        for robust in ([False] * 4, [True, False, False, False], None):
+            cd = fast.build_conic(p, users, robust=robust)
+            x, status, verdict, _ = fast._run_clarabel(cd, None)
+            assert verdict == "feasible", status
+            margins.append(float(x[cd.margin_index]))
+        ref = fast.build_conic(p, users)
+        x, *_ = fast._run_clarabel(ref, None)
+        assert margins[2] == pytest.approx(float(x[ref.margin_index]), abs=1e-9)
+        tol = 1e-5 * (1.0 + abs(margins[2]))         # Clarabel's gap tolerance is 1e-6
+        assert margins[0] >= margins[1] - tol and margins[1] >= margins[2] - tol
+
+
+def test_feasibility_dual_bound_is_weak_duality():
+    """On a feasible set no dual point, optimal or perturbed, gives a bound above 0; on an
+    infeasible one the stopped feasibility solve's dual proves it (bound > 0)."""
+    rng = np.random.default_rng(3)
+    p = make_slot_problems(2, 13, n_users=4)[1]      # feasible (margin form: t* = 0.15)
+    users = (0, 1, 2, 3)
+    cd = fast.build_conic(p, users, objective="none")
+    x, status, verdict, _ = fast._run_clarabel(cd, None)
+    assert verdict == "feasible"
+    for _ in range(20):
+        z = np.abs(rng.standard_normal(cd.A.shape[0]))
+        assert fast.feasibility_dual_bound(cd, z, p) <= 1e-12
+    hard = dataclasses.replace(p, r_min=12.6)                 # t* = -0.03
+    full = fast.solve_feasibility_fast(hard, users, objective="margin", screen=False,
+                                       early_stop=False, precheck=False)
+    assert not full.feasible and full.info["margin"] < 0
+    cdh = fast.build_conic(hard, users, objective="none")
+    x, status, verdict, _ = fast._run_clarabel(
+        cdh, None, lambda z: fast.feasibility_dual_bound(cdh, z, hard) > 0.0,
+        stop=fast._FeasibilityStop(), resolve=False)
+    assert status == "DualCertificate" and verdict == "infeasible"
+
+
+def test_default_pipeline_keeps_the_margin_verdict():
+    """Screen + feasibility form + margin fallback (the default) decides as the margin
+    form solved to the end, on feasible and infeasible sets; feasible W's are PSD and
+    meet the tightened C1."""
+    stages = set()
+    for i, p in enumerate(make_slot_problems(9, 21, n_users=4)):
+        p = dataclasses.replace(p, r_min=[4.0, 9.0, 12.5][i % 3])
+        users = (0, 1, 2, 3)
+        full = fast.solve_feasibility_fast(p, users, objective="margin", screen=False,
+                                           early_stop=False, precheck=False)
+        auto = fast.solve_feasibility_fast(p, users, precheck=False)
+        assert not full.solver_failed and not auto.solver_failed
+        assert auto.feasible == full.feasible, (i, full.info.get("margin"), auto.info["stage"])
+        stages.add(auto.info["stage"])
+        if auto.feasible:
+            assert auto.info["stage"] in ("feasibility", "margin")
+            res = fast.sdr_residuals(p, users, auto.W_users, auto.W_e)
+            assert res["max"] <= 1e-6
+        else:
+            assert auto.n_solves >= 1
+    assert "feasibility" in stages

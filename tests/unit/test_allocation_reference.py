@@ -108,3 +108,24 @@ def test_reference_agrees_with_fast_path(solved):
     fast = pytest.importorskip("isjc_cosim.isjc.allocation.fast")
     agree = [fast.solve_feasibility_fast(p, _users(p)).feasible == a.feasible for p, a, _ in solved]
     assert np.mean(agree) >= 0.95
+
+
+def test_margin_form_matches_the_fast_margin():
+    """The full-space max-margin model (the benchmark's reference) reaches the same optimal
+    margin t* as the span-reduced real model of fast.py: an independent implementation of
+    (17) (complex 4x4, cvxpy) against the reduced one (real r x r, direct Clarabel data)."""
+    import dataclasses
+
+    from isjc_cosim.isjc.allocation import fast
+
+    signs = set()
+    for i, p in enumerate(make_slot_problems(4, 23, n_users=2, array=(2, 2))):
+        p = dataclasses.replace(p, r_min=[2.0, 9.0][i % 2])
+        ref = solve_feasibility_reference(p, _users(p), objective="margin")
+        fm = fast.solve_feasibility_fast(p, _users(p), objective="margin", screen=False,
+                                         early_stop=False, precheck=False)
+        assert ref.info["margin_status"] == "optimal"
+        assert ref.info["margin"] == pytest.approx(fm.info["margin"], rel=1e-3, abs=1e-5)
+        assert ref.feasible == fm.feasible
+        signs.add(ref.feasible)
+    assert signs == {True, False}

@@ -36,6 +36,12 @@ much smaller conic programme fed directly to Clarabel (or SCS):
    verdict is sign(t*) and never rests on infeasibility detection.
 6. **Direct conic data** in the solver's scaled triangle format (Clarabel: upper
    triangle by columns; SCS: lower triangle by columns; off-diagonals times sqrt 2).
+7. **Screen, then feasibility, then margin** (:func:`solve_feasibility_fast`, default):
+   the nominal relaxation (C3 at h_be_hat only: linear rows in place of the LMIs) proves
+   most infeasible sets infeasible in a fraction of the time; the robust problem is then
+   solved as a pure feasibility problem, fewer iterations than the margin form, with
+   "infeasible" accepted only with a checked Farkas certificate
+   (:func:`feasibility_dual_bound`); the margin form decides whatever is left.
 """
 
 from __future__ import annotations
@@ -297,27 +303,44 @@ class ConicData:
     field: str
     scale: dict
     margin_index: int | None = None
+    robust: np.ndarray | None = None     # users (positions) with the C3 LMI; None: all
+
+    @property
+    def n_lam(self) -> int:
+        return self.m if self.robust is None else int(np.count_nonzero(self.robust))
 
 
 def build_conic(problem: SlotProblem, users, *, solver: str = "clarabel",
                 objective: str = "margin", tau: float | None = None,
-                field: str = "auto", model_margin: float = MODEL_MARGIN) -> ConicData:
+                field: str = "auto", model_margin: float = MODEL_MARGIN,
+                robust=None) -> ConicData:
     """Conic data of the span-reduced, scaled problem (17) for ``users``.
 
     Every constraint is tightened by ``model_margin`` (relative) exactly as in
     :mod:`reference` (C1 <= 1 - m, Gamma (1 + m), Gamma_e (1 - m), MSE_max (1 - m)).
-    Variables x = [X_k params (k in users) ..., X_e params, lambda_k ...], X r x r
-    (real symmetric or Hermitian) with W = p_max B X B^H.  Rows: C1, C2 (one per user),
-    C4, lambda >= 0, then PSD cones X_k, X_e, and one C3 LMI of size r + 1 per user.
+    Variables x = [X_k params (k in users) ..., X_e params, lambda_k (robust k) ..., t],
+    X r x r (real symmetric or Hermitian) with W = p_max B X B^H.  Rows: C1, C2 (one per
+    user), C4, nominal C3 rows, lambda >= 0, then PSD cones X_k, X_e, and one C3 LMI of
+    size r + 1 per robust user.
+
+    ``robust`` (bool per position in ``users``; default all True) selects the users whose
+    C3 is the S-procedure LMI; the others get C3 at the predicted channel only,
+    (X_k - Gamma_e X_e)_00 <= c3 -- a relaxation (h_be_hat lies in the ball), used by
+    :func:`solve_feasibility_fast`'s constraint generation.
     """
     users = tuple(users)
     m = len(users)
+    robust = np.ones(m, bool) if robust is None else np.asarray(robust, bool)
+    if robust.shape != (m,):
+        raise ValueError(f"robust has shape {robust.shape}, expected ({m},)")
+    lmi_pos = np.flatnonzero(robust)
+    n_lam = lmi_pos.size
     Bas, coords, field = span_basis(problem, users, field=field)
     r = Bas.shape[1]
     npar = _sym_basis(r, field).shape[0]
     margin = objective == "margin"
-    nx = (m + 1) * npar + m + (1 if margin else 0)
-    it = (m + 1) * npar + m                               # index of the margin t
+    nx = (m + 1) * npar + n_lam + (1 if margin else 0)
+    it = (m + 1) * npar + n_lam                           # index of the margin t
     ie = m * npar
     il = (m + 1) * npar
     mg = float(model_margin)                              # same tightening as reference.py
@@ -357,37 +380,46 @@ def build_conic(problem: SlotProblem, users, *, solver: str = "clarabel",
         row[it] = 1.0
         rows.append(row)
         rhs.append(1.0)
-    A_lin = sp.csr_matrix(np.array(rows))
-    A_lam = sp.hstack([sp.csr_matrix((m, il)), -sp.identity(m, format="csr"),
-                       sp.csr_matrix((m, nx - il - m))])
-    n_lin = A_lin.shape[0] + m
-    blocks = [A_lin, A_lam]
-    b_parts = [np.array(rhs), np.zeros(m)]
+    for a in np.flatnonzero(~robust):                     # nominal C3: (X_k - G_e X_e)_00 <= c3
+        row = np.zeros(nx)
+        row[a * npar] = 1.0                               # parameter 0 is X_00 (_sym_basis)
+        row[ie] = -gam_e
+        rows.append(row)
+        rhs.append(c3)
+    # assembled once from (row, col, value) triplets: stacking ~2m scipy blocks cost more
+    # than the rest of the build
+    L = np.array(rows)
+    li, lj = np.nonzero(L)
+    ri, ci, vals = [li], [lj], [L[li, lj]]
+    n_lin = L.shape[0] + n_lam
+    ri.append(L.shape[0] + np.arange(n_lam))              # lambda >= 0
+    ci.append(il + np.arange(n_lam))
+    vals.append(-np.ones(n_lam))
+    b_parts = [np.array(rhs), np.zeros(n_lam)]
     psd_dims = []
-    G = _psd_block(r, solver, field)                      # X_j PSD: s = G x_j
+    G = _psd_block(r, solver, field).tocoo()              # X_j PSD: s = G x_j
     dim = r if field == "real" else 2 * r
+    o = n_lin
     for j in range(m + 1):
-        blocks.append(sp.hstack([sp.csc_matrix((G.shape[0], j * npar)), -G,
-                                 sp.csc_matrix((G.shape[0], nx - (j + 1) * npar))]))
+        ri.append(o + G.row)
+        ci.append(j * npar + G.col)
+        vals.append(-G.data)
+        o += G.shape[0]
         b_parts.append(np.zeros(G.shape[0]))
         psd_dims.append(dim)
     GB, Glam, gc = _lmi_blocks(r, solver, field, round(rho, 15))
+    GB = GB.tocoo()
     nt = GB.shape[0]
-    for a in range(m):                                    # C3: s = c3 gc + lam Glam - GB x_B
-        parts = []
-        if a > 0:
-            parts.append(sp.csc_matrix((nt, a * npar)))
-        parts.append(GB)
-        if m - a - 1 > 0:
-            parts.append(sp.csc_matrix((nt, (m - a - 1) * npar)))
-        parts.append(-gam_e * GB)
-        lam_col = np.zeros((nt, nx - il))
-        lam_col[:, a] = -Glam
-        parts.append(sp.csc_matrix(lam_col))
-        blocks.append(sp.hstack(parts))
+    lam_rows = np.flatnonzero(Glam)
+    for il_a, a in enumerate(lmi_pos):                   # C3: s = c3 gc + lam Glam - GB x_B
+        ri += [o + GB.row, o + GB.row, o + lam_rows]
+        ci += [a * npar + GB.col, ie + GB.col, np.full(lam_rows.size, il + il_a)]
+        vals += [GB.data, -gam_e * GB.data, -Glam[lam_rows]]
+        o += nt
         b_parts.append(c3 * gc)
         psd_dims.append(dim + (1 if field == "real" else 2))
-    A = sp.vstack(blocks, format="csc")
+    A = sp.csc_matrix((np.concatenate(vals), (np.concatenate(ri), np.concatenate(ci))),
+                      shape=(o, nx))
     q = np.zeros(nx)
     if objective == "power":
         q[:il] = np.tile(trc, m + 1)
@@ -395,8 +427,8 @@ def build_conic(problem: SlotProblem, users, *, solver: str = "clarabel",
         q[it] = -1.0
     return ConicData(A=A, b=np.concatenate(b_parts), q=q, n_lin=n_lin, psd_dims=psd_dims,
                      r=r, m=m, B=Bas, field=field,
-                     scale={"rho": rho, "c3": c3, "tau": tau},
-                     margin_index=it if margin else None)
+                     scale={"rho": rho, "c3": c3, "tau": tau, "gamma_e": gam_e},
+                     margin_index=it if margin else None, robust=robust)
 
 
 # --------------------------------------------------------------------------- solvers
@@ -419,6 +451,23 @@ def _project_dual_cone(cd: ConicData, z: np.ndarray, solver: str = "clarabel") -
     return out
 
 
+def _dual_bound(cd: ConicData, z: np.ndarray, problem: SlotProblem, solver: str):
+    """(zt, r, D): z projected on K*, r = q + A^T zt, and D, a lower bound on r.x - b.zt
+    over the bounded set sum tr X <= 1, X PSD, 0 <= lambda_k <= c3 + Gamma_e, without
+    the margin t's column (see :func:`margin_dual_bound`)."""
+    zt = _project_dual_cone(cd, np.asarray(z, float), solver)
+    r = cd.q + cd.A.T @ zt
+    m, rr = cd.m, cd.r
+    E = _sym_basis(rr, cd.field)
+    npar = E.shape[0]
+    nrm = np.einsum("pij,pij->p", E.conj(), E).real          # tr(E_p E_p)
+    R = matrix_from_params(r[:(m + 1) * npar].reshape(m + 1, npar) / nrm, rr, cd.field)
+    lmin = float(np.linalg.eigvalsh(R)[:, 0].min())
+    lam_max = cd.scale["c3"] + problem.gamma_leak
+    r_lam = r[(m + 1) * npar:(m + 1) * npar + cd.n_lam]
+    return zt, r, float(-cd.b @ zt + min(0.0, lmin) + np.minimum(r_lam, 0.0).sum() * lam_max)
+
+
 def margin_dual_bound(cd: ConicData, z: np.ndarray, problem: SlotProblem, *,
                       solver: str = "clarabel", t_floor: float = 0.0) -> float:
     """Certified lower bound on -t over the margin problem's points with t >= t_floor.
@@ -430,19 +479,37 @@ def margin_dual_bound(cd: ConicData, z: np.ndarray, problem: SlotProblem, *,
     corner; t_floor <= t <= 1).  A result > -t_floor proves t* < t_floor, i.e. the
     user set is infeasible, whatever the iterate ``z`` is (exact, no solver tolerance).
     """
-    zt = _project_dual_cone(cd, np.asarray(z, float), solver)
-    r = cd.q + cd.A.T @ zt
-    m, rr = cd.m, cd.r
-    E = _sym_basis(rr, cd.field)
-    npar = E.shape[0]
-    nrm = np.einsum("pij,pij->p", E.conj(), E).real          # tr(E_p E_p)
-    R = matrix_from_params(r[:(m + 1) * npar].reshape(m + 1, npar) / nrm, rr, cd.field)
-    lmin = float(np.linalg.eigvalsh(R)[:, 0].min())
-    lam_max = cd.scale["c3"] + problem.gamma_leak
-    r_lam = r[(m + 1) * npar:(m + 1) * npar + m]
+    _, r, D = _dual_bound(cd, z, problem, solver)
     r_t = float(r[cd.margin_index])
-    return float(-cd.b @ zt + min(0.0, lmin) + np.minimum(r_lam, 0.0).sum() * lam_max
-                 + min(t_floor * r_t, r_t))
+    return D + min(t_floor * r_t, r_t)
+
+
+def feasibility_dual_bound(cd: ConicData, z: np.ndarray, problem: SlotProblem, *,
+                           solver: str = "clarabel") -> float:
+    """The same weak-duality bound for the pure feasibility form (q = 0, no t), with z
+    scaled to unit norm: every feasible x has 0 = q.x >= r.x - b.z~ >= result, so a
+    result > 0 proves the set infeasible (a Farkas certificate with exact slack terms)."""
+    z = np.asarray(z, float)
+    nz = float(np.linalg.norm(z))
+    if not np.isfinite(nz) or nz == 0.0:
+        return -np.inf
+    return _dual_bound(cd, z / nz, problem, solver)[2]
+
+
+class _FeasibilityStop:
+    """Clarabel callback of the feasibility form: stop two iterations after the dual cost
+    turns positive (q = 0: the dual iterate is heading for a Farkas ray; never seen on
+    feasible sets).  Measured: at the first positive iteration the certificate fails on
+    strongly infeasible synthetic sets, two iterations later it holds on those and on the
+    recorded ones, and a third can already end in Clarabel's NumericalError."""
+
+    def __init__(self, lag: int = 2):
+        self.lag, self.first = lag, None
+
+    def __call__(self, info) -> bool:
+        if self.first is None and info.iterations >= 6 and info.cost_dual > 0.0:
+            self.first = info.iterations
+        return self.first is not None and info.iterations >= self.first + self.lag
 
 
 def _early_stop(info) -> bool:
@@ -454,17 +521,27 @@ def _early_stop(info) -> bool:
 
 
 #: Clarabel settings of the fast path (overridden key by key by ``settings=``): duality gap
-#: 1e-6 and feasibility 1e-7 instead of 1e-8 -- measured 9 % less slot time, same scheduled
-#: sets and numpy residuals <= 1e-6 (the model is tightened by MODEL_MARGIN = 1e-5, so the
-#: looser stop cannot push a verified beamformer past VERIFY_TOL); faer (Clarabel's
-#: default) is 2x faster than qdldl here.
-CLARABEL_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7}
+#: and feasibility 1e-6 instead of 1e-8, no iterative refinement of the KKT solves --
+#: measured together 25-30 % less slot time, the same scheduled sets and numpy residuals
+#: <= 1e-7 on the recorded slots (the model is tightened by MODEL_MARGIN = 1e-5, so the
+#: looser stop cannot push a verified beamformer past VERIFY_TOL, and every beamformer is
+#: verified in numpy anyway); faer (Clarabel's default) is 2x faster than qdldl here.
+CLARABEL_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6,
+                     "iterative_refinement_enable": False}
+
+#: iteration cap of the pure-feasibility solve of the "auto" pipeline; measured 8-18
+#: iterations on feasible recorded sets, so a solve still running at the cap is handed to
+#: the margin form (which decides with a certificate) instead of waiting for Clarabel's
+#: own infeasibility detection
+FEASIBILITY_MAX_ITER = 20
 
 
-def _run_clarabel(cd: ConicData, settings: dict | None, certify=None):
-    """Solve with Clarabel.  ``certify(z) -> bool`` (margin form only) enables the early
-    infeasibility stop: when the callback fires and ``certify`` proves t* < 0 the verdict
-    is "infeasible"; otherwise the problem is solved again to the end."""
+def _run_clarabel(cd: ConicData, settings: dict | None, certify=None, stop=_early_stop,
+                  resolve: bool = True):
+    """Solve with Clarabel.  ``certify(z) -> bool`` enables an early infeasibility stop:
+    when the callback ``stop(info)`` fires and ``certify`` proves infeasibility the verdict
+    is "infeasible" (status ``DualCertificate``); otherwise the problem is solved again to
+    the end (``resolve``) or returned as "unknown"."""
     import clarabel
 
     st = clarabel.DefaultSettings()
@@ -478,11 +555,13 @@ def _run_clarabel(cd: ConicData, settings: dict | None, certify=None):
     try:
         solver = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st)
         if certify is not None:
-            solver.set_termination_callback(_early_stop)
+            solver.set_termination_callback(stop)
         sol = solver.solve()
         if str(sol.status) == "CallbackTerminated":
             if certify(np.asarray(sol.z)):
                 return None, "DualCertificate", "infeasible", sol.iterations
+            if not resolve:
+                return None, "CallbackTerminated", "unknown", sol.iterations
             extra = sol.iterations                # not proven: solve to the end
             sol = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st).solve()
     except BaseException as exc:  # noqa: B036 -- a Rust panic derives from BaseException
@@ -538,95 +617,161 @@ def quick_infeasible(problem: SlotProblem, users, *, tau: float | None = None) -
     return None
 
 
+def _result_from_x(problem: SlotProblem, users, cd: ConicData, x: np.ndarray, status: str,
+                   t0: float, info: dict) -> FeasibilityResult:
+    """FeasibilityResult with W_k, W_e (watts) from the conic solution x."""
+    r, m, Bas = cd.r, cd.m, cd.B
+    n2 = _sym_basis(r, cd.field).shape[0]
+    Xs = matrix_from_params(x[:(m + 1) * n2].reshape(m + 1, n2), r, cd.field)
+    Ws = problem.p_max * (Bas @ Xs @ Bas.conj().T)
+    Ws = 0.5 * (Ws + np.conj(np.swapaxes(Ws, -1, -2)))
+    info["lambda"] = x[(m + 1) * n2:(m + 1) * n2 + cd.n_lam].copy()
+    return FeasibilityResult(users=users, feasible=True, W_users=Ws[:m], W_e=Ws[m],
+                             status=status, solve_s=time.perf_counter() - t0,
+                             n_solves=info["n_solves"], info=info)
+
+
+def _solve_margin(problem, users, cd: ConicData, solver, settings, margin_tol, early_stop):
+    """The margin form on ``cd``: (x or None, status, verdict, iterations).
+
+    verdict "feasible" (t* >= -margin_tol), "infeasible" (t* < -margin_tol, or proven by
+    the weak-duality certificate at an early stop) or "failed".
+    """
+    if solver == "clarabel":
+        def certify(z):
+            return margin_dual_bound(cd, z, problem, t_floor=-margin_tol) > margin_tol
+        x, status, verdict, iters = _run_clarabel(cd, settings, certify if early_stop else None)
+    else:
+        x, status, verdict, iters = _run_scs(cd, settings)
+    if verdict == "feasible":
+        verdict = "feasible" if float(x[cd.margin_index]) >= -margin_tol else "infeasible"
+    elif verdict == "inaccurate":
+        verdict = "failed"        # measured: inaccurate SCS margins can have the wrong sign
+    elif not (verdict == "infeasible" and status == "DualCertificate"):
+        verdict = "failed"        # the margin form is always feasible: anything else failed
+    return x, status, verdict, iters
+
+
 def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarabel",
                            objective: str | None = None, settings: dict | None = None,
                            precheck: bool = True, field: str = "auto",
-                           margin_tol: float = 1e-9, early_stop: bool = True
-                           ) -> FeasibilityResult:
+                           margin_tol: float = 1e-9, early_stop: bool = True,
+                           screen: bool = True) -> FeasibilityResult:
     """Exact fixed-user-set feasibility of (17) on the span-reduced conic model.
+
+    The default pipeline (``objective=None``, Clarabel), each step exact:
+
+    1. ``precheck``: :func:`quick_infeasible` (no SDP).
+    2. ``screen``: the *nominal relaxation* -- C3 at h_be_hat only (``build_conic(robust=
+       all False)``, linear rows in place of the LMIs, 4-5x cheaper).  It is a relaxation,
+       so its infeasibility (t* < 0, or the weak-duality certificate) proves the set
+       infeasible; measured to catch most infeasible sets of the recorded run.
+    3. The robust problem as a pure feasibility problem (``objective="none"``): 8-18
+       Clarabel iterations on feasible sets against 15-22 for the margin form, and its
+       interior solution keeps slack in every constraint, so the principal eigenvectors
+       pass the numpy verification.  Only "Solved" is accepted from it.
+    4. Otherwise (not solved within :data:`FEASIBILITY_MAX_ITER` iterations, or
+       infeasible): the margin form, whose verdict is sign(t*) or a weak-duality
+       certificate, never Clarabel's infeasibility detection.
 
     Parameters
     ----------
     problem : SlotProblem
     users : tuple of int
         Indices into ``problem.h_users``.
-    solver : "clarabel" or "scs"
-    objective : None or "margin" (default): maximise a common margin t of the scaled C2 rows; this
-        form is always feasible, so the verdict is sign(t*) >= -margin_tol and never
-        rests on the solver's infeasibility detection), "power" (minimise total power)
-        or "none" (pure feasibility).
+    solver : "clarabel" or "scs" (SCS: margin form only, no screen)
+    objective : None (the pipeline above), "margin" (steps 1, 2 and 4: maximise a common
+        margin t of the scaled C2 rows; always feasible, verdict sign(t*) >= -margin_tol),
+        "power" (minimise total power) or "none" (pure feasibility; Clarabel's own verdict).
     field : "auto" (real symmetric X when the channels allow it, see module doc),
         "real" or "complex".
     early_stop : Clarabel, margin form: stop the interior point method as soon as the
         iterate looks infeasible and accept "infeasible" only with a weak-duality
         certificate t* < -margin_tol (:func:`margin_dual_bound`; status
         ``DualCertificate``); if the certificate fails the problem is solved to the end.
-        Feasible sets are always solved to full accuracy (recovery needs the W's).
+    screen : run step 2 (margin and default pipeline, Clarabel only).
 
     Returns
     -------
     FeasibilityResult
-        ``W_users`` (m, Nt, Nt) and ``W_e`` (Nt, Nt) in watts when feasible; ``info`` holds
-        the reduced dimension ``r``, the solver iterations and the C4 share ``tau``.
+        ``W_users`` (m, Nt, Nt) and ``W_e`` (Nt, Nt) in watts when feasible; ``n_solves``
+        the conic solves made; ``info`` holds the reduced dimension ``r``, the solver
+        iterations, the C4 share ``tau`` and ``stage`` (the step that decided).
     """
     if solver not in ("clarabel", "scs"):
         from ...errors import InputError
         raise InputError(f"unknown solver {solver!r} (expected 'clarabel' or 'scs')",
                          key="allocation.solver")
+    if objective not in (None, "margin", "power", "none"):
+        raise ValueError(f"unknown objective {objective!r}")
     t0 = time.perf_counter()
-    if objective is None:
-        objective = "margin"
     users = tuple(int(k) for k in users)
     tau = c4_sensing_fraction(problem, MODEL_MARGIN)
+    info = {"tau": tau, "solver": solver, "iterations": 0, "n_solves": 0}
+
+    def infeasible(status, stage, failed=False):
+        info["stage"] = stage
+        return FeasibilityResult(users=users, feasible=False, status=status,
+                                 solve_s=time.perf_counter() - t0, n_solves=info["n_solves"],
+                                 info=info, solver_failed=failed)
+
     if precheck:
         why = quick_infeasible(problem, users, tau=tau)
         if why is not None:
-            return FeasibilityResult(users=users, feasible=False, status=why,
-                                     solve_s=time.perf_counter() - t0, n_solves=0,
-                                     info={"tau": tau, "precheck": why})
+            info["precheck"] = why
+            return infeasible(why, "precheck")
     if not np.isfinite(tau):
-        return FeasibilityResult(users=users, feasible=False, status="c4_unreachable",
-                                 solve_s=time.perf_counter() - t0, n_solves=0,
-                                 info={"tau": tau})
-    cd = build_conic(problem, users, solver=solver, objective=objective, tau=tau, field=field)
+        return infeasible("c4_unreachable", "precheck")
+    pipeline = objective is None and solver == "clarabel"
+    if objective is None:
+        objective = "margin"
+    if screen and solver == "clarabel" and objective == "margin" and users:
+        cdn = build_conic(problem, users, solver=solver, objective="margin", tau=tau,
+                          field=field, robust=np.zeros(len(users), bool))
+        x, status, verdict, iters = _solve_margin(problem, users, cdn, solver, settings,
+                                                  margin_tol, early_stop)
+        info["iterations"] += iters
+        info["n_solves"] += 1
+        if verdict == "infeasible":
+            info["nominal_margin"] = None if x is None else float(x[cdn.margin_index])
+            return infeasible("nominal_" + status, "screen")
     t1 = time.perf_counter()
-    if solver == "clarabel":
-        def certify(z):
-            return margin_dual_bound(cd, z, problem, t_floor=-margin_tol) > margin_tol
-        use = early_stop and cd.margin_index is not None
-        x, status, verdict, iters = _run_clarabel(cd, settings, certify if use else None)
-    else:
-        x, status, verdict, iters = _run_scs(cd, settings)
-    t2 = time.perf_counter()
-    info = {"r": cd.r, "field": cd.field, "tau": tau, "iterations": iters, "build_s": t1 - t0,
-            "solver_s": t2 - t1, "solver": solver}
+    if pipeline:
+        cd = build_conic(problem, users, solver=solver, objective="none", tau=tau, field=field)
+        info.update(r=cd.r, field=cd.field)
+        def certify_f(z):
+            return early_stop and feasibility_dual_bound(cd, z, problem) > 1e-12
+        x, status, verdict, iters = _run_clarabel(
+            cd, {**(settings or {}), "max_iter": FEASIBILITY_MAX_ITER}, certify_f,
+            stop=_FeasibilityStop(), resolve=False)
+        info["iterations"] += iters
+        info["n_solves"] += 1
+        if verdict == "feasible" and status == "Solved":
+            info.update(stage="feasibility", solver_s=time.perf_counter() - t1)
+            return _result_from_x(problem, users, cd, x, status, t0, info)
+        if status == "DualCertificate":
+            info.update(certified_infeasible=True, solver_s=time.perf_counter() - t1)
+            return infeasible(status, "feasibility")
+    cd = build_conic(problem, users, solver=solver, objective=objective, tau=tau, field=field)
+    info.update(r=cd.r, field=cd.field)
     if cd.margin_index is not None:
-        # max-margin form is always feasible: the verdict is the sign of the optimal margin
-        if verdict in ("feasible", "inaccurate"):
-            t_opt = float(x[cd.margin_index])
-            info["margin"] = t_opt
-            if verdict == "inaccurate":
-                verdict = "failed"        # measured: inaccurate SCS margins can have the wrong sign
-            else:
-                verdict = "feasible" if t_opt >= -margin_tol else "infeasible"
-        elif verdict == "infeasible" and status == "DualCertificate":
-            info["certified_infeasible"] = True   # early stop, proven by weak duality
-        else:
+        x, status, verdict, iters = _solve_margin(problem, users, cd, solver, settings,
+                                                  margin_tol, early_stop)
+        if x is not None and verdict != "failed":
+            info["margin"] = float(x[cd.margin_index])
+        if status == "DualCertificate":
+            info["certified_infeasible"] = True
+    else:
+        x, status, verdict, iters = (_run_clarabel(cd, settings) if solver == "clarabel"
+                                     else _run_scs(cd, settings))
+        if verdict in ("unknown", "inaccurate"):
             verdict = "failed"
-    elif verdict in ("unknown", "inaccurate"):
-        verdict = "failed"
+    info["iterations"] += iters
+    info["n_solves"] += 1
+    info.update(stage=objective, solver_s=time.perf_counter() - t1)
     if verdict != "feasible":
-        return FeasibilityResult(users=users, feasible=False, status=status,
-                                 solve_s=time.perf_counter() - t0, info=info,
-                                 solver_failed=verdict == "failed")
-    r, m, Bas = cd.r, cd.m, cd.B
-    n2 = _sym_basis(r, cd.field).shape[0]
-    Xs = matrix_from_params(x[:(m + 1) * n2].reshape(m + 1, n2), r, cd.field)
-    Ws = problem.p_max * (Bas @ Xs @ Bas.conj().T)
-    Ws = 0.5 * (Ws + np.conj(np.swapaxes(Ws, -1, -2)))
-    info["lambda"] = x[(m + 1) * n2:(m + 1) * n2 + m].copy()
-    return FeasibilityResult(users=users, feasible=True, W_users=Ws[:m], W_e=Ws[m],
-                             status=status, solve_s=time.perf_counter() - t0, info=info)
+        return infeasible(status, objective, failed=verdict == "failed")
+    return _result_from_x(problem, users, cd, x, status, t0, info)
 
 
 def sdr_residuals(problem: SlotProblem, users, W_users: np.ndarray, W_e: np.ndarray) -> dict:

@@ -89,7 +89,7 @@ class FeasibilityResult:
     eig_ratio: float | None = None          # max over users of lambda_2 / lambda_1
     status: str = ""                        # solver's own status text
     solve_s: float = 0.0
-    n_solves: int = 1
+    n_solves: int = 1                       # conic programmes solved (0: a precheck decided)
     info: dict = field(default_factory=dict)
     # added by helper A (issue 5): True when the solver raised or ended with a status
     # other than optimal/infeasible (e.g. optimal_inaccurate); the scheduler then falls

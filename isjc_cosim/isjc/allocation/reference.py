@@ -25,8 +25,9 @@ channel is used as the unit vector u_k = h_k/||h_k|| with its C2 divided by ||h_
 so its noise term is 1/snr0_k, snr0_k = p_max ||h_k||^2 / sigma_k^2; the E-UAV channel
 as h = s (v + delta), s = ||h_hat||, ||delta|| <= rho = sigma_h / s, with the C3 bound
 c = Gamma_e sigma_e^2 / (M_e p_max s^2); the state in C5 is scaled by
-D = diag(C_pred)^(1/2) (the LMI becomes [[D C_hat^-1 D, e_i], [e_i^T, t_i / D_ii^2]]) and the
-C4 sum is divided by MSE_max.  Each constraint is tightened by ``MODEL_MARGIN`` (relative).
+D = diag(C_pred)^(1/2) (the LMI becomes [[D C_hat^-1 D, e_i], [e_i^T, t_i / D_ii^2]]), each
+C5 LMI is scaled by the congruence diag(sqrt(al) I, 1), al = 1 / lambda_max(D C_hat^-1 D at
+full sensing power), and the C4 sum is divided by MSE_max.  Each constraint is tightened by ``MODEL_MARGIN`` (relative).
 
 The objective is the total transmit power (a feasibility problem's verdict does not
 depend on it; minimum power favours rank-one W_k and W_e).  ``MSE_max = inf`` drops C4/C5
@@ -108,7 +109,11 @@ def build_model(problem: SlotProblem, users, *, margin: float = MODEL_MARGIN,
                 phase_one: bool = False, objective: str = "power"):
     """The cvxpy problem (17) for ``users``; returns (problem, X dict, Xe, slack or None).
 
-    ``phase_one=False``: minimise total power subject to C1-C5.
+    ``phase_one=False``: minimise total power subject to C1-C5 (``objective="power"``),
+    or, ``objective="margin"``, maximise a common margin t of the scaled C2 rows
+    (u_k^H X_k u_k - Gamma (interference + 1/snr0_k) >= t, t <= 1), the form of
+    :mod:`fast`: always feasible when C4 alone is, so (17) is feasible iff t* >= 0 and the
+    verdict never rests on infeasibility detection; the fourth return value is then t.
     ``phase_one=True``: every constraint relaxed by a common slack s (C1, C2 and the C4
     sum by s, each LMI by s I) and s minimised; always strictly feasible and bounded
     (s >= -1), and (17) is feasible iff s* <= 0.
@@ -122,6 +127,7 @@ def build_model(problem: SlotProblem, users, *, margin: float = MODEL_MARGIN,
     g = sc.gamma * (1 + m)
     ge = sc.gamma_e * (1 - m)
     s = cp.Variable(name="s") if phase_one else 0.0
+    tm = cp.Variable(name="t") if (objective == "margin" and not phase_one) else 0.0
     X = {k: cp.Variable((nt, nt), hermitian=True, name=f"X{k}") for k in users}
     Xe = cp.Variable((nt, nt), hermitian=True, name="Xe")
     cons = [Xe >> 0] + [X[k] >> 0 for k in users]
@@ -134,7 +140,7 @@ def build_model(problem: SlotProblem, users, *, margin: float = MODEL_MARGIN,
     for k in users:                                                     # C2
         uk = sc.u[k]
         interf = qf(uk, Xe) + sum(qf(uk, X[j]) for j in users if j != k) + sc.inv_snr0[k]
-        cons.append(qf(uk, X[k]) + s >= g * interf)
+        cons.append(qf(uk, X[k]) + s >= g * interf + tm)
 
     v = sc.v.reshape(nt, 1)
     for k in users:                                                     # C3, S-procedure
@@ -149,10 +155,15 @@ def build_model(problem: SlotProblem, users, *, margin: float = MODEL_MARGIN,
     if math.isfinite(problem.mse_max):                                  # C4/C5
         t = cp.Variable(6, name="t")
         zeta = qf(sc.a_unit, Xe)
-        Cinv = sc.cinv_s + (sc.kappa * zeta) * sc.J_s
+        # congruence diag(sqrt(al) I, 1): [[al C^-1, sqrt(al) e_i], [., t_i]] >= 0 is the same
+        # constraint, with al bringing the largest C^-1 (zeta = 1) to 1: kappa J reaches
+        # 1e2-1e3 on the recorded slots, where Clarabel otherwise stops at iteration 1
+        # with NumericalError
+        al = 1.0 / max(1.0, float(np.linalg.eigvalsh(sc.cinv_s + sc.kappa * sc.J_s)[-1]))
+        Cinv = al * sc.cinv_s + (al * sc.kappa * zeta) * sc.J_s
         for i in range(6):
             e = np.zeros((6, 1))
-            e[i, 0] = 1.0
+            e[i, 0] = math.sqrt(al)
             L = cp.bmat([[Cinv, e], [e.T, cp.reshape(t[i], (1, 1), order="C")]])
             L = 0.5 * (L + L.T)
             cons.append((L + s * np.eye(7)) >> 0 if phase_one else L >> 0)
@@ -163,6 +174,10 @@ def build_model(problem: SlotProblem, users, *, margin: float = MODEL_MARGIN,
         prob = cp.Problem(cp.Minimize(s), cons)
     elif objective == "power":
         prob = cp.Problem(cp.Minimize(total), cons)
+    elif objective == "margin":
+        cons.append(tm <= 1.0)
+        prob = cp.Problem(cp.Maximize(tm), cons)
+        return prob, X, Xe, tm
     else:
         prob = cp.Problem(cp.Minimize(0), cons)
     return prob, X, Xe, (s if phase_one else None)
@@ -193,12 +208,18 @@ def _run(prob, solver, verbose):
 
 
 def solve_feasibility_reference(problem: SlotProblem, users, *, solver: str = "clarabel",
-                                margin: float = MODEL_MARGIN, verbose: bool = False
+                                margin: float = MODEL_MARGIN, verbose: bool = False,
+                                objective: str = "power", margin_tol: float = 1e-9
                                 ) -> FeasibilityResult:
     """Solve (17) for the fixed user set ``users`` with the full-dimension cvxpy model.
 
-    The minimum-power problem is solved first; its status ``optimal`` / ``infeasible`` is
-    the verdict.  Any other outcome (exception, ``optimal_inaccurate``,
+    ``objective="margin"``: the max-margin model (:func:`build_model`) is solved first;
+    when ``optimal`` the verdict is t* >= -margin_tol (``info["margin"]``), which needs no
+    infeasibility detection (the benchmark's reference: on the recorded slots the
+    minimum-power form mostly ends in Clarabel errors or runs for minutes).
+
+    ``objective="power"``: the minimum-power problem is solved first; its status
+    ``optimal`` / ``infeasible`` is the verdict.  Any other outcome (exception, ``optimal_inaccurate``,
     ``infeasible_inaccurate``, ...) triggers the phase-one problem
     (:func:`build_model`, ``phase_one=True``), which is always strictly feasible and
     bounded: if it solves to ``optimal`` its slack gives the verdict (s* <= 0 feasible,
@@ -228,14 +249,24 @@ def solve_feasibility_reference(problem: SlotProblem, users, *, solver: str = "c
             res.W_e = np.asarray(Xe.value) * problem.p_max
         return res
 
-    objective = "power" if solver == "clarabel" else "none"
-    prob, X, Xe, _ = build_model(problem, users, margin=margin, objective=objective)
-    st = _run(prob, solver, verbose)
-    info = {"solver": solver, "power_status": st}
-    if st == cp.OPTIMAL:
-        return done(True, st, X, Xe)
-    if st == cp.INFEASIBLE:
-        return done(False, st)
+    if objective == "margin":
+        prob, X, Xe, tm = build_model(problem, users, margin=margin, objective="margin")
+        st = _run(prob, solver, verbose)
+        info = {"solver": solver, "margin_status": st}
+        if st == cp.OPTIMAL:
+            info["margin"] = float(tm.value)
+            return done(info["margin"] >= -margin_tol, st, X, Xe)
+    elif objective in ("power", "none"):
+        objective = "power" if solver == "clarabel" else "none"
+        prob, X, Xe, _ = build_model(problem, users, margin=margin, objective=objective)
+        st = _run(prob, solver, verbose)
+        info = {"solver": solver, "power_status": st}
+        if st == cp.OPTIMAL:
+            return done(True, st, X, Xe)
+        if st == cp.INFEASIBLE:
+            return done(False, st)
+    else:
+        raise ValueError(f"unknown objective {objective!r} (expected 'power' or 'margin')")
     prob1, X1, Xe1, s = build_model(problem, users, margin=margin, phase_one=True)
     st1 = _run(prob1, solver, verbose)
     info["phase_one_status"] = st1
