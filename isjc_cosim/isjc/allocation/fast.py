@@ -631,7 +631,7 @@ def _result_from_x(problem: SlotProblem, users, cd: ConicData, x: np.ndarray, st
                              n_solves=info["n_solves"], info=info)
 
 
-def _solve_margin(problem, users, cd: ConicData, solver, settings, margin_tol, early_stop):
+def _solve_margin(problem, cd: ConicData, solver, settings, margin_tol, early_stop):
     """The margin form on ``cd``: (x or None, status, verdict, iterations).
 
     verdict "feasible" (t* >= -margin_tol), "infeasible" (t* < -margin_tol, or proven by
@@ -728,7 +728,7 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
     if screen and solver == "clarabel" and objective == "margin" and users:
         cdn = build_conic(problem, users, solver=solver, objective="margin", tau=tau,
                           field=field, robust=np.zeros(len(users), bool))
-        x, status, verdict, iters = _solve_margin(problem, users, cdn, solver, settings,
+        x, status, verdict, iters = _solve_margin(problem, cdn, solver, settings,
                                                   margin_tol, early_stop)
         info["iterations"] += iters
         info["n_solves"] += 1
@@ -755,7 +755,7 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
     cd = build_conic(problem, users, solver=solver, objective=objective, tau=tau, field=field)
     info.update(r=cd.r, field=cd.field)
     if cd.margin_index is not None:
-        x, status, verdict, iters = _solve_margin(problem, users, cd, solver, settings,
+        x, status, verdict, iters = _solve_margin(problem, cd, solver, settings,
                                                   margin_tol, early_stop)
         if x is not None and verdict != "failed":
             info["margin"] = float(x[cd.margin_index])
