@@ -187,7 +187,7 @@ def main(argv=None) -> int:
           "and the fast margin form's (same scaling)")
     print(" slot |S|  ref  fast  t_ref[s] t_fast[s] t_cplx[s] ratio  t*_ref     t*_fast    "
           "stage        resid_fast")
-    t_ref, t_fast, t_cplx, agree, resid = [], [], [], [], []
+    t_ref, t_fast, t_cplx, agree, resid, stages = [], [], [], [], [], []
     ref_clarabel_failed = ref_failed = 0
     for i, users in cases:
         p = probs[i]
@@ -207,6 +207,7 @@ def main(argv=None) -> int:
         t3 = time.perf_counter()
         rm = fast.solve_feasibility_fast(p, users, solver=args.solver, objective="margin",
                                          screen=False, early_stop=False)
+        stages.append(rf.info.get("stage", "-"))
         t_ref.append(t1 - t0)
         t_fast.append(t2 - t1f)
         t_cplx.append(t3 - t2)
@@ -258,7 +259,6 @@ def main(argv=None) -> int:
     print(" slot time: " + "; ".join(f"{k} median {np.median(v):.3f} s p95 {pct(v, 95):.3f} s "
                                      f"(sum ratio to linear {np.sum(v) / np.sum(slot_t['linear']):.2f})"
                                      for k, v in slot_t.items()))
-    stages = [fast.solve_feasibility_fast(probs[i], u).info.get("stage", "-") for i, u in cases]
     print(" deciding stage on the boundary problems: " + ", ".join(
         f"{k} {stages.count(k)}" for k in sorted(set(stages))))
     print(f" span model per solve: real median {np.median(t_fast):.3f} s, complex median "

@@ -253,18 +253,19 @@ def test_early_infeasibility_stop_keeps_the_verdict():
 def test_nominal_c3_is_a_relaxation_of_the_robust_lmi():
     """C3 at h_be_hat only (robust=False) can only raise the optimal margin; all-robust is
     the default model; one robust user sits in between."""
+    tight = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
     for p in make_slot_problems(3, 17, n_users=4):
         users = (0, 1, 2, 3)
         margins = []
         for robust in ([False] * 4, [True, False, False, False], None):
             cd = fast.build_conic(p, users, robust=robust)
-            x, status, verdict, _ = fast._run_clarabel(cd, None)
+            x, status, verdict, _ = fast._run_clarabel(cd, tight)
             assert verdict == "feasible", status
             margins.append(float(x[cd.margin_index]))
         ref = fast.build_conic(p, users)
-        x, *_ = fast._run_clarabel(ref, None)
+        x, *_ = fast._run_clarabel(ref, tight)
         assert margins[2] == pytest.approx(float(x[ref.margin_index]), abs=1e-9)
-        tol = 1e-5 * (1.0 + abs(margins[2]))         # Clarabel's gap tolerance is 1e-6
+        tol = 1e-8 * (1.0 + abs(margins[2]))         # solved to a gap of 1e-10
         assert margins[0] >= margins[1] - tol and margins[1] >= margins[2] - tol
 
 

@@ -256,9 +256,9 @@ def solve_feasibility_reference(problem: SlotProblem, users, *, solver: str = "c
         if st == cp.OPTIMAL:
             info["margin"] = float(tm.value)
             return done(info["margin"] >= -margin_tol, st, X, Xe)
-    elif objective in ("power", "none"):
-        objective = "power" if solver == "clarabel" else "none"
-        prob, X, Xe, _ = build_model(problem, users, margin=margin, objective=objective)
+    elif objective == "power":            # SCS: pure feasibility (its power optimum is slow)
+        prob, X, Xe, _ = build_model(problem, users, margin=margin,
+                                     objective="power" if solver == "clarabel" else "none")
         st = _run(prob, solver, verbose)
         info = {"solver": solver, "power_status": st}
         if st == cp.OPTIMAL:
