@@ -1,0 +1,124 @@
+"""The public Python API: fly, read, simulate and sweep without the command line.
+
+Everything a notebook or a test suite needs is exported from :mod:`isjc_cosim`
+(``isjc_cosim.__all__``); the rest of the package is private and may change.  The
+functions here are thin: each calls the same code as the matching ``isjc-cosim``
+sub-command, so a script and the CLI give identical results for the same seed.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from .scenario import Scenario, load_scenario
+
+__all__ = ["Result", "SweepResult", "fly", "read_truth", "simulate", "sweep"]
+
+
+@dataclass
+class Result:
+    """One co-simulation: the ``slots`` table (one row per slot), its ``summary`` and
+    the scenario it ran (column and key meanings: ``docs/usage.md``)."""
+
+    slots: pd.DataFrame
+    summary: dict
+    scenario: Scenario
+
+    def plot(self, out_dir: str | os.PathLike) -> list[Path]:
+        """Draw the run's figures (scene and per-slot tracking/secrecy) into ``out_dir``
+        as PNG and SVG; return the files written."""
+        from .plots import run_figures
+        return run_figures(self.scenario, self.slots, Path(out_dir))
+
+
+@dataclass
+class SweepResult:
+    """A study's ``runs`` table (one row per run) and its ``slots`` table."""
+
+    runs: pd.DataFrame
+    slots: pd.DataFrame
+
+
+def _scenario(scenario: Scenario | str | os.PathLike | None) -> Scenario:
+    if isinstance(scenario, Scenario):
+        return scenario
+    return load_scenario(scenario)
+
+
+def fly(plan: str | os.PathLike, *, scenario: Scenario | str | os.PathLike | None = None,
+        out: str | os.PathLike | None = None, duration_s: float | None = None,
+        seed: int | None = None):
+    """Fly ``plan`` (a library plan name or a ``.waypoints`` path) in JSBSim and return the
+    E-UAV truth as a :class:`~isjc_cosim.mavlink.TruthTrack`, read back from the MAVLink
+    telemetry it recorded, exactly as the slot loop reads any source.
+
+    ``scenario`` gives the origin, aircraft, wind and turbulence (default: the paper's);
+    ``out`` keeps the ``.tlog`` (otherwise it is written to a temporary folder);
+    ``duration_s`` defaults to the scenario's N slots.
+    """
+    from .cosim import flight_duration, read_source, record_flight
+    sc = _scenario(scenario)
+    over: dict[str, Any] = {"eve.flightplan": str(plan)}
+    if seed is not None:
+        over["seed"] = seed
+    sc = sc.replace(**over)
+    dur = flight_duration(sc, sc.system.n_slots) if duration_s is None else float(duration_s)
+    if out is not None:
+        record_flight(sc, out, duration_s=dur)
+        return read_source(out, sc)
+    with tempfile.TemporaryDirectory(prefix="isjc-fly-") as tmp:
+        tlog = Path(tmp) / "telemetry.tlog"
+        record_flight(sc, tlog, duration_s=dur)
+        return read_source(tlog, sc)
+
+
+def read_truth(source: str | os.PathLike, *,
+               scenario: Scenario | str | os.PathLike | None = None, **options):
+    """The E-UAV truth from a ``.tlog`` or a pymavlink connection string, in the
+    scenario's ENU frame (options: those of :func:`isjc_cosim.mavlink.read_truth`)."""
+    from .mavlink import read_truth as _read
+    return _read(str(source), _scenario(scenario).geometry.frame(), **options)
+
+
+def simulate(scenario: Scenario | str | os.PathLike | None, truth, *,
+             n_slots: int | None = None, tracker=None, allocator=None,
+             flightplan: str = "", progress: bool = False) -> Result:
+    """Run the slot loop of paper Fig. 2 on a truth track and return a :class:`Result`.
+
+    ``truth`` is a :class:`~isjc_cosim.mavlink.TruthTrack` (from :func:`fly` or
+    :func:`read_truth`) or a ``.tlog`` path.  ``tracker`` and ``allocator`` replace the
+    built-in ones by any object implementing
+    :class:`~isjc_cosim.isjc.interfaces.Tracker` /
+    :class:`~isjc_cosim.isjc.interfaces.Allocator`; they are scored against the same
+    truth and produce the same columns.
+    """
+    from .cosim import simulate as _simulate
+    sc = _scenario(scenario)
+    if isinstance(truth, (str, os.PathLike)):
+        truth = read_truth(truth, scenario=sc)
+    kw: dict[str, Any] = {}
+    if tracker is not None:
+        kw["tracker"] = tracker
+    if allocator is not None:
+        kw["allocator"] = allocator
+    slots, summary = _simulate(sc, truth, n_slots=n_slots, flightplan=flightplan,
+                               progress=progress, **kw)
+    return Result(slots=slots, summary=summary, scenario=sc)
+
+
+def sweep(study, out: str | os.PathLike, *, workers: int | None = None,
+          dask: str | None = None, resume: bool = False) -> SweepResult:
+    """Run a study (a :class:`~isjc_cosim.study.Study`, a study TOML path or a library
+    study name) into the folder ``out``, as ``isjc-cosim sweep`` does."""
+    from .resources import resolve_study
+    from .study import Study, load_study, run_sweep
+    if not isinstance(study, Study):
+        study = load_study(resolve_study(study))
+    runs, slots = run_sweep(study, out, workers=workers, dask_address=dask, resume=resume)
+    return SweepResult(runs=runs, slots=slots)
