@@ -17,7 +17,7 @@ def _add_fly(sub) -> None:
     p = sub.add_parser("fly", help="fly one plan in JSBSim and record the truth telemetry")
     p.add_argument("flightplan", help="QGC WPL 110 .waypoints file, or a library plan name")
     p.add_argument("--out", required=True, help="output .tlog file")
-    p.add_argument("--aircraft", default=None, help="aircraft: ours in aircraft/ or one JSBSim ships")
+    p.add_argument("--aircraft", default=None, help="aircraft: ours (package data) or one JSBSim ships")
     p.add_argument("--wind", nargs=3, type=float, metavar=("N", "E", "D"), default=None,
                    help="steady wind towards north, east, down [m/s]")
     p.add_argument("--turbulence", choices=("none", "light", "moderate", "severe"), default=None)
@@ -50,7 +50,7 @@ def _add_run(sub) -> None:
 
 def _add_sweep(sub) -> None:
     p = sub.add_parser("sweep", help="a grid of runs from a study TOML")
-    p.add_argument("study", help="study TOML (see studies/)")
+    p.add_argument("study", help="study TOML, or a library study name (paper_fig4, maneuvers)")
     p.add_argument("--out", default=None, help="output folder (default out/<study name>)")
     p.add_argument("--workers", type=int, default=None, help="local worker processes")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler, tcp://HOST:PORT")

@@ -1,19 +1,57 @@
-"""Where the project's data folders live and how names in them are resolved."""
+"""Where the package's data lives and how names in it are resolved.
+
+The library flight plans, our aircraft, the studies and the recorded truth logs are
+package data under ``isjc_cosim/data/`` and are located with :mod:`importlib.resources`,
+so a wheel or a non-editable install flies ``paper_intercept`` like the checkout does.
+A name that is an existing file is always taken as the user's file, by path.
+
+JSBSim opens aircraft by folder, so the data must be a real directory.  For a package
+on the file system (a wheel, an editable install, the checkout) ``files()`` is that
+directory.  A package imported from a zip archive has no directory: its data is
+copied once per process into a temporary folder, removed at exit.
+"""
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
+from importlib import resources
+from importlib.abc import Traversable
 from pathlib import Path
 
 from .errors import InputError
 
-#: Repository root (the package is installed editable, see README.md).  Overridable
-#: with ``ISJC_COSIM_ROOT`` for installs that place the data folders elsewhere.
-ROOT = Path(os.environ.get("ISJC_COSIM_ROOT", Path(__file__).resolve().parents[1]))
-AIRCRAFT_DIR = ROOT / "aircraft"
-FLIGHTPLAN_DIR = ROOT / "flightplans"
-STUDIES_DIR = ROOT / "studies"
-TEST_DATA_DIR = ROOT / "tests" / "data"
+
+def _copy_tree(src: Traversable, dst: Path) -> None:
+    dst.mkdir(parents=True, exist_ok=True)
+    for entry in src.iterdir():
+        if entry.is_dir():
+            _copy_tree(entry, dst / entry.name)
+        else:
+            (dst / entry.name).write_bytes(entry.read_bytes())
+
+
+def _data_root() -> Path:
+    root = resources.files(__package__).joinpath("data")
+    if isinstance(root, Path):
+        return root
+    # A zip import: resources.as_file extracts single files only (directories
+    # from Python 3.12), and JSBSim needs the whole aircraft folder.
+    tmp = Path(tempfile.mkdtemp(prefix="isjc-cosim-data-"))
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
+    _copy_tree(root, tmp)
+    return tmp
+
+
+#: The package's data folder (a real directory, see the module docstring).
+DATA_DIR = _data_root()
+AIRCRAFT_DIR = DATA_DIR / "aircraft"
+FLIGHTPLAN_DIR = DATA_DIR / "flightplans"
+STUDIES_DIR = DATA_DIR / "studies"
+#: Truth telemetry of each library plan flown by ``isjc-cosim fly`` (``make_recorded.py``).
+RECORDED_DIR = DATA_DIR / "recorded"
 
 
 def resolve_library_file(name_or_path: str | os.PathLike, folder: Path, suffix: str,
@@ -25,15 +63,26 @@ def resolve_library_file(name_or_path: str | os.PathLike, folder: Path, suffix: 
     for cand in (folder / p, folder / f"{p}{suffix}"):
         if cand.is_file():
             return cand
-    known = ", ".join(sorted(f.stem for f in folder.glob(f"*{suffix}")))
+    known = ", ".join(library_names(folder, suffix))
     raise InputError(f"no such {what} (library {kinds}: {known})", source=str(name_or_path))
 
 
+def library_names(folder: Path, suffix: str) -> list[str]:
+    """Stems of the ``suffix`` files in a library ``folder``, sorted."""
+    return sorted(f.stem for f in folder.glob(f"*{suffix}"))
+
+
 def resolve_flightplan(name_or_path: str | os.PathLike) -> Path:
-    """A flight-plan path, or the stem of a file in ``flightplans/`` (``"s_turns"``)."""
+    """A flight-plan path, or the name of a library plan (``"s_turns"``)."""
     return resolve_library_file(name_or_path, FLIGHTPLAN_DIR, ".waypoints", "flight plan", "plans")
 
 
 def resolve_study(name_or_path: str | os.PathLike) -> Path:
-    """A study path, or the stem of a file in ``studies/`` (``"paper_fig4"``)."""
+    """A study path, or the name of a library study (``"paper_fig4"``)."""
     return resolve_library_file(name_or_path, STUDIES_DIR, ".toml", "study file", "studies")
+
+
+def resolve_recorded(name_or_path: str | os.PathLike) -> Path:
+    """A tlog path, or the name of a library plan whose recorded truth ships (``"s_turns"``)."""
+    return resolve_library_file(name_or_path, RECORDED_DIR, ".tlog", "recorded tlog",
+                                "recordings")

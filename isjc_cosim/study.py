@@ -1,6 +1,6 @@
 """Studies: a grid of co-simulation runs from a TOML file, run in parallel, resumably.
 
-A study file (see ``studies/*.toml`` and ``docs/usage.md``)::
+A study file (see the library studies ``isjc_cosim/data/studies/*.toml`` and ``docs/usage.md``)::
 
     [study]
     name = "paper_fig4"           # default: the file's stem

@@ -1,14 +1,14 @@
-"""Shared pytest fixtures: recorded E-UAV trajectories from tests/data/*.tlog.
+"""Shared pytest fixtures: recorded E-UAV trajectories.
 
-``recorded_tlog(name)`` -> Path of ``tests/data/<name>.tlog``;
-``recorded_track(name, **read_truth_kw)`` -> :class:`isjc_cosim.mavlink.TruthTrack`
-(cached per session) in the default scenario's frame.
+``recorded_tlog(name)`` -> Path of the tlog; ``recorded_track(name, **read_truth_kw)`` ->
+:class:`isjc_cosim.mavlink.TruthTrack` (cached per session) in the default scenario's frame.
 
-Names: flown by JSBSim from the library plans (``tests/data/make_recorded.py``):
-``straight``, ``s_turns``, ``paper_intercept``; synthetic
+Names: each library plan, flown by JSBSim and shipped with the package
+(``isjc_cosim/data/recorded/make_recorded.py``), read through the package's pytest
+plugin (:mod:`isjc_cosim.pytest_plugin`); synthetic, in tests/data
 (``tests/data/make_synthetic.py``): ``synthetic_straight``, ``synthetic_turn``,
 ``ardupilot_copter`` (read with its origin under the first fix, it is far away).
-A missing file skips the test with the command that makes it.
+A missing file fails the test with the command that makes it.
 """
 
 from __future__ import annotations
@@ -17,17 +17,26 @@ from pathlib import Path
 
 import pytest
 
+# the installed entry point registers the same module under this name: no double load
+pytest_plugins = ("isjc_cosim.pytest_plugin",)
+
 DATA_DIR = Path(__file__).resolve().parent / "data"
-RECORDED = ("straight", "s_turns", "paper_intercept")
 SYNTHETIC = ("synthetic_straight", "synthetic_turn", "ardupilot_copter")
 _FAR_AWAY = {"ardupilot_copter": {"origin_from_first_fix": True}}
 
 
 def _tlog_path(name: str) -> Path:
+    if name not in SYNTHETIC:
+        from isjc_cosim.errors import InputError
+        from isjc_cosim.testing import recorded_tlog
+
+        try:
+            return recorded_tlog(name)
+        except InputError as exc:
+            pytest.fail(f"{exc}: run python3 isjc_cosim/data/recorded/make_recorded.py")
     path = DATA_DIR / f"{name}.tlog"
     if not path.is_file():
-        maker = "make_recorded.py" if name in RECORDED else "make_synthetic.py"
-        pytest.fail(f"{path.name} missing: run python3 tests/data/{maker}")
+        pytest.fail(f"{path.name} missing: run python3 tests/data/make_synthetic.py")
     return path
 
 
@@ -41,23 +50,16 @@ def scenario_frame():
 
 @pytest.fixture(scope="session")
 def recorded_tlog():
-    """Factory: ``recorded_tlog("s_turns")`` -> Path to tests/data/s_turns.tlog."""
+    """Factory: ``recorded_tlog("s_turns")`` -> Path to that recording."""
     return _tlog_path
 
 
 @pytest.fixture(scope="session")
-def recorded_track(scenario_frame):
+def recorded_track(isjc_track):
     """Factory: ``recorded_track("s_turns")`` -> TruthTrack (ENU about the scenario origin)."""
-    from isjc_cosim.mavlink import read_truth
-
-    cache: dict = {}
 
     def _get(name: str, **kw):
-        kw = {**_FAR_AWAY.get(name, {}), **kw}
-        key = (name, tuple(sorted(kw.items())))
-        if key not in cache:
-            cache[key] = read_truth(_tlog_path(name), scenario_frame, **kw)
-        return cache[key]
+        return isjc_track(_tlog_path(name), **{**_FAR_AWAY.get(name, {}), **kw})
 
     return _get
 

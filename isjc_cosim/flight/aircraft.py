@@ -1,6 +1,6 @@
-"""Aircraft lookup: ours in ``aircraft/`` first, then any model JSBSim ships.
+"""Aircraft lookup: ours (package data, ``isjc_cosim/data/aircraft/``) first, then JSBSim's.
 
-``--aircraft NAME`` names a folder ``aircraft/NAME/NAME.xml`` of this project or of
+``--aircraft NAME`` names a folder ``aircraft/NAME/NAME.xml`` of this package or of
 JSBSim's data (``jsbsim.get_default_root_dir()/aircraft``).  Our models carry tuned
 autopilot gains; a JSBSim model is flown with conservative generic gains through the
 same normalised FCS inputs (``fcs/aileron-cmd-norm`` etc.), which is where "its controls

@@ -114,7 +114,7 @@ class Flight:
 
     def _start_from_mission(self, mission):
         """Over the first navigation row at its altitude, heading for the second (the
-        plans of ``flightplans/`` are drawn that way; home, row 0, is the origin)."""
+        library plans are drawn that way; home, row 0, is the origin)."""
         first, second = mission.first_leg()
         d = second[:2] - first[:2]
         if math.hypot(*d) < 1.0:

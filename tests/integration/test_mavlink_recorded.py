@@ -1,4 +1,4 @@
-"""The JSBSim-flown recordings in tests/data/ (tests/data/make_recorded.py).
+"""The JSBSim-flown recordings shipped with the package (isjc_cosim/data/recorded/).
 
 They are the truth the flight produced, carried through MAVLink: flying the plan again
 gives the same bytes, and the track read back equals the flight's own states within
@@ -10,7 +10,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-PLANS = ("straight", "s_turns", "paper_intercept")
+from isjc_cosim.resources import FLIGHTPLAN_DIR, library_names
+from isjc_cosim.testing import RECORDED_PLANS
+
+PLANS = RECORDED_PLANS
+
+
+def test_one_recording_per_library_plan():
+    assert PLANS == tuple(library_names(FLIGHTPLAN_DIR, ".waypoints")) and len(PLANS) == 8
 
 
 @pytest.mark.parametrize("plan", PLANS)
@@ -59,10 +66,15 @@ def test_a_fresh_flight_round_trips_through_its_tlog(tmp_path, recorded_tlog, sc
     assert np.max(np.abs((att - got + np.pi) % (2 * np.pi) - np.pi)) < 1e-6
 
 
-@pytest.mark.parametrize("plan", PLANS)
+# A change of the flight side shows in any plan: three in the default suite, all with -m slow.
+_CURRENT = [p if p in ("straight", "s_turns", "paper_intercept") else
+            pytest.param(p, marks=pytest.mark.slow) for p in PLANS]
+
+
+@pytest.mark.parametrize("plan", _CURRENT)
 def test_recorded_data_is_current(plan, tmp_path, recorded_tlog):
-    """Fails when the flight side changed since tests/data/ was made: regenerate it."""
+    """Fails when the flight side changed since the recordings were made: regenerate them."""
     pytest.importorskip("isjc_cosim.flight.fly")
     path = _maker(recorded_tlog).record(plan, tmp_path)
     assert path.read_bytes() == recorded_tlog(plan).read_bytes(), \
-        f"tests/data/{plan}.tlog is stale: run python3 tests/data/make_recorded.py"
+        f"{plan}.tlog is stale: run python3 isjc_cosim/data/recorded/make_recorded.py"

@@ -1,0 +1,45 @@
+"""Regenerate the recorded truth logs (the ``*.tlog`` next to this script), one per library plan.
+
+    python3 isjc_cosim/data/recorded/make_recorded.py [OUT_DIR]
+
+Each library plan is flown by the project's own command, ``isjc-cosim fly PLAN --out
+PLAN.tlog --duration 92``: the default scenario (paper geometry, no wind, no turbulence),
+92 s (the paper's N = 92 one-second slots) at the default telemetry rate (10 Hz).  Lockstep
+and free of random noise, so the files are byte-identical on every run with the same
+JSBSim and aircraft.  They ship as package data: the pytest plugin's ``isjc_track``
+fixture reads them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+from pathlib import Path
+
+from isjc_cosim.cli import main as cli_main
+from isjc_cosim.resources import FLIGHTPLAN_DIR, library_names
+
+HERE = Path(__file__).resolve().parent
+PLANS = tuple(library_names(FLIGHTPLAN_DIR, ".waypoints"))
+DURATION_S = 92.0
+
+
+def record(plan: str, out: Path) -> Path:
+    """Fly ``plan`` with ``isjc-cosim fly`` into ``out/<plan>.tlog``; return that path."""
+    path = Path(out) / f"{plan}.tlog"
+    with contextlib.redirect_stdout(io.StringIO()):
+        rc = cli_main(["fly", plan, "--out", str(path), "--duration", f"{DURATION_S:g}"])
+    if rc != 0:
+        raise RuntimeError(f"isjc-cosim fly {plan} exited {rc}")
+    return path
+
+
+def main(out: Path = HERE) -> None:
+    for plan in PLANS:
+        path = record(plan, out)
+        print(f"{path.name:24s} {path.stat().st_size:8d} bytes")
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else HERE)

@@ -1,0 +1,200 @@
+"""Testing a tracker or an allocator against recorded maneuvers: data and assertions.
+
+The recorded truth of each library plan ships with the package
+(:data:`RECORDED_PLANS`, flown by ``isjc-cosim fly``); :func:`recorded_track` reads one
+back through MAVLink.  The assertions check one run's ``slots`` table (the columns of
+:data:`isjc_cosim.results.SLOT_COLUMNS`) and fail with a message that names the bound
+and the slots that broke it:
+
+* :func:`assert_consistent` -- the tracker's NEES and NIS against their chi-square bands;
+* :func:`assert_secure` -- the secrecy outage under the TRUE E-UAV channel;
+* :func:`assert_c4` -- the tracking-MSE constraint C4, Tr(C_hat_e[n]) <= MSE_max (eq. 17).
+
+They raise :class:`AssertionError`, so they work in pytest, unittest and a notebook
+alike.  The pytest fixtures built on them are in :mod:`isjc_cosim.pytest_plugin`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .resources import RECORDED_DIR, library_names, resolve_recorded
+
+#: Library plans whose recorded truth ships with the package.
+RECORDED_PLANS: tuple[str, ...] = tuple(library_names(RECORDED_DIR, ".tlog"))
+
+#: Statuses of slots where the allocator ran and C4 was part of the problem it met:
+#: ``optimal`` is a verified feasible solution of (17) with C4 (the separate baseline
+#: chooses its sensing share to meet C4).  ``an_only`` (the initialisation slot, or no
+#: feasible user set) and ``solver_failed`` fall back to AN without C4.
+C4_STATUSES: tuple[str, ...] = ("optimal",)
+
+_TRACKS: dict = {}
+
+
+def recorded_tlog(name_or_path: str | os.PathLike) -> Path:
+    """The shipped tlog of a library plan (``"s_turns"``), or a user's tlog by path."""
+    return resolve_recorded(name_or_path)
+
+
+def recorded_track(name_or_path: str | os.PathLike, frame=None, **read_truth_kw):
+    """A :class:`~isjc_cosim.mavlink.TruthTrack` of a recorded plan or a tlog path.
+
+    ENU about ``frame`` (default: the default scenario's origin); ``read_truth_kw`` go
+    to :func:`isjc_cosim.mavlink.read_truth`.  Cached per process: treat it as read-only.
+    """
+    from .mavlink import read_truth
+    from .scenario import Scenario
+
+    frame = frame if frame is not None else Scenario().geometry.frame()
+    path = recorded_tlog(name_or_path).resolve()
+    key = (str(path), frame.lat0_deg, frame.lon0_deg, frame.alt0_m,
+           tuple(sorted(read_truth_kw.items())))
+    if key not in _TRACKS:
+        _TRACKS[key] = read_truth(str(path), frame, **read_truth_kw)
+    return _TRACKS[key]
+
+
+# --------------------------------------------------------------------------- assertions
+
+def _worst(slots: pd.DataFrame, col: str, idx, largest: bool, k: int, fmt: str = ".3g") -> str:
+    vals = slots.loc[idx, col].sort_values(ascending=not largest).head(k)
+    return ", ".join(f"{int(slots.at[i, 'slot'])}: {v:{fmt}}" for i, v in vals.items())
+
+
+def _mean_test(slots: pd.DataFrame, col: str, dof: int, prob: float, k: int):
+    """(ok, message) of the time-averaged ``col`` against the chi2(dof n)/n band."""
+    from .isjc.consistency import chi2_band
+
+    vals = slots[col].to_numpy(float)
+    idx = slots.index[np.isfinite(vals)]
+    n = len(idx)
+    if n == 0:
+        return None, f"no finite {col.upper()} in {len(slots)} slots", math.nan
+    mean = float(slots.loc[idx, col].mean())
+    lo, hi = chi2_band(dof, n, prob)
+    plo, phi = chi2_band(dof, 1, prob)
+    v = slots.loc[idx, col].to_numpy(float)
+    inside = float(np.mean((v >= plo) & (v <= phi)))
+    name = col.upper()
+    where = ("inside" if lo <= mean <= hi else
+             "above (overconfident: errors larger than the covariance says)" if mean > hi else
+             "below (pessimistic: covariance larger than the errors)")
+    msg = (f"mean {name} {mean:.3g} over {n} slots is {where} the {prob:g} band "
+           f"[{lo:.3g}, {hi:.3g}] of chi2({dof} n)/n (expected {dof}); "
+           f"{100 * inside:.0f}% of slots inside the per-slot band [{plo:.3g}, {phi:.3g}]")
+    ok = lo <= mean <= hi
+    if not ok:
+        msg += (f"; worst slots (slot: {name}): "
+                f"{_worst(slots, col, idx, largest=mean > hi, k=k)}")
+    return ok, msg, inside
+
+
+def assert_consistent(slots: pd.DataFrame, prob: float = 0.95, *, state_dim: int = 6,
+                      meas_dim: int = 4, min_inside: float | None = None,
+                      n_worst: int = 5) -> None:
+    """Assert the tracker's NEES and NIS are consistent with its covariances (chi-square).
+
+    Aggregation: the time average of the per-slot NEES over the n slots where it is
+    finite, compared with the two-sided ``prob`` band of chi2(state_dim n)/n (Bar-Shalom's
+    single-run time-average test: n NEES of a consistent filter sum to chi2(state_dim n)
+    when the slots are independent); the NIS likewise with chi2(meas_dim n)/n over the
+    slots with an update (the initialisation slot has none).  A NIS column with no finite
+    value (a tracker that reports none) is not tested.  The share of slots inside the
+    per-slot band chi2(dof) is reported and, when ``min_inside`` is given, must be at
+    least that.  The failure message names the band, the mean, the direction
+    (overconfident or pessimistic) and the ``n_worst`` slots.
+
+    ``state_dim`` 6 is alpha_e = [q; q_dot]; ``meas_dim`` 4 is the number of independent
+    components of the built-in echo beta = [tau, nu, sin theta, cos theta, sin phi]
+    (delay, Doppler and two angles), the NIS's degrees of freedom.
+    """
+    if not 0.0 < prob < 1.0:
+        raise ValueError(f"prob must lie in (0, 1), got {prob}")
+    slots = slots.reset_index(drop=True)
+    problems, notes = [], []
+    for col, dof in (("nees", state_dim), ("nis", meas_dim)):
+        res = _mean_test(slots, col, dof, prob, n_worst)
+        if res[0] is None:
+            if col == "nees":
+                problems.append(res[1])
+            continue
+        ok, msg, inside = res
+        if min_inside is not None and inside < min_inside:
+            ok = False
+            msg += f"; fewer than the required {100 * min_inside:.0f}% inside"
+        (notes if ok else problems).append(msg)
+    if problems:
+        raise AssertionError("tracker inconsistent: " + "; and ".join(problems)
+                             + ("" if not notes else " (" + "; ".join(notes) + ")"))
+
+
+def assert_secure(slots: pd.DataFrame, max_outage: float = 0.0, *, n_worst: int = 5) -> None:
+    """Assert the true secrecy outage rate is at most ``max_outage``.
+
+    The outage rate is the share of scheduled users not served securely under the TRUE
+    E-UAV channel, 1 - sum_n n_secure_true / sum_n n_scheduled: a scheduled user counts
+    as an outage when its true rate is below R_min or its true leakage exceeds R_Leakage
+    (the columns ``n_scheduled``, ``n_secure_true``).  A run that schedules nobody fails:
+    its security says nothing of the allocator.
+    """
+    n_sched = slots["n_scheduled"].to_numpy(float)
+    total = float(n_sched.sum())
+    if total <= 0:
+        raise AssertionError(f"no user was scheduled in any of {len(slots)} slots: "
+                             "the secrecy outage is undefined")
+    lost = n_sched - slots["n_secure_true"].to_numpy(float)
+    rate = float(lost.sum()) / total
+    if rate <= max_outage:
+        return
+    s = slots.reset_index(drop=True)
+    bad = np.flatnonzero(lost > 0)
+    order = bad[np.argsort(-lost[bad], kind="stable")][:n_worst]
+    worst = ", ".join(
+        f"{int(s.at[i, 'slot'])}: {int(lost[i])}/{int(n_sched[i])} "
+        f"(leak {s.at[i, 'max_true_leakage']:.3g}, rate {s.at[i, 'min_true_rate']:.3g})"
+        for i in order)
+    raise AssertionError(
+        f"secrecy outage {rate:.3g} > max_outage {max_outage:g}: {int(lost.sum())} of "
+        f"{int(total)} scheduled users in {bad.size} of {len(s)} slots not served securely "
+        f"under the true channel; worst slots (slot: outages/scheduled, max true leakage, "
+        f"min true rate [bit/s/Hz]): {worst}")
+
+
+def assert_c4(slots: pd.DataFrame, *, rtol: float | None = None, n_worst: int = 5) -> None:
+    """Assert C4, pred_mse <= mse_max, on every slot where the allocator met (17).
+
+    Checked on the slots whose status is in :data:`C4_STATUSES`, within the relative
+    tolerance ``rtol`` (default the allocation's numpy verification tolerance,
+    :data:`isjc_cosim.isjc.allocation.verify.VERIFY_TOL`).  Such a slot with a NaN
+    ``pred_mse`` fails, and so does a run with no such slot (nothing was checked).
+    """
+    if rtol is None:
+        from .isjc.allocation.verify import VERIFY_TOL
+        rtol = VERIFY_TOL
+    s = slots.reset_index(drop=True)
+    ran = s["status"].isin(C4_STATUSES).to_numpy()
+    if not ran.any():
+        counts = s["status"].value_counts().to_dict()
+        raise AssertionError(f"C4 was never applied: no slot with status in {C4_STATUSES} "
+                             f"(statuses: {counts})")
+    pred = s["pred_mse"].to_numpy(float)
+    cap = s["mse_max"].to_numpy(float)
+    excess = np.where(ran, pred / cap - 1.0, -np.inf)
+    excess = np.where(ran & ~np.isfinite(pred), np.inf, excess)
+    bad = np.flatnonzero(excess > rtol)
+    if bad.size == 0:
+        return
+    order = bad[np.argsort(-excess[bad], kind="stable")][:n_worst]
+    worst = ", ".join(f"{int(s.at[i, 'slot'])}: {pred[i]:.4g} > {cap[i]:g}"
+                      f"{'' if not math.isfinite(excess[i]) else f' (+{100 * excess[i]:.2g}%)'}"
+                      for i in order)
+    raise AssertionError(
+        f"C4 violated: pred_mse > mse_max (relative tolerance {rtol:g}) in {bad.size} of "
+        f"{int(ran.sum())} slots where the allocator applied C4 (status {C4_STATUSES}); "
+        f"worst slots (slot: pred_mse > mse_max): {worst}")
