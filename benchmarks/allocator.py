@@ -2,7 +2,7 @@
 
 Builds its slot problems from a RECORDED trajectory: the co-simulation slot loop
 (``isjc_cosim.cosim.simulate``, default scenario, fixed seed) runs on
-``tests/data/paper_intercept.tlog`` (read with ``isjc_cosim.mavlink.read_truth``) and every
+the shipped ``paper_intercept`` recording (read with ``isjc_cosim.mavlink.read_truth``) and every
 SlotProblem it hands to ``allocate`` is captured (a wrapper around
 ``scheduling.allocate``; the loop itself is unchanged).  That run is the whole-run
 real-time check (wall time vs the trajectory's duration).  The slots that need an SDP
@@ -24,26 +24,23 @@ to ``tests/allocation_cases.make_slot_problems`` (synthetic, fixed seed).  Then
 4. checks every fast SDR solution in numpy (``fast.sdr_residuals``, full-space C3).
 
 Ends with one line ``median_slot_s=... p95_slot_s=... speedup=... agreement=...
-max_residual=...``.  Run: ``python3 benchmarks/allocator.py [--slots 24] [--ref 20] [--synthetic]``.
+max_residual=...``.  Run from the repository root: ``python3 -m benchmarks.allocator [--slots 24] [--ref 20]
+[--synthetic]``.
 Takes about half an hour (the reference needs 37-89 s per K = 10 solve on 2 cores).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
-
-from allocation_cases import make_slot_problems  # noqa: E402
-
-from isjc_cosim.isjc.allocation import fast  # noqa: E402
-from isjc_cosim.isjc.allocation.scheduling import correlation_order, schedule  # noqa: E402
+from isjc_cosim.isjc.allocation import fast
+from isjc_cosim.isjc.allocation.scheduling import correlation_order, schedule
+from isjc_cosim.resources import RECORDED_DIR
+from tests.allocation_cases import make_slot_problems
 
 
 def recorded_problems(tlog: str, n: int, seed: int | None):
@@ -105,7 +102,7 @@ def main(argv=None) -> int:
                          "synthetic: make_slot_problems seed (default 7)")
     ap.add_argument("--users", type=int, default=None, help="K (default: the scenario's 10)")
     ap.add_argument("--solver", default="clarabel", choices=("clarabel", "scs"))
-    ap.add_argument("--tlog", default=str(ROOT / "tests" / "data" / "paper_intercept.tlog"),
+    ap.add_argument("--tlog", default=str(RECORDED_DIR / "paper_intercept.tlog"),
                     help="recorded E-UAV trajectory (MAVLink tlog)")
     ap.add_argument("--ref-scs", action="store_true",
                     help="when the reference fails with Clarabel, let it decide with SCS "

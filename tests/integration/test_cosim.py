@@ -1,6 +1,6 @@
 """The slot loop: causality, determinism, C4, and the run command's outputs.
 
-The loop runs on truth tracks built here or recorded in tests/data (MAVLink only);
+The loop runs on truth tracks built here or recorded (MAVLink only);
 ``test_run_default_writes_every_output`` flies JSBSim through the real command.
 """
 
@@ -17,7 +17,6 @@ import pytest
 
 from isjc_cosim import cosim, results
 from isjc_cosim.mavlink import TruthTrack, read_truth
-from isjc_cosim.resources import TEST_DATA_DIR
 from isjc_cosim.scenario import Scenario
 
 TIMING = ["solve_s"]
@@ -116,8 +115,8 @@ def test_run_default_writes_every_output(tmp_path):
     assert not [f for f in tmp_path.iterdir() if f.name != "run"]    # no staging left
 
 
-def test_run_on_a_recorded_tlog(tmp_path):
-    src = TEST_DATA_DIR / "synthetic_turn.tlog"
+def test_run_on_a_recorded_tlog(tmp_path, recorded_tlog):
+    src = recorded_tlog("synthetic_turn")
     track = read_truth(src, Scenario().geometry.frame())
     out = tmp_path / "r"
     p = _cli("run", "--eve-source", str(src), "--slots", "4", "--out", str(out), "--seed", "2")

@@ -20,8 +20,7 @@ import pytest
 from isjc_cosim.errors import InputError
 from isjc_cosim.study import study_from_dict, run_sweep
 
-sys.path.insert(0, str(Path(__file__).parent))
-import sweep_helpers  # noqa: E402
+import sweep_helpers
 
 TIMING = ["wall_s", "median_solve_s", "p95_solve_s"]
 
@@ -63,8 +62,6 @@ def test_pool_and_dask_give_identical_rows(tmp_path):
 
 
 _CHILD = """
-import sys
-sys.path.insert(0, {helpers!r})
 import sweep_helpers
 from isjc_cosim.study import study_from_dict, run_sweep
 st = study_from_dict({study!r}, source="tiny.toml")
@@ -76,8 +73,11 @@ def test_killed_sweep_resumes_to_the_uninterrupted_rows(tmp_path):
     data = {"study": {"name": "tiny", "seeds": 2, "slots": 4, "figures": []},
             "grid": {"allocation.mse_max": [8, 14, 20], "allocation.scheme": ["isjc", "separate"]}}
     out = tmp_path / "killed"
-    code = _CHILD.format(helpers=str(Path(__file__).parent), study=data, out=str(out))
-    proc = subprocess.Popen([sys.executable, "-c", code])
+    code = _CHILD.format(study=data, out=str(out))
+    # the child imports sweep_helpers as pytest's pythonpath lets this process do
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(Path(__file__).parent)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env)
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:

@@ -3,19 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from allocation_cases import make_slot_problems
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from allocation_cases import make_slot_problems  # noqa: E402
-
-from isjc_cosim.isjc.allocation import fast  # noqa: E402
-from isjc_cosim.isjc.allocation.verify import VERIFY_TOL, predicted_mse  # noqa: E402
-from isjc_cosim.isjc.array import upa_steering  # noqa: E402
+from isjc_cosim.isjc.allocation import fast
+from isjc_cosim.isjc.allocation.verify import VERIFY_TOL, predicted_mse
+from isjc_cosim.isjc.array import upa_steering
 
 
 def test_steering_vectors_become_real():

@@ -1,0 +1,86 @@
+"""The built wheel is the whole product: installed without the checkout, it flies and runs.
+
+The wheel is built from a copy of the package (not in the checkout, which a build would
+litter) and installed into a fresh venv.  That venv sees the system site-packages for
+the dependencies (no network here); the checkout's own editable install lives there too,
+so the test first proves that ``isjc_cosim`` is imported from the venv.  The commands
+then run from an empty folder with no PYTHONPATH.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from isjc_cosim.resources import FLIGHTPLAN_DIR, RECORDED_DIR, STUDIES_DIR, library_names
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _sh(cmd, cwd, env, timeout=300):
+    p = subprocess.run([str(c) for c in cmd], cwd=cwd, env=env, capture_output=True, text=True,
+                       timeout=timeout)
+    assert p.returncode == 0, f"{cmd} exited {p.returncode}\n{p.stdout}\n{p.stderr}"
+    return p.stdout
+
+
+@pytest.fixture(scope="module")
+def venv(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("wheel")
+    src = tmp / "src"
+    src.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, src / name)
+    shutil.copytree(ROOT / "isjc_cosim", src / "isjc_cosim",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
+    env["MPLBACKEND"] = "Agg"
+    _sh([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+         "--no-index", "-q", "-w", tmp / "dist", src], cwd=tmp, env=env)
+    (wheel,) = (tmp / "dist").glob("isjc_cosim-*.whl")
+    _sh([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip",
+         tmp / "venv"], cwd=tmp, env=env)
+    py = tmp / "venv" / "bin" / "python"
+    # --ignore-installed: the checkout's editable install of the same version stays put
+    _sh([py, "-m", "pip", "install", "--no-deps", "--no-index", "--ignore-installed", "-q",
+         wheel], cwd=tmp, env=env)
+    empty = tmp / "empty"
+    empty.mkdir()
+    return {"wheel": wheel, "venv": tmp / "venv", "py": py, "env": env, "cwd": empty}
+
+
+def test_wheel_holds_the_data_and_no_generator(venv):
+    names = set(zipfile.ZipFile(venv["wheel"]).namelist())
+    for folder, suffix in ((FLIGHTPLAN_DIR, ".waypoints"), (STUDIES_DIR, ".toml"),
+                           (RECORDED_DIR, ".tlog")):
+        want = {f"isjc_cosim/data/{folder.name}/{n}{suffix}" for n in library_names(folder, suffix)}
+        assert want and want <= names, want - names
+    assert "isjc_cosim/data/aircraft/aerosonde/aerosonde.xml" in names
+    assert "isjc_cosim/data/aircraft/aerosonde/Engines/prop_beard_20in.xml" in names
+    assert not [n for n in names if n.endswith((".in", "make_library.py", "make_aerosonde.py",
+                                                "make_recorded.py"))]
+    assert any(n.endswith("entry_points.txt") for n in names)
+
+
+def test_installed_wheel_flies_and_runs_from_an_empty_folder(venv):
+    env, cwd, venv_dir = venv["env"], venv["cwd"], venv["venv"].resolve()
+    where = _sh([venv["py"], "-c", "import isjc_cosim, isjc_cosim.resources as r; "
+                 "print(isjc_cosim.__file__); print(r.DATA_DIR)"], cwd, env).split()
+    for p in where:
+        assert Path(p).resolve().is_relative_to(venv_dir), f"imported from {p}, not the venv"
+    exe = venv["venv"] / "bin" / "isjc-cosim"
+    _sh([exe, "fly", "paper_intercept", "--out", "x.tlog"], cwd, env)
+    # the default flight is the 92 s the shipped recording was flown for: same bytes
+    assert (cwd / "x.tlog").read_bytes() == (RECORDED_DIR / "paper_intercept.tlog").read_bytes()
+    _sh([exe, "run", "--slots", "3", "--no-progress"], cwd, env)
+    import pandas as pd
+
+    slots = pd.read_parquet(cwd / "out" / "run" / "slots.parquet")
+    assert list(slots["slot"]) == [1, 2, 3] and set(slots["flightplan"]) == {"paper_intercept"}
+    assert (cwd / "out" / "run" / "summary.json").is_file()
