@@ -96,7 +96,7 @@ def _mean_test(slots: pd.DataFrame, col: str, dof: int, prob: float, k: int):
 
 
 def assert_consistent(slots: pd.DataFrame, prob: float = 0.95, *, state_dim: int = 6,
-                      meas_dim: int = 4, min_inside: float | None = None,
+                      meas_dim: int = 4, burn_in: int = 0, min_inside: float | None = None,
                       n_worst: int = 5) -> None:
     """Assert the tracker's NEES and NIS are consistent with its covariances (chi-square).
 
@@ -112,11 +112,13 @@ def assert_consistent(slots: pd.DataFrame, prob: float = 0.95, *, state_dim: int
 
     ``state_dim`` 6 is alpha_e = [q; q_dot]; ``meas_dim`` 4 is the number of independent
     components of the built-in echo beta = [tau, nu, sin theta, cos theta, sin phi]
-    (delay, Doppler and two angles), the NIS's degrees of freedom.
+    (delay, Doppler and two angles), the NIS's degrees of freedom.  ``burn_in`` leaves
+    out the slots numbered up to it: the transient after the initialisation from the
+    external cue, whose error the covariance of the first echo does not describe.
     """
     if not 0.0 < prob < 1.0:
         raise ValueError(f"prob must lie in (0, 1), got {prob}")
-    slots = slots.reset_index(drop=True)
+    slots = slots[slots["slot"] > burn_in].reset_index(drop=True)
     problems, notes = [], []
     for col, dof in (("nees", state_dim), ("nis", meas_dim)):
         res = _mean_test(slots, col, dof, prob, n_worst)
@@ -130,7 +132,8 @@ def assert_consistent(slots: pd.DataFrame, prob: float = 0.95, *, state_dim: int
             msg += f"; fewer than the required {100 * min_inside:.0f}% inside"
         (notes if ok else problems).append(msg)
     if problems:
-        raise AssertionError("tracker inconsistent: " + "; and ".join(problems)
+        after = f" after a burn-in of {burn_in} slots" if burn_in else ""
+        raise AssertionError(f"tracker inconsistent{after}: " + "; and ".join(problems)
                              + ("" if not notes else " (" + "; ".join(notes) + ")"))
 
 
