@@ -84,3 +84,33 @@ def test_installed_wheel_flies_and_runs_from_an_empty_folder(venv):
     slots = pd.read_parquet(cwd / "out" / "run" / "slots.parquet")
     assert list(slots["slot"]) == [1, 2, 3] and set(slots["flightplan"]) == {"paper_intercept"}
     assert (cwd / "out" / "run" / "summary.json").is_file()
+
+
+_USER_TEST = '''
+import pandas as pd
+import pytest
+from isjc_cosim.testing import assert_secure
+
+
+def test_recorded_track(isjc_track, isjc_scenario):
+    tr = isjc_track("s_turns", isjc_scenario())
+    assert len(tr) == 921
+
+
+def test_outage_message():
+    slots = pd.DataFrame({"slot": [1, 2], "n_scheduled": [4, 4], "n_secure_true": [4, 1],
+                          "max_true_leakage": [0.0, 0.2], "min_true_rate": [1.0, 1.0]})
+    assert_secure(slots)
+'''
+
+
+def test_installed_plugin_serves_a_users_suite(venv):
+    """The entry point brings the fixtures to a suite with no conftest of ours."""
+    cwd = venv["cwd"] / "user_suite"
+    cwd.mkdir()
+    (cwd / "test_user.py").write_text(_USER_TEST)
+    p = subprocess.run([venv["py"], "-m", "pytest", "-q", "-p", "no:cacheprovider"], cwd=cwd,
+                       env=venv["env"], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 1, p.stdout + p.stderr
+    assert "1 failed, 1 passed" in p.stdout, p.stdout
+    assert "secrecy outage 0.375 > max_outage 0" in p.stdout, p.stdout
