@@ -19,9 +19,9 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import numpy as np
-import pandas as pd
 
 from .resources import RECORDED_DIR, library_names, resolve_recorded
 
@@ -45,13 +45,15 @@ def recorded_tlog(name_or_path: str | os.PathLike) -> Path:
 def recorded_track(name_or_path: str | os.PathLike, frame=None, **read_truth_kw):
     """A :class:`~isjc_cosim.mavlink.TruthTrack` of a recorded plan or a tlog path.
 
-    ENU about ``frame`` (default: the default scenario's origin); ``read_truth_kw`` go
-    to :func:`isjc_cosim.mavlink.read_truth`.  Cached per process: treat it as read-only.
+    ENU about ``frame``: a :class:`~isjc_cosim.frames.LocalFrame`, a Scenario (its
+    origin) or None (the default scenario's); ``read_truth_kw`` go to
+    :func:`isjc_cosim.mavlink.read_truth`.  Cached per process: treat it as read-only.
     """
     from .mavlink import read_truth
     from .scenario import Scenario
 
-    frame = frame if frame is not None else Scenario().geometry.frame()
+    if frame is None or isinstance(frame, Scenario):
+        frame = (frame or Scenario()).geometry.frame()
     path = recorded_tlog(name_or_path).resolve()
     key = (str(path), frame.lat0_deg, frame.lon0_deg, frame.alt0_m,
            tuple(sorted(read_truth_kw.items())))
@@ -60,14 +62,57 @@ def recorded_track(name_or_path: str | os.PathLike, frame=None, **read_truth_kw)
     return _TRACKS[key]
 
 
-# --------------------------------------------------------------------------- assertions
+class IsjcRun(NamedTuple):
+    """A run's per-slot table (``results.SLOT_COLUMNS``) and its summary dict."""
 
-def _worst(slots: pd.DataFrame, col: str, idx, largest: bool, k: int, fmt: str = ".3g") -> str:
+    slots: Any
+    summary: dict
+
+
+def make_scenario(source=None, **dotted):
+    """A validated Scenario: the defaults, a TOML path or a Scenario, with dotted overrides."""
+    from .scenario import Scenario, load_scenario
+
+    sc = source if isinstance(source, Scenario) else load_scenario(source)
+    return sc.replace(**dotted) if dotted else sc
+
+
+def run_recorded(track: Any = "s_turns", *, tracker=None, allocator=None, scenario=None,
+                 n_slots: int | None = 20, **simulate_kw) -> IsjcRun:
+    """A short co-simulation on a recorded track, with a user's tracker or allocator.
+
+    ``track``: a library plan name, a tlog path or a TruthTrack; ``scenario`` (default
+    the paper's) also sets the ENU frame the track is read in.  ``tracker=`` and
+    ``allocator=`` are passed to :func:`isjc_cosim.cosim.simulate` only when given.
+    """
+    from .cosim import plan_label, simulate
+
+    sc = scenario if scenario is not None else make_scenario()
+    label = ""
+    if isinstance(track, (str, os.PathLike)):
+        label = plan_label(str(track))
+        track = recorded_track(track, sc)
+    # only what is given: a simulate without these keywords still runs the built-ins
+    for name, value in (("tracker", tracker), ("allocator", allocator)):
+        if value is not None:
+            simulate_kw[name] = value
+    simulate_kw.setdefault("flightplan", label)
+    out = simulate(sc, track, n_slots=n_slots, **simulate_kw)
+    if hasattr(out, "slots"):
+        return IsjcRun(out.slots, out.summary)
+    slots, summary = out
+    return IsjcRun(slots, summary)
+
+
+# --------------------------------------------------------------------------- assertions
+# ``slots`` is a pandas DataFrame with the columns of results.SLOT_COLUMNS.
+
+def _worst(slots, col: str, idx, largest: bool, k: int, fmt: str = ".3g") -> str:
     vals = slots.loc[idx, col].sort_values(ascending=not largest).head(k)
     return ", ".join(f"{int(slots.at[i, 'slot'])}: {v:{fmt}}" for i, v in vals.items())
 
 
-def _mean_test(slots: pd.DataFrame, col: str, dof: int, prob: float, k: int):
+def _mean_test(slots, col: str, dof: int, prob: float, k: int):
     """(ok, message) of the time-averaged ``col`` against the chi2(dof n)/n band."""
     from .isjc.consistency import chi2_band
 
@@ -95,7 +140,7 @@ def _mean_test(slots: pd.DataFrame, col: str, dof: int, prob: float, k: int):
     return ok, msg, inside
 
 
-def assert_consistent(slots: pd.DataFrame, prob: float = 0.95, *, state_dim: int = 6,
+def assert_consistent(slots, prob: float = 0.95, *, state_dim: int = 6,
                       meas_dim: int = 4, burn_in: int = 0, min_inside: float | None = None,
                       n_worst: int = 5) -> None:
     """Assert the tracker's NEES and NIS are consistent with its covariances (chi-square).
@@ -137,7 +182,7 @@ def assert_consistent(slots: pd.DataFrame, prob: float = 0.95, *, state_dim: int
                              + ("" if not notes else " (" + "; ".join(notes) + ")"))
 
 
-def assert_secure(slots: pd.DataFrame, max_outage: float = 0.0, *, n_worst: int = 5) -> None:
+def assert_secure(slots, max_outage: float = 0.0, *, n_worst: int = 5) -> None:
     """Assert the true secrecy outage rate is at most ``max_outage``.
 
     The outage rate is the share of scheduled users not served securely under the TRUE
@@ -169,7 +214,7 @@ def assert_secure(slots: pd.DataFrame, max_outage: float = 0.0, *, n_worst: int 
         f"min true rate [bit/s/Hz]): {worst}")
 
 
-def assert_c4(slots: pd.DataFrame, *, rtol: float | None = None, n_worst: int = 5) -> None:
+def assert_c4(slots, *, rtol: float | None = None, n_worst: int = 5) -> None:
     """Assert C4, pred_mse <= mse_max, on every slot where the allocator met (17).
 
     Checked on the slots whose status is in :data:`C4_STATUSES`, within the relative
