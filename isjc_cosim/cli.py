@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from .errors import InputError
 
@@ -54,6 +55,8 @@ def _add_sweep(sub) -> None:
     p.add_argument("--out", default=None, help="output folder (default out/<study name>)")
     p.add_argument("--workers", type=int, default=None, help="local worker processes")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler, tcp://HOST:PORT")
+    p.add_argument("--dask-wait", type=float, default=None, metavar="S",
+                   help="seconds to wait for a Dask worker to join (default 60)")
     p.add_argument("--resume", action="store_true", help="skip runs already stored in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -69,7 +72,71 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+#: Exit status of an internal error (a bug), distinct from bad input (2), a sweep with
+#: failed runs (1) and an interrupt (130).
+EXIT_BUG = 3
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _out_path(args) -> str | None:
+    out = getattr(args, "out", None)
+    return None if out in (None, "") else str(out)
+
+
+def _inputs(args) -> str:
+    """The input files named on the command line (for errors that carry no path)."""
+    names = [getattr(args, k, None) for k in ("scenario", "study", "flightplan", "eve_source")]
+    return ", ".join(str(n) for n in names if n) or "the default scenario"
+
+
+def _os_error(exc: OSError, args) -> str:
+    what = exc.strerror or type(exc).__name__
+    if exc.filename is not None:
+        where = str(exc.filename) + (f" -> {exc.filename2}" if exc.filename2 else "")
+        return f"{where}: {what}"
+    out = _out_path(args)
+    return f"{what} (writing {out})" if out else f"{what} ({_one_line(exc)})"
+
+
+def _bug_log(args, argv) -> Path:
+    """Write the traceback of an unexpected exception to a log file; return its path.
+
+    The file goes to the output's parent folder, else the working folder, else the
+    temporary folder -- wherever it can be written."""
+    import datetime as dt
+    import os
+    import platform
+    import tempfile
+    import traceback
+
+    from . import __version__
+    stamp = dt.datetime.now(dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    name = f"isjc-cosim-error-{stamp}-{os.getpid()}.log"
+    text = (f"isjc-cosim {__version__}, Python {platform.python_version()}, "
+            f"{platform.platform()}\ncommand: isjc-cosim {' '.join(argv)}\n\n"
+            + traceback.format_exc())
+    out = _out_path(args)
+    folders = ([Path(out).expanduser().parent] if out else []) + [Path.cwd(),
+                                                                  Path(tempfile.gettempdir())]
+    for folder in folders:
+        try:
+            path = folder / name
+            with open(path, "x", encoding="utf-8") as fh:
+                fh.write(text)
+            return path
+        except OSError:
+            continue
+    return Path(tempfile.gettempdir()) / name   # pragma: no cover - nowhere writable
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command.  The error boundary: bad input, unreadable or unwritable paths,
+    undecodable text and too-deep nesting end in one line on stderr and exit 2; anything
+    else is a bug, reported in one line naming the log file that holds its traceback."""
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
     try:
         if args.command == "fly":
@@ -81,12 +148,28 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "sweep":
             from .study import sweep_command
             return sweep_command(args)
-    except InputError as exc:
-        print(f"isjc-cosim: error: {exc}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("isjc-cosim: interrupted", file=sys.stderr)
         return 130
+    except InputError as exc:
+        print(f"isjc-cosim: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"isjc-cosim: error: {_one_line(_os_error(exc, args))}", file=sys.stderr)
+        return 2
+    except UnicodeError as exc:
+        print(f"isjc-cosim: error: text in a wrong encoding ({_one_line(exc)}) while reading "
+              f"{_inputs(args)}; files must be UTF-8", file=sys.stderr)
+        return 2
+    except RecursionError:
+        print(f"isjc-cosim: error: input nested too deeply while reading {_inputs(args)}",
+              file=sys.stderr)
+        return 2
+    except Exception as exc:
+        log = _bug_log(args, argv)
+        print(f"isjc-cosim: internal error (a bug, not your input): {type(exc).__name__}: "
+              f"{_one_line(exc)[:200]}; the traceback is in {log}", file=sys.stderr)
+        return EXIT_BUG
     return 1
 
 

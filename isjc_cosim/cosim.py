@@ -383,7 +383,7 @@ def run_command(args) -> int:
     out = Path(args.out)
     progress = not getattr(args, "no_progress", False) and sys.stderr.isatty()
     frame_label = plan_label(sc.eve.flightplan)
-    with results.staged_dir(out) as stage:
+    with results.staged_dir(args.out) as stage:     # refuses a target not ours
         tlog = stage / "telemetry.tlog"
         states = None
         if args.eve_source:

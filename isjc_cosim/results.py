@@ -21,7 +21,6 @@ import contextlib
 import json
 import math
 import os
-import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Iterator
@@ -228,28 +227,14 @@ def read_run_file(path: str | Path) -> tuple[pd.DataFrame, dict]:
 
 
 @contextlib.contextmanager
-def staged_dir(final: str | Path) -> Iterator[Path]:
-    """Build an output folder next to ``final`` and rename it into place on success.
+def staged_dir(final: str | Path, *, command: str = "run") -> Iterator[Path]:
+    """Build a result folder next to ``final`` and rename it into place on success.
 
     On an exception the staging folder is removed and ``final`` is untouched, so a
-    failed run never leaves a half-written result.  An existing ``final`` is replaced
-    only once the new folder is complete.
+    failed run never leaves a half-written result.  ``final`` must be new, empty or an
+    earlier result holding nothing but its own files; it is replaced only once the new
+    folder is complete (the output policy of :mod:`isjc_cosim.outputs`).
     """
-    final = Path(final).resolve()
-    final.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".partial", dir=final.parent))
-    os.chmod(stage, 0o777 & ~_umask())
-    try:
+    from .outputs import staged_result
+    with staged_result(final, command=command) as stage:
         yield stage
-    except BaseException:
-        shutil.rmtree(stage, ignore_errors=True)
-        raise
-    old = None
-    if final.exists():
-        old = final.parent / f".{final.name}.old.{os.getpid()}"
-        if old.exists():
-            shutil.rmtree(old)
-        os.replace(final, old)
-    os.replace(stage, final)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)

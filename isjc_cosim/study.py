@@ -51,7 +51,7 @@ from typing import Any, Callable
 
 import pandas as pd
 
-from . import results
+from . import outputs, results
 from .errors import InputError
 from .resources import resolve_study
 from .scenario import Scenario, load_scenario, scenario_from_dict
@@ -349,18 +349,34 @@ def _axis_values(v: Any, source: str, key: str) -> list:
 RunFn = Callable[[RunSpec], "tuple[pd.DataFrame, dict]"]
 
 
+#: How long a Dask sweep waits for a worker: at the start, for the first one to join,
+#: and later, when every worker has left [s] (``--dask-wait``).
+DASK_WORKER_WAIT_S = 60.0
+_DASK_POLL_S = 1.0
+#: Loggers of the Dask stack silenced during a Dask sweep: a lost scheduler is reported
+#: in one line (:class:`ClusterLost`), not as their pages of asyncio tracebacks.
+_DASK_LOGGERS = ("distributed", "asyncio", "tornado")
+
+
+class ClusterLost(RuntimeError):
+    """The Dask scheduler went away, or every worker left for longer than the wait."""
+
+
 def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
             dask_address: str | None = None,
             on_result: Callable[[RunSpec, pd.DataFrame, dict], None],
-            on_error: Callable[[RunSpec, BaseException], None] | None = None) -> None:
+            on_error: Callable[[RunSpec, BaseException], None] | None = None,
+            dask_client=None, dask_wait_s: float = DASK_WORKER_WAIT_S) -> None:
     """Run ``run_fn`` on every spec; call ``on_result`` in this process as each finishes.
 
     ``workers == 1`` (or one spec) runs in this process; otherwise a local
     :class:`~concurrent.futures.ProcessPoolExecutor` with ``workers`` processes
-    (default: the CPU count), or a Dask cluster when ``dask_address`` is given.
-    Results always travel back to this process, which alone writes the store.  A run
-    that raises is passed to ``on_error`` (the others go on); without ``on_error``
-    the exception propagates.
+    (default: the CPU count), or a Dask cluster when ``dask_address`` (or a client
+    from :func:`connect_dask`) is given.  Results always travel back to this process,
+    which alone writes the store.  A run that raises is passed to ``on_error`` (the
+    others go on); without ``on_error`` the exception propagates.  A lost Dask
+    scheduler, or a cluster without workers for ``dask_wait_s``, raises
+    :class:`ClusterLost`.
     """
     if not specs:
         return
@@ -370,8 +386,13 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
             raise exc
         on_error(spec, exc)
 
-    if dask_address is not None:
-        _execute_dask(specs, run_fn, dask_address, on_result, failed)
+    if dask_client is not None or dask_address is not None:
+        client = dask_client or connect_dask(dask_address, dask_wait_s)
+        try:
+            _execute_dask(specs, run_fn, client, on_result, failed, dask_wait_s)
+        finally:
+            if dask_client is None:
+                close_dask(client)
         return
     n = workers or os.cpu_count() or 1
     if n < 1:
@@ -404,29 +425,105 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
             raise
 
 
-def _execute_dask(specs, run_fn, address, on_result, failed) -> None:
+def connect_dask(address: str, wait_s: float = DASK_WORKER_WAIT_S):
+    """A client of the Dask scheduler at ``address`` with at least one worker.
+
+    InputError (one line) if the scheduler cannot be reached within 10 s or no worker
+    joins it within ``wait_s`` seconds."""
     try:
-        from dask.distributed import Client, as_completed
+        from dask.distributed import Client
     except ImportError:
         raise InputError("--dask needs the optional extra: python3 -m pip install "
                          "'isjc-cosim[dask]'", key="--dask") from None
-    try:
-        client = Client(address, timeout=10)
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError(f"cannot reach the Dask scheduler at {address} ({exc})",
-                         key="--dask") from None
-    try:
+    with _quiet_dask():
+        try:
+            client = Client(address, timeout=10)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {address} "
+                             f"({' '.join(str(exc).split())})", key="--dask") from None
+        try:
+            client.wait_for_workers(1, timeout=wait_s)
+        except (OSError, TimeoutError):
+            close_dask(client)
+            raise InputError(f"no Dask worker joined the scheduler at {address} within "
+                             f"{wait_s:g} s (start one with: dask worker {address}; "
+                             "--dask-wait sets the wait)", key="--dask") from None
+    return client
+
+
+def close_dask(client) -> None:
+    with _quiet_dask():
+        try:
+            client.close(timeout=5)
+        except Exception:   # a client of a lost scheduler may fail to close; nothing to keep
+            pass
+
+
+class _quiet_dask:
+    """Silence the Dask stack's loggers (see :data:`_DASK_LOGGERS`) inside the block."""
+
+    def __enter__(self):
+        import logging
+        self._levels = []
+        for name in _DASK_LOGGERS:
+            log = logging.getLogger(name)
+            self._levels.append((log, log.level))
+            log.setLevel(logging.CRITICAL + 1)
+        return self
+
+    def __exit__(self, *exc):
+        for log, level in self._levels:
+            log.setLevel(level)
+        return False
+
+
+def _execute_dask(specs, run_fn, client, on_result, failed, wait_s: float) -> None:
+    from dask.distributed import wait as dask_wait
+
+    address = client.scheduler.address if client.scheduler is not None else "?"
+
+    def lost(why: str) -> ClusterLost:
+        return ClusterLost(f"lost the Dask scheduler at {address} ({why})")
+
+    with _quiet_dask():
         futures = {client.submit(run_fn, s, key=f"isjc-run-{s.run_id}", pure=False): s
                    for s in specs}
-        for fut in as_completed(list(futures)):
+        pending = set(futures)
+        no_workers_since = None
+        while pending:
             try:
-                slots, summary = fut.result()
-            except Exception as exc:
-                failed(futures[fut], exc)
+                done, pending = dask_wait(pending, timeout=_DASK_POLL_S,
+                                          return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            except Exception as exc:  # cancelled futures, closed client: the scheduler is gone
+                raise lost(" ".join(str(exc).split())[:120]) from None
+            for fut in done:
+                spec = futures[fut]
+                try:
+                    slots, summary = fut.result()
+                except Exception as exc:
+                    if fut.status != "error":      # not the run's own exception
+                        raise lost(type(exc).__name__) from None
+                    failed(spec, exc)
+                    continue
+                on_result(spec, slots, summary)
+            if done or not pending:
+                no_workers_since = None
                 continue
-            on_result(futures[fut], slots, summary)
-    finally:
-        client.close()
+            if client.status != "running":
+                raise lost(f"client {client.status}")
+            try:
+                n_workers = len(client.scheduler_info().get("workers", {}))
+            except Exception as exc:
+                raise lost(type(exc).__name__) from None
+            if n_workers:
+                no_workers_since = None
+            elif no_workers_since is None:
+                no_workers_since = time.monotonic()
+            elif time.monotonic() - no_workers_since > wait_s:
+                raise ClusterLost(f"every Dask worker of the scheduler at {address} left, and "
+                                  f"none joined within {wait_s:g} s")
 
 
 # --------------------------------------------------------------------------- store
@@ -443,14 +540,70 @@ class Store:
     def run_path(self, rid: str) -> Path:
         return self.runs_dir / f"{rid}.parquet"
 
+    def check(self) -> None:
+        """Refuse, before any work, an ``--out`` that cannot hold a study (see
+        :mod:`isjc_cosim.outputs`): empty, the working folder or above, a file, or a
+        non-empty folder that is neither a study folder nor a sweep's leftovers."""
+        self._state()
+
+    def _state(self) -> str:
+        """``"new"`` (nothing there, or only what a killed start left) or ``"study"``."""
+        root = outputs.check_target(self.root)
+        if not root.exists():
+            return "new"
+        if not root.is_dir():
+            raise InputError("exists and is not a folder; choose another --out",
+                             source=str(self.root), key="--out")
+        mark = outputs.read_marker(root)
+        if mark is not None and mark["kind"] != "study":
+            raise InputError(f"holds a result of '{mark.get('command')}', not a study; a "
+                             "sweep never replaces it -- choose another --out",
+                             source=str(self.root), key="--out")
+        if (root / "study.json").exists():
+            return "study"
+        if self._only_leftovers():
+            return "new"
+        raise InputError("exists and is not a study folder; choose another --out",
+                         source=str(self.root), key="--out")
+
+    def _subdirs(self) -> tuple[Path, ...]:
+        return (self.runs_dir, self.flights_dir, self.figures_dir)
+
+    def _only_leftovers(self) -> bool:
+        """True if the folder holds nothing but what a sweep killed before writing
+        ``study.json`` leaves: the marker, temporary files, empty store folders."""
+        ours = {p.name for p in self._subdirs()}
+        for e in self.root.iterdir():
+            if e.name == outputs.MARKER or (e.is_file() and outputs.TEMP_FILE.match(e.name)):
+                continue
+            if e.name in ours and e.is_dir() and not e.is_symlink() and all(
+                    f.is_file() and outputs.TEMP_FILE.match(f.name) for f in e.iterdir()):
+                continue
+            return False
+        return True
+
+    def stale_files(self) -> list[Path]:
+        """Temporary files a killed sweep left (``.NAME.XXXXXXXX.tmp|part``)."""
+        out = []
+        for d in (self.root, *self._subdirs()):
+            if d.is_dir():
+                out += [p for p in d.iterdir() if p.is_file() and outputs.TEMP_FILE.match(p.name)]
+        return sorted(out)
+
     def open(self, study: Study, *, resume: bool) -> None:
-        """Create the folder, or check that it holds this study (``--resume``)."""
+        """Create the folder, or check that it holds this study (``--resume``).
+
+        Order on creation: the marker, then ``study.json``, then ``runs/`` and
+        ``flights/``, so a kill at any point leaves a folder a resume accepts.  Stale
+        temporary files of a killed sweep are removed; the folder is locked against a
+        second sweep into it while this one runs."""
         meta = self.root / "study.json"
         defn = json.loads(_canonical(study.definition()))
-        if meta.exists():
+        state = self._state()
+        if state == "study":
             try:
                 old = json.loads(meta.read_text(encoding="utf-8"))
-            except (OSError, json.JSONDecodeError):
+            except (OSError, UnicodeError, json.JSONDecodeError):
                 old = None
             if old != defn:
                 raise InputError("holds the results of a different study definition; "
@@ -458,14 +611,33 @@ class Store:
             if not resume and any(self.runs_dir.glob("*.parquet")):
                 raise InputError("already holds results of this study; pass --resume to "
                                  "continue it, or choose another --out", source=str(self.root))
-        elif self.root.exists() and any(self.root.iterdir()):
-            raise InputError("exists and is not a study folder; choose another --out",
-                             source=str(self.root))
-        self.runs_dir.mkdir(parents=True, exist_ok=True)
-        self.flights_dir.mkdir(parents=True, exist_ok=True)
-        for stale in itertools.chain(self.runs_dir.glob(".*.tmp"), self.root.glob(".*.tmp")):
+        self.root.mkdir(parents=True, exist_ok=True)
+        self._lock()
+        for stale in self.stale_files():
             stale.unlink(missing_ok=True)
-        results.write_json(meta, defn)
+        if outputs.read_marker(self.root) is None:
+            outputs.write_marker(self.root, outputs.manifest("study", "sweep", study=study.name))
+        if state == "new":
+            results.write_json(meta, defn)
+        self.runs_dir.mkdir(exist_ok=True)
+        self.flights_dir.mkdir(exist_ok=True)
+
+    def _lock(self) -> None:
+        import fcntl
+        fd = os.open(self.root, os.O_RDONLY)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise InputError("is in use by another sweep; wait for it to finish",
+                             source=str(self.root), key="--out") from None
+        self._lock_fd = fd
+
+    def close(self) -> None:
+        """Release the folder's lock."""
+        fd, self._lock_fd = getattr(self, "_lock_fd", None), None
+        if fd is not None:
+            os.close(fd)
 
     def finished(self) -> set[str]:
         """Ids of the runs stored completely (a file that cannot be read is not counted)."""
@@ -537,15 +709,32 @@ def grid_columns(params: dict) -> dict:
 def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
               workers: int | None = None, dask_address: str | None = None,
               resume: bool = False, progress: bool = False,
-              rebuild_every_s: float = 30.0) -> tuple[pd.DataFrame, pd.DataFrame]:
+              rebuild_every_s: float = 30.0,
+              dask_wait_s: float = DASK_WORKER_WAIT_S) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run a study into ``out`` and return (runs, slots) tables.
 
     ``run_fn`` defaults to :func:`isjc_cosim.cosim.run_spec`; tests inject their own.
+    The output is checked and the Dask cluster (if any) reached before the folder is
+    created, so a refused target or an unreachable scheduler leaves nothing behind.
     """
     if run_fn is None:
         from .cosim import run_spec as run_fn  # noqa: N813
     store = Store(out)
-    store.open(study, resume=resume)
+    store.check()
+    client = connect_dask(dask_address, dask_wait_s) if dask_address is not None else None
+    try:
+        store.open(study, resume=resume)
+        return _sweep_into(store, study, run_fn, workers=workers, client=client,
+                           resume=resume, progress=progress, rebuild_every_s=rebuild_every_s,
+                           dask_wait_s=dask_wait_s)
+    finally:
+        store.close()
+        if client is not None:
+            close_dask(client)
+
+
+def _sweep_into(store: Store, study: Study, run_fn: RunFn, *, workers, client, resume,
+                progress, rebuild_every_s, dask_wait_s) -> tuple[pd.DataFrame, pd.DataFrame]:
     specs = study.runs(cache_dir=str(store.flights_dir.resolve()))
     done = store.finished() if resume else set()
     todo = [s for s in specs if s.run_id not in done]
@@ -572,13 +761,21 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
         if bar is not None:
             bar.update(1)
 
+    lost = None
     try:
-        execute(todo, run_fn, workers=workers, dask_address=dask_address, on_result=on_result,
-                on_error=on_error)
+        execute(todo, run_fn, workers=workers, dask_client=client, on_result=on_result,
+                on_error=on_error, dask_wait_s=dask_wait_s)
+    except ClusterLost as exc:
+        lost = exc
     finally:
         if bar is not None:
             bar.close()
     tables = store.rebuild(specs)
+    if lost is not None:
+        stored = {str(r) for r in tables[0]["run_id"]} if len(tables[0]) else set()
+        missing = [s.run_id for s in specs if s.run_id not in stored]
+        raise RunsFailed(f"{lost}; {len(stored)} of {len(specs)} runs are stored in "
+                         f"{store.root}, --resume runs the other {len(missing)}", missing, tables)
     if errors:
         spec, exc = errors[0]
         raise RunsFailed(f"{len(errors)} of {len(specs)} runs failed (first: run {spec.run_id} "
@@ -617,9 +814,15 @@ def format_study_table(runs: pd.DataFrame) -> str:
 def sweep_command(args) -> int:
     """``isjc-cosim sweep STUDY.toml [--out DIR] [--workers N] [--dask ADDR] [--resume]``."""
     study = load_study(args.study)
-    out = Path(args.out) if args.out else Path("out") / study.name
+    if args.out is not None:
+        outputs.check_target(args.out)      # "" is refused, not taken as the default
+    out = Path(args.out) if args.out is not None else Path("out") / study.name
     if args.workers is not None and args.workers < 1:
         raise InputError(f"expected at least 1, got {args.workers}", key="--workers")
+    wait_s = getattr(args, "dask_wait", None)
+    if wait_s is not None and not (0 < wait_s <= 86400):
+        raise InputError(f"expected seconds in (0, 86400], got {wait_s}", key="--dask-wait")
+    Store(out).check()          # before any work: never into a folder that is not ours
     progress = not getattr(args, "no_progress", False) and sys.stderr.isatty()
     n = len(study.replicates) * math.prod(len(v) for v in study.axes.values())
     print(f"study {study.name}: {n} runs -> {out}", file=sys.stderr)
@@ -627,7 +830,9 @@ def sweep_command(args) -> int:
     failed = None
     try:
         runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
-                                resume=args.resume, progress=progress)
+                                resume=args.resume, progress=progress,
+                                dask_wait_s=getattr(args, "dask_wait", None)
+                                or DASK_WORKER_WAIT_S)
     except RunsFailed as exc:
         failed = exc
         runs, slots = exc.tables

@@ -202,7 +202,9 @@ def fly(flightplan=None, *, scenario=None, aircraft=None, wind_ned=None, turbule
 def fly_command(args) -> int:
     """``isjc-cosim fly FLIGHTPLAN --out FILE.tlog ...`` (DESIGN.md section 3)."""
     from ..mavlink import TelemetryRecorder
+    from ..outputs import check_tlog_target
 
+    check_tlog_target(args.out)     # before any work: never replaces what is not ours
     sc = load_scenario(args.scenario)
     flight = Flight(args.flightplan, scenario=sc, aircraft=args.aircraft, wind_ned=args.wind,
                     turbulence=args.turbulence, seed=args.seed, duration_s=args.duration,

@@ -45,3 +45,48 @@ def flaky_run(spec):
     if spec.scenario["allocation"]["mse_max"] == 14:
         raise ValueError("boom")
     return fake_run(spec)
+
+
+# --------------------------------------------------------------------------- flight caching
+
+#: Pause between recorded states of a synthetic flight [s]: makes caching take long
+#: enough that a kill can land while the ``.part`` file is being written.
+CACHE_PAUSE_S = 0.02
+
+
+def _synthetic_record_flight(sc, tlog_path, *, duration_s, mavlink_out=None):
+    """Stand-in for JSBSim: a straight flight, seeded by the scenario seed, recorded
+    slowly through the real :class:`TelemetryRecorder` (so a kill leaves ``.part``)."""
+    from isjc_cosim.mavlink import TelemetryRecorder
+    from isjc_cosim.mavlink import synthetic as syn
+
+    rng = np.random.default_rng(sc.seed)
+    traj = syn.constant_velocity(p0=tuple(rng.uniform(-300, 300, 3) + [0, 0, 400]),
+                                 v=tuple(rng.uniform(-10, 10, 3)))
+    states = traj.states(duration_s, 5.0)
+    with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog_path) as rec:
+        for st in states:
+            rec.record(st)
+            time.sleep(CACHE_PAUSE_S)
+    return states
+
+
+def caching_run(spec):
+    """``fake_run`` whose rows also carry the truth read back from a flight cached by
+    :func:`isjc_cosim.cosim.cached_flight` in the sweep's ``flights/`` (a corrupt or
+    half-written cache would change the rows)."""
+    from unittest import mock
+
+    from isjc_cosim import cosim
+
+    sc = spec.build_scenario()
+    dur = cosim.flight_duration(sc, sc.system.n_slots)
+    with mock.patch.object(cosim, "record_flight", _synthetic_record_flight):
+        path = cosim.cached_flight(sc, spec.cache_dir, duration_s=dur)
+    track = cosim.read_source(path, sc)
+    slots, _ = fake_run(spec)
+    for i in range(len(slots)):
+        p = track.at(track.t0 + i * sc.system.slot_s).state
+        for j, c in enumerate(("true_x", "true_y", "true_z", "true_vx", "true_vy", "true_vz")):
+            slots.loc[i, c] = float(p[j])
+    return slots, results.summarise(slots, wall_s=0.0)

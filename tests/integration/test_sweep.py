@@ -7,6 +7,8 @@ co-simulation on a tiny study.
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -14,11 +16,14 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
+from isjc_cosim import outputs
 from isjc_cosim.errors import InputError
-from isjc_cosim.study import study_from_dict, run_sweep
+from isjc_cosim.results import read_run_file
+from isjc_cosim.study import Store, run_sweep, study_from_dict
 
 sys.path.insert(0, str(Path(__file__).parent))
 import sweep_helpers  # noqa: E402
@@ -68,16 +73,35 @@ sys.path.insert(0, {helpers!r})
 import sweep_helpers
 from isjc_cosim.study import study_from_dict, run_sweep
 st = study_from_dict({study!r}, source="tiny.toml")
-run_sweep(st, {out!r}, sweep_helpers.slow_fake_run, workers=1, rebuild_every_s=0.0)
+run_sweep(st, {out!r}, sweep_helpers.{fn}, workers={workers}, resume={resume},
+          rebuild_every_s=0.0)
 """
+
+
+def _child(data, out, fn="slow_fake_run", workers=1, resume=False):
+    """A sweep in a child process of its own process group (so a kill takes its pool too)."""
+    code = _CHILD.format(helpers=str(Path(__file__).parent), study=data, out=str(out), fn=fn,
+                         workers=workers, resume=resume)
+    return subprocess.Popen([sys.executable, "-c", code], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+
+
+def _kill(proc):
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=30)
+
+
+def _finish(proc, timeout=120):
+    _, err = proc.communicate(timeout=timeout)
+    assert proc.returncode == 0, err.decode()
 
 
 def test_killed_sweep_resumes_to_the_uninterrupted_rows(tmp_path):
     data = {"study": {"name": "tiny", "seeds": 2, "slots": 4, "figures": []},
             "grid": {"allocation.mse_max": [8, 14, 20], "allocation.scheme": ["isjc", "separate"]}}
     out = tmp_path / "killed"
-    code = _CHILD.format(helpers=str(Path(__file__).parent), study=data, out=str(out))
-    proc = subprocess.Popen([sys.executable, "-c", code])
+    proc = _child(data, out)
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
@@ -86,9 +110,8 @@ def test_killed_sweep_resumes_to_the_uninterrupted_rows(tmp_path):
             if proc.poll() is not None:
                 pytest.fail(f"sweep child exited early with {proc.returncode}")
             time.sleep(0.05)
-        os.kill(proc.pid, signal.SIGKILL)
     finally:
-        proc.wait(timeout=30)
+        _kill(proc)
     finished = list((out / "runs").glob("*.parquet"))
     assert 3 <= len(finished) < 12, "killed midway"
     # what the killed sweep left is readable, never corrupt
@@ -112,6 +135,84 @@ def test_killed_sweep_resumes_to_the_uninterrupted_rows(tmp_path):
     pd.testing.assert_frame_equal(resumed[1], fresh[1])
     pd.testing.assert_frame_equal(pd.read_parquet(out / "slots.parquet"), fresh[1])
     assert not list(out.rglob("*.tmp")) and not list(out.rglob("*.part"))
+
+
+def _tree(root: Path) -> dict:
+    """Relative path -> bytes of every file (the marker's time stamp left out)."""
+    return {p.relative_to(root).as_posix(): (b"" if p.name == outputs.MARKER else p.read_bytes())
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def test_kills_at_random_moments_resume_to_the_uninterrupted_rows(tmp_path):
+    """4 runs on 2 cached flights; the sweep is killed (with its pool) at seeded random
+    moments, once while a flight is being cached, and resumed each time."""
+    data = {"study": {"name": "tiny", "seeds": 2, "slots": 4, "figures": []},
+            "grid": {"allocation.mse_max": [8, 14]}}
+    ref = tmp_path / "ref"
+    t0 = time.monotonic()
+    _finish(_child(data, ref, "caching_run"))
+    t_ref = time.monotonic() - t0
+    out, rng = tmp_path / "killed", np.random.default_rng(20221)
+    kills, part_left = 0, False
+    for cycle in range(4):
+        proc = _child(data, out, "caching_run", workers=1 + cycle % 2, resume=True)
+        try:
+            if cycle == 0:                                   # during flight caching
+                deadline = time.monotonic() + 60
+                while not list(out.glob("flights/.*.part")) and proc.poll() is None \
+                        and time.monotonic() < deadline:
+                    time.sleep(0.005)
+            else:
+                time.sleep(rng.uniform(0.3, 1.0) * t_ref)
+        finally:
+            done = proc.poll() is not None
+            _kill(proc)
+        if done:
+            assert proc.returncode == 0, proc.stderr
+            break
+        kills += 1
+        part_left |= bool(list(out.glob("flights/.*.part")))
+        for p in out.glob("runs/*.parquet"):                 # every stored run is complete
+            read_run_file(p)
+        if (out / "runs.parquet").exists():
+            assert pd.read_parquet(out / "runs.parquet")["run_id"].is_unique
+    assert kills >= 2 and part_left, (kills, part_left)
+    _finish(_child(data, out, "caching_run", workers=2, resume=True))
+    for name in ("runs.parquet", "slots.parquet"):
+        pd.testing.assert_frame_equal(pd.read_parquet(out / name), pd.read_parquet(ref / name))
+    assert _tree(out) == _tree(ref)          # same files, same bytes: no leftovers, no extras
+
+
+def test_resume_accepts_what_a_kill_before_study_json_left(tmp_path):
+    """Older sweeps made runs/ before study.json; a kill in between, or one during flight
+    caching, leaves empty store folders and temporary files, which a resume cleans."""
+    st = _study(seeds=1)
+    out = tmp_path / "o"
+    (out / "runs").mkdir(parents=True)
+    (out / "flights").mkdir()
+    (out / "flights" / ".paper_intercept-0123456789abcdef.tlog.k3j_x9q2.part").write_bytes(b"x")
+    (out / ".study.json.ab12cd34.tmp").write_text("{")
+    runs, _ = run_sweep(st, out, sweep_helpers.fake_run, workers=1, resume=True)
+    assert len(runs) == 6
+    assert not list(out.rglob("*.part")) and not list(out.rglob("*.tmp"))
+    # with study.json in place, stale files of a killed resume are cleaned too
+    (out / "runs" / ".0123456789abcdef.parquet.zz99yy88.tmp").write_bytes(b"PAR1")
+    run_sweep(st, out, sweep_helpers.fake_run, workers=1, resume=True)
+    assert not list(out.rglob("*.tmp"))
+    assert json.loads((out / outputs.MARKER).read_text())["kind"] == "study"
+
+
+def test_a_second_sweep_into_a_running_folder_is_refused(tmp_path):
+    st = _study(seeds=1)
+    store = Store(tmp_path / "o")
+    store.open(st, resume=False)
+    try:
+        with pytest.raises(InputError, match="in use by another sweep"):
+            run_sweep(st, tmp_path / "o", sweep_helpers.fake_run, workers=1, resume=True)
+    finally:
+        store.close()
+    assert len(run_sweep(st, tmp_path / "o", sweep_helpers.fake_run, workers=1,
+                         resume=True)[0]) == 6
 
 
 def test_store_refuses_another_study(tmp_path):

@@ -9,7 +9,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from isjc_cosim import results
+from isjc_cosim import outputs, results
 
 
 def _rows(n, rng, scheme="isjc"):
@@ -116,7 +116,7 @@ def test_staged_dir_is_all_or_nothing(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
     with results.staged_dir(final) as st:
         (st / "c.txt").write_text("3")
-    assert sorted(p.name for p in final.iterdir()) == ["c.txt"]
+    assert sorted(p.name for p in final.iterdir()) == [outputs.MARKER, "c.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 

@@ -1,0 +1,310 @@
+"""The output policy: where results may be written, and what may be replaced.
+
+Nothing isjc-cosim did not write is ever deleted or overwritten.
+
+* Every result folder carries a marker, :data:`MARKER` (``.isjc-result.json``): a small
+  manifest naming what wrote it (tool, version, command, kind ``run`` or ``study``, UTC
+  time) and, for a run folder, every file written with its size and SHA-256.
+* ``--out`` is refused, before any work, when it is empty, the working folder or one of
+  its parents, an existing file (or device, or anything but a folder), or an existing
+  non-empty folder without the marker.
+* A previous run folder is replaced only as a whole result: when every entry in it is a
+  file its manifest lists, unchanged.  A file the user added (or changed) is never
+  deleted: the run is refused with one line naming it.  There is no option that deletes
+  foreign files; move them out, or choose another ``--out``.
+* The new result is assembled in a hidden staging folder next to the target and renamed
+  into place only when complete; the old result is moved aside first and then deleted
+  file by file from its manifest (each file's hash checked again), so whatever is not
+  ours survives even a race.
+* A ``.tlog`` output (``fly --out``) may replace only an empty file or a tlog written by
+  isjc-cosim (first record stamped at the simulation epoch); anything else is refused.
+* A study folder (``sweep``) is never replaced: it is created, or resumed
+  (:class:`isjc_cosim.study.Store`).
+
+Refusals are :class:`~isjc_cosim.errors.InputError` naming the path and ``--out``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import hashlib
+import json
+import os
+import re
+import shutil
+import stat
+import struct
+import sys
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+from .errors import InputError
+
+#: Name of the manifest written into every result folder.
+MARKER = ".isjc-result.json"
+TOOL = "isjc-cosim"
+#: Names of the temporary files isjc-cosim writes before an atomic rename:
+#: ``.NAME.XXXXXXXX.tmp`` (results) and ``.NAME.XXXXXXXX.part`` (tlogs), as made by
+#: :func:`tempfile.mkstemp` (8 random characters).
+TEMP_FILE = re.compile(r"^\..+\.[A-Za-z0-9_]{8}\.(tmp|part)$")
+_LIST_MAX = 3
+
+
+def _show(out) -> str:
+    return '""' if str(out) == "" else str(out)
+
+
+def _refuse(out, message: str, option: str = "--out") -> InputError:
+    return InputError(message, source=_show(out), key=option)
+
+
+def check_target(out, *, option: str = "--out") -> Path:
+    """The absolute target of ``--out``; refused if empty or the working folder or above."""
+    if out is None or str(out).strip() == "":
+        raise _refuse(out, "is empty; give an output path", option)
+    final = Path(out).expanduser().resolve()
+    cwd = Path.cwd().resolve()
+    if final == cwd or final in cwd.parents:
+        raise _refuse(out, "is the working folder or one of its parents; results go into "
+                      "a folder of their own (e.g. out/run)", option)
+    return final
+
+
+# --------------------------------------------------------------------------- manifests
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _version() -> str:
+    from . import __version__
+    return __version__
+
+
+def manifest(kind: str, command: str, files: dict | None = None, **extra) -> dict:
+    """The marker's content: what wrote the folder, and (run folders) its files."""
+    m = {"tool": TOOL, "version": _version(), "kind": kind, "command": command,
+         "written_utc": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+         **extra}
+    if files is not None:
+        m["files"] = files
+    return m
+
+
+def read_marker(folder: Path) -> dict | None:
+    """The marker of ``folder`` if it holds a readable one written by isjc-cosim."""
+    p = Path(folder) / MARKER
+    try:
+        if not p.is_file():
+            return None
+        m = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(m, dict) or m.get("tool") != TOOL or m.get("kind") not in ("run", "study"):
+        return None
+    return m
+
+
+def write_marker(folder: Path, data: dict) -> None:
+    """Write the marker atomically."""
+    from .results import write_json
+    write_json(Path(folder) / MARKER, data)
+
+
+def _entries(d: Path, prefix: str = "", *, into=lambda rel: True) -> Iterator[tuple[str, os.DirEntry]]:
+    """Entries under ``d`` (relative POSIX path, entry), symlinks not followed; a folder
+    is entered only where ``into(rel)`` is true."""
+    with os.scandir(d) as it:
+        entries = sorted(it, key=lambda e: e.name)
+    for e in entries:
+        rel = prefix + e.name
+        yield rel, e
+        if e.is_dir(follow_symlinks=False) and into(rel):
+            yield from _entries(Path(e.path), rel + "/", into=into)
+
+
+def file_table(root: Path) -> dict:
+    """{relative path: {size, sha256}} of every regular file under ``root`` but the marker."""
+    out = {}
+    for rel, e in _entries(root):
+        if rel != MARKER and e.is_file(follow_symlinks=False):
+            out[rel] = {"size": e.stat(follow_symlinks=False).st_size,
+                        "sha256": _sha256(Path(e.path))}
+    return out
+
+
+def _matches(path: Path, rec: dict) -> bool:
+    try:
+        st = path.lstat()
+        return (stat.S_ISREG(st.st_mode) and st.st_size == rec.get("size")
+                and _sha256(path) == rec.get("sha256"))
+    except OSError:
+        return False
+
+
+def foreign_entries(root: Path, mark: dict) -> list[str]:
+    """Entries of a run folder its manifest does not account for (added or changed).
+
+    A folder the manifest does not imply is named alone, not entered."""
+    files = mark.get("files") or {}
+    ours_dirs = {p.as_posix() for rel in files for p in Path(rel).parents}
+    out = []
+    for rel, e in _entries(root, into=lambda rel: rel in ours_dirs):
+        if rel == MARKER:
+            continue
+        if e.is_dir(follow_symlinks=False):
+            if rel not in ours_dirs:
+                out.append(rel + "/")
+        elif rel not in files:
+            out.append(rel)
+        elif not _matches(Path(e.path), files[rel]):
+            out.append(f"{rel} (changed since isjc-cosim wrote it)")
+    return out
+
+
+def _name_list(items: list[str]) -> str:
+    head = ", ".join(items[:_LIST_MAX])
+    return head + (f" and {len(items) - _LIST_MAX} more" if len(items) > _LIST_MAX else "")
+
+
+# --------------------------------------------------------------------------- run folders
+
+def check_result_dir(out, *, option: str = "--out") -> tuple[Path, str]:
+    """Check a run folder target; return (absolute path, ``"new"`` | ``"empty"`` | ``"replace"``).
+
+    Refused (InputError, one line): see the module docstring.
+    """
+    final = check_target(out, option=option)
+    try:
+        st = final.stat()
+    except FileNotFoundError:
+        return final, "new"
+    if not stat.S_ISDIR(st.st_mode):
+        raise _refuse(out, "exists and is not a folder; isjc-cosim never replaces a file "
+                      "with a result folder -- choose another --out", option)
+    if not any(final.iterdir()):
+        return final, "empty"
+    mark = read_marker(final)
+    if mark is None:
+        raise _refuse(out, f"exists and is not an isjc-cosim result folder (no {MARKER}); "
+                      "isjc-cosim replaces only its own results -- choose a new or empty "
+                      "folder", option)
+    if mark["kind"] != "run":
+        raise _refuse(out, f"holds the results of a study (written by '{mark.get('command')}'),"
+                      " which a run never replaces -- choose another --out", option)
+    foreign = foreign_entries(final, mark)
+    if foreign:
+        raise _refuse(out, f"holds files isjc-cosim did not write: {_name_list(foreign)}; "
+                      "they are never deleted -- move them out of the folder, or choose "
+                      "another --out", option)
+    return final, "replace"
+
+
+def _remove_result(folder: Path, mark: dict) -> bool:
+    """Delete the files of an old result that still match its manifest; True if all gone."""
+    files = mark.get("files") or {}
+    for rel, rec in files.items():
+        p = folder / rel
+        if _matches(p, rec):
+            p.unlink()
+    (folder / MARKER).unlink(missing_ok=True)
+    dirs = sorted({p for rel in files for p in (folder / rel).parents
+                   if p != folder and folder in p.parents}, key=lambda p: -len(p.parts))
+    for d in dirs:
+        with contextlib.suppress(OSError):
+            d.rmdir()
+    try:
+        folder.rmdir()
+        return True
+    except OSError:
+        return False
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def staged_result(out, *, command: str = "run", option: str = "--out") -> Iterator[Path]:
+    """Build a run folder next to ``out``; on success mark it and rename it into place.
+
+    The target is checked (:func:`check_result_dir`) before the body runs and again
+    before the swap.  On an exception the staging folder (ours alone) is removed and
+    the target is untouched.
+    """
+    final, _ = check_result_dir(out, option=option)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".partial", dir=final.parent))
+    os.chmod(stage, 0o777 & ~_umask())
+    try:
+        yield stage
+        write_marker(stage, manifest("run", command, file_table(stage)))
+        _swap_in(stage, out, final, option)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+
+
+def _swap_in(stage: Path, out, final: Path, option: str) -> None:
+    _, state = check_result_dir(out, option=option)     # again: the user may have added files
+    if state != "replace":
+        os.replace(stage, final)   # onto nothing or an empty folder; refuses anything else
+        return
+    mark = read_marker(final)
+    old = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".old", dir=final.parent))
+    os.replace(final, old)         # onto the empty folder just made
+    try:
+        os.replace(stage, final)
+    except BaseException:
+        os.replace(old, final)
+        raise
+    if not _remove_result(old, mark):
+        print(f"isjc-cosim: warning: kept {old}: it holds files isjc-cosim did not write",
+              file=sys.stderr)
+
+
+# --------------------------------------------------------------------------- tlog files
+
+_STAMP = struct.Struct(">Q")
+
+
+def _written_by_us(path: Path) -> bool:
+    """A tlog of ours: its first record stamped at the simulation epoch (t = 0)."""
+    from .mavlink.encode import EPOCH_US
+    with open(path, "rb") as fh:
+        head = fh.read(9)
+    return len(head) == 9 and _STAMP.unpack(head[:8])[0] == EPOCH_US and head[8] in (0xFD, 0xFE)
+
+
+def check_tlog_target(out, *, option: str = "--out") -> Path:
+    """Check a ``.tlog`` file target (``fly --out``); return its absolute path.
+
+    Refused: empty, not ending in ``.tlog``, an existing folder or non-regular file, or
+    an existing non-empty file that is not a tlog written by isjc-cosim.
+    """
+    if out is None or str(out).strip() == "":
+        raise _refuse(out, "is empty; give a .tlog file name", option)
+    p = Path(out).expanduser()
+    if p.suffix.lower() != ".tlog" or str(out).endswith(("/", os.sep)):
+        raise _refuse(out, "expected a file name ending in .tlog", option)
+    final = p.resolve()
+    try:
+        st = final.stat()
+    except FileNotFoundError:
+        return final
+    if stat.S_ISDIR(st.st_mode):
+        raise _refuse(out, "is an existing folder; give a .tlog file name", option)
+    if not stat.S_ISREG(st.st_mode):
+        raise _refuse(out, "exists and is not a regular file", option)
+    if st.st_size and not _written_by_us(final):
+        raise _refuse(out, "exists and is not a tlog written by isjc-cosim; it is never "
+                      "replaced -- choose another name", option)
+    return final
