@@ -27,15 +27,18 @@ settings (MSE_max, scheme, solver) therefore share a seed: the same flight (flow
 cached in ``DIR/flights/``), the same radar-noise stream -- common random numbers, so
 the comparison between schemes and MSE_max values is paired.
 
-Store (``DIR``): ``study.json`` (the resolved definition; a resume must match it),
+Store (``DIR``): the result marker ``.isjc-result.json`` and ``study.json`` (the resolved
+definition; a resume must match it), both written before anything else,
 ``runs/<run_id>.parquet`` (one file per finished run, written atomically: the run's
 slot rows, with its summary and parameters in the Parquet metadata), and the combined
 ``runs.parquet`` / ``slots.parquet`` rebuilt atomically from them.  A sweep killed at
-any moment loses only the runs in flight; ``--resume`` skips the stored ones.
+any moment loses only the runs in flight; ``--resume`` skips the stored ones and first
+deletes the temporary files a kill left (:meth:`Store.stale_files`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import itertools
 import json
@@ -464,8 +467,10 @@ class _quiet_dask:
 
     def __enter__(self):
         import logging
+        names = set(_DASK_LOGGERS) | {n for n in logging.root.manager.loggerDict
+                                      if n.split(".")[0] in _DASK_LOGGERS}
         self._levels = []
-        for name in _DASK_LOGGERS:
+        for name in sorted(names):     # children carry levels of their own (dask config)
             log = logging.getLogger(name)
             self._levels.append((log, log.level))
             log.setLevel(logging.CRITICAL + 1)
@@ -540,11 +545,25 @@ class Store:
     def run_path(self, rid: str) -> Path:
         return self.runs_dir / f"{rid}.parquet"
 
-    def check(self) -> None:
+    def check(self, study: Study | None = None, *, resume: bool = False) -> str:
         """Refuse, before any work, an ``--out`` that cannot hold a study (see
-        :mod:`isjc_cosim.outputs`): empty, the working folder or above, a file, or a
-        non-empty folder that is neither a study folder nor a sweep's leftovers."""
-        self._state()
+        :mod:`isjc_cosim.outputs`): empty, the working folder or above, a file, a
+        non-empty folder that is neither a study folder nor a sweep's leftovers, and
+        (given ``study``) a folder of another study, or of this one without ``resume``.
+        Returns ``"new"`` or ``"study"``; writes nothing."""
+        state = self._state()
+        if state == "study" and study is not None:
+            try:
+                old = json.loads((self.root / "study.json").read_text(encoding="utf-8"))
+            except (OSError, UnicodeError, json.JSONDecodeError):
+                old = None
+            if old != json.loads(_canonical(study.definition())):
+                raise InputError("holds the results of a different study definition; "
+                                 "choose another --out", source=str(self.root))
+            if not resume and any(self.runs_dir.glob("*.parquet")):
+                raise InputError("already holds results of this study; pass --resume to "
+                                 "continue it, or choose another --out", source=str(self.root))
+        return state
 
     def _state(self) -> str:
         """``"new"`` (nothing there, or only what a killed start left) or ``"study"``."""
@@ -598,19 +617,7 @@ class Store:
         temporary files of a killed sweep are removed; the folder is locked against a
         second sweep into it while this one runs."""
         meta = self.root / "study.json"
-        defn = json.loads(_canonical(study.definition()))
-        state = self._state()
-        if state == "study":
-            try:
-                old = json.loads(meta.read_text(encoding="utf-8"))
-            except (OSError, UnicodeError, json.JSONDecodeError):
-                old = None
-            if old != defn:
-                raise InputError("holds the results of a different study definition; "
-                                 "choose another --out", source=str(self.root))
-            if not resume and any(self.runs_dir.glob("*.parquet")):
-                raise InputError("already holds results of this study; pass --resume to "
-                                 "continue it, or choose another --out", source=str(self.root))
+        state = self.check(study, resume=resume)
         self.root.mkdir(parents=True, exist_ok=True)
         self._lock()
         for stale in self.stale_files():
@@ -618,7 +625,7 @@ class Store:
         if outputs.read_marker(self.root) is None:
             outputs.write_marker(self.root, outputs.manifest("study", "sweep", study=study.name))
         if state == "new":
-            results.write_json(meta, defn)
+            results.write_json(meta, json.loads(_canonical(study.definition())))
         self.runs_dir.mkdir(exist_ok=True)
         self.flights_dir.mkdir(exist_ok=True)
 
@@ -721,16 +728,18 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
         from .cosim import run_spec as run_fn  # noqa: N813
     store = Store(out)
     store.check()
-    client = connect_dask(dask_address, dask_wait_s) if dask_address is not None else None
-    try:
-        store.open(study, resume=resume)
-        return _sweep_into(store, study, run_fn, workers=workers, client=client,
-                           resume=resume, progress=progress, rebuild_every_s=rebuild_every_s,
-                           dask_wait_s=dask_wait_s)
-    finally:
-        store.close()
-        if client is not None:
-            close_dask(client)
+    with _quiet_dask() if dask_address is not None else contextlib.nullcontext():
+        # the client's event loop logs reconnection attempts from its own thread
+        client = connect_dask(dask_address, dask_wait_s) if dask_address is not None else None
+        try:
+            store.open(study, resume=resume)
+            return _sweep_into(store, study, run_fn, workers=workers, client=client,
+                               resume=resume, progress=progress,
+                               rebuild_every_s=rebuild_every_s, dask_wait_s=dask_wait_s)
+        finally:
+            store.close()
+            if client is not None:
+                close_dask(client)
 
 
 def _sweep_into(store: Store, study: Study, run_fn: RunFn, *, workers, client, resume,
@@ -822,7 +831,7 @@ def sweep_command(args) -> int:
     wait_s = getattr(args, "dask_wait", None)
     if wait_s is not None and not (0 < wait_s <= 86400):
         raise InputError(f"expected seconds in (0, 86400], got {wait_s}", key="--dask-wait")
-    Store(out).check()          # before any work: never into a folder that is not ours
+    Store(out).check(study, resume=args.resume)   # before any work or output
     progress = not getattr(args, "no_progress", False) and sys.stderr.isatty()
     n = len(study.replicates) * math.prod(len(v) for v in study.axes.values())
     print(f"study {study.name}: {n} runs -> {out}", file=sys.stderr)

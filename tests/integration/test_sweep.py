@@ -232,6 +232,77 @@ def test_unreachable_dask_scheduler_is_one_clear_error(tmp_path):
         run_sweep(_study(seeds=1), tmp_path / "o", sweep_helpers.fake_run,
                   dask_address="tcp://127.0.0.1:9")
     assert time.monotonic() - t0 < 30
+    assert not (tmp_path / "o").exists()                   # no empty study folder left
+
+
+def test_a_cluster_without_workers_times_out_after_the_stated_wait(tmp_path):
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=0, processes=False,
+                                  dashboard_address=None) as cluster:
+        t0 = time.monotonic()
+        with pytest.raises(InputError, match="no Dask worker joined .* within 2 s"):
+            run_sweep(_study(seeds=1), tmp_path / "o", sweep_helpers.fake_run,
+                      dask_address=cluster.scheduler_address, dask_wait_s=2.0)
+        assert 2.0 <= time.monotonic() - t0 < 20
+    assert not (tmp_path / "o").exists()
+
+
+_DASK_CHILD = """
+import sys
+sys.path.insert(0, {helpers!r})
+import sweep_helpers
+from isjc_cosim.study import RunsFailed, study_from_dict, run_sweep
+st = study_from_dict({study!r}, source="tiny.toml")
+try:
+    run_sweep(st, {out!r}, sweep_helpers.slow_fake_run, dask_address={address!r})
+except RunsFailed as exc:
+    print(f"isjc-cosim: sweep incomplete: {{exc}}", file=sys.stderr)
+    sys.exit(1)
+"""
+
+
+def test_a_lost_scheduler_is_one_line_and_the_folder_resumes(tmp_path):
+    """Scheduler and worker in processes of their own; the scheduler is killed while
+    runs are in flight."""
+    pytest.importorskip("dask.distributed")
+    import socket
+    with socket.socket() as so:
+        so.bind(("127.0.0.1", 0))
+        port = so.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(Path(__file__).parent), *filter(None, [os.environ.get("PYTHONPATH")])])}
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env,
+                 start_new_session=True)
+    sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
+                              "127.0.0.1", "--port", str(port), "--no-dashboard"], **quiet)
+    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address,
+                               "--nthreads", "1", "--no-dashboard"], **quiet)
+    data = {"study": {"name": "tiny", "seeds": 2, "slots": 4, "figures": []},
+            "grid": {"allocation.mse_max": [8, 14, 20], "allocation.scheme": ["isjc", "separate"]}}
+    out = tmp_path / "o"
+    try:
+        child = subprocess.Popen([sys.executable, "-c", _DASK_CHILD.format(
+            helpers=str(Path(__file__).parent), study=data, out=str(out), address=address)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 90
+        while len(list((out / "runs").glob("*.parquet"))) < 2:
+            assert child.poll() is None and time.monotonic() < deadline, child.stderr.read()
+            time.sleep(0.05)
+        _kill(sched)
+        _, err = child.communicate(timeout=60)
+    finally:
+        for p in (sched, worker):
+            _kill(p)
+    assert child.returncode == 1, err
+    lines = err.strip().splitlines()
+    assert "Traceback" not in err and len(lines) == 1, err
+    assert "lost the Dask scheduler" in lines[0] and "--resume" in lines[0], err
+    st = study_from_dict(data, source="tiny.toml")
+    resumed = run_sweep(st, out, sweep_helpers.fake_run, workers=1, resume=True)
+    fresh = run_sweep(st, tmp_path / "fresh", sweep_helpers.fake_run, workers=1)
+    pd.testing.assert_frame_equal(resumed[0], fresh[0])
+    pd.testing.assert_frame_equal(resumed[1], fresh[1])
 
 
 def test_study_figures_are_written_as_png_and_svg(tmp_path):
