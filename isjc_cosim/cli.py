@@ -92,12 +92,23 @@ def _inputs(args) -> str:
     return ", ".join(str(n) for n in names if n) or "the default scenario"
 
 
+def _users_path(path, out: str | None) -> str:
+    """``path`` with a hidden staging folder of ``--out`` (``.NAME.XXXX.partial``) shown
+    as the ``--out`` the user gave."""
+    import re
+    if not out:
+        return str(path)
+    name = re.escape(Path(out).name)
+    return re.sub(rf"^.*?/?\.{name}\.[^/]*\.partial(?=/|$)", out.rstrip("/"), str(path))
+
+
 def _os_error(exc: OSError, args) -> str:
     what = exc.strerror or type(exc).__name__
-    if exc.filename is not None:
-        where = str(exc.filename) + (f" -> {exc.filename2}" if exc.filename2 else "")
-        return f"{where}: {what}"
     out = _out_path(args)
+    if exc.filename is not None:
+        where = _users_path(exc.filename, out) + (
+            f" -> {_users_path(exc.filename2, out)}" if exc.filename2 else "")
+        return f"{where}: {what}"
     return f"{what} (writing {out})" if out else f"{what} ({_one_line(exc)})"
 
 

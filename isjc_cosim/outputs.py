@@ -34,7 +34,6 @@ import os
 import re
 import shutil
 import stat
-import struct
 import sys
 import tempfile
 from pathlib import Path
@@ -226,12 +225,6 @@ def _remove_result(folder: Path, mark: dict) -> bool:
         return False
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 @contextlib.contextmanager
 def staged_result(out, *, command: str = "run", option: str = "--out") -> Iterator[Path]:
     """Build a run folder next to ``out``; on success mark it and rename it into place.
@@ -240,6 +233,7 @@ def staged_result(out, *, command: str = "run", option: str = "--out") -> Iterat
     before the swap.  On an exception the staging folder (ours alone) is removed and
     the target is untouched.
     """
+    from .results import _umask
     final, _ = check_result_dir(out, option=option)
     final.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".partial", dir=final.parent))
@@ -273,12 +267,10 @@ def _swap_in(stage: Path, out, final: Path, option: str) -> None:
 
 # --------------------------------------------------------------------------- tlog files
 
-_STAMP = struct.Struct(">Q")
-
-
 def _written_by_us(path: Path) -> bool:
     """A tlog of ours: its first record stamped at the simulation epoch (t = 0)."""
     from .mavlink.encode import EPOCH_US
+    from .mavlink.tlog import _STAMP
     with open(path, "rb") as fh:
         head = fh.read(9)
     return len(head) == 9 and _STAMP.unpack(head[:8])[0] == EPOCH_US and head[8] in (0xFD, 0xFE)

@@ -224,12 +224,14 @@ def test_full_disk_keeps_the_earlier_result(workspace, capsys, quick_figures, mo
     before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
     import pyarrow.parquet as pq
 
-    def full(*a, **kw):
-        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    def full(table, where, **kw):      # as the kernel reports it: the file being written
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(where))
 
     monkeypatch.setattr(pq, "write_table", full)
     capsys.readouterr()
-    one_line_error(capsys, main(run_args("out/run")), "No space left on device", "out/run")
+    err = one_line_error(capsys, main(run_args("out/run")), "No space left on device",
+                         "out/run/.slots.parquet")
+    assert ".partial" not in err                  # the user's --out, not the staging folder
     assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
     assert sorted(p.name for p in (workspace / "out").iterdir()) == ["run"]
 
