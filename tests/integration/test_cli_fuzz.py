@@ -30,12 +30,13 @@ from hypothesis import strategies as st  # noqa: E402
 
 from isjc_cosim import outputs, results  # noqa: E402
 from isjc_cosim.cli import main  # noqa: E402
+from isjc_cosim.resources import RECORDED_DIR
 
 sys.path.insert(0, str(Path(__file__).parent))
 import sweep_helpers  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-SOURCE = str(DATA / "straight.tlog")
+SOURCE = str(RECORDED_DIR / "straight.tlog")
 
 #: Output targets, by class: what each names in the workspace (see ``_workspace``).
 OUTS = {

@@ -18,9 +18,10 @@ import pytest
 
 from isjc_cosim import outputs
 from isjc_cosim.cli import EXIT_BUG, main
+from isjc_cosim.resources import RECORDED_DIR
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-SOURCE = str(DATA / "straight.tlog")
+SOURCE = str(RECORDED_DIR / "straight.tlog")
 
 
 def run_args(out) -> list[str]:
