@@ -37,6 +37,14 @@ def _add_run(sub) -> None:
     p.add_argument("--eve-source", default=None,
                    help="truth from a .tlog or a pymavlink connection string instead of JSBSim")
     p.add_argument("--eve-sysid", type=int, default=None, help="MAVLink system id of the E-UAV")
+    p.add_argument("--eve-anchor", default=None, metavar="none|first-fix[:X,Y[,Z]]|LAT,LON[,ALT]",
+                   help="place a recorded track in the scenario (default eve.anchor = none)")
+    p.add_argument("--eve-alt", default=None, metavar="anchor|home|DZ",
+                   help="its altitude: as the anchor says, height above its home, or that + DZ [m]")
+    p.add_argument("--eve-window", default=None, metavar="auto|all|START:END",
+                   help="part of the source's clock [s] to use (default auto: takeoff to landing)")
+    p.add_argument("--eve-strict", action="store_true",
+                   help="the source's warnings (position jumps, gaps, reboots) are errors")
     p.add_argument("--scheme", choices=("isjc", "separate"), default=None)
     p.add_argument("--mse-max", type=float, default=None)
     p.add_argument("--slots", type=int, default=None)

@@ -243,25 +243,32 @@ def flight_key(sc: Scenario, duration_s: float) -> str:
 
 
 def record_flight(sc: Scenario, tlog_path: str | Path, *, duration_s: float,
-                  mavlink_out: str | None = None) -> list:
+                  mavlink_out: str | None = None, on_plan_end=None) -> list:
     """Fly the E-UAV in JSBSim (lockstep) and record its truth as MAVLink to ``tlog_path``.
 
     This is the flight side of the boundary, used only by the run command; the slot
     loop then reads the tlog back.  Returns the flown TruthStates (for live replay).
+    The flight lasts ``duration_s`` whatever the plan; if the plan ends earlier,
+    ``on_plan_end`` (if given) is called with one line saying so.
     """
-    from .flight.fly import fly
+    from .flight.fly import Flight
     from .mavlink import TelemetryRecorder
 
-    plan = resolve_flightplan(sc.eve.flightplan)
     wind = sc.eve.wind_ned_mps if any(sc.eve.wind_ned_mps) else None
+    flight = Flight(sc.eve.flightplan, scenario=sc, aircraft=sc.eve.aircraft, wind_ned=wind,
+                    turbulence=sc.eve.turbulence, seed=sc.seed, duration_s=duration_s,
+                    rate_hz=sc.eve.telemetry_hz)
     states = []
-    with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog_path,
-                           mavlink_out=mavlink_out) as rec:
-        for st in fly(plan, scenario=sc, aircraft=sc.eve.aircraft, wind_ned=wind,
-                      turbulence=sc.eve.turbulence, seed=sc.seed, duration_s=duration_s,
-                      rate_hz=sc.eve.telemetry_hz):
+    with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog_path, mavlink_out=mavlink_out,
+                           home=flight.home_geodetic) as rec:
+        for st in flight.states():
             rec.record(st)
             states.append(st)
+    if on_plan_end is not None and flight.end_s is not None and flight.end_s < duration_s:
+        # the slots still need truth: the aircraft loitered about the last item meanwhile
+        on_plan_end(f"{flight.plan_path.name}: the plan ends at t = {flight.end_s:.1f} s, before "
+                    f"the {duration_s:g} s the slots need; the E-UAV loiters about its last "
+                    "item for the rest")
     return states
 
 
@@ -278,16 +285,45 @@ def flight_duration(sc: Scenario, n_slots: int) -> float:
     return n_slots * sc.system.slot_s
 
 
+def eve_start_enu(sc: Scenario) -> np.ndarray:
+    """The scenario's E-UAV start: the first navigation row of its flight plan (where the
+    JSBSim flight begins), ENU [m]."""
+    from .flight.mission import load_mission
+    return load_mission(resolve_flightplan(sc.eve.flightplan), sc.geometry.frame()).first_leg()[0]
+
+
+#: ``run`` refuses a source whose first fix lies farther from the scenario origin [m]
+MAX_UNANCHORED_M = 10e3
+
+
 def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
-                duration_s: float | None = None):
+                duration_s: float | None = None, anchor=None, alt=None, window=None,
+                strict: bool | None = None):
     """A TruthTrack from a tlog path or a pymavlink connection string (MAVLink only).
 
-    ``duration_s`` bounds a live source (stop once the track covers it)."""
+    ``duration_s`` bounds a live source (stop once the track covers it).  ``anchor``,
+    ``alt``, ``window`` and ``strict`` default to the scenario's ``eve`` keys; with no
+    anchor a first fix more than :data:`MAX_UNANCHORED_M` from the scenario origin is
+    refused (never computed on)."""
     from .mavlink import read_truth
+    from .mavlink.placement import parse_alt, parse_anchor, parse_window
+    ev = sc.eve
+
+    def _opt(value, name, parse):  # a CLI value, else the scenario's key
+        return parse(getattr(ev, name), f"eve.{name}") if value is None else parse(
+            value, f"--eve-{name}")
+
+    anchor = _opt(anchor, "anchor", parse_anchor)
+    start = (eve_start_enu(sc) if anchor.mode == "first-fix" and anchor.target_enu is None
+             else None)
+    kw = dict(eve_sysid=eve_sysid, anchor=anchor, alt=_opt(alt, "alt", parse_alt),
+              window=_opt(window, "window", parse_window), start_enu=start,
+              strict=ev.strict if strict is None else strict, refuse_far_m=MAX_UNANCHORED_M,
+              far_hint="place it with --eve-anchor first-fix (or LAT,LON[,ALT]; scenario key "
+                       "eve.anchor)")
     if Path(str(source)).is_file():
-        return read_truth(str(source), sc.geometry.frame(), eve_sysid=eve_sysid)
-    return read_truth(str(source), sc.geometry.frame(), eve_sysid=eve_sysid,
-                      duration_s=duration_s)
+        return read_truth(str(source), sc.geometry.frame(), **kw)
+    return read_truth(str(source), sc.geometry.frame(), duration_s=duration_s, **kw)
 
 
 def run_spec(spec) -> tuple[pd.DataFrame, dict]:
@@ -389,10 +425,16 @@ def run_command(args) -> int:
         if args.eve_source:
             src = args.eve_source
             live_s = None if args.slots is None else (args.slots - 1) * sc.system.slot_s
-            track = read_source(src, sc, eve_sysid=args.eve_sysid, duration_s=live_s)
-            if Path(src).is_file():
+            track = read_source(src, sc, eve_sysid=args.eve_sysid, duration_s=live_s,
+                                anchor=getattr(args, "eve_anchor", None),
+                                alt=getattr(args, "eve_alt", None),
+                                window=getattr(args, "eve_window", None),
+                                strict=True if getattr(args, "eve_strict", False) else None)
+            for note in track.notes:
+                print(f"isjc-cosim: {src}: {note}", file=sys.stderr)
+            if Path(src).is_file() and not track.placed:
                 shutil.copyfile(src, tlog)
-            else:
+            else:  # live, or placed/cut: store the truth the run used
                 from .mavlink import TelemetryRecorder
                 with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog) as rec:
                     for st in track.states():
@@ -405,7 +447,9 @@ def run_command(args) -> int:
                 print(f"flying {frame_label} in JSBSim ({flight_duration(sc, n_slots):.0f} s)",
                       file=sys.stderr)
             states = record_flight(sc, tlog, duration_s=flight_duration(sc, n_slots),
-                                   mavlink_out=None if args.realtime else args.mavlink_out)
+                                   mavlink_out=None if args.realtime else args.mavlink_out,
+                                   on_plan_end=lambda note: print(f"isjc-cosim: warning: {note}",
+                                                                  file=sys.stderr))
             track = read_source(tlog, sc)
         stop = threading.Event()
         streamer = None

@@ -155,6 +155,10 @@ class EveParams:
     bank_limit_deg: float = _f(50.0, lo=10.0, hi=70.0, doc="guidance bank-angle limit [deg]")
     l1_period_s: float = _f(12.0, lo=2.0, hi=60.0, doc="L1 guidance period [s]")
     fdm_hz: float = _f(100.0, lo=50.0, hi=1000.0, doc="JSBSim integration rate [Hz]")
+    anchor: str = _f("none", doc="recorded source placement: none | first-fix[:X,Y[,Z]] | LAT,LON[,ALT]")
+    alt: str = _f("anchor", doc="recorded source altitude: anchor | home | offset DZ [m] above home")
+    window: str = _f("auto", doc="recorded source part: auto (takeoff..landing) | all | START:END [s]")
+    strict: bool = _f(False, doc="a recorded source's warnings (jumps, gaps, ...) are errors")
 
 
 @dataclass

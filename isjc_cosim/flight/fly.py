@@ -7,6 +7,17 @@ The loop (all in simulation time, deterministic for a given seed):
 * a :class:`~isjc_cosim.truth.TruthState` every 1/``rate_hz`` s from t = 0 to
   t = ``duration_s`` inclusive (so a 92-slot co-simulation has truth at every slot instant).
 
+How long (:func:`plan_sequence` decides statically whether the plan ends):
+
+* no ``duration_s``: until the last mission item completes (the last state is the first
+  sample at or after that instant), at most :data:`MAX_FLIGHT_S`; a plan that never
+  ends (DO_JUMP repeat -1, NAV_LOITER_UNLIM on its way) is refused before flying, and
+  one that has not ended by the cap is an error;
+* ``duration_s``: exactly that long.  Shorter than the plan: :attr:`Flight.not_reached`
+  lists the items left.  Longer: after the last item the aircraft circles it (the last
+  loiter's circle, else 80 m clockwise about the last waypoint at its altitude), as
+  ArduPlane loiters at the end of a mission, until ``duration_s``.
+
 Initial condition: the aircraft starts airborne, wings level at the plan's cruise airspeed,
 over the first navigation row at its altitude, heading for the second (the first leg;
 when the two coincide, heading away from home).  Because JSBSim's trim cannot settle the
@@ -36,6 +47,10 @@ from .guidance import GuidanceParams, L1Guidance
 
 GUIDANCE_HZ = 20.0
 RUN_IN_S = 20.0
+#: the longest flight flown to a plan's end without a stated duration [s] (1 h)
+MAX_FLIGHT_S = 3600.0
+#: rows visited by :func:`plan_sequence` before it gives up proving an end
+_MAX_PLAN_VISITS = 100_000
 #: slew rate of the airspeed command [m/s^2] (a DO_CHANGE_SPEED is flown as a ramp)
 AIRSPEED_SLEW_MPS2 = 1.0
 
@@ -56,6 +71,41 @@ class _Leg:
 
 
 
+def plan_sequence(mission) -> tuple[list, object]:
+    """The navigation items in the order the executor flies them, and the item that makes
+    the plan endless (None when it ends).
+
+    Walks the rows as :class:`~.mission.MissionExecutor` does (DO_JUMP counters not reset
+    by outer loops), without flying: NAV_LOITER_UNLIM and a DO_JUMP with repeat -1
+    reached on the way never end.  More than ``_MAX_PLAN_VISITS`` visits are reported
+    as endless too (the flight could not finish within any sensible cap).
+    """
+    from .mission import CMD_DO_JUMP, CMD_LOITER_UNLIM
+    items = mission.items
+    left = {it.index: int(it.params[1]) for it in items if it.command == CMD_DO_JUMP}
+    seq, cur = [], 1
+    for _ in range(_MAX_PLAN_VISITS):
+        if cur >= len(items):
+            return seq, None
+        it = items[cur]
+        if it.command == CMD_DO_JUMP:
+            n = left[it.index]
+            if n == -1:
+                return seq, it
+            if n > 0:
+                left[it.index] = n - 1
+                cur = int(it.params[0])
+                continue
+            cur += 1
+            continue
+        if it.is_nav:
+            seq.append(it)
+            if it.command == CMD_LOITER_UNLIM:
+                return seq, it
+        cur += 1
+    return seq, items[cur]
+
+
 class Flight:
     """One lockstep flight; iterate :meth:`states`.  :attr:`executor` holds the mission's
     events and waypoint passes afterwards.
@@ -67,7 +117,13 @@ class Flight:
     navigator : object, optional
         Instead of a plan: anything with ``update(t_s, pos_enu, vel_enu) -> NavTarget``
         plus ``start`` = (pos_enu (3,), heading_rad, airspeed_mps); used by tests.
+    duration_s : float, optional
+        Flight time; default: to the plan's end (module docstring), for a navigator the
+        scenario's N slots.
     Other parameters default to the scenario's ``eve`` section.
+
+    After :meth:`states`: :attr:`end_s` (when the last item completed, None if it did
+    not), :attr:`not_reached` (navigation items not completed), :attr:`duration_s`.
     """
 
     def __init__(self, flightplan=None, *, scenario: Scenario | None = None, aircraft=None,
@@ -81,8 +137,9 @@ class Flight:
         self.rate_hz = float(rate_hz if rate_hz is not None else ev.telemetry_hz)
         if not 1.0 <= self.rate_hz <= 50.0:
             raise InputError(f"telemetry rate must be 1..50 Hz, got {self.rate_hz}", key="rate")
-        self.duration_s = float(duration_s if duration_s is not None
-                                else sc.system.n_slots * sc.system.slot_s)
+        self.to_end = duration_s is None and navigator is None
+        self.duration_s = (math.inf if self.to_end else float(
+            duration_s if duration_s is not None else sc.system.n_slots * sc.system.slot_s))
         if not self.duration_s > 0:
             raise InputError(f"duration must be > 0 s, got {self.duration_s}", key="duration")
         self.seed = int(seed if seed is not None else sc.seed)
@@ -101,16 +158,42 @@ class Flight:
             from .mission import MissionExecutor, load_mission
             self.plan_path = resolve_flightplan(flightplan or ev.flightplan)
             mission = load_mission(self.plan_path, self.frame)
+            self.mission = mission
+            self.sequence, endless = plan_sequence(mission)
+            if self.to_end and endless is not None:
+                why = ("DO_JUMP with repeat -1 loops for ever" if endless.name == "DO_JUMP" else
+                       f"{endless.name} never completes")
+                raise InputError(f"the plan never ends (row {endless.index}: {why}); give "
+                                 "--duration to fly it for a stated time", source=str(self.plan_path),
+                                 line=endless.line)
             self._new_executor = lambda: MissionExecutor(  # noqa: E731
-                mission, cruise_speed_mps=self.cruise_mps, duration_s=self.duration_s)
+                mission, cruise_speed_mps=self.cruise_mps,
+                duration_s=None if self.to_end else self.duration_s)
             self.executor = self._new_executor()
             self.start = self._start_from_mission(mission)
         else:
             self._new_executor = None
             self.executor = navigator
             self.start = navigator.start
+            self.mission, self.sequence = None, []
         self.min_agl_m = math.inf
         self.wall_s = float("nan")
+        self.end_s: float | None = None
+
+    @property
+    def home_geodetic(self) -> tuple:
+        """The plan's home (row 0), else the scenario origin: lat, lon [deg], alt MSL [m]."""
+        if self.mission is not None:
+            return tuple(self.mission.home_geodetic)
+        return (self.frame.lat0_deg, self.frame.lon0_deg, self.frame.alt0_m)
+
+    @property
+    def not_reached(self) -> list:
+        """Navigation items of the plan's sequence not completed in the flight so far."""
+        if self.mission is None:
+            return []
+        done = sum(1 for e in self.executor.events if e["kind"] == "done")
+        return self.sequence[done:]
 
     def _start_from_mission(self, mission):
         """Over the first navigation row at its altitude, heading for the second (the
@@ -149,15 +232,23 @@ class Flight:
         ap = Autopilot(spec.gains, 1.0 / fhz, throttle0=spec.throttle0, alpha0=spec.alpha0_rad)
         run_in = _Leg(p0, p_start, float(p_start[2]), v0)
         g_every = max(1, int(round(fhz / GUIDANCE_HZ)))
-        n_total = n_run + int(round(self.duration_s * fhz))
-        n_samples = int(math.floor(self.duration_s * self.rate_hz + 1e-9)) + 1
-        sample_steps = [n_run + int(round(k * fhz / self.rate_hz)) for k in range(n_samples)]
+        to_end = self.to_end
+        n_total = None if to_end else n_run + int(round(self.duration_s * fhz))
+        n_samples = None if to_end else int(math.floor(self.duration_s * self.rate_hz + 1e-9)) + 1
+        n_cap = n_run + int(round(MAX_FLIGHT_S * fhz))
+
+        def sample_step(k: int) -> int:
+            return n_run + int(round(k * fhz / self.rate_hz))
+
         vmin, vmax = spec.min_airspeed_mps, spec.max_airspeed_mps
         next_k = 0
+        next_step = sample_step(0)
         sp = None
         v_c = None
         agl_m = dyn.agl_m
-        for j in range(n_total + 1):
+        self.end_s = None
+        j = 0
+        while True:
             if j % g_every == 0 or sp is None:
                 x, y, z, vx, vy, vz = dyn.guidance_state()
                 t_rel = (j - n_run) / fhz
@@ -165,6 +256,9 @@ class Flight:
                     raise RuntimeError(f"JSBSim state diverged at t = {t_rel:.2f} s")
                 nav = run_in if j < n_run else self.executor.update(
                     t_rel, np.array((x, y, z)), np.array((vx, vy, vz)))
+                if self.end_s is None and getattr(self.executor, "finished", False):
+                    self.end_s = next(e["t_s"] for e in self.executor.events
+                                      if e["kind"] == "mission_complete")
                 sp = self.guidance.update(nav, x, y, vx, vy)
                 if spec.v_min_level_mps > 0:           # bank for the load factor we can pull
                     n_max = (dyn.sensors().airspeed / spec.v_min_level_mps) ** 2
@@ -179,21 +273,31 @@ class Flight:
                                   (j - n_run) / fhz)
             if j >= n_run and agl < self.min_agl_m:
                 self.min_agl_m = agl
-            while next_k < n_samples and sample_steps[next_k] == j:
+            last = False
+            while (n_samples is None or next_k < n_samples) and next_step == j:
                 yield dyn.truth((j - n_run) / fhz)     # = k / rate when rate divides fdm_hz
                 next_k += 1
-            if j == n_total:
+                next_step = sample_step(next_k)
+                last = to_end and self.end_s is not None   # first sample after the end
+            if j == n_total or last:
                 break
+            if to_end and j >= n_cap:
+                left = ", ".join(f"{it.index} ({it.name})" for it in self.not_reached[:5])
+                raise self._where(f"the plan did not end within {MAX_FLIGHT_S:g} s of flight "
+                                  f"(items not completed: {left})", MAX_FLIGHT_S)
             dyn.command(*ap.step(dyn.sensors(), sp.roll_rad, sp.altitude_m, v_c))
             dyn.step()
+            j += 1
+        if to_end:
+            self.duration_s = (j - n_run) / fhz
         self.wall_s = time.perf_counter() - wall0
 
 
 def fly(flightplan=None, *, scenario=None, aircraft=None, wind_ned=None, turbulence=None,
         seed=None, duration_s=None, rate_hz=None) -> Iterator[TruthState]:
     """Fly ``flightplan`` in JSBSim, lockstep; yield :class:`TruthState` at ``rate_hz``
-    from t = 0 to ``duration_s`` inclusive (defaults: the scenario's ``eve`` section and
-    N slots of delta seconds)."""
+    from t = 0 to ``duration_s`` inclusive (defaults: the scenario's ``eve`` section; no
+    duration: to the plan's end, see the module docstring)."""
     return Flight(flightplan, scenario=scenario, aircraft=aircraft, wind_ned=wind_ned,
                   turbulence=turbulence, seed=seed, duration_s=duration_s,
                   rate_hz=rate_hz).states()
@@ -209,7 +313,7 @@ def fly_command(args) -> int:
                     rate_hz=args.rate)
     n = 0
     with TelemetryRecorder(flight.frame, tlog_path=args.out, mavlink_out=args.mavlink_out,
-                           realtime=bool(args.realtime)) as rec:
+                           realtime=bool(args.realtime), home=flight.home_geodetic) as rec:
         for st in flight.states():
             rec.record(st)
             n += 1
@@ -217,4 +321,22 @@ def fly_command(args) -> int:
     print(f"flew {flight.plan_path.name} with {flight.spec.name}: {n} states at {flight.rate_hz:g} Hz "
           f"over {flight.duration_s:g} s, {len(passes)} waypoints reached, min AGL "
           f"{flight.min_agl_m:.1f} m, wall {flight.wall_s:.2f} s -> {args.out}", file=sys.stdout)
+    print(end_of_plan_note(flight, "--duration"), file=sys.stdout if flight.end_s is not None
+          else sys.stderr)
     return 0
+
+
+def end_of_plan_note(flight: Flight, option: str) -> str:
+    """One line: when the plan ended (and the loiter after it), or what it did not reach."""
+    if flight.end_s is not None:
+        last = flight.sequence[-1] if flight.sequence else None
+        after = flight.duration_s - flight.end_s
+        tail = (f"; then loitered about row {last.index} for {after:.1f} s (until "
+                f"{flight.duration_s:g} s)" if not flight.to_end and after > 0 and last is not None
+                else "")
+        return f"mission complete at t = {flight.end_s:.1f} s (last item completed){tail}"
+    left = flight.not_reached
+    listed = ", ".join(f"row {it.index} ({it.name})" for it in left[:8])
+    more = f" and {len(left) - 8} more" if len(left) > 8 else ""
+    return (f"isjc-cosim: warning: {option} {flight.duration_s:g} s ends before the plan: "
+            f"{len(left)} item(s) not completed: {listed}{more}")

@@ -10,8 +10,9 @@ GPS_GLOBAL_ORIGIN        the scenario origin (degE7, mm), once per second: the o
                          of LOCAL_POSITION_NED, so the log describes itself
 GPS_RAW_INT              truth fix (fix_type 3D), so ground stations and ``mavtogpx``
                          see a GPS lock; lat/lon degE7, alt mm MSL, vel/cog cm/s, cdeg
-GLOBAL_POSITION_INT      lat/lon degE7, alt mm MSL, ``relative_alt`` mm above the
-                         scenario origin, vx/vy/vz cm/s NED, hdg cdeg
+HOME_POSITION            the plan's home (default: the scenario origin), once per second
+GLOBAL_POSITION_INT      lat/lon degE7, alt mm MSL, ``relative_alt`` mm above home,
+                         vx/vy/vz cm/s NED, hdg cdeg
 LOCAL_POSITION_NED       x/y/z m, vx/vy/vz m/s NED about the scenario origin (float32)
 ATTITUDE                 roll/pitch/yaw rad, body rates rad/s (only when known)
 HIL_STATE_QUATERNION     the whole truth: quaternion, rates, lat/lon/alt, velocity,
@@ -124,11 +125,19 @@ class TruthEncoder:
         MAVLink system and component id of the E-UAV.
     mav_type : str or int
         HEARTBEAT type (``"FIXED_WING"``, ``"QUADROTOR"``, ...).
+    home : (lat, lon, alt MSL), optional
+        The vehicle's home (a flight plan's row 0): HOME_POSITION, and the zero of
+        ``relative_alt``, as an autopilot reports them.  Default: the scenario origin.
     """
 
     def __init__(self, frame: LocalFrame, *, sysid: int = 1, compid: int = 1,
-                 mav_type: str | int = "FIXED_WING"):
+                 mav_type: str | int = "FIXED_WING", home=None):
         self.frame = frame
+        home = (frame.lat0_deg, frame.lon0_deg, frame.alt0_m) if home is None else home
+        self.home = tuple(float(v) for v in home)
+        if len(self.home) != 3 or not all(map(math.isfinite, self.home)):
+            raise InputError(f"home must be three finite numbers (lat, lon, alt), got {home!r}",
+                             key="home")
         self.mav_type = mav_type_id(mav_type)
         if not (1 <= int(sysid) <= 255 and 0 <= int(compid) <= 255):
             raise InputError(f"MAVLink ids out of range (sysid {sysid}, compid {compid})", key="sysid")
@@ -150,7 +159,7 @@ class TruthEncoder:
         lat_e7 = _round(float(lat) * 1e7, "lat", -900_000_000, 900_000_000)
         lon_e7 = _round(float(lon) * 1e7, "lon", -1_800_000_000, 1_800_000_000)
         alt_mm = _round(float(alt) * 1e3, "alt", -2**31, 2**31 - 1)
-        rel_mm = _round((float(alt) - self.frame.alt0_m) * 1e3, "relative_alt", -2**31, 2**31 - 1)
+        rel_mm = _round((float(alt) - self.home[2]) * 1e3, "relative_alt", -2**31, 2**31 - 1)
         pn, pe, pd = (float(v) for v in enu_to_ned(pos))
         vn, ve, vd = (float(v) for v in enu_to_ned(vel))
         vn_c, ve_c, vd_c = _cms(vn, "vx"), _cms(ve, "vy"), _cms(vd, "vz")
@@ -172,6 +181,12 @@ class TruthEncoder:
             out.append(m.MAVLink_gps_global_origin_message(
                 int(round(self.frame.lat0_deg * 1e7)), int(round(self.frame.lon0_deg * 1e7)),
                 int(round(self.frame.alt0_m * 1e3)), t_us))
+            h_lat, h_lon, h_alt = self.home
+            h_enu = self.frame.geodetic_to_enu(h_lat, h_lon, h_alt)
+            out.append(m.MAVLink_home_position_message(
+                int(round(h_lat * 1e7)), int(round(h_lon * 1e7)), int(round(h_alt * 1e3)),
+                float(h_enu[1]), float(h_enu[0]), float(-h_enu[2]), [1.0, 0.0, 0.0, 0.0],
+                0.0, 0.0, 0.0, t_us))
         out.append(m.MAVLink_gps_raw_int_message(
             t_us, m.GPS_FIX_TYPE_3D_FIX, lat_e7, lon_e7, alt_mm, 100, 100,
             _round(100 * gspeed, "vel", 0, _UINT16_MAX - 1), _cdeg(course), 255))

@@ -18,7 +18,7 @@ import time
 from pymavlink import mavutil
 
 from ..errors import SourceError
-from .tlog import new_parser
+from .tlog import mavlink_read, new_parser
 
 #: connection-string prefixes understood by pymavlink
 LIVE_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:", "mcast:",
@@ -132,5 +132,9 @@ def iter_live(conn, *, stop, stats: dict | None = None, poll_s: float = 0.05):
         for m in msgs:
             if m.get_type() == "BAD_DATA":
                 stats["bad"] += 1
+            elif isinstance(m, mavlink_read.MAVLink_unknown):
+                # pymavlink hands ids outside the dialect over unchecked: without their
+                # CRC_EXTRA the CRC cannot be verified, so random bytes pass; drop them
+                stats["unknown"] = stats.get("unknown", 0) + 1
             else:
                 yield now, m

@@ -39,6 +39,9 @@ from ..errors import InputError, SourceError
 from ..frames import LocalFrame
 from .encode import POSITION_MESSAGES, decode_position
 from .live import is_connection_string, iter_live, open_input
+from .placement import (ARMED_FLAG, MAX_REBOOTS, ORIGIN_AT_FIRST_FIX, REBOOT_BACKSTEP_S, Anchor,
+                        check_impossible, check_jumps, choose_window, flying_flags,
+                        great_circle_m, parse_alt, parse_anchor, parse_window)
 from .tlog import FrameStats, iter_tlog
 from .track import TruthTrack, reconcile_positions
 
@@ -46,7 +49,8 @@ log = logging.getLogger(__name__)
 
 MAV_TYPE_GCS = 6
 GCS_SYSID = 255
-FAR_FROM_ORIGIN_M = 100e3
+#: a first fix farther than this from the scenario origin is warned about (run refuses)
+FAR_FROM_ORIGIN_M = 10e3
 
 
 class TelemetryWarning(UserWarning):
@@ -60,27 +64,52 @@ def _msg_time(msg) -> float:
 
 
 class _Collector:
-    """Sorts incoming messages by vehicle; keeps position messages for decoding."""
+    """Sorts incoming messages by vehicle; keeps position messages for decoding.
+
+    HEARTBEAT (armed flag) and EXTENDED_SYS_STATE (landed state) carry no time stamp:
+    they are stamped with the vehicle's clock as last seen before them (any message of
+    that sysid with ``time_boot_ms`` / ``time_usec``), and with their arrival number
+    ``seq`` so that a reboot's events stay with its own boot.
+    """
 
     def __init__(self):
         self.pos = defaultdict(list)          # (sysid, compid, type) -> [msg]
         self.heartbeat = defaultdict(set)     # sysid -> {MAV_TYPE}
         self.heard = defaultdict(lambda: defaultdict(int))  # sysid -> type -> count
         self.origin = {}                      # sysid -> GPS_GLOBAL_ORIGIN msg
+        self.home = {}                        # sysid -> first HOME_POSITION msg
+        self.armed = defaultdict(list)        # sysid -> [(seq, clock, armed)]
+        self.landed = defaultdict(list)       # sysid -> [(seq, clock, landed_state)]
+        self.clock = {}                       # sysid -> latest vehicle time seen [s]
         self.t_span = {}                      # sysid -> [t_min, t_max] of position stamps
         self.last_position_wall = None
+        self.n = 0
 
     def add(self, msg, wall=None) -> None:
         kind = msg.get_type()
         sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
         self.heard[sysid][kind] += 1
+        self.n += 1
+        seq = self.n
+        if kind == "HIL_STATE_QUATERNION":
+            self.clock[sysid] = msg.time_usec * 1e-6
+        elif hasattr(msg, "time_boot_ms"):
+            self.clock[sysid] = msg.time_boot_ms * 1e-3
         if kind == "HEARTBEAT":
             self.heartbeat[sysid].add(msg.type)
+            if msg.type != MAV_TYPE_GCS:
+                self.armed[sysid].append((seq, self.clock.get(sysid, -math.inf),
+                                          bool(msg.base_mode & ARMED_FLAG)))
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed[sysid].append((seq, self.clock.get(sysid, -math.inf), int(msg.landed_state)))
         elif kind == "GPS_GLOBAL_ORIGIN":
             self.origin[sysid] = msg
+        elif kind == "HOME_POSITION":
+            self.home.setdefault(sysid, msg)
         elif kind in POSITION_MESSAGES:
             if kind != "LOCAL_POSITION_NED" and msg.lat == 0 and msg.lon == 0:
                 return  # no fix yet
+            msg._isjc_seq = seq
             self.pos[(sysid, compid, kind)].append(msg)
             t = _msg_time(msg)
             span = self.t_span.setdefault((sysid, kind), [t, t])
@@ -143,7 +172,7 @@ RECONCILE_JERK_MPS3 = 10.0
 REFINE_POS_TOL_M, REFINE_VEL_TOL_MPS = 0.05, 0.02
 
 
-def _refine_with_local(lpn_msgs, t, pos, vel, kind, origin_from_first_fix) -> str:
+def _refine_with_local(lpn_msgs, t, pos, vel, kind, placed) -> str:
     """Replace degE7/mm, cm/s samples by the same instants' float LOCAL_POSITION_NED.
 
     Only when the vehicle's LOCAL_POSITION_NED evidently shares our origin: at every
@@ -153,7 +182,7 @@ def _refine_with_local(lpn_msgs, t, pos, vel, kind, origin_from_first_fix) -> st
     Hermite velocities between 50 Hz samples do not amplify that quantisation.
     Modifies ``pos``/``vel`` in place; returns the message label.
     """
-    if not lpn_msgs or origin_from_first_fix:
+    if not lpn_msgs or placed:
         return kind
     by_ms = {m.time_boot_ms: m for m in lpn_msgs}
     idx, lp, lv = [], [], []
@@ -174,8 +203,122 @@ def _refine_with_local(lpn_msgs, t, pos, vel, kind, origin_from_first_fix) -> st
     return kind
 
 
+def _one_clock(msgs, kind, problems, source, sysid) -> list:
+    """The samples of one boot of the vehicle, in increasing time.
+
+    A stamp that does not increase is dropped when it repeats a sample already seen
+    (a duplicate or a replayed stretch) or steps back by less than REBOOT_BACKSTEP_S (a
+    reordered packet); a larger step back to a new sample is a reboot, which starts a
+    new boot segment.  The segment with most moving samples is used (the others are
+    reported); more than MAX_REBOOTS reboots is two clocks interleaved, an error.
+    """
+    def key(m):
+        if kind == "LOCAL_POSITION_NED":
+            return (m.time_boot_ms, round(m.x, 3), round(m.y, 3))
+        return (_msg_time(m), m.lat, m.lon)
+
+    segs, dropped, first_drop, backs = [[msgs[0]]], 0, None, []
+    seen = {key(msgs[0])}
+    for m in msgs[1:]:
+        t, last = _msg_time(m), _msg_time(segs[-1][-1])
+        k = key(m)
+        if t > last:
+            segs[-1].append(m)
+        elif k not in seen and last - t > REBOOT_BACKSTEP_S:
+            backs.append((last, t))
+            segs.append([m])
+            seen = set()
+        else:
+            dropped += 1
+            first_drop = t if first_drop is None else first_drop
+        seen.add(k)
+    if dropped:
+        problems.append(f"dropped {dropped} {kind} samples whose time stamp did not increase "
+                        f"(first at t = {first_drop:.3f} s; duplicate, replayed or reordered)")
+    if len(backs) > MAX_REBOOTS:
+        raise SourceError(f"the clock of sysid {sysid} goes back {len(backs)} times (first "
+                          f"{backs[0][0]:.1f} -> {backs[0][1]:.1f} s): two flights interleaved under "
+                          "one system id? Separate them (one sysid per vehicle) or cut the log",
+                          source=source)
+    if len(segs) == 1:
+        return segs[0]
+
+    def moving(seg):
+        return sum(1 for m in seg if _speed_h(m) > 2.0) + 1e-3 * len(seg)
+
+    best = max(range(len(segs)), key=lambda k: moving(segs[k]))
+    used = segs[best]
+    steps = ", ".join(f"{a:.1f} -> {b:.1f} s" for a, b in backs)
+    problems.append(f"the clock of sysid {sysid} went back ({steps}: a reboot); using boot "
+                    f"{best + 1} of {len(segs)} ({_msg_time(used[0]):.1f}..{_msg_time(used[-1]):.1f} s, "
+                    f"{len(used)} samples), dropped {sum(map(len, segs)) - len(used)} samples of "
+                    "the other boot(s)")
+    return used
+
+
+def _speed_h(m) -> float:
+    if m.get_type() == "LOCAL_POSITION_NED":
+        return math.hypot(m.vx, m.vy)
+    return math.hypot(m.vx, m.vy) * 1e-2
+
+
+def _geodetic(msgs, kind, base: LocalFrame, local_origin) -> np.ndarray:
+    """(n, 4): t, lat, lon, alt MSL of each sample (LOCAL_POSITION_NED through its origin)."""
+    out = np.empty((len(msgs), 4))
+    for i, m in enumerate(msgs):
+        if kind == "LOCAL_POSITION_NED":
+            lat, lon, alt = (local_origin or base).enu_to_geodetic(np.array([m.y, m.x, -m.z]))
+            out[i] = (_msg_time(m), lat, lon, alt)
+        else:
+            out[i] = (_msg_time(m), m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3)
+    return out
+
+
+def _home_alt(col, sysid, kind, local_origin, local_base, geo) -> tuple[float, str]:
+    """The log's home altitude [m MSL] and where it came from."""
+    if sysid in col.home:
+        return col.home[sysid].altitude * 1e-3, "HOME_POSITION"
+    for key, v in col.pos.items():
+        if key[0] == sysid and key[2] == "GLOBAL_POSITION_INT" and v:
+            return (v[0].alt - v[0].relative_alt) * 1e-3, "GLOBAL_POSITION_INT relative_alt"
+    if kind == "LOCAL_POSITION_NED":  # its z = 0 (the EKF origin, usually home)
+        return local_base.alt0_m, ("GPS_GLOBAL_ORIGIN" if local_origin is not None
+                                   else "the assumed local origin")
+    return float(geo[0, 3]), "the first fix"
+
+
+def _events(evs, lo, hi):
+    return [(c, v) for q, c, v in evs if lo <= q <= hi]
+
+
+def _placement(anchor: Anchor, alt_mode, frame: LocalFrame, start_enu, first_geo, home_alt):
+    """(decoding frame, ENU offset (3,), output frame) for an anchor and altitude mode."""
+    lat0, lon0, alt0 = (float(v) for v in first_geo)
+    if anchor.mode == "none":
+        dec, off = frame, np.zeros(3)
+    elif anchor.mode == "point":
+        plat, plon, palt = anchor.point
+        dec, off = LocalFrame(plat, plon, home_alt if palt is None else palt), np.zeros(3)
+    else:
+        target = anchor.target_enu if anchor.target_enu is not None else start_enu
+        if target is None:
+            raise InputError("first-fix needs an ENU target point (first-fix:X,Y[,Z]) or a "
+                             "scenario whose E-UAV start it can use", key="anchor")
+        dec = LocalFrame(lat0, lon0, home_alt)
+        p0 = dec.geodetic_to_enu(lat0, lon0, alt0)
+        off = np.array([target[0] - p0[0], target[1] - p0[1], 0.0])
+        if alt_mode == "anchor" and len(target) > 2 and target[2] is not None:
+            off[2] = target[2] - p0[2]
+    if alt_mode != "anchor":
+        z_home = float(dec.geodetic_to_enu(lat0, lon0, home_alt)[2])
+        off[2] = -z_home + (0.0 if alt_mode == "home" else float(alt_mode))
+    out = dec if np.all(np.abs(off) < 1e-9) else frame
+    return dec, off, out
+
+
 def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
-                 origin_from_first_fix: bool, max_gap_s: float, problems: list) -> TruthTrack:
+                 anchor: Anchor, alt_mode, window, start_enu, max_gap_s: float,
+                 problems: list, notes: list, refuse_far_m=None, far_hint="") -> TruthTrack:
     kind = next(k for k in POSITION_MESSAGES if any(key[0] == sysid and key[2] == k for key in col.pos))
     comps = {key[1]: len(v) for key, v in col.pos.items() if key[0] == sysid and key[2] == kind}
     compid = max(sorted(comps), key=lambda c: comps[c])
@@ -188,43 +331,42 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
         o = col.origin.get(sysid)
         if o is not None:
             local_origin = LocalFrame(o.latitude * 1e-7, o.longitude * 1e-7, o.altitude * 1e-3)
-        elif not origin_from_first_fix:
+        elif anchor.mode == "none":
             problems.append("LOCAL_POSITION_NED without GPS_GLOBAL_ORIGIN: assuming its origin is "
                             "the scenario origin")
+    local_base = local_origin or frame
 
-    if origin_from_first_fix:
-        m0 = msgs[0]
-        if kind == "LOCAL_POSITION_NED":
-            base = local_origin or frame
-            lat0, lon0, _ = base.enu_to_geodetic(np.array([m0.y, m0.x, 0.0]))
-            alt0 = base.alt0_m  # the local frame's own zero (the EKF origin, usually home)
-            frame = LocalFrame(float(lat0), float(lon0), float(alt0))
-            if local_origin is None:
-                local_origin = base
-        else:
-            home = None
-            for key, v in col.pos.items():  # home altitude from GLOBAL_POSITION_INT.relative_alt
-                if key[0] == sysid and key[2] == "GLOBAL_POSITION_INT" and v:
-                    home = (v[0].alt - v[0].relative_alt) * 1e-3
-                    break
-            frame = LocalFrame(m0.lat * 1e-7, m0.lon * 1e-7, home if home is not None else m0.alt * 1e-3)
+    # one boot of the vehicle's clock; impossible values; the flying part
+    msgs = _one_clock(msgs, kind, problems, source, sysid)
+    geo = _geodetic(msgs, kind, frame, local_origin)
+    speeds = np.array([_speed_h(m) for m in msgs])
+    vd = np.array([m.vz * (1.0 if kind == "LOCAL_POSITION_NED" else 1e-2) for m in msgs], float)
+    check_impossible(geo[:, 0], geo[:, 3], np.hypot(speeds, vd), source=source, sysid=sysid)
+    home_alt, home_from = _home_alt(col, sysid, kind, local_origin, local_base, geo)
+    lo, hi = msgs[0]._isjc_seq, msgs[-1]._isjc_seq
+    flying, signal = flying_flags(geo[:, 0], geo[:, 3] - home_alt, speeds,
+                                  landed=_events(col.landed[sysid], lo, hi),
+                                  armed=_events(col.armed[sysid], lo, hi))
+    keep_w, note = choose_window(geo[:, 0], flying, window, source=source)
+    if note:
+        notes.append(note + (f" (flying by {signal})" if window == "auto" else ""))
+    msgs = [m for m, k in zip(msgs, keep_w) if k]
+    geo, flying = geo[keep_w], flying[keep_w]
+    i0 = int(np.argmax(flying)) if np.any(flying) else 0
+
+    dec, off, out_frame = _placement(anchor, alt_mode, frame, start_enu, geo[i0, 1:], home_alt)
+    if anchor.mode != "none":
+        notes.append(f"placed by anchor {anchor} (altitude {alt_mode}; home {home_alt:.1f} m "
+                     f"MSL from {home_from}): first flying fix at t = {geo[i0, 0]:.1f} s "
+                     f"({geo[i0, 1]:.7f}, {geo[i0, 2]:.7f}) -> ENU "
+                     f"{np.array2string(dec.geodetic_to_enu(*geo[i0, 1:]) + off, precision=2)} m")
 
     rows = []
     for m in msgs:
-        r = decode_position(m, frame, local_origin=local_origin)
+        r = decode_position(m, dec, local_origin=local_base if dec is not frame else local_origin)
         if r is not None and math.isfinite(r[0]) and np.all(np.isfinite(r[1])) and np.all(np.isfinite(r[2])):
-            rows.append(r)
-    # time stamps must increase (a reboot or a duplicate otherwise)
-    keep, dropped, first_drop = [], 0, None
-    for r in rows:
-        if keep and r[0] <= keep[-1][0]:
-            dropped += 1
-            first_drop = first_drop if first_drop is not None else r[0]
-            continue
-        keep.append(r)
-    if dropped:
-        problems.append(f"dropped {dropped} {kind} samples whose time stamp did not increase "
-                        f"(first at t = {first_drop:.3f} s; duplicate or vehicle reboot)")
+            rows.append((r[0], r[1] + off, r[2], r[3]))
+    keep = rows
     if len(keep) < 2:
         raise SourceError(f"only {len(keep)} usable {kind} sample(s) from sysid {sysid}; "
                           "a track needs at least two", source=source)
@@ -233,18 +375,26 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
     vel = np.array([r[2] for r in keep])
     if kind != "LOCAL_POSITION_NED":
         kind = _refine_with_local(col.pos.get((sysid, compid, "LOCAL_POSITION_NED"), []),
-                                  t, pos, vel, kind, origin_from_first_fix)
+                                  t, pos, vel, kind, anchor.mode != "none")
 
     # velocities: the reported ones, unless the source reports none (all zero while moving)
     fd = np.gradient(pos, t, axis=0)
-    if np.all(vel == 0) and np.median(np.linalg.norm(fd, axis=1)) > 0.5:
+    zero_vel = np.all(vel == 0) and np.median(np.linalg.norm(fd, axis=1)) > 0.5
+    if not zero_vel:
+        # in the track's own tangent plane, whose axes are those of the reported velocity
+        here = LocalFrame(*geo[i0, 1:])
+        local = pos if dec is not frame else here.geodetic_to_enu(*frame.enu_to_geodetic(pos))
+        jumps = check_jumps(t, local, vel, max_gap_s=max_gap_s, source=source, sysid=sysid)
+        if jumps:
+            problems.append(jumps)
+    if zero_vel:
         problems.append(f"{kind} velocities are all zero while the position moves; "
                         "using finite differences of the positions instead")
         vel = fd
     elif "+" not in kind and kind != "LOCAL_POSITION_NED":
         # degE7 / mm positions: reconcile with the cm/s velocities (track.reconcile_positions)
         q_n = 1e-7 * math.pi / 180.0 * 6.371e6
-        q = np.array([q_n * math.cos(math.radians(frame.lat0_deg)), q_n, 1e-3])
+        q = np.array([q_n * math.cos(math.radians(dec.lat0_deg)), q_n, 1e-3])
         pos = reconcile_positions(t, pos, vel, q / math.sqrt(12.0), 0.01 / math.sqrt(12.0),
                                   RECONCILE_JERK_MPS3)
 
@@ -256,11 +406,14 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
         problems.append(f"{len(gaps)} gap(s) longer than max_gap_s = {max_gap_s:g} s with no "
                         f"position: {listed}{more}; the track refuses instants inside them")
 
-    d0 = float(np.linalg.norm(pos[0, :2]))
-    if d0 > FAR_FROM_ORIGIN_M:
+    d0 = great_circle_m(geo[0, 1], geo[0, 2], frame.lat0_deg, frame.lon0_deg)
+    if anchor.mode == "none" and refuse_far_m is not None and d0 > refuse_far_m:
+        raise SourceError(f"the first fix is {d0 / 1e3:,.0f} km from the scenario origin (more than "
+                          f"{refuse_far_m / 1e3:g} km); {far_hint}", source=source)
+    if anchor.mode == "none" and d0 > FAR_FROM_ORIGIN_M:
         problems.append(f"the first fix is {d0 / 1e3:.0f} km from the scenario origin "
-                        f"({frame.lat0_deg:.4f}, {frame.lon0_deg:.4f}); use origin_from_first_fix "
-                        "(--origin-from-first-fix) to centre the track")
+                        f"({frame.lat0_deg:.4f}, {frame.lon0_deg:.4f}); place the track with an "
+                        "anchor (--anchor first-fix, --origin-from-first-fix)")
 
     extras = [r[3] for r in keep]
 
@@ -270,15 +423,18 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
         fill = np.full(width, np.nan) if width > 1 else np.nan
         return np.array([e.get(key, fill) for e in extras], dtype=float)
 
-    return TruthTrack(t, pos, vel, frame, gaps=gaps, source=source, sysid=sysid, compid=compid,
+    return TruthTrack(t, pos, vel, out_frame, gaps=gaps, source=source, sysid=sysid, compid=compid,
                       message=kind, att=_stack("att", 3), rates=_stack("rates", 3),
-                      accel=_stack("accel", 3), airspeed=_stack("airspeed", 1))
+                      accel=_stack("accel", 3), airspeed=_stack("airspeed", 1),
+                      notes=list(notes), placed=anchor.mode != "none" or not bool(np.all(keep_w)))
 
 
 def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None = None,
-               origin_from_first_fix: bool = False, max_gap_s: float = 5.0,
+               origin_from_first_fix: bool = False, anchor="none", alt="anchor",
+               window="auto", start_enu=None, max_gap_s: float = 5.0,
                timeout_s: float = 10.0, duration_s: float | None = None,
-               strict: bool = False, on_open=None) -> TruthTrack:
+               strict: bool = False, on_open=None, refuse_far_m: float | None = None,
+               far_hint: str = "place it with an anchor") -> TruthTrack:
     """Read the E-UAV's truth from a .tlog or a live MAVLink source.
 
     Parameters
@@ -291,9 +447,20 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
     eve_sysid : int, optional
         The E-UAV's system id where several vehicles send positions.
     origin_from_first_fix : bool
-        Put the origin under the first fix: its latitude/longitude, and the source's
-        home altitude (GLOBAL_POSITION_INT ``alt - relative_alt``) as z = 0, else the
-        first fix's altitude.  ``track.frame`` is that frame.
+        Put the origin under the first flying fix: its latitude/longitude, and the
+        source's home altitude (HOME_POSITION, else GLOBAL_POSITION_INT ``alt -
+        relative_alt``, else the first fix's altitude) as z = 0; ``track.frame`` is that
+        frame.  The same as ``anchor="first-fix:0,0"``.
+    anchor : str or Anchor
+        ``none`` | ``first-fix[:X,Y[,Z]]`` | ``LAT,LON[,ALT]``: where the track is placed
+        (:mod:`~.placement`).  ``first-fix`` without a point goes to ``start_enu``.
+    alt : str or float
+        ``anchor`` | ``home`` | a height offset [m] added to the height above home.
+    window : str or tuple
+        ``auto`` (takeoff to landing) | ``all`` | ``(start, end)`` seconds of the source's
+        clock.  What was skipped is in ``track.notes``.
+    start_enu : (3,), optional
+        The scenario's E-UAV start, target of ``anchor="first-fix"``.
     max_gap_s : float
         Longer spans without a position are warned about and refused by ``at()``.
     timeout_s : float
@@ -302,9 +469,14 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
     duration_s : float, optional
         Live sources: stop once the vehicle's track covers this many seconds.
     strict : bool
-        Turn every :class:`TelemetryWarning` into a SourceError.
+        Turn every :class:`TelemetryWarning` into a SourceError (a position jump against
+        the reported velocity among them).  Impossible altitudes or speeds, and two
+        tracks interleaved under one system id, are errors in any case.
     on_open : callable, optional
         Called once a live source is open and listening (used by the CLI).
+    refuse_far_m : float, optional
+        Without an anchor, a first fix farther than this from the scenario origin is a
+        SourceError (naming the distance and ``far_hint``) instead of a warning.
     """
     if frame is None:
         from ..scenario import Scenario
@@ -313,7 +485,11 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
     if not (max_gap_s > 0 and timeout_s > 0):
         raise InputError("max_gap_s and timeout_s must be positive", key="max_gap_s")
     name = str(source)
+    anchor = ORIGIN_AT_FIRST_FIX if origin_from_first_fix else parse_anchor(anchor, "anchor")
+    alt = parse_alt(alt, "alt")
+    window = parse_window(window, "window")
     problems: list[str] = []
+    notes: list[str] = []
     col = _Collector()
     path = Path(name)
     if not is_connection_string(name) and path.is_file():
@@ -344,8 +520,10 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
                           "(udpin:HOST:PORT, tcp:HOST:PORT, /dev/ttyX[,BAUD])", source=name)
 
     sysid = _choose_vehicle(col, eve_sysid, name)
-    track = _build_track(col, sysid, frame, source=name, origin_from_first_fix=origin_from_first_fix,
-                         max_gap_s=max_gap_s, problems=problems)
+    track = _build_track(col, sysid, frame, source=name, anchor=anchor, alt_mode=alt,
+                         window=window, start_enu=start_enu, max_gap_s=max_gap_s,
+                         problems=problems, notes=notes, refuse_far_m=refuse_far_m,
+                         far_hint=far_hint)
     track.warnings = list(problems)
     for p in problems:
         if strict:
@@ -400,7 +578,14 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("source", help=".tlog file or pymavlink connection string (udpin:HOST:PORT, tcp:...)")
     ap.add_argument("--scenario", default=None, help="scenario TOML giving the origin (default: paper)")
     ap.add_argument("--eve-sysid", type=int, default=None, help="system id of the E-UAV")
-    ap.add_argument("--origin-from-first-fix", action="store_true", help="origin under the first fix")
+    ap.add_argument("--origin-from-first-fix", action="store_true",
+                    help="origin under the first flying fix, z above home (= --anchor first-fix:0,0)")
+    ap.add_argument("--anchor", default="none", metavar="none|first-fix[:X,Y[,Z]]|LAT,LON[,ALT]",
+                    help="place the track (first-fix without a point: the scenario's E-UAV start)")
+    ap.add_argument("--alt", default="anchor", metavar="anchor|home|DZ",
+                    help="altitude: as the anchor says, height above home, or that plus DZ [m]")
+    ap.add_argument("--window", default="auto", metavar="auto|all|START:END",
+                    help="which part of the source's clock [s] (default: takeoff to landing)")
     ap.add_argument("--max-gap", type=float, default=5.0, help="longest gap without position [s]")
     ap.add_argument("--timeout", type=float, default=10.0, help="live: time-out for silence [s]")
     ap.add_argument("--duration", type=float, default=None, help="live: stop after this much track [s]")
@@ -419,17 +604,23 @@ def main(argv=None) -> int:
     warnings.showwarning = _show
     try:
         from ..scenario import load_scenario
-        g = load_scenario(args.scenario).geometry
-        frame = g.frame()
+        sc = load_scenario(args.scenario)
+        frame = sc.geometry.frame()
 
         def _ready():
             print(f"listening on {args.source}", flush=True)
 
+        from ..cosim import eve_start_enu
+        anchor = parse_anchor(args.anchor)
+        start = eve_start_enu(sc) if anchor.mode == "first-fix" and anchor.target_enu is None else None
         track = read_truth(args.source, frame, eve_sysid=args.eve_sysid,
-                           origin_from_first_fix=args.origin_from_first_fix, max_gap_s=args.max_gap,
+                           origin_from_first_fix=args.origin_from_first_fix, anchor=anchor,
+                           alt=args.alt, window=args.window, start_enu=start, max_gap_s=args.max_gap,
                            timeout_s=args.timeout, duration_s=args.duration, strict=args.strict,
                            on_open=_ready)
         print(track.summary(), flush=True)
+        for note in track.notes:
+            print(f"note     {note}", flush=True)
         if args.save_npz:
             track.save_npz(args.save_npz)
     except InputError as exc:

@@ -44,15 +44,20 @@ class TelemetryRecorder:
         Pace :meth:`record` to the wall clock (True = 1x; a number = that speed-up).
     sysid, compid, mav_type
         Identity of the E-UAV in the messages (see :class:`~.encode.TruthEncoder`).
+    home : (lat, lon, alt MSL), optional
+        The flight plan's home: HOME_POSITION and the zero of ``relative_alt``
+        (default: the scenario origin).
 
     The caller chooses the rate by how often it calls :meth:`record` (10 Hz default
-    in the flight, up to 50 Hz); HEARTBEAT and SYSTEM_TIME go out once per second.
+    in the flight, up to 50 Hz); HEARTBEAT, SYSTEM_TIME, GPS_GLOBAL_ORIGIN and
+    HOME_POSITION go out once per second.
     """
 
     def __init__(self, frame: LocalFrame, *, tlog_path=None, mavlink_out: str | None = None,
                  realtime: bool | float = False, sysid: int = 1, compid: int = 1,
-                 mav_type: str | int = "FIXED_WING"):
-        self.encoder = TruthEncoder(frame, sysid=sysid, compid=compid, mav_type=mav_type)
+                 mav_type: str | int = "FIXED_WING", home=None):
+        self.encoder = TruthEncoder(frame, sysid=sysid, compid=compid, mav_type=mav_type,
+                                    home=home)
         self.tlog_path = Path(tlog_path) if tlog_path is not None else None
         self.speed = float(realtime) if realtime not in (False, None) else 0.0
         if realtime is True:

@@ -94,6 +94,10 @@ class TruthTrack:
     att, rates, accel, airspeed : optional per-sample (n, 3) / (n,) arrays (NaN if unknown)
     warnings : the recoverable problems the reader found in the source (also issued
         as :class:`~.reader.TelemetryWarning`)
+    notes : what the reader did on purpose (the window of the flight it kept, the
+        anchor that placed it), one line each
+    placed : True when the samples are not the source's as they are (anchored, or cut
+        to a window)
     """
 
     t: np.ndarray
@@ -110,6 +114,8 @@ class TruthTrack:
     accel: np.ndarray | None = None
     airspeed: np.ndarray | None = None
     warnings: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+    placed: bool = False
 
     def __post_init__(self):
         self.t = np.asarray(self.t, dtype=float)

@@ -1,0 +1,313 @@
+"""Placing a foreign track in the scenario, choosing its flying part, and checking it.
+
+A recorded log of a real vehicle was flown somewhere else on Earth, starts on the
+ground and may contain things no vehicle can do.  Three steps, applied by the reader
+(:func:`~.reader.read_truth`) to the chosen vehicle's position samples:
+
+**Window** (:func:`parse_window`, :func:`flying_flags`, :func:`choose_window`).  Only
+samples inside ``[start, end]`` seconds of the source's clock are kept.  The automatic
+window (``"auto"``) runs from the first to the last sample at which the vehicle flies;
+"flies" is decided by the best signal the source carries:
+
+1. EXTENDED_SYS_STATE ``landed_state`` (IN_AIR, TAKEOFF or LANDING);
+2. otherwise, where the HEARTBEAT armed flag changes, armed AND the thresholds below;
+3. otherwise the thresholds alone: height above the log's home above
+   :data:`AIRBORNE_HEIGHT_M` or horizontal speed above :data:`AIRBORNE_SPEED_MPS`.
+
+``"all"`` keeps every sample.  A window without a flying sample is an error.
+
+**Anchor** (:class:`Anchor`, :func:`parse_anchor`).  Where the track goes:
+
+- ``none``: geodetic positions as they are (ENU about the scenario origin);
+- ``first-fix[:X,Y[,Z]]``: translate so that the window's first flying fix lies at the
+  ENU point (X, Y, Z) of the scenario (default: the scenario's E-UAV start);
+- ``LAT,LON[,ALT]``: that point of the log becomes the scenario origin (ALT default:
+  the log's home altitude).
+
+The translation is done in the log's own tangent plane (positions are decoded in a
+frame under the first fix / the given point and then shifted), so distances and
+headings of the recorded flight are kept exactly, whatever the distance travelled.
+
+**Altitude** (:func:`parse_alt`).  ``anchor`` (default): as the anchor says (``none``:
+MSL minus the origin's altitude; a point: above ALT or the log's home; ``first-fix``:
+the first fix at Z).  ``home``: z = height above the log's home.  A number DZ [m]:
+z = height above the log's home + DZ, so a copter at 20 m can be flown at the
+scenario's E-UAV altitudes (``--eve-alt 100`` puts it at 120 m).
+
+**Plausibility** (:func:`check_plausible`).  Altitudes outside
+[:data:`MIN_ALT_MSL_M`, :data:`MAX_ALT_MSL_M`] or speeds above :data:`MAX_SPEED_MPS`
+are errors.  A step between two samples that contradicts the reported velocities
+(trapezoid rule) by more than :func:`jump_tolerance_m` is a warning; when such jumps
+make up :data:`INTERLEAVE_FRACTION` of the steps the positions are two tracks
+interleaved under one system id, an error.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError, SourceError
+
+#: "flying" thresholds where the source has no landed state: height above home [m]
+AIRBORNE_HEIGHT_M = 2.0
+#: ... or horizontal ground speed [m/s] (GPS noise on the ground stays well below it)
+AIRBORNE_SPEED_MPS = 2.0
+#: MAV_LANDED_STATE values that count as flying (IN_AIR, TAKEOFF, LANDING)
+FLYING_LANDED_STATES = (2, 3, 4)
+#: MAV_MODE_FLAG_SAFETY_ARMED
+ARMED_FLAG = 128
+
+#: altitudes no MAVLink vehicle reaches [m MSL] (below the Dead Sea shore / above
+#: stratospheric balloons)
+MIN_ALT_MSL_M, MAX_ALT_MSL_M = -1000.0, 50_000.0
+#: no MAVLink E-UAV flies supersonic [m/s]
+MAX_SPEED_MPS = 340.0
+#: a step may disagree with the velocities by this much before it is a jump [m]
+#: (GPS/EKF resets of a few metres are normal)
+JUMP_TOL_M = 10.0
+#: jerk scale bounding the trapezoid rule's error between samples [m/s^3]
+JUMP_JERK_MPS3 = 10.0
+#: this share of jumping steps (and at least INTERLEAVE_MIN_JUMPS) = two interleaved tracks
+INTERLEAVE_FRACTION, INTERLEAVE_MIN_JUMPS = 0.2, 4
+#: the vehicle's clock going back by more than this is a reboot [s] (less: a duplicate
+#: or a reordered packet, dropped)
+REBOOT_BACKSTEP_S = 1.0
+#: more reboots than this in one log: two vehicles' clocks interleaved under one sysid
+MAX_REBOOTS = 3
+
+
+#: mean Earth radius (IUGG) for great-circle distances [m]
+EARTH_RADIUS_M = 6_371_008.8
+
+
+def great_circle_m(lat1_deg, lon1_deg, lat2_deg, lon2_deg) -> float:
+    """Great-circle distance on the mean sphere [m] (haversine)."""
+    a1, b1, a2, b2 = (math.radians(float(v)) for v in (lat1_deg, lon1_deg, lat2_deg, lon2_deg))
+    h = math.sin((a2 - a1) / 2) ** 2 + math.cos(a1) * math.cos(a2) * math.sin((b2 - b1) / 2) ** 2
+    return 2.0 * EARTH_RADIUS_M * math.asin(min(1.0, math.sqrt(h)))
+
+
+def jump_tolerance_m(h_s):
+    """Allowed disagreement between a step and its trapezoid-rule velocity integral [m]."""
+    h = np.asarray(h_s, dtype=float)
+    return JUMP_TOL_M + h ** 3 * JUMP_JERK_MPS3 / 12.0
+
+
+# ------------------------------------------------------------------ options
+@dataclass(frozen=True)
+class Anchor:
+    """Where a foreign track is placed (see the module docstring)."""
+
+    mode: str = "none"                   # "none", "first-fix", "point"
+    point: tuple | None = None           # "point": (lat, lon, alt or None)
+    target_enu: tuple | None = None      # "first-fix": (x, y, z or None); None = E-UAV start
+
+    def __str__(self) -> str:
+        if self.mode == "point":
+            return ",".join(f"{v:g}" for v in self.point if v is not None)
+        if self.mode == "first-fix" and self.target_enu is not None:
+            return "first-fix:" + ",".join(f"{v:g}" for v in self.target_enu if v is not None)
+        return self.mode
+
+
+#: the reader's ``origin_from_first_fix``: the origin under the first fix, z above home
+ORIGIN_AT_FIRST_FIX = Anchor("first-fix", target_enu=(0.0, 0.0, None))
+
+
+def _numbers(text: str, what: str, key: str, n_min: int, n_max: int) -> tuple:
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        raise InputError(f"{what}: expected {n_min}..{n_max} numbers separated by commas, "
+                         f"got {text!r}", key=key) from None
+    if not n_min <= len(vals) <= n_max or not all(map(math.isfinite, vals)):
+        raise InputError(f"{what}: expected {n_min}..{n_max} finite numbers, got {text!r}", key=key)
+    return vals
+
+
+def parse_anchor(value, key: str = "--eve-anchor") -> Anchor:
+    """``none`` | ``first-fix[:X,Y[,Z]]`` | ``LAT,LON[,ALT]`` -> :class:`Anchor`."""
+    if isinstance(value, Anchor):
+        return value
+    text = str(value).strip()
+    low = text.lower()
+    if low in ("", "none"):
+        return Anchor("none")
+    if low.startswith("first-fix"):
+        rest = text[len("first-fix"):]
+        if not rest:
+            return Anchor("first-fix")
+        if not rest.startswith(":"):
+            raise InputError(f"expected first-fix or first-fix:X,Y[,Z], got {text!r}", key=key)
+        v = _numbers(rest[1:], "first-fix target (ENU metres)", key, 2, 3)
+        return Anchor("first-fix", target_enu=(v[0], v[1], v[2] if len(v) > 2 else None))
+    v = _numbers(text, "anchor (none, first-fix or LAT,LON[,ALT])", key, 2, 3)
+    if not (-90.0 <= v[0] <= 90.0 and -180.0 <= v[1] <= 180.0):
+        raise InputError(f"anchor latitude/longitude ({v[0]:g}, {v[1]:g}) out of range", key=key)
+    if len(v) > 2 and not MIN_ALT_MSL_M <= v[2] <= MAX_ALT_MSL_M:
+        raise InputError(f"anchor altitude {v[2]:g} m outside [{MIN_ALT_MSL_M:g}, "
+                         f"{MAX_ALT_MSL_M:g}] m MSL", key=key)
+    return Anchor("point", point=(v[0], v[1], v[2] if len(v) > 2 else None))
+
+
+def parse_alt(value, key: str = "--eve-alt"):
+    """``anchor`` | ``home`` | a number DZ [m] -> "anchor", "home" or float DZ."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        dz = float(value)
+    else:
+        text = str(value).strip().lower()
+        if text in ("", "anchor"):
+            return "anchor"
+        if text == "home":
+            return "home"
+        try:
+            dz = float(text)
+        except ValueError:
+            raise InputError(f"expected anchor, home or a height offset in metres, got "
+                             f"{value!r}", key=key) from None
+    if not (math.isfinite(dz) and abs(dz) <= 20_000.0):
+        raise InputError(f"height offset {dz:g} m must be finite and within +-20 km", key=key)
+    return dz
+
+
+def parse_window(value, key: str = "--eve-window"):
+    """``auto`` | ``all`` | ``START:END`` (either side may be empty) -> "auto", "all" or
+    (start, end) seconds of the source's clock."""
+    if isinstance(value, tuple):
+        return value
+    text = str(value).strip().lower()
+    if text in ("", "auto"):
+        return "auto"
+    if text == "all":
+        return "all"
+    if ":" not in text:
+        raise InputError(f"expected auto, all or START:END (seconds of the source's clock), "
+                         f"got {value!r}", key=key)
+    a, b = text.split(":", 1)
+    try:
+        start = float(a) if a.strip() else -math.inf
+        end = float(b) if b.strip() else math.inf
+    except ValueError:
+        raise InputError(f"START:END must be numbers of seconds, got {value!r}", key=key) from None
+    if math.isnan(start) or math.isnan(end) or not start < end:
+        raise InputError(f"window start must come before its end, got {value!r}", key=key)
+    return (start, end)
+
+
+# ------------------------------------------------------------------ the flying part
+def _state_at(events, t: np.ndarray, default):
+    """Piecewise-constant value of time-stamped ``events`` [(t, v)] at each of ``t``."""
+    if not events:
+        return np.full(len(t), default, dtype=object)
+    et = np.array([e[0] for e in events], dtype=float)
+    ev = [e[1] for e in events]
+    idx = np.searchsorted(et, t, side="right") - 1
+    return np.array([ev[max(i, 0)] for i in idx], dtype=object)
+
+
+def flying_flags(t, height_m, speed_h_mps, *, landed=(), armed=()) -> tuple[np.ndarray, str]:
+    """Per sample: does the vehicle fly?  And the signal that decided it.
+
+    ``landed``/``armed``: [(t, state)] from EXTENDED_SYS_STATE / HEARTBEAT, stamped with
+    the vehicle's clock as last seen before them.
+    """
+    t = np.asarray(t, dtype=float)
+    thresh = (np.asarray(height_m, float) > AIRBORNE_HEIGHT_M) | (
+        np.asarray(speed_h_mps, float) > AIRBORNE_SPEED_MPS)
+    landed = [e for e in landed if e[1] != 0]   # MAV_LANDED_STATE_UNDEFINED says nothing
+    if landed:
+        st = _state_at(sorted(landed, key=lambda e: e[0]), t, landed[0][1])
+        return np.array([s in FLYING_LANDED_STATES for s in st], dtype=bool), \
+            "EXTENDED_SYS_STATE landed state"
+    if armed and not all(a for _, a in armed):
+        st = _state_at(sorted(armed, key=lambda e: e[0]), t, armed[0][1])
+        return thresh & np.array([bool(s) for s in st], dtype=bool), \
+            (f"HEARTBEAT armed flag and height > {AIRBORNE_HEIGHT_M:g} m or speed > "
+             f"{AIRBORNE_SPEED_MPS:g} m/s")
+    return thresh, (f"height above home > {AIRBORNE_HEIGHT_M:g} m or ground speed > "
+                    f"{AIRBORNE_SPEED_MPS:g} m/s")
+
+
+def choose_window(t, flying, window, *, source: str) -> tuple[np.ndarray, str | None]:
+    """Boolean mask of the samples to keep, and a one-line note of what was skipped."""
+    t = np.asarray(t, dtype=float)
+    span = f"its positions cover {t[0]:.1f}..{t[-1]:.1f} s"
+    if window == "all":
+        return np.ones(len(t), dtype=bool), None
+    if window == "auto":
+        idx = np.nonzero(flying)[0]
+        if len(idx) == 0:
+            raise SourceError(f"the vehicle never flies ({span}, always on the ground); give "
+                              "--eve-window START:END or --eve-window all", source=source)
+        a, b = int(idx[0]), int(idx[-1])
+        keep = np.zeros(len(t), dtype=bool)
+        keep[a:b + 1] = True
+        if a == 0 and b == len(t) - 1:
+            return keep, f"flying all through the source ({t[0]:.1f}..{t[-1]:.1f} s), nothing skipped"
+        return keep, (f"flight {t[a]:.1f}..{t[b]:.1f} s of the source's clock; skipped "
+                      f"{t[a] - t[0]:.1f} s on the ground before takeoff and {t[-1] - t[b]:.1f} s "
+                      "after landing")
+    start, end = window
+    keep = (t >= start - 1e-9) & (t <= end + 1e-9)
+    shown = f"{start:g}:{end:g}".replace("-inf", "").replace("inf", "")
+    if keep.sum() < 2:
+        raise SourceError(f"window {shown} s holds {int(keep.sum())} position sample(s); {span}",
+                          source=source)
+    if not np.any(flying[keep]):
+        raise SourceError(f"no flight in window {shown} s (the vehicle is on the ground there); "
+                          f"{span}", source=source)
+    i = np.nonzero(keep)[0]
+    return keep, (f"window {t[i[0]]:.1f}..{t[i[-1]]:.1f} s of the source's clock; skipped "
+                  f"{t[i[0]] - t[0]:.1f} s before and {t[-1] - t[i[-1]]:.1f} s after")
+
+
+# ------------------------------------------------------------------ plausibility
+def check_impossible(t, alt_msl_m, speed_mps, *, source: str, sysid: int) -> None:
+    """SourceError for an altitude or a speed no vehicle has."""
+    alt = np.asarray(alt_msl_m, dtype=float)
+    bad = (alt < MIN_ALT_MSL_M) | (alt > MAX_ALT_MSL_M)
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise SourceError(f"sysid {sysid} reports an impossible altitude {alt[i] / 1e3:.3f} km MSL "
+                          f"at t = {t[i]:.3f} s (allowed {MIN_ALT_MSL_M:g}..{MAX_ALT_MSL_M:g} m; "
+                          f"{int(bad.sum())} such sample(s))", source=source)
+    sp = np.asarray(speed_mps, dtype=float)
+    bad = sp > MAX_SPEED_MPS
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise SourceError(f"sysid {sysid} reports an impossible speed {sp[i]:.1f} m/s at "
+                          f"t = {t[i]:.3f} s (limit {MAX_SPEED_MPS:g} m/s; {int(bad.sum())} such "
+                          "sample(s))", source=source)
+
+
+def check_jumps(t, pos, vel, *, max_gap_s: float, source: str, sysid: int) -> str | None:
+    """Steps that contradict the reported velocities: None, or a warning text.
+
+    Raises SourceError when they are so many that the samples are two interleaved
+    tracks under one system id.
+    """
+    t = np.asarray(t, dtype=float)
+    if len(t) < 2:
+        return None
+    h = np.diff(t)
+    step = np.diff(pos, axis=0)
+    pred = h[:, None] * 0.5 * (vel[:-1] + vel[1:])
+    miss = np.linalg.norm(step - pred, axis=1)
+    checked = h <= max_gap_s
+    jump = checked & (miss > jump_tolerance_m(h))
+    n, n_checked = int(jump.sum()), int(checked.sum())
+    if n == 0:
+        return None
+    i = int(np.argmax(np.where(jump, miss, -1.0)))
+    first = float(t[int(np.argmax(jump))])
+    text = (f"{n} of {n_checked} steps of sysid {sysid} jump against the reported velocity by "
+            f"more than {JUMP_TOL_M:g} m (largest {miss[i]:.1f} m at t = {t[i]:.3f} s, first at "
+            f"t = {first:.3f} s)")
+    if n >= INTERLEAVE_MIN_JUMPS and n >= INTERLEAVE_FRACTION * n_checked:
+        raise SourceError(text + ": two flights interleaved under one system id? Separate "
+                                 "them (one sysid per vehicle) or cut the log", source=source)
+    return text + "; a GPS glitch or a position reset"
