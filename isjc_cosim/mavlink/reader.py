@@ -296,6 +296,10 @@ def _placement(anchor: Anchor, alt_mode, frame: LocalFrame, start_enu, first_geo
     lat0, lon0, alt0 = (float(v) for v in first_geo)
     if anchor.mode == "none":
         dec, off = frame, np.zeros(3)
+        if great_circle_m(lat0, lon0, frame.lat0_deg, frame.lon0_deg) > FAR_FROM_ORIGIN_M:
+            # far away the scenario's axes are tilted against the vehicle's NED: work in
+            # the vehicle's own plane and convert at the end (_to_frame)
+            dec = LocalFrame(lat0, lon0, frame.alt0_m)
     elif anchor.mode == "point":
         plat, plon, palt = anchor.point
         dec, off = LocalFrame(plat, plon, home_alt if palt is None else palt), np.zeros(3)
@@ -312,8 +316,15 @@ def _placement(anchor: Anchor, alt_mode, frame: LocalFrame, start_enu, first_geo
     if alt_mode != "anchor":
         z_home = float(dec.geodetic_to_enu(lat0, lon0, home_alt)[2])
         off[2] = -z_home + (0.0 if alt_mode == "home" else float(alt_mode))
-    out = dec if np.all(np.abs(off) < 1e-9) else frame
+    out = frame if anchor.mode == "none" or np.any(np.abs(off) >= 1e-9) else dec
     return dec, off, out
+
+
+def _to_frame(pos, vel, src: LocalFrame, dst: LocalFrame):
+    """Positions and velocities from ``src``'s ENU to ``dst``'s (exact, any distance)."""
+    p = dst.geodetic_to_enu(*src.enu_to_geodetic(pos))
+    v = vel @ src._r @ dst._r.T   # ENU -> ECEF -> ENU rotations (orthonormal)
+    return p, v
 
 
 def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
@@ -375,16 +386,13 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
     vel = np.array([r[2] for r in keep])
     if kind != "LOCAL_POSITION_NED":
         kind = _refine_with_local(col.pos.get((sysid, compid, "LOCAL_POSITION_NED"), []),
-                                  t, pos, vel, kind, anchor.mode != "none")
+                                  t, pos, vel, kind, dec is not frame)
 
     # velocities: the reported ones, unless the source reports none (all zero while moving)
     fd = np.gradient(pos, t, axis=0)
     zero_vel = np.all(vel == 0) and np.median(np.linalg.norm(fd, axis=1)) > 0.5
     if not zero_vel:
-        # in the track's own tangent plane, whose axes are those of the reported velocity
-        here = LocalFrame(*geo[i0, 1:])
-        local = pos if dec is not frame else here.geodetic_to_enu(*frame.enu_to_geodetic(pos))
-        jumps = check_jumps(t, local, vel, max_gap_s=max_gap_s, source=source, sysid=sysid)
+        jumps = check_jumps(t, pos, vel, max_gap_s=max_gap_s, source=source, sysid=sysid)
         if jumps:
             problems.append(jumps)
     if zero_vel:
@@ -397,6 +405,9 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
         q = np.array([q_n * math.cos(math.radians(dec.lat0_deg)), q_n, 1e-3])
         pos = reconcile_positions(t, pos, vel, q / math.sqrt(12.0), 0.01 / math.sqrt(12.0),
                                   RECONCILE_JERK_MPS3)
+
+    if anchor.mode == "none" and dec is not frame:
+        pos, vel = _to_frame(pos, vel, dec, frame)
 
     dt = np.diff(t)
     gaps = [(float(t[i]), float(t[i + 1])) for i in np.nonzero(dt > max_gap_s)[0]]

@@ -192,7 +192,9 @@ class CopterFlight:
     descent, on the ground again (ENU about home; t = 0 at power-on).
 
     ``ground_s`` before takeoff and ``after_s`` after landing; it arms ``arm_lead_s``
-    before takeoff and disarms that long after landing.
+    before takeoff and disarms that long after landing.  The figure eights are entered
+    and left over ``ramp_s`` (the path parameter's rate rises as (1 - cos)/2), so the
+    acceleration stays finite, as a real vehicle's does.
     """
 
     ground_s: float = 30.0
@@ -204,6 +206,7 @@ class CopterFlight:
     b_m: float = 40.0
     after_s: float = 20.0
     arm_lead_s: float = 3.0
+    ramp_s: float = 10.0
 
     @property
     def takeoff_s(self) -> float:
@@ -212,7 +215,22 @@ class CopterFlight:
     @property
     def landing_s(self) -> float:
         """Touch-down time."""
-        return self.ground_s + 2 * self.climb_s + self.loops * self.period_s
+        return self.ground_s + 2 * self.climb_s + self.loops * self.period_s + self.ramp_s
+
+    def _sigma(self, tau: float) -> tuple[float, float]:
+        """Path parameter of the figure eights and its rate at ``tau`` into them."""
+        r, S = self.ramp_s, self.loops * self.period_s
+        D = S + r
+
+        def ramp(x):
+            return x / 2 - r / (2 * math.pi) * math.sin(math.pi * x / r), (1 - math.cos(math.pi * x / r)) / 2
+
+        if tau < r:
+            return ramp(tau)
+        if tau > D - r:
+            s, ds = ramp(D - tau)
+            return S - s, ds
+        return tau - r / 2, 1.0
 
     @property
     def duration_s(self) -> float:
@@ -245,9 +263,9 @@ class CopterFlight:
             p[2], v[2] = h * (1 - math.cos(math.pi * s)) / 2, -h * math.pi / (2 * c) * math.sin(math.pi * s)
             return p, v
         w = 2 * math.pi / self.period_s
-        tau = t - t0 - c
-        p[:] = (self.a_m * math.sin(w * tau), self.b_m * math.sin(2 * w * tau), h)
-        v[:] = (self.a_m * w * math.cos(w * tau), 2 * self.b_m * w * math.cos(2 * w * tau), 0.0)
+        sg, ds = self._sigma(t - t0 - c)
+        p[:] = (self.a_m * math.sin(w * sg), self.b_m * math.sin(2 * w * sg), h)
+        v[:] = (self.a_m * w * math.cos(w * sg) * ds, 2 * self.b_m * w * math.cos(2 * w * sg) * ds, 0.0)
         return p, v
 
 
