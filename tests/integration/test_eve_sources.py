@@ -1,0 +1,75 @@
+"""Recorded logs of real vehicles as the E-UAV (``run --eve-source``): a far log is
+refused without an anchor, placed by one, and its ground phase skipped and reported."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+def _cli(*args, timeout=300, cwd=None):
+    return subprocess.run([sys.executable, "-m", "isjc_cosim.cli", *args], capture_output=True,
+                          text=True, timeout=timeout, cwd=cwd)
+
+
+def _one_line_error(p, *needles):
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    err = p.stderr.strip()
+    assert "Traceback" not in err and len(err.splitlines()) == 1, err
+    for n in needles:
+        assert n in err, err
+
+
+@pytest.mark.parametrize("log, km", [("copter_far", "6,074 km"), ("ardupilot_copter", "16,296 km")])
+def test_far_log_without_anchor_is_refused_in_one_line(tmp_path, log, km):
+    p = _cli("run", "--eve-source", str(DATA / f"{log}.tlog"), "--slots", "3",
+             "--out", str(tmp_path / "o"))
+    _one_line_error(p, f"{log}.tlog", km, "--eve-anchor first-fix")
+    assert "origin-from-first-fix" not in p.stderr and not (tmp_path / "o").exists()
+
+
+def test_first_fix_anchor_starts_at_the_eve_start_and_skips_the_ground(tmp_path):
+    from isjc_cosim.cosim import eve_start_enu
+    from isjc_cosim.scenario import Scenario
+
+    out = tmp_path / "o"
+    p = _cli("run", "--eve-source", str(DATA / "copter_far.tlog"), "--eve-anchor", "first-fix",
+             "--slots", "4", "--out", str(out))
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr and "warning" not in p.stderr.lower(), p.stderr
+    assert "skipped 3" in p.stderr and "s on the ground before takeoff" in p.stderr
+    slots = pd.read_parquet(out / "slots.parquet")
+    first = slots.iloc[0][["true_x", "true_y", "true_z"]].to_numpy(float)
+    assert np.linalg.norm(first - eve_start_enu(Scenario())) < 1.0
+    # the stored telemetry is the placed track (read back without an anchor, it is here)
+    from isjc_cosim.mavlink import read_truth
+    tr = read_truth(out / "telemetry.tlog", None, window="all")
+    assert np.linalg.norm(tr.pos[0] - first) < 0.05
+
+
+def test_shipped_copter_log_runs_with_an_anchor(tmp_path):
+    p = _cli("run", "--eve-source", str(DATA / "ardupilot_copter.tlog"), "--eve-anchor",
+             "first-fix", "--eve-alt", "100", "--slots", "3", "--out", str(tmp_path / "o"))
+    assert p.returncode == 0, p.stderr
+    assert "LinAlgError" not in p.stderr and "Traceback" not in p.stderr
+
+
+def test_anchor_from_the_scenario_and_a_window_without_flight(tmp_path):
+    sc = tmp_path / "sc.toml"
+    sc.write_text('[eve]\nanchor = "first-fix"\nwindow = "13:30"\n')
+    p = _cli("run", str(sc), "--eve-source", str(DATA / "copter_far.tlog"), "--slots", "3",
+             "--out", str(tmp_path / "o"))
+    _one_line_error(p, "copter_far.tlog", "no flight in window 13:30")
+    p = _cli("run", str(sc), "--eve-source", str(DATA / "copter_far.tlog"), "--slots", "3",
+             "--eve-window", "auto", "--out", str(tmp_path / "o"))
+    assert p.returncode == 0, p.stderr
+    p = _cli("run", "--eve-source", str(DATA / "copter_far.tlog"), "--eve-anchor", "nowhere",
+             "--out", str(tmp_path / "o2"))
+    _one_line_error(p, "--eve-anchor", "nowhere")
