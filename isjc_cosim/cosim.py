@@ -44,6 +44,7 @@ import shutil
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 from typing import Callable
 
@@ -425,11 +426,15 @@ def run_command(args) -> int:
         if args.eve_source:
             src = args.eve_source
             live_s = None if args.slots is None else (args.slots - 1) * sc.system.slot_s
-            track = read_source(src, sc, eve_sysid=args.eve_sysid, duration_s=live_s,
-                                anchor=getattr(args, "eve_anchor", None),
-                                alt=getattr(args, "eve_alt", None),
-                                window=getattr(args, "eve_window", None),
-                                strict=True if getattr(args, "eve_strict", False) else None)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                track = read_source(src, sc, eve_sysid=args.eve_sysid, duration_s=live_s,
+                                    anchor=getattr(args, "eve_anchor", None),
+                                    alt=getattr(args, "eve_alt", None),
+                                    window=getattr(args, "eve_window", None),
+                                    strict=True if getattr(args, "eve_strict", False) else None)
+            for w in caught:  # the source's problems, one line each
+                print(f"isjc-cosim: warning: {w.message}", file=sys.stderr)
             for note in track.notes:
                 print(f"isjc-cosim: {src}: {note}", file=sys.stderr)
             if Path(src).is_file() and not track.placed:

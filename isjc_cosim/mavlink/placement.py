@@ -107,7 +107,7 @@ class Anchor:
 
     def __str__(self) -> str:
         if self.mode == "point":
-            return ",".join(f"{v:g}" for v in self.point if v is not None)
+            return ",".join(f"{v:.10g}" for v in self.point if v is not None)
         if self.mode == "first-fix" and self.target_enu is not None:
             return "first-fix:" + ",".join(f"{v:g}" for v in self.target_enu if v is not None)
         return self.mode

@@ -12,6 +12,12 @@ does not bend the track.
 Which vehicle: the system ids that send positions, less ground stations (sysid 255
 or a HEARTBEAT of MAV_TYPE_GCS).  Several left -> SourceError asking for ``eve_sysid``.
 
+Which part and where: the samples of one boot of the vehicle's clock, the flying part
+of them (``window``), placed in the scenario by ``anchor`` / ``alt``
+(:mod:`~.placement`); what was kept and how it was placed is in ``track.notes``.
+Impossible altitudes or speeds and two flights interleaved under one system id are
+errors; a position jump against the reported velocity is a warning.
+
 Problems in the source are never silent: recoverable ones (corrupt bytes, a truncated
 last record, gaps longer than ``max_gap_s``, non-increasing time stamps) are issued as
 :class:`TelemetryWarning` (Python ``warnings``) and listed in ``track.warnings``;
