@@ -32,8 +32,8 @@ def bare_jsbsim_rtf(seconds: float, fdm_hz: float) -> float:
     return seconds / (time.perf_counter() - t0)
 
 
-def flight_rtf(plan: str, turbulence: str) -> tuple[float, float, int]:
-    f = Flight(plan, turbulence=turbulence, seed=1)
+def flight_rtf(plan: str, turbulence: str, duration_s: float) -> tuple[float, float, int]:
+    f = Flight(plan, turbulence=turbulence, seed=1, duration_s=duration_s)
     t0 = time.perf_counter()
     n = sum(1 for _ in f.states())
     wall = time.perf_counter() - t0
@@ -53,7 +53,7 @@ def main(argv=None) -> int:
     print(f"  reference: bare JSBSim stepping            {ref:8.0f}x real time")
     worst = float("inf")
     for turb in ("none", "moderate"):
-        runs = [flight_rtf(args.plan, turb) for _ in range(args.repeat)]
+        runs = [flight_rtf(args.plan, turb, dur) for _ in range(args.repeat)]
         rtf, wall, n = max(runs)
         worst = min(worst, rtf)
         print(f"  fly(), turbulence {turb:9s} {n} states, {wall:5.2f} s wall  {rtf:8.0f}x real time "

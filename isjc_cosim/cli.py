@@ -24,7 +24,8 @@ def _add_fly(sub) -> None:
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--rate", type=float, default=None, help="telemetry rate [Hz], 1..50 (default 10)")
     p.add_argument("--duration", type=float, default=None,
-                   help="flight time limit [s] (default: the scenario's N slots)")
+                   help="flight time [s] (default: until the plan's last item completes, at "
+                        "most 1 h; after the last item the aircraft loiters about it)")
     p.add_argument("--scenario", default=None, help="scenario TOML for origin and defaults")
     p.add_argument("--mavlink-out", default=None, help="also stream live, e.g. udpout:127.0.0.1:14550")
     p.add_argument("--realtime", action="store_true", help="pace the flight to the wall clock")

@@ -382,10 +382,12 @@ def _scenario_from_args(args) -> Scenario:
         raise InputError(str(exc).replace("<override>: ", ""), key=None) from None
 
 
-def _replay(states, sc: Scenario, conn: str, stop: threading.Event) -> None:
-    """Stream recorded truth states to a live MAVLink link, paced to the wall clock."""
+def _replay(states, sc: Scenario, conn: str, stop: threading.Event, home=None) -> None:
+    """Stream recorded truth states to a live MAVLink link, paced to the wall clock
+    (``home``: the flight plan's, for HOME_POSITION and ``relative_alt``)."""
     from .mavlink import TelemetryRecorder
-    with TelemetryRecorder(sc.geometry.frame(), mavlink_out=conn, realtime=True) as rec:
+    with TelemetryRecorder(sc.geometry.frame(), mavlink_out=conn, realtime=True,
+                           home=home) as rec:
         for st in states:
             if stop.is_set():
                 break
@@ -461,8 +463,13 @@ def run_command(args) -> int:
         if args.realtime and args.mavlink_out:
             if states is None:
                 states = track.states()
-            streamer = threading.Thread(target=_replay, args=(states, sc, args.mavlink_out, stop),
-                                        daemon=True)
+            home = None
+            if not args.eve_source:
+                from .flight.mission import load_mission
+                home = load_mission(resolve_flightplan(sc.eve.flightplan),
+                                    sc.geometry.frame()).home_geodetic
+            streamer = threading.Thread(target=_replay, args=(states, sc, args.mavlink_out, stop,
+                                                              home), daemon=True)
             streamer.start()
         try:
             slots, summary = simulate(sc, track, n_slots=n_slots, flightplan=frame_label,

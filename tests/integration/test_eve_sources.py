@@ -62,14 +62,18 @@ def test_shipped_copter_log_runs_with_an_anchor(tmp_path):
 
 
 def test_anchor_from_the_scenario_and_a_window_without_flight(tmp_path):
-    sc = tmp_path / "sc.toml"
-    sc.write_text('[eve]\nanchor = "first-fix"\nwindow = "13:30"\n')
-    p = _cli("run", str(sc), "--eve-source", str(DATA / "copter_far.tlog"), "--slots", "3",
+    from isjc_cosim.cosim import eve_start_enu, read_source
+    from isjc_cosim.scenario import load_scenario
+
+    sc_path = tmp_path / "sc.toml"
+    sc_path.write_text('[eve]\nanchor = "first-fix"\nwindow = "13:30"\n')
+    p = _cli("run", str(sc_path), "--eve-source", str(DATA / "copter_far.tlog"), "--slots", "3",
              "--out", str(tmp_path / "o"))
     _one_line_error(p, "copter_far.tlog", "no flight in window 13:30")
-    p = _cli("run", str(sc), "--eve-source", str(DATA / "copter_far.tlog"), "--slots", "3",
-             "--eve-window", "auto", "--out", str(tmp_path / "o"))
-    assert p.returncode == 0, p.stderr
+    # the scenario's eve.anchor places it; the CLI's --eve-window overrides eve.window
+    sc = load_scenario(sc_path)
+    tr = read_source(DATA / "copter_far.tlog", sc, window="auto")
+    assert np.linalg.norm(tr.pos[0] - eve_start_enu(sc)) < 0.05
     p = _cli("run", "--eve-source", str(DATA / "copter_far.tlog"), "--eve-anchor", "nowhere",
              "--out", str(tmp_path / "o2"))
     _one_line_error(p, "--eve-anchor", "nowhere")

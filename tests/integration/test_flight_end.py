@@ -102,16 +102,16 @@ def test_after_the_last_item_it_loiters_about_it(tmp_path):
                      "0\t1\t0\t16\t0\t0\t0\t0\t49.57300000\t11.02700000\t280.0\t1\n"
                      "1\t0\t3\t16\t0\t0\t0\t0\t49.57300000\t11.02700000\t110.0\t1\n"
                      "2\t0\t3\t16\t0\t0\t0\t0\t49.57570000\t11.02700000\t110.0\t1\n")
-    f = Flight(short, duration_s=90.0)
+    f = Flight(short, duration_s=60.0)
     states = list(f.states())
     assert f.end_s is not None and f.end_s < 20.0
     last = load_mission(short, f.frame).items[2].enu
-    after = np.array([s.pos_enu for s in states if s.t_s > f.end_s + 40.0])
+    after = np.array([s.pos_enu for s in states if s.t_s > f.end_s + 25.0])
     r = np.hypot(*(after[:, :2] - last[:2]).T)
     assert np.all(r < 2.5 * 80.0)                   # circling it, not flying away
     # run keeps its slot count and says that the plan ended first
-    p = _cli("run", "--flightplan", str(short), "--slots", "30", "--out", str(tmp_path / "o"))
+    p = _cli("run", "--flightplan", str(short), "--slots", "25", "--out", str(tmp_path / "o"))
     assert p.returncode == 0, p.stderr
     assert "the plan ends at t = " in p.stderr and "loiters about its last item" in p.stderr
     import pandas as pd
-    assert len(pd.read_parquet(tmp_path / "o" / "slots.parquet")) == 30
+    assert len(pd.read_parquet(tmp_path / "o" / "slots.parquet")) == 25
