@@ -233,7 +233,8 @@ def flying_flags(t, height_m, speed_h_mps, *, landed=(), armed=()) -> tuple[np.n
 
 
 def choose_window(t, flying, window, *, source: str) -> tuple[np.ndarray, str | None]:
-    """Boolean mask of the samples to keep, and a one-line note of what was skipped."""
+    """Boolean mask of the samples to keep, and a one-line note of what was skipped (None
+    when the automatic window keeps everything)."""
     t = np.asarray(t, dtype=float)
     span = f"its positions cover {t[0]:.1f}..{t[-1]:.1f} s"
     if window == "all":
@@ -247,7 +248,7 @@ def choose_window(t, flying, window, *, source: str) -> tuple[np.ndarray, str | 
         keep = np.zeros(len(t), dtype=bool)
         keep[a:b + 1] = True
         if a == 0 and b == len(t) - 1:
-            return keep, f"flying all through the source ({t[0]:.1f}..{t[-1]:.1f} s), nothing skipped"
+            return keep, None                     # flying all through: nothing to say
         return keep, (f"flight {t[a]:.1f}..{t[b]:.1f} s of the source's clock; skipped "
                       f"{t[a] - t[0]:.1f} s on the ground before takeoff and {t[-1] - t[b]:.1f} s "
                       "after landing")
