@@ -53,7 +53,7 @@ import pandas as pd
 from . import results
 from .errors import InputError
 from .resources import resolve_flightplan
-from .scenario import Scenario, load_scenario
+from .scenario import MAX_SLOTS, Scenario, load_scenario, with_overrides
 
 _STREAM_CUE, _STREAM_RADAR, _STREAM_ALLOC, _STREAM_TRACKER = 1, 2, 3, 4
 
@@ -82,6 +82,10 @@ class _Pacer:
 def slot_times(track, slot_s: float, n_slots: int | None) -> np.ndarray:
     """t_n = t0 + (n-1) delta for the requested (or all covered) slots."""
     avail = int(math.floor(track.duration / slot_s + 1e-9)) + 1
+    if n_slots is None and avail > MAX_SLOTS:
+        raise InputError(f"the truth spans {track.duration:.6g} s, i.e. {avail} slots of "
+                         f"{slot_s:g} s, more than the largest run ({MAX_SLOTS} slots): "
+                         "choose --slots", source=track.source or None)
     if n_slots is None:
         n_slots = avail
     if n_slots > avail:
@@ -328,21 +332,33 @@ def _scenario_from_args(args) -> Scenario:
     over = {}
     if args.flightplan is not None:
         resolve_flightplan(args.flightplan)
-        over["eve.flightplan"] = args.flightplan
+        over["eve.flightplan"] = (args.flightplan, "--flightplan")
     if args.scheme is not None:
-        over["allocation.scheme"] = args.scheme
+        over["allocation.scheme"] = (args.scheme, "--scheme")
     if args.mse_max is not None:
-        over["allocation.mse_max"] = args.mse_max
+        over["allocation.mse_max"] = (args.mse_max, "--mse-max")
     if args.solver is not None:
-        over["allocation.solver"] = args.solver
+        over["allocation.solver"] = (args.solver, "--solver")
     if args.seed is not None:
-        over["seed"] = args.seed
+        over["seed"] = (args.seed, "--seed")
     if args.slots is not None:
-        over["system.n_slots"] = args.slots
-    try:
-        return sc.replace(**over) if over else sc
-    except InputError as exc:
-        raise InputError(str(exc).replace("<override>: ", ""), key=None) from None
+        over["system.n_slots"] = (args.slots, "--slots")
+    sc = with_overrides(sc, over, base_source=args.scenario and str(args.scenario)) if over else sc
+    if not args.eve_source:
+        _check_flight_names(sc, args.scenario)
+    return sc
+
+
+def _check_flight_names(sc: Scenario, source) -> None:
+    """The plan and the aircraft JSBSim will fly exist: checked at load, naming the key."""
+    from .flight.aircraft import resolve_aircraft
+    for key, resolve, value in (("eve.flightplan", resolve_flightplan, sc.eve.flightplan),
+                                ("eve.aircraft", resolve_aircraft, sc.eve.aircraft)):
+        try:
+            resolve(value)
+        except InputError as exc:
+            raise InputError(exc.message, source=None if source is None else str(source),
+                             key=key) from None
 
 
 def _replay(states, sc: Scenario, conn: str, stop: threading.Event) -> None:

@@ -12,6 +12,7 @@ class InputError(Exception):
 
     def __init__(self, message: str, *, source: str | None = None,
                  line: int | None = None, key: str | None = None):
+        self.message = message
         self.source = source
         self.line = line
         self.key = key

@@ -24,12 +24,51 @@ from .errors import InputError
 from .frames import LocalFrame
 
 
-def _f(default, *, lo=None, hi=None, lo_open=False, choices=None, doc=""):
-    """A dataclass field with validation metadata."""
-    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc}
+#: longest flight (and truth span) one run may ask for: N * delta <= this [s]
+MAX_FLIGHT_S = 3600.0
+#: largest slot count of one run (system.n_slots, --slots, a tlog read without --slots)
+MAX_SLOTS = 10_000
+#: longest slot: the constant-velocity model predicts one slot ahead, and at the E-UAV's
+#: speeds (<= 100 m/s) 10 s already moves it 1 km between beams [s]
+MAX_SLOT_S = 10.0
+#: horizontal reach of the scenario about its origin (positions, plans) [m]
+MAX_RANGE_M = 100e3
+#: ceiling: highest altitude above the origin's ground level of any position, I-UAV or
+#: plan row (small UAVs fly below 5 km; 10 km leaves room for any airliner-class model) [m]
+MAX_ALT_M = 10e3
+#: airspeed envelope any plan or scenario may ask for (an aircraft may narrow it) [m/s]
+MIN_SPEED_MPS, MAX_SPEED_MPS = 5.0, 100.0
+#: seeds are non-negative 63-bit integers (numpy's SeedSequence and JSBSim take them)
+MAX_SEED = 2**63 - 1
+
+
+def _f(default, *, lo=None, hi=None, lo_open=False, choices=None, unit=None, doc=""):
+    """A dataclass field with validation metadata.
+
+    ``lo``/``hi`` bound every number of the value (each entry of a list); a tuple gives
+    one bound per column (per entry of a vector, per column of a list of rows).
+    ``unit`` ("" for a dimensionless number) is shown in errors and in the bound text
+    appended to ``doc``.
+    """
+    if unit is not None and (lo is not None or hi is not None):
+        doc = f"{doc}; {_bounds_text(lo, hi, lo_open, unit)}" if doc else _bounds_text(lo, hi, lo_open, unit)
+    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "unit": unit, "doc": doc}
     if isinstance(default, (list, tuple, dict)):
         return field(default_factory=lambda d=default: typing.cast(Any, type(d))(d), metadata=meta)
     return field(default=default, metadata=meta)
+
+
+def _bounds_text(lo, hi, lo_open, unit) -> str:
+    """``"in (0, 1e+04] m^2"`` style text of a field's bounds."""
+    def num(x):
+        return str(x) if isinstance(x, int) else f"{x:g}"
+
+    def g(b):
+        return "(" + ", ".join(map(num, b)) + ")" if isinstance(b, tuple) else num(b)
+    left = "-inf" if lo is None else g(lo)
+    right = "inf" if hi is None else g(hi)
+    u = f" {unit}" if unit else ""
+    return f"in {'(' if lo_open or lo is None else '['}{left}, {right}{')' if hi is None else ']'}{u}"
 
 
 def db_to_lin(db: float) -> float:
@@ -44,21 +83,21 @@ def dbm_to_w(dbm: float) -> float:
 class SystemParams:
     """Link budget and QoS (paper Section 5)."""
 
-    n_users: int = _f(10, lo=1, hi=64, doc="K, number of ground users")
-    slot_s: float = _f(1.0, lo=0.0, lo_open=True, doc="delta, slot duration [s]")
-    n_slots: int = _f(92, lo=1, doc="N, number of slots")
-    p_max_dbm: float = _f(30.0, lo=-30.0, hi=60.0, doc="p_max [dBm]")
-    r_min: float = _f(5.0, lo=0.0, lo_open=True, doc="R_min [bit/s/Hz]")
-    r_leakage: float = _f(0.01, lo=0.0, lo_open=True, doc="R_Leakage [bit/s/Hz]")
-    g_mf: float = _f(1e4, lo=0.0, lo_open=True, doc="G_MF, matched-filter gain")
-    sigma_k_dbm: float = _f(-99.0, doc="sigma_k^2, GU noise power [dBm]")
-    sigma_e_dbm: float = _f(-99.0, doc="sigma_e^2, E-UAV noise power [dBm]")
-    sigma_b_dbm: float = _f(-50.0, doc="sigma_b^2, I-UAV echo noise + residual SI [dBm]")
-    beta0_sq_db: float = _f(-50.0, hi=0.0, doc="beta_0^2, channel gain at 1 m [dB]")
-    rcs_m2: float = _f(0.1, lo=0.0, lo_open=True, doc="vartheta_e, E-UAV radar cross-section [m^2]")
-    tx_array: list = _f([4, 4], doc="(M_b^tx, M_b^ty) transmit UPA rows, columns")
-    rx_array: list = _f([4, 4], doc="(M_b^rx, M_b^ry) receive UPA rows, columns")
-    eve_array: list = _f([4, 4], doc="(M_e^x, M_e^y) E-UAV UPA; M_e = product is the MRC gain")
+    n_users: int = _f(10, lo=1, hi=64, unit="", doc="K, number of ground users")
+    slot_s: float = _f(1.0, lo=1e-3, hi=MAX_SLOT_S, unit="s", doc="delta, slot duration [s]")
+    n_slots: int = _f(92, lo=2, hi=MAX_SLOTS, unit="", doc="N, number of slots (slot 1 initialises the tracker)")
+    p_max_dbm: float = _f(30.0, lo=-30.0, hi=60.0, unit="dBm", doc="p_max [dBm]")
+    r_min: float = _f(5.0, lo=0.0, lo_open=True, hi=50.0, unit="bit/s/Hz", doc="R_min [bit/s/Hz]")
+    r_leakage: float = _f(0.01, lo=0.0, lo_open=True, hi=50.0, unit="bit/s/Hz", doc="R_Leakage [bit/s/Hz]")
+    g_mf: float = _f(1e4, lo=1.0, hi=1e9, unit="", doc="G_MF, matched-filter gain (linear)")
+    sigma_k_dbm: float = _f(-99.0, lo=-200.0, hi=30.0, unit="dBm", doc="sigma_k^2, GU noise power [dBm]")
+    sigma_e_dbm: float = _f(-99.0, lo=-200.0, hi=30.0, unit="dBm", doc="sigma_e^2, E-UAV noise power [dBm]")
+    sigma_b_dbm: float = _f(-50.0, lo=-200.0, hi=30.0, unit="dBm", doc="sigma_b^2, I-UAV echo noise + residual SI [dBm]")
+    beta0_sq_db: float = _f(-50.0, lo=-200.0, hi=0.0, unit="dB", doc="beta_0^2, channel gain at 1 m [dB]")
+    rcs_m2: float = _f(0.1, lo=0.0, lo_open=True, hi=1e4, unit="m^2", doc="vartheta_e, E-UAV radar cross-section [m^2]")
+    tx_array: list = _f([4, 4], lo=1, hi=32, unit="elements", doc="(M_b^tx, M_b^ty) transmit UPA rows, columns")
+    rx_array: list = _f([4, 4], lo=2, hi=32, unit="elements", doc="(M_b^rx, M_b^ry) receive UPA rows, columns (>= 2: the angle CRB)")
+    eve_array: list = _f([4, 4], lo=1, hi=32, unit="elements", doc="(M_e^x, M_e^y) E-UAV UPA; M_e = product is the MRC gain")
 
     @property
     def p_max_w(self) -> float:
@@ -89,14 +128,14 @@ class SystemParams:
 class GeometryParams:
     """Positions in local ENU metres about the scenario origin (z up)."""
 
-    origin_lat_deg: float = _f(49.5730, lo=-90.0, hi=90.0, doc="scenario origin latitude (WGS-84)")
-    origin_lon_deg: float = _f(11.0270, lo=-180.0, hi=180.0, doc="scenario origin longitude")
-    origin_alt_m: float = _f(280.0, doc="scenario origin altitude above MSL [m] (ground level)")
-    iuav_enu: list = _f([0.0, 0.0, 100.0], doc="q_b, hovering I-UAV position [m]")
+    origin_lat_deg: float = _f(49.5730, lo=-90.0, hi=90.0, unit="deg", doc="scenario origin latitude (WGS-84)")
+    origin_lon_deg: float = _f(11.0270, lo=-180.0, hi=180.0, unit="deg", doc="scenario origin longitude")
+    origin_alt_m: float = _f(280.0, lo=-500.0, hi=9000.0, unit="m", doc="scenario origin altitude above MSL [m] (ground level)")
+    iuav_enu: list = _f([0.0, 0.0, 100.0], lo=(-MAX_RANGE_M, -MAX_RANGE_M, 0.0), hi=(MAX_RANGE_M, MAX_RANGE_M, MAX_ALT_M), lo_open=True, unit="m", doc="q_b, hovering I-UAV position [m], z above ground")
     users_en: list = _f([
         [120.0, 60.0], [160.0, -40.0], [90.0, -140.0], [-30.0, -170.0], [-140.0, -110.0],
         [-180.0, 20.0], [-120.0, 130.0], [0.0, 170.0], [80.0, 150.0], [200.0, 100.0],
-    ], doc="q_k = [x_k, y_k, 0], ground-user positions [m]; K rows")
+    ], lo=-MAX_RANGE_M, hi=MAX_RANGE_M, unit="m", doc="q_k = [x_k, y_k, 0], ground-user positions [m]; K rows")
 
     def frame(self) -> LocalFrame:
         """The local ENU frame about the scenario origin."""
@@ -108,9 +147,9 @@ class SensingParams:
     """Measurement-noise model sigma_i^2 = c_i / SNR (paper Sec. 3.1); see calibration.md."""
 
     parameter_set: str = _f("paper", choices=("paper", "crb"), doc="c_i constants: 'paper' or 'crb'")
-    fc_hz: float = _f(5.8e9, lo=0.0, lo_open=True, doc="f_c, carrier frequency [Hz]")
-    bandwidth_hz: float = _f(20e6, lo=0.0, lo_open=True, doc="waveform bandwidth [Hz] (crb set)")
-    paper_scale: float = _f(2e-6, lo=0.0, lo_open=True,
+    fc_hz: float = _f(5.8e9, lo=1e8, hi=3e11, unit="Hz", doc="f_c, carrier frequency [Hz]")
+    bandwidth_hz: float = _f(20e6, lo=1e3, hi=1e10, unit="Hz", doc="waveform bandwidth [Hz] (crb set)")
+    paper_scale: float = _f(2e-6, lo=0.0, lo_open=True, hi=1e3, unit="",
                             doc="c_i of the 'paper' set = paper_scale * the 'crb' set (calibrated)")
 
 
@@ -118,18 +157,18 @@ class SensingParams:
 class TrackerParams:
     """EKF of paper Sec. 3.3 with the constant-velocity model."""
 
-    accel_psd: float = _f(2.0, lo=0.0, lo_open=True,
+    accel_psd: float = _f(2.0, lo=0.0, lo_open=True, hi=1e4, unit="m^2/s^3",
                           doc="q, white-acceleration PSD of Q_alpha [m^2/s^3]")
-    init_pos_std_m: float = _f(10.0, lo=0.0, lo_open=True, doc="initial position std [m]")
-    init_vel_std_mps: float = _f(30.0, lo=0.0, lo_open=True,
+    init_pos_std_m: float = _f(10.0, lo=0.0, lo_open=True, hi=1e4, unit="m", doc="initial position std [m]")
+    init_vel_std_mps: float = _f(30.0, lo=0.0, lo_open=True, hi=1e3, unit="m/s",
                                  doc="initial cross-range velocity std [m/s] (unobserved by nu)")
-    iterations: int = _f(3, lo=1, hi=50,
+    iterations: int = _f(3, lo=1, hi=50, unit="",
                          doc="measurement-update iterations: 1 = the paper's EKF, >1 iterated EKF")
     uncertainty_bound: str = _f("mc", choices=("mc", "gamma"),
                                 doc="sigma_h^2: 'mc' quantile of ||dh_be||^2 or the paper's ||gamma^H C||^2")
-    mc_samples: int = _f(200, lo=10, hi=100000, doc="samples of the 'mc' channel-uncertainty bound")
-    mc_quantile: float = _f(0.95, lo=0.5, hi=1.0, doc="quantile of ||dh_be||^2 the bound covers")
-    gamma: list = _f([-2.61083e-06, -4.10159e-06, 1.11497e-06, 7.498e-06, 9.37784e-06, -2.74643e-06],
+    mc_samples: int = _f(200, lo=10, hi=100000, unit="", doc="samples of the 'mc' channel-uncertainty bound")
+    mc_quantile: float = _f(0.95, lo=0.5, hi=1.0, unit="", doc="quantile of ||dh_be||^2 the bound covers")
+    gamma: list = _f([-2.61083e-06, -4.10159e-06, 1.11497e-06, 7.498e-06, 9.37784e-06, -2.74643e-06], lo=-1.0, hi=1.0, unit="",
                      doc="gamma of sigma_h^2 = ||gamma^H C_e[n|n-1]||^2 (isjc.tracker.default_gamma)")
 
 
@@ -137,7 +176,7 @@ class TrackerParams:
 class AllocationParams:
     """Per-slot robust allocation (paper Sec. 4)."""
 
-    mse_max: float = _f(14.0, lo=0.0, lo_open=True, doc="MSE_max of C4")
+    mse_max: float = _f(14.0, lo=0.0, lo_open=True, hi=1e6, unit="m^2", doc="MSE_max of C4, Tr(C_hat_e) [m^2 + (m/s)^2]")
     scheme: str = _f("isjc", choices=("isjc", "separate"), doc="proposed ISJC or separate-sensing baseline")
     solver: str = _f("clarabel", choices=("clarabel", "scs"), doc="conic solver")
 
@@ -148,20 +187,20 @@ class EveParams:
 
     flightplan: str = _f("paper_intercept", doc="library plan name or path to a .waypoints file")
     aircraft: str = _f("aerosonde", doc="JSBSim aircraft: ours in aircraft/ or one JSBSim ships")
-    wind_ned_mps: list = _f([0.0, 0.0, 0.0], doc="steady wind (north, east, down) [m/s]")
+    wind_ned_mps: list = _f([0.0, 0.0, 0.0], lo=(-40.0, -40.0, -10.0), hi=(40.0, 40.0, 10.0), unit="m/s", doc="steady wind (north, east, down) [m/s]")
     turbulence: str = _f("none", choices=("none", "light", "moderate", "severe"), doc="Milspec/Dryden severity")
-    telemetry_hz: float = _f(10.0, lo=1.0, hi=50.0, doc="MAVLink truth rate [Hz]")
-    cruise_speed_mps: float = _f(23.0, lo=5.0, hi=100.0, doc="airspeed of legs without DO_CHANGE_SPEED [m/s]")
-    bank_limit_deg: float = _f(50.0, lo=10.0, hi=70.0, doc="guidance bank-angle limit [deg]")
-    l1_period_s: float = _f(12.0, lo=2.0, hi=60.0, doc="L1 guidance period [s]")
-    fdm_hz: float = _f(100.0, lo=50.0, hi=1000.0, doc="JSBSim integration rate [Hz]")
+    telemetry_hz: float = _f(10.0, lo=1.0, hi=50.0, unit="Hz", doc="MAVLink truth rate [Hz]")
+    cruise_speed_mps: float = _f(23.0, lo=MIN_SPEED_MPS, hi=MAX_SPEED_MPS, unit="m/s", doc="airspeed of legs without DO_CHANGE_SPEED [m/s]")
+    bank_limit_deg: float = _f(50.0, lo=10.0, hi=70.0, unit="deg", doc="guidance bank-angle limit [deg]")
+    l1_period_s: float = _f(12.0, lo=2.0, hi=60.0, unit="s", doc="L1 guidance period [s]")
+    fdm_hz: float = _f(100.0, lo=50.0, hi=1000.0, unit="Hz", doc="JSBSim integration rate [Hz]")
 
 
 @dataclass
 class Scenario:
     """A whole co-simulation scenario."""
 
-    seed: int = _f(0, lo=0, doc="master seed: flight turbulence, radar noise, randomisation")
+    seed: int = _f(0, lo=0, hi=MAX_SEED, unit="", doc="master seed: flight turbulence, radar noise, randomisation")
     system: SystemParams = field(default_factory=SystemParams)
     geometry: GeometryParams = field(default_factory=GeometryParams)
     sensing: SensingParams = field(default_factory=SensingParams)
@@ -186,6 +225,27 @@ class Scenario:
 
 # --------------------------------------------------------------------------- validation
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_number(v, meta: dict, col: int | None, key: str, source: str, what: str = "") -> None:
+    """A number (or one list entry, column ``col``) against the field's bounds and unit."""
+    unit = meta.get("unit") or ""
+    if isinstance(v, float) and not math.isfinite(v):
+        raise InputError(f"{what}expected a finite number{f' (in {unit})' if unit else ''}, "
+                         f"got {v!r}", source=source, key=key)
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if isinstance(lo, tuple):
+        lo = lo[col or 0]
+    if isinstance(hi, tuple):
+        hi = hi[col or 0]
+    lo_open = meta.get("lo_open")
+    if (lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi):
+        rng = _bounds_text(lo, hi, lo_open, unit)
+        raise InputError(f"{what}expected a value {rng}, got {v!r}", source=source, key=key)
+
+
 def _check_value(value: Any, f: dataclasses.Field, key: str, source: str) -> Any:
     tp = f.type if not isinstance(f.type, str) else _TYPES[f.type]
     meta = f.metadata
@@ -196,54 +256,62 @@ def _check_value(value: Any, f: dataclasses.Field, key: str, source: str) -> Any
         if isinstance(value, bool) or not isinstance(value, int):
             raise InputError(f"expected an integer, got {value!r}", source=source, key=key)
     elif tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if not _is_number(value):
             raise InputError(f"expected a number, got {value!r}", source=source, key=key)
         value = float(value)
-        if not math.isfinite(value):
-            raise InputError(f"expected a finite number, got {value!r}", source=source, key=key)
     elif tp is str:
         if not isinstance(value, str):
             raise InputError(f"expected a string, got {value!r}", source=source, key=key)
+        if "\0" in value:
+            raise InputError("the string holds a NUL character", source=source, key=key)
     elif tp is list:
         default = f.default_factory()  # type: ignore[misc]
-        value = _check_list(value, default, key, source)
+        value = _check_list(value, default, key, source, meta)
     if meta.get("choices") and value not in meta["choices"]:
         raise InputError(f"expected one of {', '.join(map(repr, meta['choices']))}, got {value!r}",
                          source=source, key=key)
-    lo, hi = meta.get("lo"), meta.get("hi")
-    if lo is not None and (value < lo or (meta.get("lo_open") and value == lo)):
-        op = ">" if meta.get("lo_open") else ">="
-        raise InputError(f"expected a value {op} {lo}, got {value!r}", source=source, key=key)
-    if hi is not None and value > hi:
-        raise InputError(f"expected a value <= {hi}, got {value!r}", source=source, key=key)
+    if tp in (int, float):
+        _check_number(value, meta, None, key, source)
     return value
 
 
-def _check_list(value: Any, default: list, key: str, source: str) -> list:
-    """Lists keep the shape of their default: a flat vector, or rows of a fixed length."""
+def _check_list(value: Any, default: list, key: str, source: str, meta: dict) -> list:
+    """Lists keep the shape of their default: a flat vector, or rows of a fixed length;
+    every entry is a finite number within the field's bounds."""
     if not isinstance(value, list):
-        raise InputError(f"expected an array, got {value!r}", source=source, key=key)
+        raise InputError(f"expected an array, got {short_repr(value)}", source=source, key=key)
     nested = bool(default) and isinstance(default[0], list)
     if nested:
         width = len(default[0])
         out = []
         for i, row in enumerate(value):
-            if not isinstance(row, list) or len(row) != width or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in row):
-                raise InputError(f"row {i} must be an array of {width} numbers, got {row!r}",
+            if not isinstance(row, list) or len(row) != width or not all(map(_is_number, row)):
+                raise InputError(f"row {i} must be an array of {width} numbers, got {short_repr(row)}",
                                  source=source, key=key)
-            out.append([float(v) for v in row])
+            row = [float(v) for v in row]
+            for c, v in enumerate(row):
+                _check_number(v, meta, c, key, source, what=f"row {i}, entry {c}: ")
+            out.append(row)
         return out
     if len(value) != len(default):
-        raise InputError(f"expected an array of {len(default)} numbers, got {value!r}",
+        raise InputError(f"expected an array of {len(default)} numbers, got {short_repr(value)}",
                          source=source, key=key)
     is_int = all(isinstance(v, int) for v in default)
     for v in value:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or (is_int and not isinstance(v, int)):
+        if not _is_number(v) or (is_int and not isinstance(v, int)):
             kind = "integers" if is_int else "numbers"
-            raise InputError(f"expected an array of {len(default)} {kind}, got {value!r}",
+            raise InputError(f"expected an array of {len(default)} {kind}, got {short_repr(value)}",
                              source=source, key=key)
-    return [int(v) for v in value] if is_int else [float(v) for v in value]
+    out = [int(v) for v in value] if is_int else [float(v) for v in value]
+    for c, v in enumerate(out):
+        _check_number(v, meta, c, key, source, what=f"entry {c}: ")
+    return out
+
+
+def short_repr(v: Any, n: int = 80) -> str:
+    """repr of a value, cut for the one-line error (a hostile value may be huge)."""
+    r = repr(v)
+    return r if len(r) <= n else r[:n] + "..."
 
 
 _TYPES = {"int": int, "float": float, "str": str, "list": list, "bool": bool}
@@ -270,15 +338,14 @@ def _build(cls: type, data: dict, prefix: str, source: str):
 
 
 def _cross_checks(sc: Scenario, source: str) -> None:
-    for key in ("tx_array", "rx_array", "eve_array"):
-        if any(m < 1 or m > 32 for m in getattr(sc.system, key)):
-            raise InputError("array sizes must be 1..32", source=source, key=f"system.{key}")
     if len(sc.geometry.users_en) != sc.system.n_users:
         raise InputError(f"has {len(sc.geometry.users_en)} rows but system.n_users = "
                          f"{sc.system.n_users}", source=source, key="geometry.users_en")
-    if sc.geometry.iuav_enu[2] <= 0:
-        raise InputError("the I-UAV must hover above ground (z > 0)", source=source,
-                         key="geometry.iuav_enu")
+    flight_s = sc.system.n_slots * sc.system.slot_s
+    if flight_s > MAX_FLIGHT_S:
+        raise InputError(f"{sc.system.n_slots} slots of {sc.system.slot_s:g} s need a "
+                         f"{flight_s:g} s flight, longer than the longest flight "
+                         f"({MAX_FLIGHT_S:g} s)", source=source, key="system.n_slots")
 
 
 def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
@@ -288,17 +355,87 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     return sc
 
 
+def scenario_field(dotted: str) -> dataclasses.Field:
+    """The dataclass field of a dotted scenario key (``"system.slot_s"``); KeyError if none."""
+    cls: type = Scenario
+    *path, last = dotted.split(".")
+    for p in path:
+        f = {f.name: f for f in dataclasses.fields(cls)}[p]
+        cls = typing.get_type_hints(cls)[f.name]
+        if not dataclasses.is_dataclass(cls):
+            raise KeyError(dotted)
+    return {f.name: f for f in dataclasses.fields(cls)}[last]
+
+
+def check_key(dotted: str, value: Any, *, source: str | None = None,
+              key: str | None = None) -> Any:
+    """Validate one value of the scenario key ``dotted`` against its field's type and
+    bounds; the error names ``source`` and ``key`` (default the dotted key; a CLI flag
+    such as ``--rate`` for an override).  Returns the value as the scenario holds it."""
+    try:
+        f = scenario_field(dotted)
+    except KeyError:
+        raise InputError("not a scenario key", source=source, key=key or dotted) from None
+    return _check_value(value, f, key or dotted, source)  # type: ignore[arg-type]
+
+
+def check_option(dotted: str, value: Any, option: str, *, source: str | None = None) -> Any:
+    """:func:`check_key` for a command-line option that sets the scenario key ``dotted``:
+    the error names the option and the key it sets."""
+    try:
+        return check_key(dotted, value, source=source, key=option)
+    except InputError as exc:
+        raise InputError(f"{exc.message} (sets {dotted})", source=source, key=option) from None
+
+
+def with_overrides(sc: Scenario, overrides: dict, *, base_source: str | None = None) -> Scenario:
+    """A copy of ``sc`` with ``{dotted key: (value, option)}`` overrides, each validated
+    against its field and the whole against the cross-checks; errors name the option
+    (a CLI flag such as ``--mse-max``), never a placeholder source.  A cross-check that
+    fails between an option and a value of the scenario file ``base_source`` names both."""
+    names = {}
+    for dotted, (value, name) in overrides.items():
+        check_option(dotted, value, name)
+        names[dotted] = name
+    try:
+        return sc.replace(**{k: v for k, (v, _) in overrides.items()})
+    except InputError as exc:
+        if exc.key in names:
+            raise InputError(f"{exc.message} (sets {exc.key})", source=base_source,
+                             key=names[exc.key]) from None
+        opts = ", ".join(names.values())
+        raise InputError(f"{exc.message} (with {opts})", source=base_source, key=exc.key) from None
+
+
+def read_toml(path: str | Path, what: str) -> dict:
+    """Parse a TOML file; any failure (unreadable, not UTF-8 text, bad TOML, nesting too
+    deep to parse) is one :class:`InputError` naming the file."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read {what} file ({exc.strerror or exc})", source=str(path)) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise InputError(f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
+                         f"a {what} file is TOML, saved as UTF-8", source=str(path), line=line) from None
+    if "\0" in text:
+        raise InputError(f"holds NUL bytes: a binary file, not a TOML {what} file",
+                         source=str(path), line=text[:text.index("\0")].count("\n") + 1)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"invalid TOML: {exc}", source=str(path)) from None
+    except RecursionError:
+        raise InputError("invalid TOML: arrays or tables nested too deeply to parse",
+                         source=str(path)) from None
+
+
 def load_scenario(path: str | Path | None = None) -> Scenario:
     """Load and validate a scenario TOML file; ``None`` gives the paper's defaults."""
     if path is None:
         return Scenario()
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise InputError(f"cannot read scenario file ({exc.strerror})", source=str(path)) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"invalid TOML: {exc}", source=str(path)) from None
-    return scenario_from_dict(data, source=str(path))
+    data = read_toml(path, "scenario")
+    return scenario_from_dict(data, source=str(Path(path)))

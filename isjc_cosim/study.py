@@ -43,7 +43,6 @@ import math
 import os
 import sys
 import time
-import tomllib
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,11 +53,16 @@ import pandas as pd
 from . import results
 from .errors import InputError
 from .resources import resolve_study
-from .scenario import Scenario, load_scenario, scenario_from_dict
+from .scenario import (MAX_SEED, Scenario, check_key, load_scenario, read_toml, scenario_from_dict,
+                       short_repr)
 
 _STUDY_KEYS = ("name", "description", "scenario", "seed", "seeds", "slots", "figures")
 _TABLES = ("study", "base", "grid")
 _FIGURES = ("fig4", "maneuvers")
+#: most values of one grid axis, and most runs of a study (axes x replicates): a grid
+#: beyond this is a typo (a range with a tiny step), refused before it is expanded
+MAX_AXIS_VALUES = 10_000
+MAX_RUNS = 100_000
 #: runs.parquet columns before the summary keys
 RUN_ID_COLUMNS = ("run_id", "replicate", "seed", "flightplan")
 
@@ -195,12 +199,7 @@ def load_study(path: str | os.PathLike) -> Study:
     """Read and validate a study TOML; every error names the file and the key."""
     path = resolve_study(path)
     src = str(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise InputError(f"cannot read study file ({exc.strerror})", source=src) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"invalid TOML: {exc}", source=src) from None
+    data = read_toml(path, "study")
     return study_from_dict(data, source=src, base_dir=path.parent, default_name=path.stem)
 
 
@@ -225,29 +224,25 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
     if not isinstance(desc, str):
         raise InputError("expected a string", source=source, key="study.description")
 
-    master = head.get("seed", 0)
-    if isinstance(master, bool) or not isinstance(master, int) or master < 0:
-        raise InputError(f"expected a non-negative integer, got {master!r}", source=source,
-                         key="study.seed")
+    master = check_key("seed", head.get("seed", 0), source=source, key="study.seed")
     seeds = head.get("seeds", 1)
     if isinstance(seeds, int) and not isinstance(seeds, bool):
-        if seeds < 1:
-            raise InputError(f"expected at least 1 replicate, got {seeds}", source=source,
+        if not 1 <= seeds <= MAX_RUNS:
+            raise InputError(f"expected 1..{MAX_RUNS} replicates, got {seeds}", source=source,
                              key="study.seeds")
         replicates = list(range(seeds))
-    elif isinstance(seeds, list) and seeds and all(
-            isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+    elif isinstance(seeds, list) and seeds and len(seeds) <= MAX_RUNS and all(
+            isinstance(s, int) and not isinstance(s, bool) and 0 <= s <= MAX_SEED for s in seeds):
         if len(set(seeds)) != len(seeds):
             raise InputError("replicate labels repeat", source=source, key="study.seeds")
         replicates = list(seeds)
     else:
-        raise InputError(f"expected a count or a list of non-negative integers, got {seeds!r}",
-                         source=source, key="study.seeds")
+        raise InputError(f"expected a count or a list of at most {MAX_RUNS} integers in "
+                         f"0..{MAX_SEED}, got {short_repr(seeds)}", source=source, key="study.seeds")
 
     slots = head.get("slots")
-    if slots is not None and (isinstance(slots, bool) or not isinstance(slots, int) or slots < 1):
-        raise InputError(f"expected a positive integer, got {slots!r}", source=source,
-                         key="study.slots")
+    if slots is not None:
+        check_key("system.n_slots", slots, source=source, key="study.slots")
 
     # base scenario: file (relative to the study) + inline overrides
     base_sc = Scenario()
@@ -265,7 +260,7 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
         raise InputError("expected a table", source=source, key="base")
     for k, v in _flatten(inline).items():
         _check_key(base, k, source, "base")
-        _set_dotted(base, k, v)
+        _set_dotted(base, k, check_key(k, v, source=source, key=f"base.{k}"))
     try:
         base = scenario_from_dict(base, source=f"{source} [base]").to_dict()
     except InputError:
@@ -275,10 +270,17 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
     if not isinstance(grid, dict):
         raise InputError("expected a table", source=source, key="grid")
     axes: dict[str, list] = {}
+    n_runs = len(replicates)
     for k, v in _flatten_grid(grid).items():
         _check_key(base, k, source, "grid")
         values = _axis_values(v, source, f"grid.{k}")
-        for val in values:           # each value validated by the scenario model
+        n_runs *= len(values)
+        if n_runs > MAX_RUNS:
+            raise InputError(f"the grid so far has {n_runs} runs (with the replicates), more "
+                             f"than {MAX_RUNS}", source=source, key=f"grid.{k}")
+        for i, val in enumerate(values):   # each value against its field's bounds and unit
+            check_key(k, val, source=source, key=f"grid.{k}[{i}]")
+        for val in values:           # and each against the cross-checks of the scenario
             d = json.loads(json.dumps(base))
             _set_dotted(d, k, val)
             scenario_from_dict(d, source=f"{source} [grid]")
@@ -329,16 +331,20 @@ def _axis_values(v: Any, source: str, key: str) -> list:
             raise InputError("a range is {start = A, stop = B, step = S} (inclusive)",
                              source=source, key=key)
         a, b, s = v["start"], v["stop"], v.get("step", 1)
-        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in (a, b, s)) \
-                or s <= 0 or b < a:
-            raise InputError("a range needs numbers with step > 0 and stop >= start",
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+                   for x in (a, b, s)) or s <= 0 or b < a:
+            raise InputError("a range needs finite numbers with step > 0 and stop >= start",
                              source=source, key=key)
-        n = int(math.floor((b - a) / s + 1e-9)) + 1
+        span = (b - a) / s
+        if not span < MAX_AXIS_VALUES:
+            raise InputError(f"the range has more than {MAX_AXIS_VALUES} values",
+                             source=source, key=key)
+        n = int(math.floor(span + 1e-9)) + 1
         vals = [a + i * s for i in range(n)]
         return [int(x) if all(isinstance(y, int) for y in (a, s)) else float(x) for x in vals]
-    if not isinstance(v, list) or not v:
-        raise InputError(f"expected a non-empty array of values (or a range), got {v!r}",
-                         source=source, key=key)
+    if not isinstance(v, list) or not v or len(v) > MAX_AXIS_VALUES:
+        raise InputError(f"expected a non-empty array of at most {MAX_AXIS_VALUES} values "
+                         f"(or a range), got {short_repr(v)}", source=source, key=key)
     if len({_canonical(x) for x in v}) != len(v):
         raise InputError("values repeat", source=source, key=key)
     return list(v)

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..resources import resolve_flightplan
-from ..scenario import Scenario, load_scenario
+from ..scenario import MAX_FLIGHT_S, Scenario, check_key, check_option, load_scenario
 from ..truth import TruthState
 from .aircraft import AircraftSpec, resolve_aircraft
 from .autopilot import Autopilot
@@ -78,19 +78,16 @@ class Flight:
         self.scenario = sc
         self.frame = sc.geometry.frame()
         self.spec: AircraftSpec = resolve_aircraft(aircraft or ev.aircraft)
-        self.rate_hz = float(rate_hz if rate_hz is not None else ev.telemetry_hz)
-        if not 1.0 <= self.rate_hz <= 50.0:
-            raise InputError(f"telemetry rate must be 1..50 Hz, got {self.rate_hz}", key="rate")
-        self.duration_s = float(duration_s if duration_s is not None
-                                else sc.system.n_slots * sc.system.slot_s)
-        if not self.duration_s > 0:
-            raise InputError(f"duration must be > 0 s, got {self.duration_s}", key="duration")
-        self.seed = int(seed if seed is not None else sc.seed)
-        self.turbulence = turbulence if turbulence is not None else ev.turbulence
-        self.wind_ned = [float(w) for w in (wind_ned if wind_ned is not None else ev.wind_ned_mps)]
-        if len(self.wind_ned) != 3 or not all(map(math.isfinite, self.wind_ned)):
-            raise InputError(f"wind must be three finite numbers (N E D), got {wind_ned!r}",
-                             key="wind")
+        # arguments given here are checked against the scenario fields they stand for
+        self.rate_hz = float(ev.telemetry_hz if rate_hz is None
+                             else check_key("eve.telemetry_hz", rate_hz, key="rate_hz"))
+        self.duration_s = (float(sc.system.n_slots * sc.system.slot_s) if duration_s is None
+                           else check_duration(duration_s, key="duration_s"))
+        self.seed = int(sc.seed if seed is None else check_key("seed", seed, key="seed"))
+        self.turbulence = ev.turbulence if turbulence is None else check_key(
+            "eve.turbulence", turbulence, key="turbulence")
+        self.wind_ned = list(ev.wind_ned_mps if wind_ned is None else check_key(
+            "eve.wind_ned_mps", [float(w) for w in wind_ned], key="wind_ned"))
         self.guidance = L1Guidance(guidance or GuidanceParams(
             bank_limit_deg=min(ev.bank_limit_deg, self.spec.max_bank_deg),
             l1_period_s=ev.l1_period_s))
@@ -100,7 +97,8 @@ class Flight:
         if navigator is None:
             from .mission import MissionExecutor, load_mission
             self.plan_path = resolve_flightplan(flightplan or ev.flightplan)
-            mission = load_mission(self.plan_path, self.frame)
+            mission = load_mission(self.plan_path, self.frame, airspeed_range_mps=(
+                self.spec.min_airspeed_mps, self.spec.max_airspeed_mps), aircraft=self.spec.name)
             self._new_executor = lambda: MissionExecutor(  # noqa: E731
                 mission, cruise_speed_mps=self.cruise_mps, duration_s=self.duration_s)
             self.executor = self._new_executor()
@@ -199,11 +197,33 @@ def fly(flightplan=None, *, scenario=None, aircraft=None, wind_ned=None, turbule
                   rate_hz=rate_hz).states()
 
 
+def check_duration(duration_s, *, source: str | None = None, key: str = "duration_s") -> float:
+    """A flight time limit: a finite number of seconds in (0, MAX_FLIGHT_S]."""
+    if isinstance(duration_s, bool) or not isinstance(duration_s, (int, float)) \
+            or not 0.0 < duration_s <= MAX_FLIGHT_S:
+        raise InputError(f"expected a flight time in (0, {MAX_FLIGHT_S:g}] s (the longest "
+                         f"flight), got {duration_s!r}", source=source, key=key)
+    return float(duration_s)
+
+
+def _check_fly_args(args) -> None:
+    """The ``fly`` options, checked before any work against the fields they override."""
+    if args.duration is not None:
+        check_duration(args.duration, key="--duration")
+    for dotted, value, flag in (("eve.telemetry_hz", args.rate, "--rate"),
+                                ("eve.wind_ned_mps", args.wind, "--wind"),
+                                ("seed", args.seed, "--seed"),
+                                ("eve.aircraft", args.aircraft, "--aircraft")):
+        if value is not None:
+            check_option(dotted, value, flag)
+
+
 def fly_command(args) -> int:
     """``isjc-cosim fly FLIGHTPLAN --out FILE.tlog ...`` (DESIGN.md section 3)."""
     from ..mavlink import TelemetryRecorder
 
     sc = load_scenario(args.scenario)
+    _check_fly_args(args)
     flight = Flight(args.flightplan, scenario=sc, aircraft=args.aircraft, wind_ned=args.wind,
                     turbulence=args.turbulence, seed=args.seed, duration_s=args.duration,
                     rate_hz=args.rate)

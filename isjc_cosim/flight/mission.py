@@ -40,6 +40,7 @@ from pymavlink import mavutil, mavwp
 
 from ..errors import InputError
 from ..frames import LocalFrame, ned_to_enu
+from ..scenario import MAX_ALT_M, MAX_FLIGHT_S, MAX_RANGE_M, MAX_SPEED_MPS, MIN_SPEED_MPS
 
 _M = mavutil.mavlink
 
@@ -76,8 +77,22 @@ DEFAULT_ACCEPTANCE_M = 15.0
 DEFAULT_LOITER_RADIUS_M = 80.0
 #: a loiter counts as "on the circle" within max(this, 10 % of the radius) of it [m]
 LOITER_CAPTURE_M = 10.0
-#: navigation rows farther than this from the scenario origin are refused [m]
-MAX_RANGE_M = 100e3
+#: navigation rows farther than :data:`~isjc_cosim.scenario.MAX_RANGE_M` (100 km) from the
+#: scenario origin, or higher than :data:`~isjc_cosim.scenario.MAX_ALT_M` above its ground
+#: level, are refused; ground is the WGS-84 ellipsoid at the origin's altitude
+#: most mission rows of a plan (home included); MAVLink counts items in a uint16, and no
+#: autopilot stores more than a few thousand
+MAX_ROWS = 10_000
+#: largest plan file read [bytes] (10,000 rows of 12 columns with room for comments)
+MAX_FILE_BYTES = 4 << 20
+#: largest loiter radius, acceptance radius [m]
+MAX_RADIUS_M = 10e3
+#: largest hold or loiter time [s]: the longest flight
+MAX_HOLD_S = MAX_FLIGHT_S
+#: most loiter turns (one turn of the smallest circle takes > 10 s: more outlast any flight)
+MAX_TURNS = 1000
+#: largest DO_JUMP repeat count (ArduPilot stores it as int16)
+MAX_REPEAT = 32767
 
 
 # --------------------------------------------------------------------------- the mission
@@ -168,6 +183,10 @@ def _err(path, line, msg):
 def _read_rows(path: Path) -> list[tuple[int, list]]:
     """Check the text line by line; return (line number, 12 parsed values) per row."""
     try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise _err(path, None, f"{size} bytes, more than a flight plan of {MAX_ROWS} rows "
+                                   f"needs (limit {MAX_FILE_BYTES} bytes)")
         raw = path.read_bytes()
     except OSError as e:
         raise InputError(f"cannot read flight plan: {e.strerror or e}", source=str(path)) from None
@@ -175,6 +194,9 @@ def _read_rows(path: Path) -> list[tuple[int, list]]:
         raise _err(path, 1, "the file starts with a UTF-8 byte-order mark, which pymavlink's "
                             "reader refuses: save it without one")
     lines = raw.split(b"\n")
+    if b"\0" in raw:
+        raise _err(path, raw[:raw.index(b"\0")].count(b"\n") + 1,
+                   "holds NUL bytes: a binary file, not a QGC WPL 110 .waypoints file")
     text_lines = []
     for n, b in enumerate(lines, start=1):
         try:
@@ -204,6 +226,8 @@ def _read_rows(path: Path) -> list[tuple[int, list]]:
                 raise _err(path, n, f"column {c + 1} ({COLUMN_NAMES[c]}) is infinite")
             vals.append(v)
         rows.append((n, vals))
+        if len(rows) > MAX_ROWS:
+            raise _err(path, n, f"more than {MAX_ROWS} mission rows (the row limit)")
     if not rows:
         raise _err(path, len(text_lines), "no mission rows (row 0, home, is required)")
     return rows
@@ -214,7 +238,8 @@ def _check_finite(path, line, name, value, what):
         raise _err(path, line, f"{name}: {what} must be a finite number, got {value!r}")
 
 
-def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows):
+def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows,
+               speeds=(MIN_SPEED_MPS, MAX_SPEED_MPS), aircraft=None):
     """Value checks of one row (command, frame, parameters); raises InputError."""
     if current not in (0, 1):
         raise _err(path, line, f"column 2 (current) must be 0 or 1, got {current}")
@@ -236,6 +261,14 @@ def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows):
                 raise _err(path, line, f"{name}: latitude {xyz[0]} is outside [-90, 90]")
             if not -180.0 <= xyz[1] <= 180.0:
                 raise _err(path, line, f"{name}: longitude {xyz[1]} is outside [-180, 180]")
+        else:   # metres from home: bounded before the conversion
+            for v, what in zip(xyz, ("x", "y")):
+                if abs(v) > MAX_RANGE_M:
+                    raise _err(path, line, f"{name}: {what} = {v:g} m from home, beyond "
+                                           f"{MAX_RANGE_M / 1e3:g} km")
+        if abs(xyz[2]) > MAX_ALT_M + 10e3:   # any frame: no ground or home is that far off
+            raise _err(path, line, f"{name}: altitude {xyz[2]:g} m is beyond the ceiling of "
+                                   f"{MAX_ALT_M:g} m above ground")
     if cmd == CMD_WAYPOINT:
         _check_finite(path, line, name, p[0], "param1 (hold time)")
         _check_finite(path, line, name, p[1], "param2 (acceptance radius)")
@@ -243,16 +276,30 @@ def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows):
             raise _err(path, line, f"{name}: negative hold time {p[0]} s (param1)")
         if p[1] < 0:
             raise _err(path, line, f"{name}: negative acceptance radius {p[1]} m (param2)")
+        if p[0] > MAX_HOLD_S:
+            raise _err(path, line, f"{name}: hold time {p[0]:g} s is longer than the longest "
+                                   f"flight ({MAX_HOLD_S:g} s) (param1)")
+        if p[1] > MAX_RADIUS_M:
+            raise _err(path, line, f"{name}: acceptance radius {p[1]:g} m is beyond "
+                                   f"{MAX_RADIUS_M:g} m (param2)")
     elif cmd in LOITER_COMMANDS:
         _check_finite(path, line, name, p[2], "param3 (radius)")
+        if abs(p[2]) > MAX_RADIUS_M:
+            raise _err(path, line, f"{name}: loiter radius {abs(p[2]):g} m is beyond "
+                                   f"{MAX_RADIUS_M:g} m (param3)")
         if cmd == CMD_LOITER_TURNS:
             _check_finite(path, line, name, p[0], "param1 (turns)")
             if p[0] <= 0:
                 raise _err(path, line, f"{name}: number of turns must be > 0, got {p[0]} (param1)")
+            if p[0] > MAX_TURNS:
+                raise _err(path, line, f"{name}: {p[0]:g} turns, more than {MAX_TURNS} (param1)")
         if cmd == CMD_LOITER_TIME:
             _check_finite(path, line, name, p[0], "param1 (time)")
             if p[0] <= 0:
                 raise _err(path, line, f"{name}: loiter time must be > 0 s, got {p[0]} (param1)")
+            if p[0] > MAX_HOLD_S:
+                raise _err(path, line, f"{name}: loiter time {p[0]:g} s is longer than the "
+                                       f"longest flight ({MAX_HOLD_S:g} s) (param1)")
     elif cmd == CMD_DO_JUMP:
         _check_finite(path, line, name, p[0], "param1 (target row)")
         _check_finite(path, line, name, p[1], "param2 (repeat count)")
@@ -261,8 +308,8 @@ def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows):
                                    f"(rows 1..{n_rows - 1})")
         if int(p[0]) == idx:
             raise _err(path, line, f"{name}: jumps to itself")
-        if p[1] != int(p[1]) or p[1] < -1:
-            raise _err(path, line, f"{name}: repeat count must be an integer >= 0 "
+        if p[1] != int(p[1]) or not -1 <= p[1] <= MAX_REPEAT:
+            raise _err(path, line, f"{name}: repeat count must be an integer in 0..{MAX_REPEAT} "
                                    f"(or -1 for ever), got {p[1]:g} (param2)")
     elif cmd == CMD_DO_CHANGE_SPEED:
         _check_finite(path, line, name, p[0], "param1 (speed type)")
@@ -273,23 +320,34 @@ def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows):
         if p[1] <= 0 and p[1] not in (-1, -2):
             raise _err(path, line, f"{name}: speed must be > 0 m/s (or -1 no change, -2 "
                                    f"default), got {p[1]:g} (param2)")
+        lo, hi = max(MIN_SPEED_MPS, speeds[0]), min(MAX_SPEED_MPS, speeds[1])
+        if p[1] > 0 and not lo <= p[1] <= hi:
+            who = f"the {aircraft} envelope" if aircraft else "the airspeed envelope"
+            raise _err(path, line, f"{name}: speed {p[1]:g} m/s is outside {who}, "
+                                   f"{lo:g}..{hi:g} m/s (param2)")
 
 
-def load_mission(path: str | os.PathLike, frame: LocalFrame) -> Mission:
-    """Read a QGC WPL 110 flight plan into local ENU about ``frame``'s origin.
+def load_mission(path: str | os.PathLike, frame: LocalFrame, *,
+                 airspeed_range_mps: tuple[float, float] | None = None,
+                 aircraft: str | None = None) -> Mission:
+    """Read a QGC WPL 110 flight plan into local ENU about ``frame``'s origin, in time
+    linear in its rows (at most :data:`MAX_ROWS`).
 
     Parameters
     ----------
     path : the ``.waypoints`` file.
     frame : the scenario's local tangent frame (ground level = its origin altitude).
+    airspeed_range_mps : the aircraft's (min, max) airspeed; DO_CHANGE_SPEED outside it
+        (or outside 5..100 m/s) is refused, not clamped.  ``aircraft`` names it in errors.
 
     Raises
     ------
     InputError
         naming the file and line: bad header, wrong column count, non-numeric field,
         unsupported command or frame, or an impossible value (latitude out of range,
-        negative acceptance radius, turns or time <= 0, jump to a missing row, speed <= 0,
-        a navigation row at or below ground or over 100 km away).
+        negative acceptance radius, turns or time <= 0, jump to a missing row, speed <= 0
+        or outside the envelope, a radius, hold or repeat count beyond its limit, a
+        navigation row at or below ground, above the ceiling or over 100 km away).
     """
     path = Path(path)
     rows = _read_rows(path)
@@ -316,6 +374,9 @@ def load_mission(path: str | os.PathLike, frame: LocalFrame) -> Mission:
         _check_finite(path, line0, "home", v, what)
     if not -90 <= w0.x <= 90 or not -180 <= w0.y <= 180:
         raise _err(path, line0, f"home latitude/longitude ({w0.x}, {w0.y}) out of range")
+    if abs(w0.z - frame.alt0_m) > MAX_ALT_M:
+        raise _err(path, line0, f"home altitude {w0.z:g} m MSL is more than {MAX_ALT_M:g} m from "
+                                f"the scenario's ground level ({frame.alt0_m:g} m)")
     home_geo = (float(w0.x), float(w0.y), float(w0.z))
     home_enu = np.asarray(frame.geodetic_to_enu(*home_geo), dtype=float)
     if np.hypot(home_enu[0], home_enu[1]) > MAX_RANGE_M:
@@ -333,7 +394,8 @@ def load_mission(path: str | os.PathLike, frame: LocalFrame) -> Mission:
         p = (float(w.param1), float(w.param2), float(w.param3), float(w.param4))
         xyz = (float(w.x), float(w.y), float(w.z))
         cmd, fr = int(w.command), int(w.frame)
-        _check_row(path, line, i, fr, cmd, p, xyz, int(w.current), int(w.autocontinue), n_rows)
+        _check_row(path, line, i, fr, cmd, p, xyz, int(w.current), int(w.autocontinue), n_rows,
+                   airspeed_range_mps or (MIN_SPEED_MPS, MAX_SPEED_MPS), aircraft)
         enu = None
         if cmd in NAV_COMMANDS:
             if fr in (FRAME_GLOBAL, FRAME_GLOBAL_INT):
@@ -345,32 +407,55 @@ def load_mission(path: str | os.PathLike, frame: LocalFrame) -> Mission:
                 enu = frame.geodetic_to_enu(*home_frame.enu_to_geodetic(off))
             enu = np.asarray(enu, dtype=float)
             rng = float(np.hypot(enu[0], enu[1]))
-            if rng > MAX_RANGE_M:
+            if not rng <= MAX_RANGE_M:
                 raise _err(path, line, f"{COMMAND_NAMES[cmd]}: {rng / 1e3:.0f} km from the scenario "
                                        f"origin (limit {MAX_RANGE_M / 1e3:.0f} km)")
-            if enu[2] <= 0.0:
-                raise _err(path, line, f"{COMMAND_NAMES[cmd]}: at or below ground ({enu[2]:.1f} m "
-                                       "above the scenario origin)")
+            # height above ground: the ellipsoid at the origin's altitude, not the tangent
+            # plane (which falls d^2 / 2R below the ground, 125 m at 40 km)
+            agl = float(frame.enu_to_geodetic(enu)[2]) - frame.alt0_m
+            if not agl > 0.0:
+                raise _err(path, line, f"{COMMAND_NAMES[cmd]}: at or below ground ({agl:.1f} m "
+                                       "above the scenario's ground level)")
+            if agl > MAX_ALT_M:
+                raise _err(path, line, f"{COMMAND_NAMES[cmd]}: {agl:.0f} m above ground, beyond "
+                                       f"the ceiling of {MAX_ALT_M:g} m")
         items.append(MissionItem(i, line, cmd, fr, p, xyz, int(w.current), int(w.autocontinue), enu))
 
     nav = [it for it in items[1:] if it.is_nav]
     if not nav:
         raise _err(path, rows[-1][0], "no navigation command after home (need a NAV_WAYPOINT "
                                       "or a loiter)")
-    # DO rows that jump round for ever without a navigation row would never let go
-    for start in range(1, len(items)):
-        seen: list[int] = []
-        j = start
-        while j < len(items) and not items[j].is_nav and j not in seen:
-            seen.append(j)
-            j = int(items[j].params[0]) if items[j].command == CMD_DO_JUMP else j + 1
-        if j < len(items) and j in seen:
-            loop = seen[seen.index(j):]
-            jumps = [items[k] for k in loop if items[k].command == CMD_DO_JUMP]
-            if all(int(it.params[1]) == -1 for it in jumps):
-                raise _err(path, jumps[-1].line, f"DO_JUMP: rows {min(loop)}..{max(loop)} loop for "
-                                                 "ever (repeat -1) without a navigation command")
+    _check_do_loops(path, items)
     return Mission(str(path), home_enu, home_geo, tuple(items))
+
+
+def _check_do_loops(path, items) -> None:
+    """Refuse DO rows that jump round for ever without a navigation row, in O(rows).
+
+    Finite DO_JUMPs run out (their counters are never reset), so what can loop for ever
+    is the graph in which a DO row leads to its jump target only for repeat -1 and to
+    the next row otherwise; a cycle of DO rows in it never lets go once entered."""
+    n = len(items)
+
+    def succ(j: int) -> int:
+        it = items[j]
+        return int(it.params[0]) if it.command == CMD_DO_JUMP and int(it.params[1]) == -1 else j + 1
+
+    state = [0] * n          # 0 unvisited, 1 on the current walk, 2 done
+    for start in range(1, n):
+        walk = []
+        j = start
+        while j < n and not items[j].is_nav and state[j] == 0:
+            state[j] = 1
+            walk.append(j)
+            j = succ(j)
+        if j < n and state[j] == 1:
+            loop = walk[walk.index(j):]
+            jump = max((k for k in loop if items[k].command == CMD_DO_JUMP))
+            raise _err(path, items[jump].line, f"DO_JUMP: rows {min(loop)}..{max(loop)} loop for "
+                                               "ever (repeat -1) without a navigation command")
+        for k in walk:
+            state[k] = 2
 
 
 # --------------------------------------------------------------------------- execution
