@@ -288,7 +288,8 @@ def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
 
     ``duration_s`` bounds a live source (stop once the track covers it)."""
     from .mavlink import read_truth
-    if Path(str(source)).is_file():
+    from .resources import is_file
+    if is_file(str(source)):
         return read_truth(str(source), sc.geometry.frame(), eve_sysid=eve_sysid)
     return read_truth(str(source), sc.geometry.frame(), eve_sysid=eve_sysid,
                       duration_s=duration_s)

@@ -16,14 +16,23 @@ STUDIES_DIR = ROOT / "studies"
 TEST_DATA_DIR = ROOT / "tests" / "data"
 
 
+def is_file(path: str | os.PathLike) -> bool:
+    """``Path.is_file`` that answers False, not OSError, for a name the OS cannot even
+    look up (too long, NUL byte)."""
+    try:
+        return Path(path).is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def resolve_library_file(name_or_path: str | os.PathLike, folder: Path, suffix: str,
                          what: str, kinds: str) -> Path:
     """A path, or the stem of a ``suffix`` file in the library ``folder``."""
     p = Path(name_or_path)
-    if p.is_file():
+    if is_file(p):
         return p
     for cand in (folder / p, folder / f"{p}{suffix}"):
-        if cand.is_file():
+        if is_file(cand):
             return cand
     known = ", ".join(sorted(f.stem for f in folder.glob(f"*{suffix}")))
     raise InputError(f"no such {what} (library {kinds}: {known})", source=str(name_or_path))

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import stat
 import tomllib
 import typing
 from dataclasses import dataclass, field
@@ -38,6 +39,8 @@ MAX_RANGE_M = 100e3
 MAX_ALT_M = 10e3
 #: airspeed envelope any plan or scenario may ask for (an aircraft may narrow it) [m/s]
 MIN_SPEED_MPS, MAX_SPEED_MPS = 5.0, 100.0
+#: largest scenario or study file read [bytes]
+MAX_TOML_BYTES = 4 << 20
 #: seeds are non-negative 63-bit integers (numpy's SeedSequence and JSBSim take them)
 MAX_SEED = 2**63 - 1
 
@@ -412,9 +415,16 @@ def read_toml(path: str | Path, what: str) -> dict:
     deep to parse) is one :class:`InputError` naming the file."""
     path = Path(path)
     try:
+        st = path.stat()
+        if not stat.S_ISREG(st.st_mode):
+            raise InputError(f"not a regular file: a {what} file is TOML text", source=str(path))
+        if st.st_size > MAX_TOML_BYTES:
+            raise InputError(f"{st.st_size} bytes: larger than any {what} file "
+                             f"(limit {MAX_TOML_BYTES} bytes)", source=str(path))
         raw = path.read_bytes()
-    except OSError as exc:
-        raise InputError(f"cannot read {what} file ({exc.strerror or exc})", source=str(path)) from None
+    except (OSError, ValueError) as exc:
+        why = getattr(exc, "strerror", None) or exc
+        raise InputError(f"cannot read {what} file ({why})", source=str(path)) from None
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -17,7 +17,7 @@ from pathlib import Path
 import jsbsim
 
 from ..errors import InputError
-from ..resources import AIRCRAFT_DIR
+from ..resources import AIRCRAFT_DIR, is_file
 from .autopilot import AutopilotGains
 
 
@@ -71,13 +71,13 @@ def available_aircraft() -> dict[str, list[str]]:
 def resolve_aircraft(name: str) -> AircraftSpec:
     """The :class:`AircraftSpec` for ``name``; unknown names raise :class:`InputError`."""
     name = str(name)
-    if (AIRCRAFT_DIR / name / f"{name}.xml").is_file():
+    if is_file(AIRCRAFT_DIR / name / f"{name}.xml"):
         d = AIRCRAFT_DIR / name
         return AircraftSpec(name, AIRCRAFT_DIR, d / "Engines", d / "Systems", True,
                             AutopilotGains(), min_airspeed_mps=17.0, max_airspeed_mps=32.0,
                             throttle0=0.72, alpha0_rad=0.05, v_min_level_mps=16.0)
     root = Path(jsbsim.get_default_root_dir())
-    if (root / "aircraft" / name / f"{name}.xml").is_file():
+    if is_file(root / "aircraft" / name / f"{name}.xml"):
         return AircraftSpec(name, root / "aircraft", root / "engine", root / "systems", False,
                             GENERIC_GAINS, min_airspeed_mps=_SHIPPED_MIN_AIRSPEED.get(name, 0.0),
                             throttle0=0.7, alpha0_rad=0.03, max_bank_deg=30.0)

@@ -206,8 +206,9 @@ def check_duration(duration_s, *, source: str | None = None, key: str = "duratio
     return float(duration_s)
 
 
-def _check_fly_args(args) -> None:
-    """The ``fly`` options, checked before any work against the fields they override."""
+def _check_fly_args(args, sc: Scenario) -> None:
+    """The ``fly`` options, checked before any work against the fields they override;
+    the aircraft (option or scenario key) must exist."""
     if args.duration is not None:
         check_duration(args.duration, key="--duration")
     for dotted, value, flag in (("eve.telemetry_hz", args.rate, "--rate"),
@@ -216,6 +217,12 @@ def _check_fly_args(args) -> None:
                                 ("eve.aircraft", args.aircraft, "--aircraft")):
         if value is not None:
             check_option(dotted, value, flag)
+    name, key, src = ((args.aircraft, "--aircraft", None) if args.aircraft is not None else
+                      (sc.eve.aircraft, "eve.aircraft", args.scenario))
+    try:
+        resolve_aircraft(name)
+    except InputError as exc:
+        raise InputError(exc.message, source=src and str(src), key=key) from None
 
 
 def fly_command(args) -> int:
@@ -223,7 +230,7 @@ def fly_command(args) -> int:
     from ..mavlink import TelemetryRecorder
 
     sc = load_scenario(args.scenario)
-    _check_fly_args(args)
+    _check_fly_args(args, sc)
     flight = Flight(args.flightplan, scenario=sc, aircraft=args.aircraft, wind_ned=args.wind,
                     turbulence=args.turbulence, seed=args.seed, duration_s=args.duration,
                     rate_hz=args.rate)

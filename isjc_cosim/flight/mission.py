@@ -93,6 +93,8 @@ MAX_HOLD_S = MAX_FLIGHT_S
 MAX_TURNS = 1000
 #: largest DO_JUMP repeat count (ArduPilot stores it as int16)
 MAX_REPEAT = 32767
+#: most DO commands the sequencer executes in a row without a navigation row
+MAX_DO_STEPS = 10_000
 
 
 # --------------------------------------------------------------------------- the mission
@@ -430,11 +432,16 @@ def load_mission(path: str | os.PathLike, frame: LocalFrame, *,
 
 
 def _check_do_loops(path, items) -> None:
-    """Refuse DO rows that jump round for ever without a navigation row, in O(rows).
+    """Refuse DO rows that jump round for ever, or could run more than
+    :data:`MAX_DO_STEPS` DO commands in a row, without a navigation row; in O(rows).
 
     Finite DO_JUMPs run out (their counters are never reset), so what can loop for ever
     is the graph in which a DO row leads to its jump target only for repeat -1 and to
-    the next row otherwise; a cycle of DO rows in it never lets go once entered."""
+    the next row otherwise; a cycle of DO rows in it never lets go once entered.  With
+    no such cycle, a run of DO commands is at most D + 1 rows between two firings of
+    finite jumps that land on a DO row (D: the longest path of that graph), and those
+    fire at most R times in all (R: the sum of their repeat counts), so the sequencer
+    never executes more than (R + 1)(D + 1) of them in a row."""
     n = len(items)
 
     def succ(j: int) -> int:
@@ -442,6 +449,7 @@ def _check_do_loops(path, items) -> None:
         return int(it.params[0]) if it.command == CMD_DO_JUMP and int(it.params[1]) == -1 else j + 1
 
     state = [0] * n          # 0 unvisited, 1 on the current walk, 2 done
+    depth = [0] * n          # DO rows from here to the next navigation row (or the end)
     for start in range(1, n):
         walk = []
         j = start
@@ -454,8 +462,19 @@ def _check_do_loops(path, items) -> None:
             jump = max((k for k in loop if items[k].command == CMD_DO_JUMP))
             raise _err(path, items[jump].line, f"DO_JUMP: rows {min(loop)}..{max(loop)} loop for "
                                                "ever (repeat -1) without a navigation command")
-        for k in walk:
+        d = depth[j] if j < n and state[j] == 2 else 0
+        for k in reversed(walk):
+            d += 1
+            depth[k] = d
             state[k] = 2
+    fires = [it for it in items[1:] if it.command == CMD_DO_JUMP and int(it.params[1]) > 0
+             and not items[int(it.params[0])].is_nav]
+    bound = (sum(int(it.params[1]) for it in fires) + 1) * (max(depth) + 1)
+    if bound > MAX_DO_STEPS:
+        worst = max(fires, key=lambda it: it.params[1])
+        raise _err(path, worst.line, f"DO_JUMP: DO rows could run up to {bound} DO commands in a "
+                                     f"row without a navigation command (limit {MAX_DO_STEPS}): "
+                                     "jump to a navigation row, or lower the repeat counts")
 
 
 # --------------------------------------------------------------------------- execution
@@ -545,7 +564,7 @@ class MissionExecutor:
       :attr:`done` is True; :attr:`done` is also True once ``t_s >= duration_s``.
     """
 
-    _MAX_DO_STEPS = 10000
+    _MAX_DO_STEPS = MAX_DO_STEPS     # never reached: load_mission bounds DO runs below it
 
     def __init__(self, mission: Mission, *, cruise_speed_mps: float, duration_s: float | None = None):
         if not cruise_speed_mps > 0:

@@ -268,3 +268,37 @@ def test_a_scenario_bound_corner_runs(recorded_track):
         sc = Scenario().replace(**over)
         slots, summary = simulate(sc, track, n_slots=3)
         assert len(slots) == 3 and np.isfinite(slots["post_mse"]).all(), over
+
+
+def test_a_long_run_of_do_commands_is_refused_at_load_not_during_the_flight(tmp_path):
+    """A DO-only loop repeated 32767 times would run 65,536 DO commands in one step of
+    the sequencer: refused at load with its line (it used to fail mid-flight).  The
+    same repeat count around a navigation row is a legal, bounded pattern."""
+    from isjc_cosim.flight.mission import MAX_DO_STEPS, MissionExecutor
+    p = _plan(tmp_path, [WP, _row(2, 178, 2, (0, 20.0, -1, 0)), _row(3, 177, 2, (2, 32767, 0, 0)),
+                         _row(4, 16, 3, xyz=(*_ll(600, 0), 100))])
+    with pytest.raises(InputError, match=str(MAX_DO_STEPS)) as ei:
+        load_mission(p, FRAME)
+    assert ei.value.line == 5
+    ok = _plan(tmp_path, [WP, _row(2, 178, 2, (0, 20.0, -1, 0)), _row(3, 177, 2, (1, 32767, 0, 0)),
+                          _row(4, 16, 3, xyz=(*_ll(600, 0), 100))], "ok.waypoints")
+    m = load_mission(ok, FRAME)
+    ex = MissionExecutor(m, cruise_speed_mps=23.0, duration_s=60.0)
+    for k in range(100):              # flying back and forth over row 1 never trips the guard
+        ex.update(k * 0.5, [300.0 * (k % 2), 0.0, 100.0])
+
+
+def test_names_the_os_cannot_look_up_and_non_regular_files(tmp_path, capsys):
+    """A 10,000-character plan or aircraft name, a directory or /dev/zero as a scenario:
+    one line each (no OSError), and /dev/zero is not read for ever."""
+    long = "a" * 10_000
+    p = _write(tmp_path, f'[eve]\nflightplan = "{long}"\n')
+    for argv, needle in ((["run", str(p)], "eve.flightplan"),
+                         (["run", "--flightplan", long], "no such flight plan"),
+                         (["fly", long], "no such flight plan"),
+                         (["fly", "straight", "--aircraft", long], "unknown aircraft"),
+                         (["run", "/dev/zero"], "not a regular file"),
+                         (["run", str(tmp_path)], "not a regular file")):
+        assert cli.main(argv + ["--out", str(tmp_path / "o.tlog")]) == 2, argv
+        err = capsys.readouterr().err
+        assert needle in err and err.count("\n") == 1 and "Traceback" not in err, err[:300]
