@@ -86,6 +86,10 @@ def slot_times(track, slot_s: float, n_slots: int | None) -> np.ndarray:
         raise InputError(f"the truth spans {track.duration:.6g} s, i.e. {avail} slots of "
                          f"{slot_s:g} s, more than the largest run ({MAX_SLOTS} slots): "
                          "choose --slots", source=track.source or None)
+    if n_slots is None and avail < 2:
+        raise InputError(f"the truth covers {track.duration:.3g} s, less than the 2 slots of "
+                         f"{slot_s:g} s a run needs (slot 1 initialises the tracker)",
+                         source=track.source or None)
     if n_slots is None:
         n_slots = avail
     if n_slots > avail:

@@ -81,9 +81,9 @@ def _fly_sequencer(mission) -> None:
         pos = pos + (d / n * min(n, 12.5) if n > 0 else 0.0)
 
 
-def check_plan(path) -> object:
+def check_plan(path, klass: str = "6 plans") -> object:
     out = expect_clean(lambda: load_mission(path, FRAME, airspeed_range_mps=ENVELOPE,
-                                            aircraft="aerosonde"), "6 plans", str(path))
+                                            aircraft="aerosonde"), klass, str(path))
     if isinstance(out, InputError):
         assert out.source == str(path), str(out)
         return out
@@ -123,7 +123,7 @@ def test_undecodable_and_huge_plans(tmp_path):
     for name, payload in undecodable_variants(LIBRARY["straight"]).items():
         p = tmp_path / f"{name}.waypoints"
         p.write_bytes(payload)
-        out = check_plan(p)
+        out = check_plan(p, "3 decoding")
         assert isinstance(out, InputError), name
     home, wp = LIBRARY["straight"].splitlines()[1:3]
     for n, ok in ((MAX_ROWS, True), (MAX_ROWS + 1, False), (200_000, False)):

@@ -42,7 +42,7 @@ def check_tlog(path, *, run_slots: bool) -> object:
         return track
     times = expect_clean(lambda: slot_times(track, SC.system.slot_s, None), "tlog", str(path))
     if isinstance(times, InputError):
-        assert "largest run" in str(times) or "at least 2 slots" in str(times), str(times)
+        assert "largest run" in str(times) or "2 slots" in str(times), str(times)
         return times
     assert 2 <= len(times) <= MAX_SLOTS
     if run_slots and len(times) >= 3:
