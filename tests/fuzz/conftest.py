@@ -1,4 +1,4 @@
-"""The fuzz suite's tally: cases per class of the robustness issue, printed at the end."""
+"""The fuzz suite's tally: cases per class of bad input, printed at the end."""
 
 from __future__ import annotations
 

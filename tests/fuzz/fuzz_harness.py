@@ -4,7 +4,7 @@ The contract of every case: the call ends in success, or in :class:`InputError` 
 status 2 through the CLI) with one line naming the file, line, key or option; it ends
 within :data:`CASE_LIMIT_S` (a hang detector, not a speed test); nothing escapes as
 another exception, and stderr holds no traceback.  :data:`COUNTS` tallies the cases per
-class of the robustness issue for the summary printed at the end of the session.
+class of bad input (decoding, numbers, work, plans, naming, tlogs) for the summary printed at the end of the session.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Hostile values go into every scenario field (the fields are read from the scenar
 model, so fields added later are fuzzed too); every case must load cleanly with all its
 numbers inside the bounds its field states, or be refused naming the file and the
 dotted key (the option, for CLI flags).  Accepted corners run 3 slots on a recorded
-track.  Classes of the robustness issue: 3 (decoding), 4 (numbers), 5 (work), 8 (naming).
+track.  Classes: 3 (decoding), 4 (numbers), 5 (work), 8 (naming).
 """
 
 from __future__ import annotations
