@@ -75,8 +75,8 @@ def test_installed_wheel_flies_and_runs_from_an_empty_folder(venv):
     for p in where:
         assert Path(p).resolve().is_relative_to(venv_dir), f"imported from {p}, not the venv"
     exe = venv["venv"] / "bin" / "isjc-cosim"
-    _sh([exe, "fly", "paper_intercept", "--out", "x.tlog"], cwd, env)
-    # the default flight is the 92 s the shipped recording was flown for: same bytes
+    _sh([exe, "fly", "paper_intercept", "--out", "x.tlog", "--duration", "92"], cwd, env)
+    # the shipped recording was flown for 92 s by the same command: same bytes
     assert (cwd / "x.tlog").read_bytes() == (RECORDED_DIR / "paper_intercept.tlog").read_bytes()
     _sh([exe, "run", "--slots", "3", "--no-progress"], cwd, env)
     import pandas as pd
