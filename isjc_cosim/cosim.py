@@ -120,7 +120,7 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
     from .isjc.allocation.scoring import score
     from .isjc.array import angles, upa_steering
     from .isjc.channel import channel_vector
-    from .isjc.sensing import RadarSensor, SensingConstants
+    from .isjc.sensing import RadarSensor, SensingConstants, measurement_function
     from .isjc.tracker import EUAVTracker
 
     t_wall = time.perf_counter()
@@ -153,8 +153,15 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                 th, ph, _ = angles(q_b, cue)
                 a = upa_steering(th, ph, *s.tx_array)
                 w_e = math.sqrt(s.p_max_w) * a / np.linalg.norm(a)
-                beta, snr = sensor.measure(truth, w_e, rng_radar)
-                tracker.initialise(beta, snr)
+                cue_prior = (np.concatenate([cue, np.zeros(3)]),
+                             np.diag([sc.tracker.init_pos_std_m ** 2] * 3
+                                     + [sc.tracker.init_vel_std_mps ** 2] * 3))
+                beta, snr = sensor.measure(truth, w_e, rng_radar, prior=cue_prior)
+                if np.all(np.isfinite(beta)):
+                    tracker.initialise(beta, snr)
+                else:
+                    # no detection (waveform sensing): start from the cue itself
+                    tracker.initialise(measurement_function(cue_prior[0], q_b, sc.sensing.fc_hz))
                 sched: tuple[int, ...] = ()
                 status, solve_s, pred_mse = "an_only", float("nan"), float("nan")
                 p_info, p_an = 0.0, float(np.sum(np.abs(w_e) ** 2))
@@ -182,7 +189,7 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                 # sensing (ISJC: w_e; baseline: its probe, MF gain scaled by rho)
                 w_sense = alloc.w_sense if alloc.w_sense is not None else alloc.w_e
                 beta, snr = measure_echo(sensor, truth, w_sense, float(alloc.sense_gain),
-                                         rng_radar)
+                                         rng_radar, prior=(tracker.x_pred, tracker.c_pred))
                 tracker.update(beta, snr)
                 # ---- scoring with the TRUE E-UAV channel
                 scored = score(alloc, problem, channel_vector(q_b, alpha[:3], s.beta0,
@@ -221,10 +228,12 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
     return slots, summary
 
 
-def measure_echo(sensor, truth, w_sense, sense_gain: float, rng):
+def measure_echo(sensor, truth, w_sense, sense_gain: float, rng, prior=None):
     """beta_e[n] and its MF SNR for sensing beam ``w_sense`` with eq. (7) scaled by
-    ``sense_gain`` (1 for ISJC; rho for the baseline's probing sub-slot)."""
-    return sensor.measure(truth, math.sqrt(sense_gain) * np.asarray(w_sense, complex), rng)
+    ``sense_gain`` (1 for ISJC; rho for the baseline's probing sub-slot); ``prior``
+    (the prediction) gates the waveform sensor's search."""
+    return sensor.measure(truth, math.sqrt(sense_gain) * np.asarray(w_sense, complex), rng,
+                          prior=prior)
 
 
 # --------------------------------------------------------------------------- truth sources

@@ -105,13 +105,24 @@ class GeometryParams:
 
 @dataclass
 class SensingParams:
-    """Measurement-noise model sigma_i^2 = c_i / SNR (paper Sec. 3.1); see calibration.md."""
+    """Measurement model: sigma_i^2 = c_i / SNR (paper Sec. 3.1) or the waveform-level
+    echo and matched filter (``measurement = "waveform"``); see calibration.md."""
 
     parameter_set: str = _f("paper", choices=("paper", "crb"), doc="c_i constants: 'paper' or 'crb'")
     fc_hz: float = _f(5.8e9, lo=0.0, lo_open=True, doc="f_c, carrier frequency [Hz]")
     bandwidth_hz: float = _f(20e6, lo=0.0, lo_open=True, doc="waveform bandwidth [Hz] (crb set)")
     paper_scale: float = _f(2e-6, lo=0.0, lo_open=True,
                             doc="c_i of the 'paper' set = paper_scale * the 'crb' set (calibrated)")
+    measurement: str = _f("gaussian", choices=("gaussian", "waveform"),
+                          doc="beta_e[n]: 'gaussian' draw of eq. (9) or 'waveform' echo + matched filter")
+    max_range_m: float = _f(1000.0, lo=0.0, lo_open=True,
+                            doc="waveform: delay window of the matched filter [m]")
+    max_speed_mps: float = _f(50.0, lo=0.0, lo_open=True,
+                              doc="waveform: Doppler window, radial speed [m/s]")
+    gate_sigma: float = _f(3.0, lo=0.0, lo_open=True,
+                           doc="waveform: search gate half-width in predicted std (>= 1 resolution cell)")
+    detection_pfa: float = _f(1e-3, lo=0.0, hi=1.0, lo_open=True,
+                              doc="waveform: false-alarm probability of the peak test (1: report every peak)")
 
 
 @dataclass

@@ -1,0 +1,243 @@
+"""Waveform-level sensing: validation against the Cramer-Rao bounds, and cost per slot.
+
+``--validate``: sweep the MF output SNR (default -30..+30 dB in 5 dB steps) at a fixed
+target of the default scenario's waveform (G_MF = 1e4 samples at B = 20 MHz, 4 x 4
+receive UPA; 250 m, 600 Hz, theta = 40 deg, phi = -20 deg, all off the search grids),
+``--pairs`` antithetic pairs per point (default 250 = 500 trials), in two search modes:
+
+* ``track``: the gate of the slot loop about a prediction 0.1 cell off the truth with a
+  negligible predicted spread, i.e. the floor gate (half a resolution cell per axis);
+* ``acquire``: the whole window (0-1000 m, +-50 m/s, the visible half-space).
+
+For each estimate it prints and writes (``--out``, default docs/results/waveform_crb.md
+and docs/figures/waveform_crb.png/.svg) the empirical variance over the CRB, the bias
+over the standard deviation, the detection rate at P_fa = 1e-3 and the median measured
+SNR.  CRBs: c_tau / SNR, c_nu / SNR (the ``crb`` set), 6 / (pi^2 (M^2 - 1) SNR) per
+direction cosine, var(theta) = var(u) / cos^2 phi, var(sin phi) = var(u) cot^2 phi (the
+horizontal UPA); the Gaussian model's (sin phi) variance cos^2 phi c_phi / SNR is printed
+beside it.
+
+``--bench``: cost of one slot's measurement, waveform vs Gaussian in this process
+(``RadarSensor.measure`` at a representative geometry), and one 92-slot co-simulation
+with ``sensing.measurement = "waveform"`` on tests/data/paper_intercept.tlog (wall time
+against the 92 s it spans).  Ends with one line ``waveform_ms=... gaussian_ms=...
+ratio=... run_s=... realtime_factor=...``.
+
+Run: ``python3 benchmarks/waveform.py --validate [--pairs 250] [--workers 2]`` and
+``python3 benchmarks/waveform.py --bench``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+# one BLAS thread: the spinning OpenBLAS pool costs more than it gives on a shared machine
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from isjc_cosim.isjc.echo import (EchoWaveform, Gate, angle_crb,  # noqa: E402
+                                  direction_cosine_crb, estimation_trials)
+from isjc_cosim.isjc.sensing import GATE_FLOOR_CELLS, SPEED_OF_LIGHT, SensingConstants  # noqa: E402
+from isjc_cosim.scenario import Scenario  # noqa: E402
+
+TARGET = {"tau": 2 * 250.0 / SPEED_OF_LIGHT, "nu": 600.0,
+          "theta": math.radians(40.0), "phi": math.radians(-20.0)}
+KEYS = ("tau", "nu", "ux", "uy", "theta", "sin_phi")
+
+
+def waveform_of(sc: Scenario) -> EchoWaveform:
+    s, se = sc.system, sc.sensing
+    return EchoWaveform(int(round(s.g_mf)), se.bandwidth_hz, s.rx_array,
+                        2 * se.max_range_m / SPEED_OF_LIGHT,
+                        2 * se.fc_hz * se.max_speed_mps / SPEED_OF_LIGHT)
+
+
+def track_gate(wf: EchoWaveform) -> Gate:
+    """The slot loop's floor gate (``GATE_FLOOR_CELLS`` per axis) about a prediction
+    0.1 cell off the truth in every coordinate."""
+    ux = math.cos(TARGET["phi"]) * math.sin(TARGET["theta"])
+    uy = math.cos(TARGET["phi"]) * math.cos(TARGET["theta"])
+    cell = np.array([1.0 / wf.bw, 1.0 / wf.t_cpi, 2.0 / wf.mx, 2.0 / wf.my])
+    return Gate(TARGET["tau"] + 0.1 * cell[0], TARGET["nu"] + 0.1 * cell[1],
+                ux + 0.1 * cell[2], uy - 0.1 * cell[3], *(GATE_FLOOR_CELLS * cell))
+
+
+def crb(sc: Scenario, snr: float) -> dict:
+    c = SensingConstants.named("crb", sc)
+    mx, my = sc.system.rx_array
+    vu = float(direction_cosine_crb(mx, snr))
+    ang = angle_crb(TARGET["theta"], TARGET["phi"], vu)
+    return {"tau": c.c_tau / snr, "nu": c.c_nu / snr, "ux": vu,
+            "uy": float(direction_cosine_crb(my, snr)), "theta": float(ang["theta"]),
+            "sin_phi": float(ang["sin_phi"]),
+            "sin_phi_gauss": math.cos(TARGET["phi"]) ** 2 * c.c_phi / snr}
+
+
+def one_point(args):
+    snr_db, mode, pairs, seed = args
+    sc = Scenario()
+    wf = waveform_of(sc)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, int(round(10 * snr_db) + 1000),
+                                                        0 if mode == "track" else 1]))
+    snr = 10 ** (snr_db / 10)
+    gate = track_gate(wf) if mode == "track" else None
+    t0 = time.perf_counter()
+    e = estimation_trials(wf, snr, pairs, rng, gate=gate, pfa=sc.sensing.detection_pfa,
+                          **TARGET)
+    dt = (time.perf_counter() - t0) / (2 * pairs)
+    b = crb(sc, snr)
+    row = {"snr_db": snr_db, "mode": mode, "trials": 2 * pairs, "s_per_trial": dt,
+           "pd": float(np.mean(e["detected"])),
+           "snr_meas_db": float(10 * np.log10(np.median(e["snr"])))}
+    for k in KEYS:
+        v = float(np.var(e[k], ddof=1))
+        row[f"{k}_ratio"] = v / b[k]
+        row[f"{k}_bias"] = float(np.mean(e[k]) / math.sqrt(v)) if v > 0 else 0.0
+        row[f"{k}_var"] = v
+        row[f"{k}_crb"] = b[k]
+    row["sin_phi_gauss_crb"] = b["sin_phi_gauss"]
+    return row
+
+
+def table(rows) -> str:
+    head = ("| mode | SNR [dB] | trials | P_d | median measured SNR [dB] | "
+            + " | ".join(f"var/CRB {k}" for k in KEYS) + " | "
+            + " | ".join(f"bias/std {k}" for k in ("tau", "nu", "ux", "uy")) + " |")
+    lines = [head, "|" + "---|" * (5 + len(KEYS) + 4)]
+    for r in rows:
+        lines.append(f"| {r['mode']} | {r['snr_db']:+.0f} | {r['trials']} | {r['pd']:.2f} | "
+                     f"{r['snr_meas_db']:.1f} | "
+                     + " | ".join(f"{r[k + '_ratio']:.3g}" for k in KEYS) + " | "
+                     + " | ".join(f"{r[k + '_bias']:+.3f}" for k in ("tau", "nu", "ux", "uy"))
+                     + " |")
+    return "\n".join(lines)
+
+
+def figure(rows, out: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    labels = {"tau": ("delay tau", "s^2"), "nu": ("Doppler nu", "Hz^2"),
+              "ux": ("direction cosine u_x", ""), "uy": ("direction cosine u_y", ""),
+              "theta": ("azimuth theta", "rad^2"), "sin_phi": ("sin(phi)", "")}
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5), sharex=True)
+    for ax, k in zip(axes.ravel(), KEYS):
+        for mode, mk in (("track", "o"), ("acquire", "s")):
+            rr = [r for r in rows if r["mode"] == mode]
+            if not rr:
+                continue
+            x = [r["snr_db"] for r in rr]
+            ax.semilogy(x, [r[f"{k}_var"] for r in rr], mk + "-", ms=4,
+                        label=f"MF, {mode} search")
+        rr = sorted({r["snr_db"]: r for r in rows}.values(), key=lambda r: r["snr_db"])
+        x = [r["snr_db"] for r in rr]
+        ax.semilogy(x, [r[f"{k}_crb"] for r in rr], "k--", label="CRB")
+        if k == "sin_phi":
+            ax.semilogy(x, [r["sin_phi_gauss_crb"] for r in rr], "k:",
+                        label="Gaussian model cos^2(phi) c_phi/SNR")
+        ax.set_title(labels[k][0])
+        ax.set_ylabel(f"variance [{labels[k][1]}]" if labels[k][1] else "variance")
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("MF output SNR, eq. (7) [dB]")
+    axes[0, 0].legend(fontsize=8)
+    axes[1, 2].legend(fontsize=8)
+    fig.suptitle("Matched filter on the waveform-level echo vs the Cramer-Rao bound "
+                 "(G_MF = 1e4, B = 20 MHz, 4x4 UPA)")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out.with_suffix(".png"), dpi=120)
+    fig.savefig(out.with_suffix(".svg"))
+    plt.close(fig)
+
+
+def validate(args) -> None:
+    snrs = [float(v) for v in np.arange(args.snr_min, args.snr_max + 1e-9, args.snr_step)]
+    jobs = [(s, m, args.pairs if m == "track" else args.acquire_pairs, args.seed)
+            for m in ("track", "acquire") for s in snrs]
+    t0 = time.perf_counter()
+    rows = []
+    with ProcessPoolExecutor(max(1, args.workers)) as ex:
+        for r in ex.map(one_point, jobs):
+            rows.append(r)
+            print(table([r]).splitlines()[-1], flush=True)
+    txt = table(rows)
+    print(txt)
+    print(f"# {sum(r['trials'] for r in rows)} trials in {time.perf_counter() - t0:.0f} s")
+    md = Path(args.out_table)
+    md.parent.mkdir(parents=True, exist_ok=True)
+    md.write_text("<!-- written by: python3 benchmarks/waveform.py --validate -->\n" + txt + "\n")
+    figure(rows, Path(args.out_figure))
+
+
+def bench(args) -> None:
+    from isjc_cosim.cosim import read_source, simulate
+    from isjc_cosim.isjc.array import angles, upa_steering
+    from isjc_cosim.isjc.sensing import RadarSensor
+    sc_g = Scenario().replace(**{"sensing.parameter_set": "crb"})
+    sc_w = sc_g.replace(**{"sensing.measurement": "waveform"})
+    x = np.array([120.0, 90.0, 70.0, -15.0, 10.0, 1.0])
+    prior = (x + np.array([3.0, -2.0, 1.0, 1.0, 1.0, 0.0]), np.diag([25.0] * 3 + [4.0] * 3))
+    th, ph, _ = angles(np.asarray(sc_g.geometry.iuav_enu), x[:3])
+    w = upa_steering(th, ph, *sc_g.system.tx_array) / 4.0
+    out = {}
+    for name, sc in (("gaussian", sc_g), ("waveform", sc_w)):
+        sen = RadarSensor(sc)
+        rng = np.random.default_rng(1)
+        n = 2000 if name == "gaussian" else args.reps
+        sen.measure(x, w, rng, prior=prior)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            sen.measure(x, w, rng, prior=prior)
+        out[name] = (time.perf_counter() - t0) / n
+        print(f"{name:9s} measurement: {out[name] * 1e3:8.3f} ms per slot ({n} calls)")
+    ratio = out["waveform"] / out["gaussian"]
+    print(f"ratio waveform / gaussian: {ratio:.0f}")
+    track = read_source(ROOT / "tests/data/paper_intercept.tlog", sc_w)
+    t0 = time.perf_counter()
+    slots, summ = simulate(sc_w, track, n_slots=92)
+    run_s = time.perf_counter() - t0
+    span = 92 * sc_w.system.slot_s
+    print(f"92-slot run with measurement = 'waveform' (crb constants): {run_s:.1f} s for "
+          f"{span:.0f} s of flight: {run_s / span:.2f} x real time")
+    print(f"waveform_ms={out['waveform'] * 1e3:.1f} gaussian_ms={out['gaussian'] * 1e3:.3f} "
+          f"ratio={ratio:.0f} run_s={run_s:.1f} realtime_factor={run_s / span:.2f}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--validate", action="store_true")
+    ap.add_argument("--bench", action="store_true")
+    ap.add_argument("--pairs", type=int, default=250, help="antithetic pairs per point, track")
+    ap.add_argument("--acquire-pairs", type=int, default=100,
+                    help="antithetic pairs per point, acquisition search")
+    ap.add_argument("--snr-min", type=float, default=-30.0)
+    ap.add_argument("--snr-max", type=float, default=30.0)
+    ap.add_argument("--snr-step", type=float, default=5.0)
+    ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--reps", type=int, default=30, help="waveform measurements timed")
+    ap.add_argument("--out-table", default=str(ROOT / "docs/results/waveform_crb.md"))
+    ap.add_argument("--out-figure", default=str(ROOT / "docs/figures/waveform_crb"))
+    args = ap.parse_args(argv)
+    if not (args.validate or args.bench):
+        ap.error("give --validate and/or --bench")
+    if args.validate:
+        validate(args)
+    if args.bench:
+        bench(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
