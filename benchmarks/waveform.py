@@ -196,22 +196,25 @@ def bench(args) -> None:
         rng = np.random.default_rng(1)
         n = 2000 if name == "gaussian" else args.reps
         sen.measure(x, w, rng, prior=prior)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n):
             sen.measure(x, w, rng, prior=prior)
         out[name] = (time.perf_counter() - t0) / n
-        print(f"{name:9s} measurement: {out[name] * 1e3:8.3f} ms per slot ({n} calls)")
+        out[name + "_cpu"] = (time.process_time() - c0) / n
+        print(f"{name:9s} measurement: {out[name] * 1e3:8.3f} ms per slot wall, "
+              f"{out[name + '_cpu'] * 1e3:8.3f} ms CPU ({n} calls)")
     ratio = out["waveform"] / out["gaussian"]
     print(f"ratio waveform / gaussian: {ratio:.0f}")
     track = read_source(ROOT / "tests/data/paper_intercept.tlog", sc_w)
-    t0 = time.perf_counter()
-    slots, summ = simulate(sc_w, track, n_slots=92)
-    run_s = time.perf_counter() - t0
+    t0, c0 = time.perf_counter(), time.process_time()
+    simulate(sc_w, track, n_slots=92)
+    run_s, run_cpu = time.perf_counter() - t0, time.process_time() - c0
     span = 92 * sc_w.system.slot_s
-    print(f"92-slot run with measurement = 'waveform' (crb constants): {run_s:.1f} s for "
-          f"{span:.0f} s of flight: {run_s / span:.2f} x real time")
+    print(f"92-slot run with measurement = 'waveform' (crb constants): {run_s:.1f} s wall "
+          f"({run_cpu:.1f} s CPU) for {span:.0f} s of flight: {run_s / span:.2f} x real time")
     print(f"waveform_ms={out['waveform'] * 1e3:.1f} gaussian_ms={out['gaussian'] * 1e3:.3f} "
-          f"ratio={ratio:.0f} run_s={run_s:.1f} realtime_factor={run_s / span:.2f}")
+          f"ratio={ratio:.0f} cpu_ratio={out['waveform_cpu'] / out['gaussian_cpu']:.0f} "
+          f"run_s={run_s:.1f} run_cpu_s={run_cpu:.1f} realtime_factor={run_s / span:.2f}")
 
 
 def main(argv=None) -> int:

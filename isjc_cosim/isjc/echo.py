@@ -24,7 +24,8 @@ conj(x(k/B - tau)), u = (u_x, u_y) the direction cosines of the horizontal UPA
 2. beam scan by a zero-padded 2-D spatial FFT (grid 2/(ANGLE_OVERSAMPLE M) in u), the
    visible region u_x^2 + u_y^2 <= 1 and the gate only;
 3. parabolic interpolation on the grid, then Newton ascent of the exact |chi|^2 in the
-   continuous (tau, nu, u_x, u_y) with analytic derivatives (sub-bin accuracy).
+   continuous (tau, nu, u_x, u_y) with analytic derivatives (sub-bin accuracy), kept in
+   the gate: the estimate is the MF maximum over the gate (the search region).
 
 SNR from the peak: |chi|^2 / (sigma_hat^2 M_r E) - 1, sigma_hat^2 the mean power of the
 received samples (the echo is ~50 dB below the noise per sample), E = sum |x|^2 of the
@@ -185,6 +186,20 @@ class EchoWaveform:
         vis = (self.ux_grid[:, None] ** 2 + self.uy_grid[None, :] ** 2) <= 1.0
         return m_tau, m_nu, m_ux, m_uy, vis
 
+    def _box(self, gate: Gate):
+        """The gate as a box in p = (tau B, nu T, u_x, u_y), within the search window."""
+        lo = np.array([0.0, self.nu_grid[0] * self.t_cpi, -1.0, -1.0])
+        hi = np.array([float(self.max_lag), self.nu_grid[-1] * self.t_cpi, 1.0, 1.0])
+        c = np.array([gate.tau * self.bw, gate.nu * self.t_cpi, gate.ux, gate.uy])
+        for i, (h, unit) in enumerate(((gate.h_tau, self.bw), (gate.h_nu, self.t_cpi),
+                                       (gate.h_ux, 1.0), (gate.h_uy, 1.0))):
+            if h is not None:
+                lo[i] = max(lo[i], c[i] - h * unit)
+                hi[i] = min(hi[i], c[i] + h * unit)
+                if lo[i] > hi[i]:
+                    lo[i] = hi[i] = min(max(c[i], lo[i]), hi[i])
+        return lo, hi
+
     def n_cells(self, gate: Gate) -> int:
         """Grid cells (Doppler x beams x lags) the gate searches: the detection test's
         union bound, P_fa <= n_cells exp(-threshold)."""
@@ -246,10 +261,11 @@ class EchoWaveform:
                        [C[2, 2], C[2, 1], C[4, 0], C[5, 0]]])
         return chi, d1, d2, float(np.sum(np.abs(g0) ** 2))
 
-    def refine(self, r, spec, p0, step_max, noise: float):
+    def refine(self, r, spec, p0, step_max, noise: float, lo=None, hi=None):
         """Newton ascent of |chi(p)|^2 from p0, safeguarded (ascent direction from the
         Hessian's absolute eigenvalues, a step cap, halving until |chi|^2 grows).
 
+        The search stays in the box [lo, hi] (the gate): each step is projected on it.
         Stops when every step is below NEWTON_TOL of the Cramer-Rao standard deviation
         at the current peak SNR (``noise`` = sigma^2 M_r).  Returns p, |chi(p)|^2 and
         E = sum |x(k/B - tau)|^2 at p."""
@@ -268,6 +284,8 @@ class EchoWaveform:
             scale = np.max(np.abs(step) / step_max)
             if scale > 1.0:
                 step /= scale
+            if lo is not None:
+                step = np.clip(p + step, lo, hi) - p
             for _ in range(6):
                 new = self._terms(r, spec, p + step)
                 if abs(new[0]) >= abs(chi):
@@ -313,8 +331,9 @@ class EchoWaveform:
         p0 = np.array([tau0 * self.bw, nu0 * self.t_cpi, ux0, uy0])
         step_max = np.array([0.5, 0.5, 1.0 / self.mx, 1.0 / self.my])
         sigma2_hat = float(np.mean(r.real ** 2 + r.imag ** 2))
-        p, fpk, energy = self.refine(np.vstack([r.real, r.imag]), spec, p0, step_max,
-                                     sigma2_hat * self.m_r)
+        lo, hi = self._box(gate)
+        p, fpk, energy = self.refine(np.vstack([r.real, r.imag]), spec, np.clip(p0, lo, hi),
+                                     step_max, sigma2_hat * self.m_r, lo, hi)
         peak = fpk / (sigma2_hat * self.m_r * energy)
         # detection on the grid peak (normalised like ``peak``): a union bound over the
         # cells searched keeps the false-alarm probability below pfa
