@@ -23,8 +23,11 @@ with ``sensing.measurement = "waveform"`` on tests/data/paper_intercept.tlog (wa
 against the 92 s it spans).  Ends with one line ``waveform_ms=... gaussian_ms=...
 ratio=... run_s=... realtime_factor=...``.
 
-Run: ``python3 benchmarks/waveform.py --validate [--pairs 250] [--workers 2]`` and
-``python3 benchmarks/waveform.py --bench``.
+``--compare RUN_DIR...``: tracking RMSE and ANEES (all slots and within 400 m), slots with
+an EKF update and the median sensing SNR of finished ``isjc-cosim run`` folders.
+
+Run: ``python3 benchmarks/waveform.py --validate [--pairs 250] [--workers 2]``,
+``python3 benchmarks/waveform.py --bench`` and ``... --compare out/w1 out/g1``.
 """
 
 from __future__ import annotations
@@ -162,13 +165,17 @@ def figure(rows, out: Path) -> None:
 
 
 def validate(args) -> None:
-    snrs = [float(v) for v in np.arange(args.snr_min, args.snr_max + 1e-9, args.snr_step)]
+    snrs = ([float(v) for v in args.snr_list.split(",")] if args.snr_list else
+            [float(v) for v in np.arange(args.snr_min, args.snr_max + 1e-9, args.snr_step)])
     jobs = [(s, m, args.pairs if m == "track" else args.acquire_pairs, args.seed)
             for m in ("track", "acquire") for s in snrs]
+    order = sorted(range(len(jobs)), key=lambda i: -jobs[i][2])
     t0 = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(max(1, args.workers)) as ex:
-        for r in ex.map(one_point, jobs):
+        futs = {i: ex.submit(one_point, jobs[i]) for i in order}
+        for i in range(len(jobs)):
+            r = futs[i].result()
             rows.append(r)
             print(table([r]).splitlines()[-1], flush=True)
     txt = table(rows)
@@ -217,24 +224,52 @@ def bench(args) -> None:
           f"run_s={run_s:.1f} run_cpu_s={run_cpu:.1f} realtime_factor={run_s / span:.2f}")
 
 
+def compare(dirs) -> None:
+    """Tracking RMSE, ANEES and the share of slots with an EKF update, per run folder."""
+    import json
+
+    import pandas as pd
+    print("| run | plan | slots | pos RMSE [m] | vel RMSE [m/s] | ANEES | pos RMSE <= 400 m [m] "
+          "| ANEES <= 400 m | slots updated | median SNR [dB] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for d in dirs:
+        d = Path(d)
+        summ = json.loads((d / "summary.json").read_text())
+        sl = pd.read_parquet(d / "slots.parquet")
+        rng = np.sqrt(sl.true_x ** 2 + sl.true_y ** 2 + (sl.true_z - 100.0) ** 2)
+        near = sl[rng <= 400.0]
+        pos_err = (sl.est_x - sl.true_x) ** 2 + (sl.est_y - sl.true_y) ** 2 \
+            + (sl.est_z - sl.true_z) ** 2
+        near_rmse = math.sqrt(float(pos_err[rng <= 400.0].mean())) if len(near) else math.nan
+        print(f"| {d.name} | {sl.flightplan.iloc[0]} | {len(sl)} | {summ['pos_rmse_m']:.3g} | "
+              f"{summ['vel_rmse_mps']:.3g} | {summ['anees']:.3g} | {near_rmse:.3g} | "
+              f"{float(near.nees.mean()):.3g} | {int(sl.nis.notna().sum())} | "
+              f"{float(np.median(sl.sensing_snr_db)):.1f} |")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--validate", action="store_true")
     ap.add_argument("--bench", action="store_true")
+    ap.add_argument("--compare", nargs="+", metavar="RUN_DIR",
+                    help="tabulate tracking error of finished runs (isjc-cosim run --out)")
     ap.add_argument("--pairs", type=int, default=250, help="antithetic pairs per point, track")
     ap.add_argument("--acquire-pairs", type=int, default=100,
                     help="antithetic pairs per point, acquisition search")
     ap.add_argument("--snr-min", type=float, default=-30.0)
     ap.add_argument("--snr-max", type=float, default=30.0)
     ap.add_argument("--snr-step", type=float, default=5.0)
+    ap.add_argument("--snr-list", default=None, help="comma-separated SNRs [dB] instead of the range")
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--reps", type=int, default=30, help="waveform measurements timed")
     ap.add_argument("--out-table", default=str(ROOT / "docs/results/waveform_crb.md"))
     ap.add_argument("--out-figure", default=str(ROOT / "docs/figures/waveform_crb"))
     args = ap.parse_args(argv)
-    if not (args.validate or args.bench):
-        ap.error("give --validate and/or --bench")
+    if not (args.validate or args.bench or args.compare):
+        ap.error("give --validate, --bench or --compare")
+    if args.compare:
+        compare(args.compare)
     if args.validate:
         validate(args)
     if args.bench:
