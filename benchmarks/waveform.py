@@ -167,8 +167,11 @@ def figure(rows, out: Path) -> None:
 def validate(args) -> None:
     snrs = ([float(v) for v in args.snr_list.split(",")] if args.snr_list else
             [float(v) for v in np.arange(args.snr_min, args.snr_max + 1e-9, args.snr_step)])
-    jobs = [(s, m, args.pairs if m == "track" else args.acquire_pairs, args.seed)
-            for m in ("track", "acquire") for s in snrs]
+    def pairs(s, m):
+        if m == "acquire":
+            return args.acquire_pairs
+        return args.pairs if s >= args.low_below else args.low_pairs
+    jobs = [(s, m, pairs(s, m), args.seed) for m in ("track", "acquire") for s in snrs]
     order = sorted(range(len(jobs)), key=lambda i: -jobs[i][2])
     t0 = time.perf_counter()
     rows = []
@@ -254,6 +257,9 @@ def main(argv=None) -> int:
     ap.add_argument("--compare", nargs="+", metavar="RUN_DIR",
                     help="tabulate tracking error of finished runs (isjc-cosim run --out)")
     ap.add_argument("--pairs", type=int, default=250, help="antithetic pairs per point, track")
+    ap.add_argument("--low-pairs", type=int, default=250,
+                    help="antithetic pairs per track point below --low-below dB")
+    ap.add_argument("--low-below", type=float, default=-math.inf)
     ap.add_argument("--acquire-pairs", type=int, default=100,
                     help="antithetic pairs per point, acquisition search")
     ap.add_argument("--snr-min", type=float, default=-30.0)
