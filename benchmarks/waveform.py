@@ -186,7 +186,8 @@ def validate(args) -> None:
     print(f"# {sum(r['trials'] for r in rows)} trials in {time.perf_counter() - t0:.0f} s")
     md = Path(args.out_table)
     md.parent.mkdir(parents=True, exist_ok=True)
-    md.write_text("<!-- written by: python3 benchmarks/waveform.py --validate -->\n" + txt + "\n")
+    md.write_text(f"<!-- written by: python3 benchmarks/waveform.py {' '.join(sys.argv[1:])} -->\n"
+                  + txt + "\n")
     figure(rows, Path(args.out_figure))
 
 
@@ -265,7 +266,8 @@ def main(argv=None) -> int:
     ap.add_argument("--snr-min", type=float, default=-30.0)
     ap.add_argument("--snr-max", type=float, default=30.0)
     ap.add_argument("--snr-step", type=float, default=5.0)
-    ap.add_argument("--snr-list", default=None, help="comma-separated SNRs [dB] instead of the range")
+    ap.add_argument("--snr-list", default=None,
+                    help="comma-separated SNRs [dB] instead of the range")
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--reps", type=int, default=30, help="waveform measurements timed")

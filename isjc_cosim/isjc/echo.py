@@ -176,8 +176,10 @@ class EchoWaveform:
             np.abs(lags - gate.tau) <= gate.h_tau
         m_nu = np.ones(self.nu_grid.size, bool) if gate.h_nu is None else \
             np.abs(self.nu_grid - gate.nu) <= gate.h_nu
-        m_ux = np.ones(self.kx, bool) if gate.h_ux is None else np.abs(self.ux_grid - gate.ux) <= gate.h_ux
-        m_uy = np.ones(self.ky, bool) if gate.h_uy is None else np.abs(self.uy_grid - gate.uy) <= gate.h_uy
+        m_ux = np.ones(self.kx, bool) if gate.h_ux is None else \
+            np.abs(self.ux_grid - gate.ux) <= gate.h_ux
+        m_uy = np.ones(self.ky, bool) if gate.h_uy is None else \
+            np.abs(self.uy_grid - gate.uy) <= gate.h_uy
         # never an empty gate: keep the cell nearest to its centre
         for m, grid, c in ((m_tau, lags, gate.tau), (m_nu, self.nu_grid, gate.nu),
                            (m_ux, self.ux_grid, gate.ux), (m_uy, self.uy_grid, gate.uy)):

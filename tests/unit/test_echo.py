@@ -1,6 +1,6 @@
 """Waveform-level echo (eq. 5) and matched filter against the Cramer-Rao bounds.
 
-Tolerances fixed before measuring (the issue's): at MF output SNR >= 10 dB the empirical
+Tolerances fixed before measuring (the requirement): at MF output SNR >= 10 dB the empirical
 variance of tau, nu, u_x and u_y lies within a factor 1.5 of its CRB, and the bias is
 below 10 % of the standard deviation; 200 trials per SNR (100 antithetic pairs, fixed
 seed), the slot loop's tracking gate, the default scenario's waveform (G_MF = 1e4 at
@@ -87,7 +87,7 @@ def test_unit_power_an_and_flat_spectrum():
 def test_matched_filter_attains_crb_above_10_db(snr_db):
     """var / CRB in [1/1.5, 1.5] and |bias| < 0.1 std for tau, nu, u_x, u_y.
 
-    At 10 dB the issue's tolerance is not met (the estimator is in its threshold region:
+    At 10 dB the required tolerance is not met (the estimator is in its threshold region:
     noise peaks at the edge of the mainlobe); the case is kept, slow and expected to
     fail, so that the departure stays visible."""
     wf = _waveform()
@@ -133,7 +133,8 @@ def test_waveform_sensor_measures_truth_and_eq7_snr():
     std = sen.consts.std_at(snr_true, sc.sensing.fc_hz)
     assert abs(b1[0] - g[0]) * SPEED_OF_LIGHT / 2 < 5 * std["range_m"]
     assert abs(b1[1] - g[1]) < 5 * math.sqrt(sen.consts.c_nu / snr_true)
-    assert abs(math.atan2(b1[2], b1[3]) - math.atan2(g[2], g[3])) < 5 * std["theta_rad"] / math.cos(ph)
+    d_theta = abs(math.atan2(b1[2], b1[3]) - math.atan2(g[2], g[3]))
+    assert d_theta < 5 * std["theta_rad"] / math.cos(ph)
     assert b1[2] ** 2 + b1[3] ** 2 == pytest.approx(1.0)
     assert np.sign(b1[4]) == np.sign(g[4]) or b1[4] == 0.0
     assert abs(10 * math.log10(s1 / snr_true)) < 1.5
