@@ -96,7 +96,8 @@ def slot_times(track, slot_s: float, n_slots: int | None) -> np.ndarray:
 
 def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str = "",
              progress: bool = False, realtime: bool = False,
-             on_slot: Callable[[int, dict], None] | None = None) -> tuple[pd.DataFrame, dict]:
+             on_slot: Callable[[int, dict], None] | None = None,
+             allocator=None) -> tuple[pd.DataFrame, dict]:
     """Run the slot loop on a MAVLink truth track; return (slots table, summary).
 
     Parameters
@@ -114,9 +115,14 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
         Pace slots to the wall clock (live mode); default lockstep.
     on_slot : callable, optional
         Called with (n, row) after each slot.
+    allocator : Allocator, optional
+        ``allocate(problem, rng) -> Allocation`` (:mod:`isjc_cosim.isjc.interfaces`);
+        default the built-in :class:`~isjc_cosim.isjc.allocation.allocator.SlotAllocator`
+        of the scenario's ``[allocation]`` section (deadline on the wall clock when
+        ``realtime``, on its deterministic work budget otherwise).
     """
     from .isjc.allocation.problem import SlotProblem
-    from .isjc.allocation.scheduling import allocate
+    from .isjc.allocation.allocator import SlotAllocator
     from .isjc.allocation.scoring import score
     from .isjc.array import angles, upa_steering
     from .isjc.channel import channel_vector
@@ -134,6 +140,8 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
     tracker = EUAVTracker(sc, consts, rng=_rng(sc.seed, _STREAM_TRACKER))
     rng_cue, rng_radar, rng_alloc = (_rng(sc.seed, k) for k in
                                      (_STREAM_CUE, _STREAM_RADAR, _STREAM_ALLOC))
+    if allocator is None:
+        allocator = SlotAllocator.from_scenario(sc, realtime=realtime)
     rows, leaking = [], []
     pacer = _Pacer(s.slot_s, realtime)
     bar = None
@@ -172,8 +180,7 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                     p_max=s.p_max_w, r_min=s.r_min, r_leakage=s.r_leakage,
                     sigma_k2=s.sigma_k2_w, sigma_e2=s.sigma_e2_w, m_e=s.m_e,
                     mse_max=al.mse_max, meta={"slot": n, "scheme": al.scheme})
-                alloc = allocate(problem, scheme=al.scheme, solver=al.solver, method="fast",
-                                 rng=rng_alloc)
+                alloc = allocator.allocate(problem, rng_alloc)
                 sched = tuple(int(k) for k in alloc.scheduled)
                 status, solve_s = str(alloc.status), float(alloc.solve_s)
                 pred_mse = float(alloc.pred_mse)
@@ -366,7 +373,7 @@ def format_summary(summary: dict, out: Path) -> str:
         f"  tracking RMSE              position {s['pos_rmse_m']:.2f} m   velocity "
         f"{s['vel_rmse_mps']:.2f} m/s   ANEES {s['anees']:.2f}",
         f"  allocation time per slot   median {s['median_solve_s'] * 1e3:.1f} ms   "
-        f"p95 {s['p95_solve_s'] * 1e3:.1f} ms",
+        f"p95 {s['p95_solve_s'] * 1e3:.1f} ms   deadline misses {s['deadline_misses']}",
         f"  wrote {out}/slots.parquet, summary.json, telemetry.tlog, figures/",
     ])
 

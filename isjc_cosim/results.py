@@ -47,10 +47,11 @@ SLOT_COLUMNS: tuple[str, ...] = (
 SUMMARY_KEYS: tuple[str, ...] = (
     "scheme", "mse_max", "slots", "avg_scheduled", "avg_secure_true", "secrecy_outage_rate",
     "pos_rmse_m", "vel_rmse_mps", "anees", "median_solve_s", "p95_solve_s", "wall_s",
+    "deadline_misses",
 )
 
 #: Allowed values of the ``status`` column.
-STATUSES: tuple[str, ...] = ("optimal", "an_only", "solver_failed")
+STATUSES: tuple[str, ...] = ("optimal", "an_only", "solver_failed", "deadline")
 
 _STR_COLS = ("scheme", "flightplan", "scheduled", "status")
 _INT_COLS = ("seed", "slot", "n_scheduled", "n_secure_true")
@@ -125,7 +126,8 @@ def summarise(slots: pd.DataFrame, *, n_leaking: Iterable[int] | None = None,
     -----
     ``pos_rmse_m`` / ``vel_rmse_mps`` are sqrt(mean_n ||q_hat[n] - q[n]||^2) over slots
     (posterior estimates); solve-time statistics are over slots that ran the allocator
-    (``solve_s`` finite, i.e. all but the initialisation slot).
+    (``solve_s`` finite, i.e. all but the initialisation slot).  ``deadline_misses``
+    counts the slots whose allocation the deadline cut (status ``deadline``).
     """
     n_sched = slots["n_scheduled"].to_numpy(dtype=float)
     total = float(n_sched.sum())
@@ -151,6 +153,7 @@ def summarise(slots: pd.DataFrame, *, n_leaking: Iterable[int] | None = None,
         "median_solve_s": float(np.median(solve)) if solve.size else float("nan"),
         "p95_solve_s": float(np.percentile(solve, 95)) if solve.size else float("nan"),
         "wall_s": float(wall_s),
+        "deadline_misses": int((slots["status"] == "deadline").sum()) if len(slots) else 0,
     }
     assert tuple(out) == SUMMARY_KEYS
     return out

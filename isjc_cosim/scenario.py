@@ -140,6 +140,10 @@ class AllocationParams:
     mse_max: float = _f(14.0, lo=0.0, lo_open=True, doc="MSE_max of C4")
     scheme: str = _f("isjc", choices=("isjc", "separate"), doc="proposed ISJC or separate-sensing baseline")
     solver: str = _f("clarabel", choices=("clarabel", "scs"), doc="conic solver")
+    deadline_s: float = _f(0.0, lo=0.0, doc="allocation deadline per slot [s]; 0: system.slot_s - deadline_margin_s")
+    deadline_margin_s: float = _f(0.2, lo=0.0, doc="slot time kept for sensing, tracker update and scoring [s]")
+    lockstep_iter_s: float = _f(0.03, lo=0.0, lo_open=True, doc="lockstep deadline: calibrated seconds per robust Clarabel iteration")
+    warm_start: bool = _f(True, doc="start each slot's de-selection at the previous slot's scheduled count")
 
 
 @dataclass

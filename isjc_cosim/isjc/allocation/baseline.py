@@ -68,8 +68,10 @@ def communication_problem(problem: SlotProblem, rho: float) -> SlotProblem:
 
 def allocate_separate(problem: SlotProblem, *, solver: str = "clarabel", method: str = "fast",
                       search: str = "linear", rng: np.random.Generator | None = None,
-                      feasibility=None) -> Allocation:
-    """Baseline allocation of one slot (module docstring)."""
+                      feasibility=None, start_size: int | None = None,
+                      deadline=None) -> Allocation:
+    """Baseline allocation of one slot (module docstring); ``start_size`` and
+    ``deadline`` as in :func:`scheduling.schedule`, for the communication sub-slot."""
     rho = sensing_share(problem)
     w_s = probe_beam(problem)
     kappa = probe_snr(problem)
@@ -81,7 +83,8 @@ def allocate_separate(problem: SlotProblem, *, solver: str = "clarabel", method:
         rho_used = rho
     else:
         a = schedule(communication_problem(problem, rho), solver=solver, method=method,
-                     search=search, rng=rng, feasibility=feasibility)
+                     search=search, rng=rng, feasibility=feasibility,
+                     start_size=start_size, deadline=deadline)
         rho_used = rho
     snr = rho_used * kappa
     a.scheme = "separate"

@@ -46,6 +46,7 @@ much smaller conic programme fed directly to Clarabel (or SCS):
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -537,16 +538,48 @@ FEASIBILITY_MAX_ITER = 20
 
 
 def _run_clarabel(cd: ConicData, settings: dict | None, certify=None, stop=_early_stop,
-                  resolve: bool = True):
+                  resolve: bool = True, deadline=None):
     """Solve with Clarabel.  ``certify(z) -> bool`` enables an early infeasibility stop:
     when the callback ``stop(info)`` fires and ``certify`` proves infeasibility the verdict
     is "infeasible" (status ``DualCertificate``); otherwise the problem is solved again to
-    the end (``resolve``) or returned as "unknown"."""
+    the end (``resolve``) or returned as "unknown".
+
+    ``deadline`` (:class:`~.deadline.Deadline`): the solve gets the time and iterations
+    left and is charged for those it used; a solve it cuts has the verdict "deadline"."""
+    import clarabel
+
+    from .deadline import NOMINAL_ITER_WEIGHT
+
+    weight = 1.0 if cd.n_lam else NOMINAL_ITER_WEIGHT
+    conf = {**CLARABEL_SETTINGS, **(settings or {})}
+    own_max = int(conf.get("max_iter", 200))
+    if deadline is not None:
+        if deadline.expired():
+            return None, "Deadline", "deadline", 0
+        lim = deadline.clarabel_limits(weight)
+        if "max_iter" in lim:
+            conf["max_iter"] = min(own_max, lim["max_iter"])
+        if "time_limit" in lim:
+            conf["time_limit"] = min(float(conf.get("time_limit", math.inf)), lim["time_limit"])
+    x, status, verdict, iters = _run_clarabel_conf(cd, conf, certify, stop, resolve,
+                                                   limited=deadline is not None)
+    if deadline is not None:
+        deadline.charge(iters, weight)
+        if status == "MaxTime" or (status == "MaxIterations" and conf["max_iter"] < own_max):
+            deadline.hit = True
+            return None, "Deadline", "deadline", iters
+    return x, status, verdict, iters
+
+
+def _run_clarabel_conf(cd: ConicData, conf: dict, certify, stop, resolve: bool,
+                       limited: bool = False):
+    """:func:`_run_clarabel` on merged settings; ``limited``: the re-solve after an
+    unproven early stop gets only the time and iterations the first run left."""
     import clarabel
 
     st = clarabel.DefaultSettings()
     st.verbose = False
-    for k, v in {**CLARABEL_SETTINGS, **(settings or {})}.items():
+    for k, v in conf.items():
         setattr(st, k, v)
     cones = [clarabel.NonnegativeConeT(cd.n_lin)] + [clarabel.PSDTriangleConeT(n)
                                                        for n in cd.psd_dims]
@@ -563,6 +596,9 @@ def _run_clarabel(cd: ConicData, settings: dict | None, certify=None, stop=_earl
             if not resolve:
                 return None, "CallbackTerminated", "unknown", sol.iterations
             extra = sol.iterations                # not proven: solve to the end
+            if limited:                           # within what is left of a deadline
+                st.time_limit = max(st.time_limit - sol.solve_time, 1e-3)
+                st.max_iter = max(st.max_iter - extra, 0)
             sol = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st).solve()
     except BaseException as exc:  # noqa: B036 -- a Rust panic derives from BaseException
         from .reference import is_solver_panic
@@ -631,19 +667,23 @@ def _result_from_x(problem: SlotProblem, users, cd: ConicData, x: np.ndarray, st
                              n_solves=info["n_solves"], info=info)
 
 
-def _solve_margin(problem, cd: ConicData, solver, settings, margin_tol, early_stop):
+def _solve_margin(problem, cd: ConicData, solver, settings, margin_tol, early_stop,
+                  deadline=None):
     """The margin form on ``cd``: (x or None, status, verdict, iterations).
 
     verdict "feasible" (t* >= -margin_tol), "infeasible" (t* < -margin_tol, or proven by
-    the weak-duality certificate at an early stop) or "failed".
+    the weak-duality certificate at an early stop), "deadline" (cut, undecided) or "failed".
     """
     if solver == "clarabel":
         def certify(z):
             return margin_dual_bound(cd, z, problem, t_floor=-margin_tol) > margin_tol
-        x, status, verdict, iters = _run_clarabel(cd, settings, certify if early_stop else None)
+        x, status, verdict, iters = _run_clarabel(cd, settings, certify if early_stop else None,
+                                                  deadline=deadline)
     else:
         x, status, verdict, iters = _run_scs(cd, settings)
-    if verdict == "feasible":
+    if verdict == "deadline":
+        pass
+    elif verdict == "feasible":
         verdict = "feasible" if float(x[cd.margin_index]) >= -margin_tol else "infeasible"
     elif verdict == "inaccurate":
         verdict = "failed"        # measured: inaccurate SCS margins can have the wrong sign
@@ -656,7 +696,7 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
                            objective: str | None = None, settings: dict | None = None,
                            precheck: bool = True, field: str = "auto",
                            margin_tol: float = 1e-9, early_stop: bool = True,
-                           screen: bool = True) -> FeasibilityResult:
+                           screen: bool = True, deadline=None) -> FeasibilityResult:
     """Exact fixed-user-set feasibility of (17) on the span-reduced conic model.
 
     The default pipeline (``objective=None``, Clarabel), each step exact:
@@ -690,6 +730,9 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
         certificate t* < -margin_tol (:func:`margin_dual_bound`; status
         ``DualCertificate``); if the certificate fails the problem is solved to the end.
     screen : run step 2 (margin and default pipeline, Clarabel only).
+    deadline : :class:`~.deadline.Deadline`, optional (Clarabel only).  Each solve gets
+        the time and iterations left; when one is cut the result has ``deadline_hit``
+        (``feasible`` False but the set undecided: never read as infeasible).
 
     Returns
     -------
@@ -713,7 +756,8 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
         info["stage"] = stage
         return FeasibilityResult(users=users, feasible=False, status=status,
                                  solve_s=time.perf_counter() - t0, n_solves=info["n_solves"],
-                                 info=info, solver_failed=failed)
+                                 info=info, solver_failed=failed,
+                                 deadline_hit=status == "Deadline")
 
     if precheck:
         why = quick_infeasible(problem, users, tau=tau)
@@ -729,9 +773,11 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
         cdn = build_conic(problem, users, solver=solver, objective="margin", tau=tau,
                           field=field, robust=np.zeros(len(users), bool))
         x, status, verdict, iters = _solve_margin(problem, cdn, solver, settings,
-                                                  margin_tol, early_stop)
+                                                  margin_tol, early_stop, deadline)
         info["iterations"] += iters
         info["n_solves"] += 1
+        if verdict == "deadline":
+            return infeasible(status, "screen")
         if verdict == "infeasible":
             info["nominal_margin"] = None if x is None else float(x[cdn.margin_index])
             return infeasible("nominal_" + status, "screen")
@@ -743,9 +789,11 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
             return early_stop and feasibility_dual_bound(cd, z, problem) > 1e-12
         x, status, verdict, iters = _run_clarabel(
             cd, {**(settings or {}), "max_iter": FEASIBILITY_MAX_ITER}, certify_f,
-            stop=_FeasibilityStop(), resolve=False)
+            stop=_FeasibilityStop(), resolve=False, deadline=deadline)
         info["iterations"] += iters
         info["n_solves"] += 1
+        if verdict == "deadline":
+            return infeasible(status, "feasibility")
         if verdict == "feasible" and status == "Solved":
             info.update(stage="feasibility", solver_s=time.perf_counter() - t1)
             return _result_from_x(problem, users, cd, x, status, t0, info)
@@ -756,14 +804,21 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
     info.update(r=cd.r, field=cd.field)
     if cd.margin_index is not None:
         x, status, verdict, iters = _solve_margin(problem, cd, solver, settings,
-                                                  margin_tol, early_stop)
+                                                  margin_tol, early_stop, deadline)
+        if verdict == "deadline":
+            info["iterations"] += iters
+            info["n_solves"] += 1
+            return infeasible(status, objective)
         if x is not None and verdict != "failed":
             info["margin"] = float(x[cd.margin_index])
         if status == "DualCertificate":
             info["certified_infeasible"] = True
     else:
-        x, status, verdict, iters = (_run_clarabel(cd, settings) if solver == "clarabel"
-                                     else _run_scs(cd, settings))
+        x, status, verdict, iters = (_run_clarabel(cd, settings, deadline=deadline)
+                                     if solver == "clarabel" else _run_scs(cd, settings))
+        if verdict == "deadline":
+            info["n_solves"] += 1
+            return infeasible(status, objective)
         if verdict in ("unknown", "inaccurate"):
             verdict = "failed"
     info["iterations"] += iters

@@ -97,3 +97,5 @@ class FeasibilityResult:
     # ``w_e`` are None on a feasible result the scheduler recovers them from W_users /
     # W_e with recovery.recover_beamformers.
     solver_failed: bool = False
+    # True when an allocation deadline cut the solve: the set is undecided, not infeasible
+    deadline_hit: bool = False

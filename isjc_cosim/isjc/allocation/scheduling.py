@@ -10,7 +10,9 @@ A feasible SDR solution is turned into beamformers (:mod:`recovery`) and checked
 numpy (:mod:`verify`); one that fails the check is not used: the failure is recorded
 and the search goes on as if that set were infeasible (de-selecting more users).
 Solver failures (exceptions, inaccurate statuses) end the search: the slot falls back
-to AN only with status ``solver_failed``.
+to AN only with status ``solver_failed``.  An allocation deadline (:mod:`deadline`)
+makes the search anytime: when it comes, the slot keeps the largest set already
+verified feasible, or AN only, with status ``deadline``.
 
 The feasibility routine is pluggable: ``method="fast"`` is issue 7's
 ``fast.solve_feasibility_fast``, ``method="reference"`` the cvxpy model of
@@ -43,7 +45,7 @@ class Allocation:
     scheduled: tuple[int, ...]
     w_users: np.ndarray             # (K, Nt), zero rows for unscheduled users
     w_e: np.ndarray                 # (Nt,)
-    status: str                     # "optimal" | "an_only" | "solver_failed"
+    status: str                     # "optimal" | "an_only" | "solver_failed" | "deadline"
     pred_mse: float                 # Tr(C_hat) with the SNR delivered by w_e (baseline: rho * probe)
     p_info_w: float
     p_an_w: float
@@ -94,6 +96,15 @@ def _feasibility_fn(method: str, feasibility: Callable | None) -> Callable:
                      key="allocation.method")
 
 
+def _accepts_deadline(fn: Callable) -> bool:
+    """Whether a feasibility routine takes ``deadline=`` (cut inside its solves)."""
+    import inspect
+    try:
+        return "deadline" in inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return False
+
+
 def an_only(problem: SlotProblem, status: str = "an_only", **kw) -> Allocation:
     """The MRT AN-only allocation (no user scheduled)."""
     w_e = mrt_an(problem)
@@ -106,7 +117,8 @@ def an_only(problem: SlotProblem, status: str = "an_only", **kw) -> Allocation:
 
 def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "fast",
              search: str = "linear", rng: np.random.Generator | None = None,
-             feasibility: Callable | None = None, start_size: int | None = None) -> Allocation:
+             feasibility: Callable | None = None, start_size: int | None = None,
+             deadline=None) -> Allocation:
     """The ISJC allocation of one slot: correlation scheduling over (17) (module docstring).
 
     ``search="bisect"`` bisects over the fixed de-selection order (feasibility only
@@ -121,6 +133,13 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
     set the plain search from all users returns (the largest feasible prefix removal);
     only a verification failure or solver failure on a set the plain search would not
     have tried can make them differ.  ``None`` (default) or ``>= K``: start from all users.
+
+    ``deadline`` (:class:`~.deadline.Deadline`) makes the search anytime: no set is
+    started once it has expired, and a feasibility routine that accepts ``deadline=``
+    (the fast path) is cut inside the solve.  A cut search returns the largest set it
+    has already verified feasible (in the warm start's growing phase: the last set
+    verified; otherwise none, i.e. AN only), with status ``deadline``; a set whose solve
+    was cut is never taken as feasible nor as infeasible.
     """
     if search not in SEARCHES:
         raise InputError(f"unknown search {search!r} (expected one of {SEARCHES})")
@@ -133,15 +152,25 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
     failures: list[str] = []
     tried: dict[int, tuple[bool, object]] = {}
     failed_solver: list[FeasibilityResult] = []
+    cut: list[int] = []                     # sets left undecided by the deadline
+    feas_kw = {}
+    if deadline is not None and _accepts_deadline(feas):
+        feas_kw["deadline"] = deadline
 
     def attempt(j: int):
         """(ok, payload) for the set order[j:]: payload = (result, recovered) when ok."""
         nonlocal n_solves
         if j in tried:
             return tried[j]
+        if deadline is not None and deadline.expired():
+            cut.append(j)
+            return False, None
         users = tuple(sorted(order[j:]))
-        res: FeasibilityResult = feas(problem, users, solver=solver)
+        res: FeasibilityResult = feas(problem, users, solver=solver, **feas_kw)
         n_solves += int(res.n_solves)
+        if getattr(res, "deadline_hit", False):
+            cut.append(j)
+            return False, None
         if res.solver_failed:
             failed_solver.append(res)
             tried[j] = (False, None)
@@ -174,7 +203,7 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
         """The paper's de-selection: order[j:] for j = j_start, j_start + 1, ..."""
         for j in range(j_start, K):
             ok, payload = attempt(j)
-            if failed_solver:
+            if failed_solver or cut:
                 return None
             if ok:
                 return payload
@@ -191,7 +220,7 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
                 if failed_solver or not ok:
                     break
                 found = p
-        elif not failed_solver:               # shrink: the plain search from j0 on
+        elif not failed_solver and not cut:   # shrink: the plain search from j0 on
             found = first_feasible_from(j0 + 1)
     elif search == "linear":
         found = first_feasible_from(0)
@@ -199,9 +228,11 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
         lo, hi = -1, K - 1            # invariant: attempt(lo) not ok (lo=-1 virtual), hi tested last
         ok_hi, payload = attempt(hi)
         if ok_hi and not failed_solver:
-            while hi - lo > 1 and not failed_solver:
+            while hi - lo > 1 and not failed_solver and not cut:
                 mid = (lo + hi) // 2
                 ok, p = attempt(mid)
+                if cut:
+                    break
                 if ok:
                     hi, payload = mid, p
                 else:
@@ -216,13 +247,14 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
         a.info["solver_status"] = failed_solver[0].status
         return a
     if found is None:
-        return an_only(problem, **common)
+        return an_only(problem, status="deadline" if cut else "an_only", **common)
     users, w, we, rank_one, ratio, rep = found
     W = np.zeros_like(problem.h_users, dtype=complex)
     W[list(users)] = w
     snr = sensing_snr(problem, we)
     return Allocation(scheduled=tuple(users), w_users=W, w_e=np.asarray(we, complex),
-                      status="optimal", pred_mse=predicted_mse(problem, snr),
+                      status="deadline" if cut else "optimal",
+                      pred_mse=predicted_mse(problem, snr),
                       p_info_w=float(np.sum(np.abs(w) ** 2)), p_an_w=float(np.sum(np.abs(we) ** 2)),
                       rank_one=rank_one, eig_ratio=ratio, sensing_snr=snr,
                       w_sense=np.asarray(we, complex),
@@ -231,17 +263,19 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
 
 def allocate(problem: SlotProblem, *, scheme: str = "isjc", solver: str = "clarabel",
              method: str = "fast", search: str = "linear", rng: np.random.Generator | None = None,
-             feasibility: Callable | None = None, start_size: int | None = None) -> Allocation:
+             feasibility: Callable | None = None, start_size: int | None = None,
+             deadline=None) -> Allocation:
     """One slot's allocation: ``scheme="isjc"`` (paper Sec. 4) or ``"separate"`` (baseline).
 
-    ``start_size``: warm start of the ISJC linear search (see :func:`schedule`); the
-    separate-sensing baseline ignores it.
+    ``start_size``: warm start of the linear search, ``deadline``: the anytime cut (see
+    :func:`schedule`; the separate-sensing baseline passes both to its sub-slot search).
     """
     if scheme == "isjc":
         return schedule(problem, solver=solver, method=method, search=search, rng=rng,
-                        feasibility=feasibility, start_size=start_size)
+                        feasibility=feasibility, start_size=start_size, deadline=deadline)
     if scheme == "separate":
         from .baseline import allocate_separate
         return allocate_separate(problem, solver=solver, method=method, search=search, rng=rng,
-                                 feasibility=feasibility)
+                                 feasibility=feasibility, start_size=start_size,
+                                 deadline=deadline)
     raise InputError(f"unknown scheme {scheme!r} (expected one of {SCHEMES})", key="allocation.scheme")

@@ -1,0 +1,88 @@
+"""The built-in slot allocator: the :class:`~isjc_cosim.isjc.interfaces.Allocator` the
+slot loop uses unless it is given another (paper Sec. 4, Fig. 2).
+
+One object per run.  Each :meth:`SlotAllocator.allocate` call is one slot's
+correlation scheduling over (17) (:func:`scheduling.allocate`) with
+
+- a **warm start**: the de-selection search starts at the previous slot's scheduled
+  count and verifies upwards or downwards along the slot's own correlation order
+  (consecutive slots differ little; feasibility is monotone along the order, so the
+  scheduled set is the one the search from all users finds, see :func:`scheduling.schedule`);
+- a **deadline** (:mod:`deadline`): live runs cut on the wall clock at ``deadline_s``,
+  lockstep runs on the deterministic work budget ``deadline_s / lockstep_iter_s``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import scheduling
+from .deadline import Deadline
+from .problem import SlotProblem
+
+
+def deadline_seconds(slot_s: float, deadline_s: float, margin_s: float) -> float:
+    """The allocation deadline of a slot: ``deadline_s`` when > 0, else slot_s - margin_s.
+
+    ``deadline_s = inf`` switches the deadline off.
+    """
+    if deadline_s > 0.0:
+        return float(deadline_s)
+    return max(float(slot_s) - float(margin_s), 0.0)
+
+
+class SlotAllocator:
+    """Per-slot ISJC (or separate-baseline) allocation with warm start and deadline.
+
+    Parameters
+    ----------
+    scheme, solver, method, search : as :func:`scheduling.allocate`.
+    deadline_s : float
+        Allocation deadline of each slot [s] (``inf``: none).
+    realtime : bool
+        Live: cut on the wall clock.  Lockstep (False): cut on ``deadline_s /
+        lockstep_iter_s`` work units (robust Clarabel iterations), deterministic.
+    lockstep_iter_s : float
+        Calibrated wall time of one robust Clarabel iteration at K = 10 [s].
+    warm : bool
+        Start each slot's search at the previous slot's scheduled count.
+    """
+
+    def __init__(self, *, scheme: str = "isjc", solver: str = "clarabel", method: str = "fast",
+                 search: str = "linear", deadline_s: float = math.inf, realtime: bool = False,
+                 lockstep_iter_s: float = 0.03, warm: bool = True):
+        self.scheme, self.solver, self.method, self.search = scheme, solver, method, search
+        self.deadline_s = float(deadline_s)
+        self.realtime = bool(realtime)
+        self.lockstep_iter_s = float(lockstep_iter_s)
+        self.warm = bool(warm)
+        self.previous: int | None = None
+
+    @classmethod
+    def from_scenario(cls, sc, *, realtime: bool = False) -> "SlotAllocator":
+        """The allocator of a scenario's ``[allocation]`` section."""
+        al = sc.allocation
+        return cls(scheme=al.scheme, solver=al.solver,
+                   deadline_s=deadline_seconds(sc.system.slot_s, al.deadline_s,
+                                               al.deadline_margin_s),
+                   realtime=realtime, lockstep_iter_s=al.lockstep_iter_s,
+                   warm=al.warm_start)
+
+    def new_deadline(self) -> Deadline | None:
+        """A fresh budget for one slot (None when ``deadline_s`` is infinite)."""
+        if not math.isfinite(self.deadline_s):
+            return None
+        if self.realtime:
+            return Deadline(wall_s=self.deadline_s)
+        return Deadline(work=self.deadline_s / self.lockstep_iter_s)
+
+    def allocate(self, problem: SlotProblem, rng: np.random.Generator):
+        """One slot's :class:`~.scheduling.Allocation` (the Allocator protocol)."""
+        hint = self.previous if (self.warm and self.previous) else None
+        a = scheduling.allocate(problem, scheme=self.scheme, solver=self.solver,
+                                method=self.method, search=self.search, rng=rng,
+                                start_size=hint, deadline=self.new_deadline())
+        self.previous = a.n_scheduled
+        return a
