@@ -1,93 +1,104 @@
-"""Real-time allocation benchmark (issue 7): fast path vs the straightforward cvxpy model.
+"""Real-time allocation benchmark: the fast path vs the straightforward cvxpy model.
 
 Builds its slot problems from a RECORDED trajectory: the co-simulation slot loop
-(``isjc_cosim.cosim.simulate``, default scenario, fixed seed) runs on
-``tests/data/paper_intercept.tlog`` (read with ``isjc_cosim.mavlink.read_truth``) and every
-SlotProblem it hands to ``allocate`` is captured (a wrapper around
-``scheduling.allocate``; the loop itself is unchanged).  That run is the whole-run
-real-time check (wall time vs the trajectory's duration).  The slots that need an SDP
+(``isjc_cosim.cosim.simulate``, default scenario, fixed seed, lockstep, its default
+allocator with warm start and deadline budget) runs on ``tests/data/paper_intercept.tlog``
+(read with ``isjc_cosim.mavlink.read_truth``) and every SlotProblem it hands to the
+allocator is captured (``simulate(allocator=)``: a wrapper around the built-in
+``SlotAllocator``).  That run is the whole-run real-time check (wall time vs the
+trajectory's duration, and its ``deadline_misses``).  The slots that need an SDP
 (``--slots`` of them, spread over the run) are the benchmark's problems.  Only when the
 tlog cannot be read or yields too few such slots does it fall back, with a printed note,
-to ``tests/allocation_cases.make_slot_problems`` (synthetic, fixed seed).  Then
+to ``isjc_cosim.isjc.allocation.synthetic.make_slot_problems`` (fixed seed).  Then
 
 1. times one slot's whole ISJC allocation (scheduling search, recovery and numpy
-   verification included) with ``scheduling.schedule(method="fast")``: linear search
-   (the production path), bisection, linear warm-started at the previous slot's count
-   (``start_size``), and the linear search over the margin form alone with the previous
-   Clarabel settings (``margin_only``), A/B in this process;
+   verification included), A/B in this process, slot by slot: the production path
+   (``SlotAllocator``: linear search warm-started at the previous slot's count, no screen
+   on the warm start's first set, lockstep deadline budget), the previous production
+   path (plain linear search from all users), the warm start with the screen kept,
+   and (``--full``) bisection and the margin form alone with the older Clarabel settings;
+   each with its conic solves and deterministic work units
+   (:mod:`isjc_cosim.isjc.allocation.deadline`);
 2. picks feasibility problems at the feasibility boundary of each slot (the set the
-   search ends on and the next larger one) and solves each with the reference model
-   (``reference.solve_feasibility_reference(objective="margin")``, the full 16-dim
-   Hermitian cvxpy model, max-margin form) and the fast path, comparing verdicts, optimal
-   margins and times in this process;
-3. measures the levers (real vs complex span model, objective forms, precheck);
+   search ends on and the next larger one) and solves a FIXED SAMPLE of them (the first
+   ``--ref``, default 2: one slot's feasible boundary set and its infeasible next larger
+   set) with the reference model (``reference.solve_feasibility_reference(objective=
+   "margin")``, the full 16-dim Hermitian cvxpy model, max-margin form) and the fast
+   path, comparing verdicts, optimal margins and times in this process; ``--full`` runs
+   the reference on 20 of them (about 30-50 minutes: 64-234 s per reference solve);
+3. measures the solver levers (real vs complex span model, objective forms, precheck)
+   on ``--lever-cases`` boundary problems (fast path only);
 4. checks every fast SDR solution in numpy (``fast.sdr_residuals``, full-space C3).
 
 Ends with one line ``median_slot_s=... p95_slot_s=... speedup=... agreement=...
-max_residual=...``.  Run: ``python3 benchmarks/allocator.py [--slots 24] [--ref 20] [--synthetic]``.
-Takes about half an hour (the reference needs 37-89 s per K = 10 solve on 2 cores).
+max_residual=...``.  Run: ``python3 benchmarks/allocator.py [--full] [--slots 24]
+[--ref N] [--synthetic]``; the default mode takes a few minutes on an idle 2-core machine.
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
+from isjc_cosim.isjc.allocation import fast
+from isjc_cosim.isjc.allocation.allocator import SlotAllocator
+from isjc_cosim.isjc.allocation.deadline import Deadline
+from isjc_cosim.isjc.allocation.scheduling import correlation_order, schedule
+from isjc_cosim.isjc.allocation.synthetic import make_slot_problems
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
 
-from allocation_cases import make_slot_problems  # noqa: E402
 
-from isjc_cosim.isjc.allocation import fast  # noqa: E402
-from isjc_cosim.isjc.allocation.scheduling import correlation_order, schedule  # noqa: E402
+class CapturingAllocator:
+    """The scenario's built-in allocator, recording (problem, allocation, seconds)."""
+
+    def __init__(self, inner: SlotAllocator):
+        self.inner, self.captured = inner, []
+
+    def allocate(self, problem, rng):
+        t0 = time.perf_counter()
+        a = self.inner.allocate(problem, rng)
+        self.captured.append((problem, a, time.perf_counter() - t0))
+        return a
 
 
 def recorded_problems(tlog: str, n: int, seed: int | None):
     """Run the slot loop on ``tlog`` and capture its SlotProblems (module docstring).
 
-    Returns (problems, hints): ``n`` problems that need an SDP, evenly spread over the
-    run, and for each the previous slot's scheduled count (the warm-start hint).
+    Returns (problems, hints, allocator): ``n`` problems that need an SDP, evenly spread
+    over the run, for each the previous slot's scheduled count (the warm-start hint),
+    and the run's allocator settings.
     """
-    import isjc_cosim.isjc.allocation.scheduling as scheduling
     from isjc_cosim import cosim
     from isjc_cosim.mavlink import read_truth
     from isjc_cosim.scenario import Scenario
 
     sc = Scenario() if seed is None else Scenario().replace(seed=seed)
     track = read_truth(tlog, sc.geometry.frame())
-    real, captured = scheduling.allocate, []
-
-    def capture(problem, **kw):
-        t0 = time.perf_counter()
-        a = real(problem, **kw)
-        captured.append((problem, a, time.perf_counter() - t0))
-        return a
-
-    scheduling.allocate = capture
-    try:
-        t0 = time.perf_counter()
-        slots, _ = cosim.simulate(sc, track, flightplan=Path(tlog).stem)
-        wall = time.perf_counter() - t0
-    finally:
-        scheduling.allocate = real
+    cap = CapturingAllocator(SlotAllocator.from_scenario(sc))
+    t0 = time.perf_counter()
+    slots, summary = cosim.simulate(sc, track, flightplan=Path(tlog).stem, allocator=cap)
+    wall = time.perf_counter() - t0
+    captured = cap.captured
     dur = len(slots) * sc.system.slot_s
     ts = [dt for _, _, dt in captured]
     print(f"# whole run: {len(slots)} slots of {Path(tlog).name} (seed {sc.seed}) in {wall:.1f} s "
-          f"wall = {wall / dur:.2f} x real time ({dur:.0f} s); in-loop allocation median "
+          f"wall = {dur / wall:.2f} x real time ({dur:.0f} s); in-loop allocation median "
           f"{np.median(ts):.3f} s p95 {pct(ts, 95):.3f} s; scheduled per slot "
-          f"{np.mean([a.n_scheduled for _, a, _ in captured]):.2f}")
+          f"{np.mean([a.n_scheduled for _, a, _ in captured]):.2f}; deadline_misses "
+          f"{summary['deadline_misses']} (lockstep budget {cap.inner.new_deadline().work:.1f} "
+          f"work units = {cap.inner.deadline_s:.2f} s / {cap.inner.lockstep_iter_s:g} s)")
     prev = [None] + [a.n_scheduled for _, a, _ in captured[:-1]]
     idx = [i for i, (_, a, _) in enumerate(captured) if a.n_solves > 0]
     if len(idx) > n:
         idx = [idx[int(round(j))] for j in np.linspace(0, len(idx) - 1, n)]
-    return [captured[i][0] for i in idx], [prev[i] for i in idx]
+    return [captured[i][0] for i in idx], [prev[i] for i in idx], cap.inner
 
 
-#: the fast path's Clarabel settings before this benchmark's last round of levers
+#: the fast path's Clarabel settings before the nominal screen and the feasibility form
 PREVIOUS_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-7,
                      "iterative_refinement_enable": True}
 
@@ -99,7 +110,12 @@ def pct(x, q):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--slots", type=int, default=24, help="slot problems (K=10)")
-    ap.add_argument("--ref", type=int, default=20, help="feasibility problems for the reference")
+    ap.add_argument("--ref", type=int, default=None,
+                    help="boundary problems for the reference (default 2; --full: 20)")
+    ap.add_argument("--full", action="store_true",
+                    help="the reference on 20 boundary problems (30-50 minutes)")
+    ap.add_argument("--lever-cases", type=int, default=8,
+                    help="boundary problems for the solver levers (fast path only)")
     ap.add_argument("--seed", type=int, default=None,
                     help="scenario seed of the recorded run (default: the scenario's); "
                          "synthetic: make_slot_problems seed (default 7)")
@@ -113,13 +129,16 @@ def main(argv=None) -> int:
     ap.add_argument("--synthetic", action="store_true",
                     help="use make_slot_problems instead of the recorded trajectory")
     args = ap.parse_args(argv)
+    if args.ref is None:
+        args.ref = 20 if args.full else 2
+    t_bench = time.perf_counter()
 
-    probs, hints = None, None
+    probs, hints, prod = None, None, None
     if args.seed is None and (args.synthetic or args.users is not None):
         args.seed = 7
     if not args.synthetic and args.users is None:
         try:
-            probs, hints = recorded_problems(args.tlog, args.slots, args.seed)
+            probs, hints, prod = recorded_problems(args.tlog, args.slots, args.seed)
         except Exception as exc:  # noqa: BLE001 -- any failure: fall back, said loudly
             print(f"# NOTE: recorded trajectory unavailable ({type(exc).__name__}: {exc})")
         if probs is not None and len(probs) < args.slots:
@@ -134,43 +153,65 @@ def main(argv=None) -> int:
     else:
         src = f"recorded {Path(args.tlog).name} (scenario seed "\
               f"{'default' if args.seed is None else args.seed})"
+    if prod is None:
+        from isjc_cosim.scenario import Scenario
+        prod = SlotAllocator.from_scenario(Scenario())
     K = probs[0].n_users
     print(f"# {len(probs)} slot problems from {src}, K={K}, Nt={probs[0].n_tx}, "
           f"solver={args.solver}")
 
-    # ---- 1. whole-slot allocation, linear vs bisection search
+    # ---- 1. whole-slot allocation: production path vs the previous one and alternatives
     from functools import partial
     margin_only = partial(fast.solve_feasibility_fast, objective="margin", screen=False,
                           settings=PREVIOUS_SETTINGS)
-    searches = {"linear": {}, "bisect": {"search": "bisect"}, "warm": None,
-                "margin_only": {"feasibility": margin_only}}
+    budget = prod.new_deadline()
+    budget = None if budget is None else budget.work
+    searches = {                       # name: (schedule kwargs, warm hint, deadline budget)
+        "production": ({}, True, budget),
+        "plain": ({}, False, None),
+        "warm_screen": ({"screen_start": True}, True, None),
+    }
+    if args.full:                      # the older alternatives, measured before
+        searches["bisect"] = ({"search": "bisect"}, False, None)
+        searches["margin_only"] = ({"feasibility": margin_only}, False, None)
     slot_t = {k: [] for k in searches}
     n_solves = {k: [] for k in searches}
+    work = {k: [] for k in searches}
     sched = {}
     resid_bf = []
-    print("\n (n_* = conic solves; margin_only = the margin form alone with the previous "
-          "settings, i.e. before the nominal screen and the feasibility form)")
-    print(" slot  tau   n_lin t_lin[s] n_bis t_bis[s] n_warm t_warm[s] t_mrg[s] scheduled status  rank1")
+    prod_status = []
+    print("\n (production = SlotAllocator: warm start at the previous slot's count, no screen "
+          "on its first set, lockstep deadline budget; plain = linear search from all users "
+          "(the previous production path); n = conic solves, w = work units (robust Clarabel "
+          "iterations); margin_only = the margin form alone with older settings)")
+    print(" slot  tau  n_prod w_prod t_prod[s] n_pln w_pln t_pln[s] t_wscr[s] "
+          + ("t_bis[s] t_mrg[s] " if args.full else "") + "scheduled status   rank1")
     for i, p in enumerate(probs):
-        row = []
-        for name, kw in searches.items():
-            kw = {"start_size": hints[i]} if kw is None else kw
+        row = {}
+        for name, (kw, warm, bud) in searches.items():
+            dl = Deadline(work=bud if bud is not None else 1e12)   # 1e12: counts, never cuts
             t0 = time.perf_counter()
-            a = schedule(p, solver=args.solver, method="fast", rng=np.random.default_rng(i), **kw)
+            a = schedule(p, solver=args.solver, method="fast", rng=np.random.default_rng(i),
+                         start_size=hints[i] if warm and hints[i] else None, deadline=dl, **kw)
             dt = time.perf_counter() - t0
             slot_t[name].append(dt)
             n_solves[name].append(a.n_solves)
-            row.append((a, dt))
-        a_lin, a_bis, a_warm, a_mrg = (x[0] for x in row)
-        sched[i] = a_lin
-        if a_lin.info.get("max_residual") is not None:
-            resid_bf.append(a_lin.info["max_residual"])
-        same = ("" if a_lin.scheduled == a_bis.scheduled == a_warm.scheduled == a_mrg.scheduled
-                else " MISMATCH")
+            work[name].append(dl.used)
+            row[name] = (a, dt)
+        a_prod = row["production"][0]
+        a_pl = row["plain"][0]
+        prod_status.append(a_prod.status)
+        sched[i] = a_pl
+        if a_prod.info.get("max_residual") is not None:
+            resid_bf.append(a_prod.info["max_residual"])
+        same = ("" if len({r[0].scheduled for r in row.values()}) == 1 else " MISMATCH")
         tau = fast.c4_sensing_fraction(p)
-        print(f" {i:4d} {tau:5.2f} {a_lin.n_solves:5d} {row[0][1]:8.3f} {a_bis.n_solves:5d} "
-              f"{row[1][1]:8.3f} {a_warm.n_solves:6d} {row[2][1]:9.3f} {row[3][1]:8.3f} "
-              f"{len(a_lin.scheduled):9d} {a_lin.status:7s} {a_lin.rank_one}{same}")
+        print(f" {i:4d} {tau:5.2f} {a_prod.n_solves:6d} {work['production'][-1]:6.1f} "
+              f"{row['production'][1]:9.3f} {a_pl.n_solves:5d} {work['plain'][-1]:5.1f} "
+              f"{row['plain'][1]:8.3f} {row['warm_screen'][1]:9.3f} "
+              + (f"{row['bisect'][1]:8.3f} {row['margin_only'][1]:8.3f} " if args.full else "")
+              + f"{len(a_prod.scheduled):9d} {a_prod.status:8s} "
+              f"{a_prod.rank_one}{same}")
 
     # ---- 2. boundary feasibility problems
     cases = []
@@ -180,6 +221,7 @@ def main(argv=None) -> int:
         for jj in (j, j - 1):
             if 0 <= jj < K:
                 cases.append((i, tuple(sorted(order[jj:]))))
+    lever_cases = cases[: args.lever_cases]
     cases = cases[: args.ref]
     from isjc_cosim.isjc.allocation.reference import solve_feasibility_reference
 
@@ -226,7 +268,7 @@ def main(argv=None) -> int:
 
     # ---- 3. levers on the same boundary problems (fast path only)
     print("\n lever                                  median_s  mean_iter  verdicts_as_default")
-    base = [fast.solve_feasibility_fast(probs[i], u, solver=args.solver) for i, u in cases]
+    base = [fast.solve_feasibility_fast(probs[i], u, solver=args.solver) for i, u in lever_cases]
     variants = {
         "default (screen, feasibility, margin)": {},
         "margin form only (no screen)": {"objective": "margin", "screen": False},
@@ -244,21 +286,25 @@ def main(argv=None) -> int:
     }
     for name, kw in variants.items():
         ts, its, same = [], [], 0
-        for (i, u), b in zip(cases, base):
+        for (i, u), b in zip(lever_cases, base):
             t0 = time.perf_counter()
             r = fast.solve_feasibility_fast(probs[i], u, solver=args.solver, **kw)
             ts.append(time.perf_counter() - t0)
             its.append(r.info.get("iterations", 0) or 0)
             same += int(r.feasible == b.feasible)
-        print(f" {name:38s} {np.median(ts):8.3f} {np.mean(its):10.1f} {same:4d}/{len(cases)}")
+        print(f" {name:38s} {np.median(ts):8.3f} {np.mean(its):10.1f} {same:4d}/{len(lever_cases)}")
     pre = sum(1 for p in probs for j in range(K)
               if fast.quick_infeasible(p, tuple(correlation_order(p)[j:])) is not None)
     print(f" precheck rules out {pre} of {len(probs) * K} candidate sets without an SDP")
     print("\n solves per slot: " + ", ".join(f"{k} mean {np.mean(v):.2f}"
                                               for k, v in n_solves.items()))
+    print(" work units per slot: " + ", ".join(f"{k} median {np.median(v):.1f} max {np.max(v):.1f}"
+                                               for k, v in work.items()))
     print(" slot time: " + "; ".join(f"{k} median {np.median(v):.3f} s p95 {pct(v, 95):.3f} s "
-                                     f"(sum ratio to linear {np.sum(v) / np.sum(slot_t['linear']):.2f})"
+                                     f"(sum ratio to plain {np.sum(v) / np.sum(slot_t['plain']):.2f})"
                                      for k, v in slot_t.items()))
+    print(f" production slots cut by the lockstep deadline budget ({budget} work units): "
+          f"{prod_status.count('deadline')} of {len(probs)}")
     print(" deciding stage on the boundary problems: " + ", ".join(
         f"{k} {stages.count(k)}" for k in sorted(set(stages))))
     print(f" span model per solve: real median {np.median(t_fast):.3f} s, complex median "
@@ -271,11 +317,12 @@ def main(argv=None) -> int:
           f"{ref_failed} (counted as disagreement); "
           f"agreement where the reference decided: "
           f"{np.sum(agree) / max(len(cases) - ref_failed, 1):.2f}")
-    best = "linear"                 # what the runner (cosim.simulate) calls: the production path
+    best = "production"             # what the runner (cosim.simulate) calls
     speedup = float(np.sum(t_ref) / np.sum(t_fast))
     max_res = max([r for r in resid if np.isfinite(r)] + resid_bf + [-np.inf])
     print(f"median_slot_s={np.median(slot_t[best]):.2f} p95_slot_s={pct(slot_t[best], 95):.2f} "
           f"speedup={speedup:.1f} agreement={np.mean(agree):.2f} max_residual={max_res:.0e}")
+    print(f"# benchmark wall time {time.perf_counter() - t_bench:.0f} s")
     return 0
 
 

@@ -96,11 +96,11 @@ def _feasibility_fn(method: str, feasibility: Callable | None) -> Callable:
                      key="allocation.method")
 
 
-def _accepts_deadline(fn: Callable) -> bool:
-    """Whether a feasibility routine takes ``deadline=`` (cut inside its solves)."""
+def _accepts(fn: Callable, name: str) -> bool:
+    """Whether a feasibility routine takes the keyword ``name`` (``deadline``, ``screen``)."""
     import inspect
     try:
-        return "deadline" in inspect.signature(fn).parameters
+        return name in inspect.signature(fn).parameters
     except (TypeError, ValueError):
         return False
 
@@ -118,7 +118,7 @@ def an_only(problem: SlotProblem, status: str = "an_only", **kw) -> Allocation:
 def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "fast",
              search: str = "linear", rng: np.random.Generator | None = None,
              feasibility: Callable | None = None, start_size: int | None = None,
-             deadline=None) -> Allocation:
+             deadline=None, screen_start: bool = False) -> Allocation:
     """The ISJC allocation of one slot: correlation scheduling over (17) (module docstring).
 
     ``search="bisect"`` bisects over the fixed de-selection order (feasibility only
@@ -133,6 +133,8 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
     set the plain search from all users returns (the largest feasible prefix removal);
     only a verification failure or solver failure on a set the plain search would not
     have tried can make them differ.  ``None`` (default) or ``>= K``: start from all users.
+    The warm start's first set is expected feasible, so the fast path's nominal screen
+    (a shortcut for infeasible sets only) is skipped on it unless ``screen_start``.
 
     ``deadline`` (:class:`~.deadline.Deadline`) makes the search anytime: no set is
     started once it has expired, and a feasibility routine that accepts ``deadline=``
@@ -154,10 +156,10 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
     failed_solver: list[FeasibilityResult] = []
     cut: list[int] = []                     # sets left undecided by the deadline
     feas_kw = {}
-    if deadline is not None and _accepts_deadline(feas):
+    if deadline is not None and _accepts(feas, "deadline"):
         feas_kw["deadline"] = deadline
 
-    def attempt(j: int):
+    def attempt(j: int, kw=None):
         """(ok, payload) for the set order[j:]: payload = (result, recovered) when ok."""
         nonlocal n_solves
         if j in tried:
@@ -166,7 +168,7 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
             cut.append(j)
             return False, None
         users = tuple(sorted(order[j:]))
-        res: FeasibilityResult = feas(problem, users, solver=solver, **feas_kw)
+        res: FeasibilityResult = feas(problem, users, solver=solver, **feas_kw, **(kw or {}))
         n_solves += int(res.n_solves)
         if getattr(res, "deadline_hit", False):
             cut.append(j)
@@ -212,7 +214,8 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
     found = None
     j0 = 0 if start_size is None else min(max(K - int(start_size), 0), K - 1)
     if search == "linear" and j0 > 0:
-        ok, payload = attempt(j0)
+        no_screen = {} if screen_start or not _accepts(feas, "screen") else {"screen": False}
+        ok, payload = attempt(j0, no_screen)
         if ok and not failed_solver:          # grow: add users back while still feasible
             found = payload
             for j in range(j0 - 1, -1, -1):
