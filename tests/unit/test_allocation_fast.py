@@ -84,6 +84,15 @@ def _check_against_reference(p, users):
     return rf.feasible
 
 
+def test_fast_agrees_with_reference_tiny():
+    """Same verdict as the full-space cvxpy model on 2x2 arrays (seconds): one feasible and
+    one infeasible set; the fast W's pass the numpy check on the full 4-dim ball."""
+    p = make_slot_problems(1, 23, n_users=2, array=(2, 2))[0]
+    assert _check_against_reference(dataclasses.replace(p, r_min=2.0), (0, 1))
+    assert not _check_against_reference(dataclasses.replace(p, r_min=9.0), (0, 1))
+
+
+@pytest.mark.slow
 def test_fast_agrees_with_reference_small():
     """Same verdict as the full 16-dim cvxpy model; returned W's pass the numpy check."""
     p_feas = make_slot_problems(1, 3, n_users=2)[0]

@@ -1,8 +1,8 @@
 """reference.py: the full-dimension cvxpy model of (17) for a fixed user set.
 
 Small instances (2x2 arrays, K = 1 or 2 users; the properties checked do not depend on
-the array size).  One module-scoped fixture solves the same 20 slot problems with
-Clarabel and with SCS.
+the array size).  One module-scoped fixture solves 7 slot problems with Clarabel and
+with SCS (the slow test: 20).
 """
 
 from __future__ import annotations
@@ -20,10 +20,7 @@ def _users(p):
     return tuple(range(p.n_users))
 
 
-@pytest.fixture(scope="module")
-def solved():
-    problems = (make_slot_problems(14, 21, n_users=1, array=(2, 2))
-                + make_slot_problems(6, 22, n_users=2, array=(2, 2)))
+def _solve_both(problems):
     out = []
     for p in problems:
         a = solve_feasibility_reference(p, _users(p), solver="clarabel")
@@ -32,7 +29,25 @@ def solved():
     return out
 
 
+@pytest.fixture(scope="module")
+def solved():
+    """The default suite's 7 problems: the first of each set below (both verdicts occur,
+    6 feasible); the slow test solves all 20."""
+    return _solve_both(make_slot_problems(6, 21, n_users=1, array=(2, 2))
+                       + make_slot_problems(1, 22, n_users=2, array=(2, 2)))
+
+
 def test_clarabel_and_scs_agree_on_feasibility(solved):
+    _check_solvers_agree(solved)
+
+
+@pytest.mark.slow
+def test_clarabel_and_scs_agree_on_20_problems():
+    _check_solvers_agree(_solve_both(make_slot_problems(14, 21, n_users=1, array=(2, 2))
+                                     + make_slot_problems(6, 22, n_users=2, array=(2, 2))))
+
+
+def _check_solvers_agree(solved):
     verdicts = [(a.feasible, b.feasible) for _, a, b in solved]
     assert not any(a.solver_failed or b.solver_failed for _, a, b in solved)
     assert all(x == y for x, y in verdicts)
