@@ -78,6 +78,24 @@ def test_wall_deadline_cuts_inside_the_solve(cases):
         assert a.status != "deadline" or dl.hit
 
 
+def test_live_allocator_returns_by_its_deadline(cases):
+    """Live SlotAllocator: the call returns by the deadline (worker thread abandoned at
+    the deadline), with a verified set or AN only; a generous deadline changes nothing."""
+    import time
+
+    p, full = cases[0]
+    for wall in (0.12, 0.2, 0.35):
+        al = SlotAllocator(deadline_s=wall, realtime=True, warm=False)
+        t0 = time.perf_counter()
+        a = al.allocate(p, np.random.default_rng(0))
+        elapsed = time.perf_counter() - t0
+        assert elapsed <= wall + 0.1, (wall, elapsed)      # thread wake-up, not solving
+        _check_cut(p, a, full)
+    al = SlotAllocator(deadline_s=120.0, realtime=True)
+    a = al.allocate(p, np.random.default_rng(0))
+    assert a.status == full.status and a.scheduled == full.scheduled
+
+
 def test_lockstep_budget_is_deterministic(cases):
     p, full = cases[-1]
     runs = [allocate(p, rng=np.random.default_rng(3), start_size=full.n_scheduled,

@@ -10,17 +10,31 @@ correlation scheduling over (17) (:func:`scheduling.allocate`) with
   scheduled set is the one the search from all users finds, see :func:`scheduling.schedule`);
 - a **deadline** (:mod:`deadline`): live runs cut on the wall clock at ``deadline_s``,
   lockstep runs on the deterministic work budget ``deadline_s / lockstep_iter_s``.
+
+Live, the ISJC search runs in a worker thread and :meth:`SlotAllocator.allocate` returns
+at the deadline whatever the solver is doing: Clarabel checks its time limit only between
+interior-point iterations (50-200 ms each on a loaded 2-core machine), so without the
+thread a slot could overrun by one iteration plus recovery.  At the deadline the slot
+takes the largest set the search has verified (``Deadline.best``) or AN only, and the
+worker is told to stop at its next iteration (its result is discarded).  The separate
+baseline's live search is cut inside its solves only.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 
 from . import scheduling
 from .deadline import Deadline
 from .problem import SlotProblem
+
+
+#: seconds before the live deadline at which the caller stops waiting for the worker
+#: (thread wake-up and building the fallback allocation take a few ms under load)
+JOIN_GUARD_S = 0.02
 
 
 def deadline_seconds(slot_s: float, deadline_s: float, margin_s: float) -> float:
@@ -81,8 +95,32 @@ class SlotAllocator:
     def allocate(self, problem: SlotProblem, rng: np.random.Generator):
         """One slot's :class:`~.scheduling.Allocation` (the Allocator protocol)."""
         hint = self.previous if (self.warm and self.previous) else None
-        a = scheduling.allocate(problem, scheme=self.scheme, solver=self.solver,
-                                method=self.method, search=self.search, rng=rng,
-                                start_size=hint, deadline=self.new_deadline())
-        self.previous = a.n_scheduled
+        dl = self.new_deadline()
+        kw = dict(scheme=self.scheme, solver=self.solver, method=self.method,
+                  search=self.search, rng=rng, start_size=hint, deadline=dl)
+        if self.realtime and dl is not None and self.scheme == "isjc":
+            a = _within(problem, kw, dl)
+        else:
+            a = scheduling.allocate(problem, **kw)
+        if not (a.status == "deadline" and not a.scheduled):
+            self.previous = a.n_scheduled    # a slot cut empty-handed says nothing new
         return a
+
+
+def _within(problem: SlotProblem, kw: dict, dl: Deadline):
+    """:func:`scheduling.allocate` in a worker thread, returned by the wall deadline."""
+    out = []
+    worker = threading.Thread(target=lambda: out.append(scheduling.allocate(problem, **kw)),
+                              daemon=True, name="isjc-allocation")
+    worker.start()
+    worker.join(max(dl.wall_s - JOIN_GUARD_S - dl.elapsed_s(), 0.0))
+    if out:
+        return out[0]
+    dl.abandon()
+    best = dl.best
+    if best is None:
+        best = scheduling.an_only(problem, status="deadline")
+    best.status = "deadline"
+    best.solve_s = dl.elapsed_s()
+    best.info["abandoned"] = True
+    return best

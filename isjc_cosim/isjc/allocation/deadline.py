@@ -57,6 +57,8 @@ class Deadline:
         self.t0 = time.perf_counter()
         self.used = 0.0          # work units charged so far
         self.hit = False         # set once a solve or the search was cut
+        self.abandoned = False   # set by a caller that stopped waiting: stop at once
+        self.best = None         # the allocation of the largest set verified so far
 
     def elapsed_s(self) -> float:
         return time.perf_counter() - self.t0
@@ -73,9 +75,14 @@ class Deadline:
             return math.inf
         return math.floor((self.work - self.used) / weight + 1e-9)
 
+    def abandon(self) -> None:
+        """The caller has stopped waiting: every solve stops at its next iteration."""
+        self.abandoned = self.hit = True
+
     def expired(self) -> bool:
         """True when no further solve may start (and marks the cut)."""
-        if self.remaining_s() <= 0.0 or self.remaining_iters(NOMINAL_ITER_WEIGHT) < 1:
+        if (self.abandoned or self.remaining_s() <= 0.0
+                or self.remaining_iters(NOMINAL_ITER_WEIGHT) < 1):
             self.hit = True
         return self.hit
 

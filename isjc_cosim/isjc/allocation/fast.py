@@ -561,20 +561,23 @@ def _run_clarabel(cd: ConicData, settings: dict | None, certify=None, stop=_earl
             conf["max_iter"] = min(own_max, lim["max_iter"])
         if "time_limit" in lim:
             conf["time_limit"] = min(float(conf.get("time_limit", math.inf)), lim["time_limit"])
+    halt = None if deadline is None else (lambda: deadline.abandoned)
     x, status, verdict, iters = _run_clarabel_conf(cd, conf, certify, stop, resolve,
-                                                   limited=deadline is not None)
+                                                   limited=deadline is not None, halt=halt)
     if deadline is not None:
         deadline.charge(iters, weight)
-        if status == "MaxTime" or (status == "MaxIterations" and conf["max_iter"] < own_max):
+        if status in ("MaxTime", "Deadline") or (status == "MaxIterations"
+                                                 and conf["max_iter"] < own_max):
             deadline.hit = True
             return None, "Deadline", "deadline", iters
     return x, status, verdict, iters
 
 
 def _run_clarabel_conf(cd: ConicData, conf: dict, certify, stop, resolve: bool,
-                       limited: bool = False):
+                       limited: bool = False, halt=None):
     """:func:`_run_clarabel` on merged settings; ``limited``: the re-solve after an
-    unproven early stop gets only the time and iterations the first run left."""
+    unproven early stop gets only the time and iterations the first run left;
+    ``halt() -> bool`` is polled every iteration and stops the solve (status "Deadline")."""
     import clarabel
 
     st = clarabel.DefaultSettings()
@@ -585,11 +588,21 @@ def _run_clarabel_conf(cd: ConicData, conf: dict, certify, stop, resolve: bool,
                                                        for n in cd.psd_dims]
     P = sp.csc_matrix((cd.A.shape[1], cd.A.shape[1]))
     extra = 0
+    halted = []
+
+    def callback(info) -> bool:
+        if halt is not None and halt():
+            halted.append(True)
+            return True
+        return certify is not None and stop(info)
+
     try:
         solver = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st)
-        if certify is not None:
-            solver.set_termination_callback(stop)
+        if certify is not None or halt is not None:
+            solver.set_termination_callback(callback)
         sol = solver.solve()
+        if halted:
+            return None, "Deadline", "deadline", sol.iterations
         if str(sol.status) == "CallbackTerminated":
             if certify(np.asarray(sol.z)):
                 return None, "DualCertificate", "infeasible", sol.iterations
@@ -599,7 +612,12 @@ def _run_clarabel_conf(cd: ConicData, conf: dict, certify, stop, resolve: bool,
             if limited:                           # within what is left of a deadline
                 st.time_limit = max(st.time_limit - sol.solve_time, 1e-3)
                 st.max_iter = max(st.max_iter - extra, 0)
-            sol = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st).solve()
+            solver = clarabel.DefaultSolver(P, cd.q, cd.A, cd.b, cones, st)
+            if halt is not None:
+                solver.set_termination_callback(callback)
+            sol = solver.solve()
+            if halted:
+                return None, "Deadline", "deadline", extra + sol.iterations
     except BaseException as exc:  # noqa: B036 -- a Rust panic derives from BaseException
         from .reference import is_solver_panic
         if is_solver_panic(exc):

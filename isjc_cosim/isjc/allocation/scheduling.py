@@ -199,6 +199,12 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
             tried[j] = (False, None)
             return tried[j]
         tried[j] = (True, (users, w, we, rank_one, ratio, rep))
+        if deadline is not None and (deadline.best is None
+                                     or len(users) > deadline.best.n_scheduled):
+            # what a caller that stops waiting at the deadline serves (allocator.py)
+            deadline.best = _verified(problem, tried[j][1], "deadline", dict(
+                n_solves=n_solves, solve_s=time.perf_counter() - t0,
+                verify_failures=list(failures)))
         return tried[j]
 
     def first_feasible_from(j_start: int):
@@ -251,13 +257,17 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
         return a
     if found is None:
         return an_only(problem, status="deadline" if cut else "an_only", **common)
+    return _verified(problem, found, "deadline" if cut else "optimal", common)
+
+
+def _verified(problem: SlotProblem, found, status: str, common: dict) -> Allocation:
+    """The Allocation of a verified set: ``found`` = (users, w, w_e, rank_one, ratio, report)."""
     users, w, we, rank_one, ratio, rep = found
     W = np.zeros_like(problem.h_users, dtype=complex)
     W[list(users)] = w
     snr = sensing_snr(problem, we)
     return Allocation(scheduled=tuple(users), w_users=W, w_e=np.asarray(we, complex),
-                      status="deadline" if cut else "optimal",
-                      pred_mse=predicted_mse(problem, snr),
+                      status=status, pred_mse=predicted_mse(problem, snr),
                       p_info_w=float(np.sum(np.abs(w) ** 2)), p_an_w=float(np.sum(np.abs(we) ** 2)),
                       rank_one=rank_one, eig_ratio=ratio, sensing_snr=snr,
                       w_sense=np.asarray(we, complex),
