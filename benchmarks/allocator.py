@@ -204,7 +204,12 @@ def main(argv=None) -> int:
         sched[i] = a_pl
         if a_prod.info.get("max_residual") is not None:
             resid_bf.append(a_prod.info["max_residual"])
-        same = ("" if len({r[0].scheduled for r in row.values()}) == 1 else " MISMATCH")
+        # a slot the deadline cut may hold a smaller verified set; every other path must
+        # return the plain search's set
+        uncut = {r[0].scheduled for r in row.values() if r[0].status != "deadline"}
+        same = "" if len(uncut) <= 1 else " MISMATCH"
+        if a_prod.status == "deadline":
+            same += f" (cut: plain {len(a_pl.scheduled)})"
         tau = fast.c4_sensing_fraction(p)
         print(f" {i:4d} {tau:5.2f} {a_prod.n_solves:6d} {work['production'][-1]:6.1f} "
               f"{row['production'][1]:9.3f} {a_pl.n_solves:5d} {work['plain'][-1]:5.1f} "

@@ -122,3 +122,24 @@ def test_slot_allocator_is_an_allocator_and_reads_the_scenario():
     assert al.previous == a1.n_scheduled
     a2 = al.allocate(p, np.random.default_rng(0))
     assert a2.scheduled == a1.scheduled
+
+
+def test_simulate_takes_an_allocator_and_counts_deadline_slots(recorded_track):
+    """The loop calls the given Allocator once per slot from slot 2 and counts its
+    ``deadline`` slots in ``deadline_misses`` (status column and summary agree)."""
+    from isjc_cosim import cosim, results
+    from isjc_cosim.isjc.allocation.scheduling import an_only
+    from isjc_cosim.scenario import Scenario
+
+    class Cut:
+        calls = 0
+
+        def allocate(self, problem, rng):
+            Cut.calls += 1
+            return an_only(problem, status="deadline" if Cut.calls % 2 else "an_only")
+
+    slots, summary = cosim.simulate(Scenario(), recorded_track("paper_intercept"),
+                                    n_slots=5, allocator=Cut())
+    assert Cut.calls == 4
+    assert list(slots["status"]) == ["an_only", "deadline", "an_only", "deadline", "an_only"]
+    assert summary["deadline_misses"] == 2 and tuple(summary) == results.SUMMARY_KEYS
