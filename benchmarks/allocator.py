@@ -2,8 +2,8 @@
 
 Builds its slot problems from a RECORDED trajectory: the co-simulation slot loop
 (``isjc_cosim.cosim.simulate``, default scenario, fixed seed, lockstep, its default
-allocator with warm start and deadline budget) runs on ``tests/data/paper_intercept.tlog``
-(read with ``isjc_cosim.mavlink.read_truth``) and every SlotProblem it hands to the
+allocator with warm start and deadline budget) runs on the shipped ``paper_intercept``
+recording (read with ``isjc_cosim.mavlink.read_truth``) and every SlotProblem it hands to the
 allocator is captured (``simulate(allocator=)``: a wrapper around the built-in
 ``SlotAllocator``).  That run is the whole-run real-time check (wall time vs the
 trajectory's duration, and its ``deadline_misses``).  The slots that need an SDP
@@ -31,8 +31,9 @@ to ``isjc_cosim.isjc.allocation.synthetic.make_slot_problems`` (fixed seed).  Th
 4. checks every fast SDR solution in numpy (``fast.sdr_residuals``, full-space C3).
 
 Ends with one line ``median_slot_s=... p95_slot_s=... speedup=... agreement=...
-max_residual=...``.  Run: ``python3 benchmarks/allocator.py [--full] [--slots 24]
-[--ref N] [--synthetic]``; the default mode takes a few minutes on an idle 2-core machine.
+max_residual=...``.  Run from the repository root: ``python3 -m benchmarks.allocator
+[--full] [--slots 24] [--ref N] [--synthetic]``; the default mode takes a few minutes on
+an idle 2-core machine.
 """
 
 from __future__ import annotations
@@ -48,8 +49,7 @@ from isjc_cosim.isjc.allocation.allocator import SlotAllocator
 from isjc_cosim.isjc.allocation.deadline import Deadline
 from isjc_cosim.isjc.allocation.scheduling import correlation_order, schedule
 from isjc_cosim.isjc.allocation.synthetic import make_slot_problems
-
-ROOT = Path(__file__).resolve().parents[1]
+from isjc_cosim.resources import RECORDED_DIR
 
 
 class CapturingAllocator:
@@ -121,7 +121,7 @@ def main(argv=None) -> int:
                          "synthetic: make_slot_problems seed (default 7)")
     ap.add_argument("--users", type=int, default=None, help="K (default: the scenario's 10)")
     ap.add_argument("--solver", default="clarabel", choices=("clarabel", "scs"))
-    ap.add_argument("--tlog", default=str(ROOT / "tests" / "data" / "paper_intercept.tlog"),
+    ap.add_argument("--tlog", default=str(RECORDED_DIR / "paper_intercept.tlog"),
                     help="recorded E-UAV trajectory (MAVLink tlog)")
     ap.add_argument("--ref-scs", action="store_true",
                     help="when the reference fails with Clarabel, let it decide with SCS "
