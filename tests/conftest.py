@@ -7,7 +7,8 @@ Names: each library plan, flown by JSBSim and shipped with the package
 (``isjc_cosim/data/recorded/make_recorded.py``), read through the package's pytest
 plugin (:mod:`isjc_cosim.pytest_plugin`); synthetic, in tests/data
 (``tests/data/make_synthetic.py``): ``synthetic_straight``, ``synthetic_turn``,
-``ardupilot_copter`` (read with its origin under the first fix, it is far away).
+``ardupilot_copter`` (read with its origin under the first fix, it is far away), and the
+shapes of real vehicles' logs ``copter_far``, ``px4_copter``, ``two_copters``, ``copter_reboot``.
 A missing file fails the test with the command that makes it.
 """
 
@@ -21,7 +22,8 @@ import pytest
 pytest_plugins = ("isjc_cosim.pytest_plugin",)
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
-SYNTHETIC = ("synthetic_straight", "synthetic_turn", "ardupilot_copter")
+SYNTHETIC = ("synthetic_straight", "synthetic_turn", "ardupilot_copter", "copter_far",
+             "px4_copter", "two_copters", "copter_reboot")
 _FAR_AWAY = {"ardupilot_copter": {"origin_from_first_fix": True}}
 
 

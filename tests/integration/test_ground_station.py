@@ -41,7 +41,7 @@ def test_mavproxy_reports_our_live_position(tmp_path, free_udp_port, recorded_tl
     exe = shutil.which("mavproxy.py")
     if exe is None:
         pytest.skip("mavproxy.py is not on PATH")
-    plan = recorded_tlog("straight").parent / "hexagon_loiter.waypoints"
+    plan = recorded_tlog("synthetic_turn").parent / "hexagon_loiter.waypoints"
     conn = f"127.0.0.1:{free_udp_port}"
     gcs = subprocess.Popen([sys.executable, exe, "--master", f"udpin:{conn}",
                             "--state-basedir", str(tmp_path / "mavproxy")],

@@ -125,7 +125,7 @@ def test_ground_phase_is_skipped_by_the_armed_flag(far, scenario_frame):
 
 
 def test_px4_log_uses_the_landed_state(recorded_tlog, scenario_frame):
-    path = recorded_tlog("straight").parent / "px4_copter.tlog"
+    path = recorded_tlog("px4_copter")
     tr = _read(path, scenario_frame, anchor="first-fix:0,0")
     fl = syn.CopterFlight(loops=1)
     assert "EXTENDED_SYS_STATE" in tr.notes[0]
@@ -145,7 +145,7 @@ def test_explicit_window_and_a_window_with_no_flight(far, scenario_frame):
 
 
 def test_several_vehicles_and_a_ground_station(recorded_tlog, scenario_frame):
-    path = recorded_tlog("straight").parent / "two_copters.tlog"
+    path = recorded_tlog("two_copters")
     with pytest.raises(SourceError, match=r"system ids 1, 2"):
         read_truth(path, scenario_frame, anchor="first-fix:0,0")
     pt = f"{syn.BOSTON_FIELD[0]},{syn.BOSTON_FIELD[1]},{syn.BOSTON_FIELD[2]}"
@@ -157,7 +157,7 @@ def test_several_vehicles_and_a_ground_station(recorded_tlog, scenario_frame):
 
 
 def test_reboot_uses_the_boot_that_flies(recorded_tlog, scenario_frame):
-    path = recorded_tlog("straight").parent / "copter_reboot.tlog"
+    path = recorded_tlog("copter_reboot")
     vl = syn.VehicleLog(flight=syn.CopterFlight(loops=1, ground_s=40.0), reboot_at_s=20.0)
     with pytest.warns(TelemetryWarning, match=r"went back \(32\.\d -> 4\.\d s: a reboot\); using boot 2 of 2"):
         tr = read_truth(path, scenario_frame, anchor="first-fix:0,0")
