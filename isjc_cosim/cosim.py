@@ -96,7 +96,8 @@ def slot_times(track, slot_s: float, n_slots: int | None) -> np.ndarray:
 
 def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str = "",
              progress: bool = False, realtime: bool = False,
-             on_slot: Callable[[int, dict], None] | None = None) -> tuple[pd.DataFrame, dict]:
+             on_slot: Callable[[int, dict], None] | None = None,
+             tracker=None) -> tuple[pd.DataFrame, dict]:
     """Run the slot loop on a MAVLink truth track; return (slots table, summary).
 
     Parameters
@@ -114,6 +115,10 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
         Pace slots to the wall clock (live mode); default lockstep.
     on_slot : callable, optional
         Called with (n, row) after each slot.
+    tracker : :class:`~isjc_cosim.isjc.interfaces.Tracker`, optional
+        The E-UAV tracker; default built from the scenario's ``tracker`` section.  The
+        slot problem is built from its :class:`Prediction` alone; squared error and NEES
+        come from its :class:`Posterior` and the truth, the NIS from ``Posterior.nis``.
     """
     from .isjc.allocation.problem import SlotProblem
     from .isjc.allocation.scheduling import allocate
@@ -121,7 +126,8 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
     from .isjc.array import angles, upa_steering
     from .isjc.channel import channel_vector
     from .isjc.sensing import RadarSensor, SensingConstants
-    from .isjc.tracker import EUAVTracker
+    from .isjc.consistency import nees, squared_error
+    from .isjc.tracker import build_tracker
 
     t_wall = time.perf_counter()
     s, g, al = sc.system, sc.geometry, sc.allocation
@@ -131,7 +137,8 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
     h_users = channel_vector(q_b, users, s.beta0, s.tx_array)
     consts = SensingConstants.from_scenario(sc)
     sensor = RadarSensor(sc, consts)
-    tracker = EUAVTracker(sc, consts, rng=_rng(sc.seed, _STREAM_TRACKER))
+    if tracker is None:
+        tracker = build_tracker(sc, consts, rng=_rng(sc.seed, _STREAM_TRACKER))
     rng_cue, rng_radar, rng_alloc = (_rng(sc.seed, k) for k in
                                      (_STREAM_CUE, _STREAM_RADAR, _STREAM_ALLOC))
     rows, leaking = [], []
@@ -154,7 +161,8 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                 a = upa_steering(th, ph, *s.tx_array)
                 w_e = math.sqrt(s.p_max_w) * a / np.linalg.norm(a)
                 beta, snr = sensor.measure(truth, w_e, rng_radar)
-                tracker.initialise(beta, snr)
+                post = tracker.initialise(beta, snr)
+                pred, err2 = None, float("nan")
                 sched: tuple[int, ...] = ()
                 status, solve_s, pred_mse = "an_only", float("nan"), float("nan")
                 p_info, p_an = 0.0, float(np.sum(np.abs(w_e) ** 2))
@@ -162,13 +170,11 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                           "min_true_rate": math.nan, "true_leakage": []}
             else:
                 # ---- start of slot n: predict, build, allocate (no truth used)
-                tracker.predict()
+                pred = tracker.predict()
                 problem = SlotProblem(
-                    h_users=h_users, h_be_hat=tracker.predicted_channel(),
-                    sigma_h2=float(tracker.channel_uncertainty()),
-                    a_sense=tracker.predicted_steering(),
-                    snr_per_w=tracker.predicted_snr_per_w(), c_pred=tracker.c_pred,
-                    fisher_per_snr=tracker.fisher_per_snr(),
+                    h_users=h_users, h_be_hat=pred.h_be_hat, sigma_h2=float(pred.sigma_h2),
+                    a_sense=pred.a_sense, snr_per_w=float(pred.snr_per_w), c_pred=pred.c_pred,
+                    fisher_per_snr=pred.fisher_per_snr,
                     p_max=s.p_max_w, r_min=s.r_min, r_leakage=s.r_leakage,
                     sigma_k2=s.sigma_k2_w, sigma_e2=s.sigma_e2_w, m_e=s.m_e,
                     mse_max=al.mse_max, meta={"slot": n, "scheme": al.scheme})
@@ -183,12 +189,14 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                 w_sense = alloc.w_sense if alloc.w_sense is not None else alloc.w_e
                 beta, snr = measure_echo(sensor, truth, w_sense, float(alloc.sense_gain),
                                          rng_radar)
-                tracker.update(beta, snr)
+                post = tracker.update(beta, snr)
                 # ---- scoring with the TRUE E-UAV channel
-                scored = score(alloc, problem, channel_vector(q_b, alpha[:3], s.beta0,
-                                                              s.tx_array))
-            x_hat = tracker.x
-            met = tracker.metrics(alpha)
+                h_true = channel_vector(q_b, alpha[:3], s.beta0, s.tx_array)
+                scored = score(alloc, problem, h_true)
+                err2 = float(np.sum(np.abs(h_true - pred.h_be_hat) ** 2))
+            x_hat = np.asarray(post.x, float)
+            met = {"post_mse": float(np.trace(post.cov)), "sq_err": squared_error(x_hat, alpha),
+                   "nees": nees(x_hat, post.cov, alpha), "nis": float(post.nis)}
             row = {
                 "scheme": al.scheme, "mse_max": al.mse_max, "seed": sc.seed,
                 "flightplan": flightplan, "slot": n, "t_s": float(t_n),
@@ -205,6 +213,7 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                 "p_info_w": p_info, "p_an_w": p_an,
                 "sensing_snr_db": 10.0 * math.log10(snr) if snr > 0 else float("-inf"),
                 "solve_s": solve_s, "status": status,
+                **results.tracker_columns(tracker, pred, post, err2),
             }
             rows.append(row)
             leaking.append(int(np.sum(np.asarray(scored["true_leakage"], float)

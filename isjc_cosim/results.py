@@ -43,16 +43,25 @@ SLOT_COLUMNS: tuple[str, ...] = (
     "p_info_w", "p_an_w", "sensing_snr_db", "solve_s", "status",
 )
 
-#: DESIGN.md section 3, ``summary.json`` keys, in order.
+#: Tracker columns after :data:`SLOT_COLUMNS` (present together, written by the slot
+#: loop): the motion model, ||h_be,true - h_be[n|n-1]||^2, the bound sigma_h^2 the
+#: allocator assumed, and whether the true channel lay inside it (NA in slot 1).  An IMM
+#: run adds one ``mode_prob_<name>`` column per mode after them (posterior mu_j).
+TRACKER_COLUMNS: tuple[str, ...] = ("tracker_model", "true_channel_err2", "sigma_h2",
+                                    "inside_bound")
+MODE_PROB_PREFIX = "mode_prob_"
+
+#: DESIGN.md section 3, ``summary.json`` keys, in order (``tracker_model`` last).
 SUMMARY_KEYS: tuple[str, ...] = (
     "scheme", "mse_max", "slots", "avg_scheduled", "avg_secure_true", "secrecy_outage_rate",
     "pos_rmse_m", "vel_rmse_mps", "anees", "median_solve_s", "p95_solve_s", "wall_s",
+    "tracker_model",
 )
 
 #: Allowed values of the ``status`` column.
 STATUSES: tuple[str, ...] = ("optimal", "an_only", "solver_failed")
 
-_STR_COLS = ("scheme", "flightplan", "scheduled", "status")
+_STR_COLS = ("scheme", "flightplan", "scheduled", "status", "tracker_model")
 _INT_COLS = ("seed", "slot", "n_scheduled", "n_secure_true")
 
 #: Parquet schema-metadata key under which a run file stores its summary and parameters.
@@ -69,14 +78,31 @@ def parse_scheduled(text: str) -> list[int]:
     return [int(s) - 1 for s in text.split(",") if s.strip()] if text else []
 
 
+def tracker_columns(tracker, prediction, posterior, true_channel_err2: float) -> dict:
+    """The :data:`TRACKER_COLUMNS` (and an IMM's ``mode_prob_<name>``) of one slot."""
+    s2 = float(prediction.sigma_h2) if prediction is not None else math.nan
+    out = {"tracker_model": str(getattr(tracker, "model", type(tracker).__name__)),
+           "true_channel_err2": float(true_channel_err2), "sigma_h2": s2,
+           "inside_bound": (bool(true_channel_err2 <= s2) if math.isfinite(s2) else None)}
+    extras = getattr(posterior, "extras", None) or {}
+    out.update({k: float(v) for k, v in extras.items() if k.startswith(MODE_PROB_PREFIX)})
+    return out
+
+
 def slots_frame(rows: list[dict]) -> pd.DataFrame:
-    """Rows (dicts with exactly :data:`SLOT_COLUMNS`) -> the typed ``slots`` table."""
+    """Rows (dicts with :data:`SLOT_COLUMNS`, optionally :data:`TRACKER_COLUMNS` and
+    ``mode_prob_*``) -> the typed ``slots`` table in that column order."""
+    cols = list(SLOT_COLUMNS)
+    if rows and all(c in rows[0] for c in TRACKER_COLUMNS):
+        cols += list(TRACKER_COLUMNS)
+    modes = [c for c in (rows[0] if rows else {}) if c.startswith(MODE_PROB_PREFIX)]
+    cols += modes
     for i, row in enumerate(rows):
-        missing = [c for c in SLOT_COLUMNS if c not in row]
-        extra = [c for c in row if c not in SLOT_COLUMNS]
+        missing = [c for c in cols if c not in row]
+        extra = [c for c in row if c not in cols]
         if missing or extra:
             raise ValueError(f"slot row {i}: missing {missing}, unexpected {extra}")
-    df = pd.DataFrame(rows, columns=list(SLOT_COLUMNS))
+    df = pd.DataFrame(rows, columns=cols)
     return _typed(df)
 
 
@@ -87,7 +113,9 @@ def _typed(df: pd.DataFrame) -> pd.DataFrame:
             df[c] = df[c].astype(str)
         elif c in _INT_COLS:
             df[c] = df[c].astype("int64")
-        elif c in SLOT_COLUMNS:
+        elif c == "inside_bound":
+            df[c] = df[c].astype("boolean")
+        elif c in SLOT_COLUMNS or c in TRACKER_COLUMNS or c.startswith(MODE_PROB_PREFIX):
             df[c] = df[c].astype("float64")
     return df
 
@@ -151,6 +179,8 @@ def summarise(slots: pd.DataFrame, *, n_leaking: Iterable[int] | None = None,
         "median_solve_s": float(np.median(solve)) if solve.size else float("nan"),
         "p95_solve_s": float(np.percentile(solve, 95)) if solve.size else float("nan"),
         "wall_s": float(wall_s),
+        "tracker_model": (str(slots["tracker_model"].iloc[0])
+                          if "tracker_model" in slots and len(slots) else ""),
     }
     assert tuple(out) == SUMMARY_KEYS
     return out

@@ -116,15 +116,34 @@ class SensingParams:
 
 @dataclass
 class TrackerParams:
-    """EKF of paper Sec. 3.3 with the constant-velocity model."""
+    """E-UAV tracker of paper Sec. 3.3: motion model, filter, process noise (calibration.md)."""
 
+    model: str = _f("cv", choices=("cv", "ct", "ca", "imm"),
+                    doc="motion model: 'cv' (eq. 10), 'ct' coordinated turn, 'ca' constant "
+                        "acceleration, 'imm' interacting multiple model of imm_models")
+    filter: str = _f("ukf", choices=("ekf", "iekf", "ukf"),
+                     doc="'ekf' the paper's EKF, 'iekf' iterated EKF, 'ukf' unscented (default)")
     accel_psd: float = _f(2.0, lo=0.0, lo_open=True,
                           doc="q, white-acceleration PSD of Q_alpha [m^2/s^3]")
     init_pos_std_m: float = _f(10.0, lo=0.0, lo_open=True, doc="initial position std [m]")
     init_vel_std_mps: float = _f(30.0, lo=0.0, lo_open=True,
                                  doc="initial cross-range velocity std [m/s] (unobserved by nu)")
-    iterations: int = _f(3, lo=1, hi=50,
-                         doc="measurement-update iterations: 1 = the paper's EKF, >1 iterated EKF")
+    iterations: int = _f(3, lo=1, hi=50, doc="Gauss-Newton steps of the 'iekf' update")
+    ukf_kappa: float = _f(1.0, lo=0.0, doc="lambda of the unscented sigma points (weight of the centre)")
+    turn_rate_psd: float = _f(1e-3, lo=0.0, lo_open=True,
+                              doc="'ct': turn-rate random-walk PSD [rad^2/s^3]")
+    init_turn_rate_std_dps: float = _f(15.0, lo=0.0, lo_open=True,
+                                       doc="'ct': prior std of the turn rate [deg/s]")
+    jerk_psd: float = _f(1.0, lo=0.0, lo_open=True, doc="'ca': white-jerk PSD [m^2/s^5]")
+    init_accel_std_mps2: float = _f(3.0, lo=0.0, lo_open=True,
+                                    doc="'ca': prior std of the acceleration [m/s^2]")
+    imm_models: str = _f("cv,ct", choices=("cv,ct", "cv,ca", "cv,ct,ca"),
+                         doc="'imm': its modes, comma separated")
+    imm_switch_prob: float = _f(0.05, lo=0.0, lo_open=True, hi=0.5,
+                                doc="'imm': probability of leaving a mode per slot")
+    adaptive: bool = _f(False, doc="NIS-driven fading factor on the predicted covariance")
+    adaptive_window: int = _f(5, lo=1, hi=100, doc="updates in the fading factor's NIS mean")
+    adaptive_max: float = _f(10.0, lo=1.0, doc="upper limit of the fading factor")
     uncertainty_bound: str = _f("mc", choices=("mc", "gamma"),
                                 doc="sigma_h^2: 'mc' quantile of ||dh_be||^2 or the paper's ||gamma^H C||^2")
     mc_samples: int = _f(200, lo=10, hi=100000, doc="samples of the 'mc' channel-uncertainty bound")

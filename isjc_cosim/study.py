@@ -510,7 +510,7 @@ class Store:
             slot_frames.append(slots)
         runs = pd.DataFrame(run_rows)
         for k in results.SUMMARY_KEYS:
-            if k in runs and k not in ("scheme", "slots"):
+            if k in runs and k not in ("scheme", "slots", "tracker_model"):
                 runs[k] = runs[k].astype(float)
         slots_all = pd.concat(slot_frames, ignore_index=True) if slot_frames else pd.DataFrame()
         results.write_parquet(self.root / "runs.parquet", runs)

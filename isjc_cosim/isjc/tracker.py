@@ -1,44 +1,52 @@
-"""E-UAV tracking by an extended Kalman filter (paper Sec. 3.3) on filterpy.
+"""E-UAV tracking (paper Sec. 3.3): Gaussian filters on a motion model, and the IMM.
 
-State alpha_e = [q; qdot] (ENU m, m/s).  Constant-velocity transition F (eq. 10) with
-{F}_{1,4} = {F}_{2,5} = {F}_{3,6} = delta; Q_alpha the white-acceleration model,
-filterpy's ``Q_discrete_white_noise(dim=2, dt=delta, var=q/delta, block_size=3,
-order_by_dim=False)`` (q = ``tracker.accel_psd``: velocity variance q delta per slot).
+State alpha_e = [q; qdot] (ENU m, m/s) plus the motion model's extra states
+(:mod:`isjc_cosim.isjc.motion`: ``cv`` = eq. (10), ``ct``, ``ca``).  Filters
+(``tracker.filter``):
+
+``ekf``   the paper's extended Kalman filter, eqs. (11)-(16), one linearisation at the
+          prediction; initialised by inverting g at the first echo (linearised covariance).
+``iekf``  the iterated EKF (Gauss-Newton, ``tracker.iterations`` steps).
+``ukf``   the unscented Kalman filter (default): sigma points through f and g, and an
+          unscented initialiser.  At the default geometry's far range the echo fixes the
+          range to ~2 m while the angle error is ~0.14 rad (~140 m across the beam); the
+          range sphere then curves by d sigma_theta^2 / 2 ~ 10 m inside one sigma, which a
+          linearised update ignores (it reports ~2 m along the line of sight and is biased
+          outward).  The sigma points carry that curvature into the innovation covariance
+          (docs/calibration.md, tracker section).
 
 Measurement update in the 4-dimensional range of Q_beta (see
 :mod:`isjc_cosim.isjc.sensing`): z = T^T S beta with S = ``MEASUREMENT_SCALE`` and
 T = [e_tau, e_nu, (0,0,cos theta,-sin theta,0), e_sinphi] at the predicted state,
 i.e. eqs. (13)-(16) with S^+ in place of S^-1 for the rank-deficient Q_beta.
+
+Adaptive process noise (``tracker.adaptive``): a NIS-driven fading factor
+lambda = clip(mean NIS of the last ``adaptive_window`` updates / 4, 1, ``adaptive_max``)
+scales F C F^T in eq. (11).
+
+The slot loop drives any tracker through :class:`~isjc_cosim.isjc.interfaces.Tracker`:
+``initialise`` -> ``predict`` (a :class:`Prediction`) -> ``update`` (a :class:`Posterior`).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
-from filterpy.kalman import ExtendedKalmanFilter
 
 from .array import angles, upa_steering
 from .channel import channel_vector, mf_snr_per_w
 from .consistency import nees, nis, squared_error
+from .interfaces import Posterior, Prediction
+from .motion import make_model, process_covariance, transition_matrix  # noqa: F401 (re-export)
 from .sensing import (MEASUREMENT_SCALE, SPEED_OF_LIGHT, RadarSensor, SensingConstants,
                       covariance_factor, fisher_per_snr, measurement_covariance,
                       measurement_function, measurement_jacobian, posterior_covariance,
                       posterior_mse, required_snr)
 
-
-def transition_matrix(delta: float) -> np.ndarray:
-    """F of eq. (10): I_6 with delta at (1,4), (2,5), (3,6)."""
-    F = np.eye(6)
-    F[0, 3] = F[1, 4] = F[2, 5] = delta
-    return F
-
-
-def process_covariance(delta: float, accel_psd: float) -> np.ndarray:
-    """Q_alpha of eq. (10): white acceleration, state order [q; qdot] (order_by_dim=False)."""
-    return Q_discrete_white_noise(dim=2, dt=delta, var=accel_psd / delta, block_size=3,
-                                  order_by_dim=False)
+#: the 4 reduced measurement components (dof of the NIS)
+DIM_Z = 4
 
 
 def range_projection(alpha, q_b) -> np.ndarray:
@@ -61,23 +69,34 @@ def channel_error_samples(x, c, q_b, beta0, tx_array, z) -> np.ndarray:
     return np.sum(np.abs(dh) ** 2, axis=-1)
 
 
-class EUAVTracker:
-    """EKF tracker of the E-UAV (Sec. 3.3) seeing only measurements.
+def sigma_points(x, P, lam: float):
+    """Symmetric sigma points x, x +/- columns of sqrt((n + lam) P), and their weights."""
+    n = len(x)
+    try:
+        L = np.linalg.cholesky((n + lam) * 0.5 * (P + P.T))
+    except np.linalg.LinAlgError:
+        L = covariance_factor((n + lam) * P)
+    X = np.vstack([x, x + L.T, x - L.T])
+    w = np.full(2 * n + 1, 0.5 / (n + lam))
+    w[0] = lam / (n + lam)
+    return X, w
 
-    Parameters
-    ----------
-    scenario : :class:`isjc_cosim.scenario.Scenario`
-    consts : sensing constants (default from the scenario).
-    rng : numpy Generator for the Monte-Carlo uncertainty bound's draws (fixed once:
-        common random numbers across slots); default seeded from ``scenario.seed``.
 
-    Slot order (paper Fig. 2): ``predict()`` -> allocation uses ``x_pred``, ``c_pred``,
-    ``predicted_channel()``, ``channel_uncertainty()``, ``fisher_per_snr()`` ->
-    transmit -> ``update(beta, snr)``.
-    """
+def moment_match(weights, means, covs):
+    """Mean and covariance of a Gaussian mixture (the IMM's combination)."""
+    w = np.asarray(weights, float)
+    m = np.asarray(means, float)
+    x = w @ m
+    d = m - x
+    P = np.einsum("i,ijk->jk", w, np.asarray(covs, float)) + (w[:, None] * d).T @ d
+    return x, 0.5 * (P + P.T)
 
-    def __init__(self, scenario, consts: SensingConstants | None = None,
-                 rng: np.random.Generator | None = None):
+
+class _SlotSide:
+    """What every tracker shares: the geometry, eq. (7)/(12) at a predicted state, the
+    uncertainty bound sigma_h^2 and the metrics of a posterior."""
+
+    def _setup(self, scenario, consts, rng):
         self.scenario = scenario
         self.consts = consts or SensingConstants.from_scenario(scenario)
         sy, tp = scenario.system, scenario.tracker
@@ -89,76 +108,9 @@ class EUAVTracker:
         self.tx_array = tuple(sy.tx_array)
         self.m_r = int(sy.rx_array[0] * sy.rx_array[1])
         self._link = (sy.beta0, sy.rcs_m2, sy.g_mf, self.m_r, sy.sigma_b2_w)
-        self.ekf = ExtendedKalmanFilter(dim_x=6, dim_z=4)
-        self.ekf.F = transition_matrix(self.delta)
-        self.ekf.Q = process_covariance(self.delta, tp.accel_psd)
         rng = rng if rng is not None else np.random.default_rng(scenario.seed)
         self._z_mc = rng.standard_normal((tp.mc_samples, 6))
         self.gamma = np.asarray(tp.gamma, float)
-        self.initialised = False
-        self.y = None           # last reduced innovation (scaled units)
-        self.S = None           # its covariance
-
-    # ------------------------------------------------------------------ state
-    @property
-    def x(self) -> np.ndarray:
-        """alpha_hat_e[n] (after update) or the prediction (after predict)."""
-        return np.asarray(self.ekf.x, float).ravel()
-
-    @property
-    def P(self) -> np.ndarray:
-        return np.asarray(self.ekf.P, float)
-
-    x_pred = property(lambda self: np.asarray(self.ekf.x_prior, float).ravel(),
-                      doc="alpha_hat_e[n|n-1] = F alpha_hat_e[n-1] (Sec. 3.3)")
-    c_pred = property(lambda self: np.asarray(self.ekf.P_prior, float),
-                      doc="C_e[n|n-1], eq. (11)")
-
-    # ------------------------------------------------------------------ init
-    def initialise(self, beta, snr: float | None = None) -> None:
-        """Initial state from the first measurement by inverting g (eq. 8).
-
-        d = c tau / 2, theta = atan2(sin, cos), phi = arcsin(sin phi), radial speed
-        c nu / (2 f_c) along the line of sight; cross-range velocity 0 with std
-        ``tracker.init_vel_std_mps``.  Position covariance: the measurement covariance
-        mapped through the inverse (linearised); with ``snr=None`` an isotropic
-        ``tracker.init_pos_std_m``.
-        """
-        beta = np.asarray(beta, float)
-        d = SPEED_OF_LIGHT * beta[0] / 2.0
-        theta = math.atan2(beta[2], beta[3])
-        phi = math.asin(max(-1.0, min(1.0, beta[4])))
-        u = np.array([math.cos(phi) * math.sin(theta), math.cos(phi) * math.cos(theta),
-                      math.sin(phi)])
-        q = self.q_b + d * u
-        vr = SPEED_OF_LIGHT * beta[1] / (2.0 * self.fc)
-        x = np.concatenate([q, vr * u])
-        P = np.zeros((6, 6))
-        sv2 = self.params.init_vel_std_mps ** 2
-        if snr is None:
-            P[:3, :3] = self.params.init_pos_std_m ** 2 * np.eye(3)
-            svr2 = sv2
-        else:
-            c = self.consts
-            dq = np.column_stack([
-                u,
-                d * np.array([math.cos(phi) * math.cos(theta), -math.cos(phi) * math.sin(theta), 0.0]),
-                d * np.array([-math.sin(phi) * math.sin(theta), -math.sin(phi) * math.cos(theta),
-                              math.cos(phi)])])
-            var = np.array([(SPEED_OF_LIGHT / 2) ** 2 * c.c_tau, c.c_theta, c.c_phi]) / snr
-            P[:3, :3] = dq @ np.diag(var) @ dq.T
-            svr2 = (SPEED_OF_LIGHT / (2 * self.fc)) ** 2 * c.c_nu / snr
-        P[3:, 3:] = svr2 * np.outer(u, u) + sv2 * (np.eye(3) - np.outer(u, u))
-        self.ekf.x = x
-        self.ekf.P = P
-        self.ekf.x_prior, self.ekf.P_prior = x.copy(), P.copy()
-        self.ekf.x_post, self.ekf.P_post = x.copy(), P.copy()
-        self.initialised = True
-
-    # ------------------------------------------------------------------ predict
-    def predict(self) -> None:
-        """alpha_hat[n|n-1] = F alpha_hat[n-1]; C[n|n-1] = F C[n-1] F^T + Q_alpha (eq. 11)."""
-        self.ekf.predict()
 
     def predicted_channel(self) -> np.ndarray:
         """h_be[n|n-1] = beta0 / d_hat A(theta_hat, phi_hat), eq. (12)."""
@@ -207,48 +159,228 @@ class EUAVTracker:
         """Smallest sensing SNR meeting C4 this slot (inf if none)."""
         return required_snr(self.c_pred, self.fisher_per_snr(), mse_max)
 
-    # ------------------------------------------------------------------ update
-    def _reduced(self, snr):
-        T = range_projection(self.x, self.q_b)
-        A = T.T * MEASUREMENT_SCALE[None, :]          # (4, 5) = T^T S
-        R = A @ measurement_covariance(self.x, snr, self.consts, self.q_b) @ A.T
-        return A, R
+    def prediction(self, extras: dict | None = None) -> Prediction:
+        """The :class:`Prediction` of this slot from alpha_hat[n|n-1], C_e[n|n-1] alone."""
+        return Prediction(x=self.x_pred.copy(), c_pred=self.c_pred.copy(),
+                          h_be_hat=self.predicted_channel(),
+                          sigma_h2=float(self.channel_uncertainty()),
+                          a_sense=self.predicted_steering(),
+                          snr_per_w=self.predicted_snr_per_w(),
+                          fisher_per_snr=self.fisher_per_snr(), extras=dict(extras or {}))
 
-    def update(self, beta, snr: float) -> None:
-        """EKF update, eqs. (13)-(16), with measurement beta_e[n] (physical units).
+    def reduced_measurement(self, alpha, snr):
+        """A = T^T S (4, 5) at ``alpha`` and the reduced noise covariance R = A Q_beta A^T."""
+        T = range_projection(alpha, self.q_b)
+        A = T.T * MEASUREMENT_SCALE[None, :]
+        return A, A @ measurement_covariance(alpha, snr, self.consts, self.q_b) @ A.T
 
-        ``snr`` is the MF output SNR of this slot's echo (the MF peak gives it); Q_beta is
-        evaluated at the predicted angles.  A NaN measurement or snr <= 0 skips the update.
-        """
-        beta = np.asarray(beta, float)
-        if not snr > 0 or not np.all(np.isfinite(beta)):
-            self.ekf.x_post, self.ekf.P_post = self.ekf.x.copy(), self.ekf.P.copy()
-            self.y = self.S = None
-            return
-        A, R = self._reduced(snr)
-        z = A @ beta
-        x_prior, p_prior = self.x.copy(), self.P.copy()
-        xi = x_prior
-        for _ in range(max(1, int(self.params.iterations))):
-            # linearise at x_i (x_0 = prediction: the plain EKF of eqs. 10-13); filterpy
-            # evaluates both callbacks at the prior, giving the Gauss-Newton (IEKF) step
-            # x_pred + K_i (z - g(x_i) - G_i (x_pred - x_i)).
-            Gi = A @ measurement_jacobian(xi, self.q_b, self.fc)
-            gi = A @ measurement_function(xi, self.q_b, self.fc)
-            self.ekf.x, self.ekf.P = x_prior.copy(), p_prior.copy()
-            self.ekf.update(z, HJacobian=lambda x, Gi=Gi: Gi,
-                            Hx=lambda x, Gi=Gi, gi=gi, xi=xi: gi + Gi @ (x - xi), R=R)
-            xi = self.x.copy()
-        self.y = np.asarray(self.ekf.y, float).ravel()
-        self.S = np.asarray(self.ekf.S, float)
-
-    # ------------------------------------------------------------------ metrics
     def metrics(self, x_true) -> dict:
         """Squared error, NEES (6 dof) and NIS (4 dof) of the current posterior."""
         out = {"sq_err": squared_error(self.x, x_true), "nees": nees(self.x, self.P, x_true),
                "post_mse": float(np.trace(self.P))}
         out["nis"] = nis(self.y, self.S) if self.y is not None else float("nan")
         return out
+
+
+def _inverse_g(beta, q_b, fc):
+    """(q, u, d, theta, phi, v_r) from one echo by inverting g (eq. 8)."""
+    d = SPEED_OF_LIGHT * beta[0] / 2.0
+    theta = math.atan2(beta[2], beta[3])
+    phi = math.asin(max(-1.0, min(1.0, beta[4])))
+    u = np.array([math.cos(phi) * math.sin(theta), math.cos(phi) * math.cos(theta),
+                  math.sin(phi)])
+    vr = SPEED_OF_LIGHT * beta[1] / (2.0 * fc)
+    return q_b + d * u, u, d, theta, phi, vr
+
+
+class EUAVTracker(_SlotSide):
+    """One motion model (``tracker.model`` in cv, ct, ca) under one filter (``tracker.filter``).
+
+    Parameters
+    ----------
+    scenario : :class:`isjc_cosim.scenario.Scenario`
+    consts : sensing constants (default from the scenario).
+    rng : numpy Generator for the Monte-Carlo uncertainty bound's draws (fixed once:
+        common random numbers across slots); default seeded from ``scenario.seed``.
+    model, filter : override ``tracker.model`` / ``tracker.filter``.
+
+    Slot order (paper Fig. 2): ``predict()`` -> allocation uses the :class:`Prediction`
+    (``x_pred``, ``c_pred``, ``predicted_channel()``, ``channel_uncertainty()``,
+    ``fisher_per_snr()``) -> transmit -> ``update(beta, snr)`` -> :class:`Posterior`.
+    """
+
+    def __init__(self, scenario, consts: SensingConstants | None = None,
+                 rng: np.random.Generator | None = None, *, model: str | None = None,
+                 filter: str | None = None):
+        self._setup(scenario, consts, rng)
+        tp = self.params
+        self.motion = make_model(model or tp.model, self.delta, tp)
+        self.model = self.motion.name
+        self.filter = filter or tp.filter
+        if self.filter not in ("ekf", "iekf", "ukf"):
+            raise ValueError(f"unknown filter {self.filter!r}")
+        self.lam = float(tp.ukf_kappa)
+        self.dim = self.motion.dim
+        self.xs = np.zeros(self.dim)            # full state (posterior or prediction)
+        self.Ps = np.eye(self.dim)
+        self.xs_pred, self.Ps_pred = self.xs.copy(), self.Ps.copy()
+        self._nis_hist = deque(maxlen=int(tp.adaptive_window))
+        self.fading = 1.0
+        self.initialised = False
+        self.y = None           # last reduced innovation (scaled units)
+        self.S = None           # its covariance
+        self.loglik = 0.0       # log N(y; 0, S) of the last update (IMM mode likelihood)
+
+    # ------------------------------------------------------------------ state
+    x = property(lambda self: self.xs[:6].copy(),
+                 doc="alpha_hat_e[n] (after update) or the prediction (after predict)")
+    P = property(lambda self: self.Ps[:6, :6].copy())
+    x_pred = property(lambda self: self.xs_pred[:6].copy(),
+                      doc="alpha_hat_e[n|n-1] = f(alpha_hat_e[n-1]) (Sec. 3.3)")
+    c_pred = property(lambda self: self.Ps_pred[:6, :6].copy(), doc="C_e[n|n-1], eq. (11)")
+
+    def set_state(self, x, P) -> None:
+        self.xs, self.Ps = np.array(x, float), np.array(P, float)
+
+    def posterior(self, extras: dict | None = None) -> Posterior:
+        n = nis(self.y, self.S) if self.y is not None else float("nan")
+        return Posterior(x=self.x, cov=self.P, nis=n, extras=dict(extras or {}))
+
+    # ------------------------------------------------------------------ init
+    def initialise(self, beta, snr: float | None = None) -> Posterior:
+        """Initial state from the first measurement by inverting g (eq. 8).
+
+        d = c tau / 2, theta = atan2(sin, cos), phi = arcsin(sin phi), radial speed
+        c nu / (2 f_c) along the line of sight; cross-range velocity 0 with std
+        ``tracker.init_vel_std_mps``.  Position covariance: ``ekf``/``iekf`` map the
+        measurement covariance through the linearised inverse; ``ukf`` takes the mean
+        and covariance of the inverse over sigma points of (range, azimuth, elevation,
+        radial speed) (the range sphere's curvature included).  With ``snr=None`` an
+        isotropic ``tracker.init_pos_std_m``.  Extra states: the model's prior.
+        """
+        beta = np.asarray(beta, float)
+        q, u, d, theta, phi, vr = _inverse_g(beta, self.q_b, self.fc)
+        x = np.concatenate([q, vr * u])
+        P = np.zeros((6, 6))
+        sv2 = self.params.init_vel_std_mps ** 2
+        c = self.consts
+        if snr is None:
+            P[:3, :3] = self.params.init_pos_std_m ** 2 * np.eye(3)
+            P[3:, 3:] = sv2 * np.eye(3)
+        elif self.filter == "ukf":
+            var = np.array([(SPEED_OF_LIGHT / 2) ** 2 * c.c_tau, c.c_theta / math.cos(phi) ** 2,
+                            c.c_phi, (SPEED_OF_LIGHT / (2 * self.fc)) ** 2 * c.c_nu]) / snr
+            W, wts = sigma_points(np.array([d, theta, phi, vr]), np.diag(var), self.lam)
+            cp, sp = np.cos(W[:, 2]), np.sin(W[:, 2])
+            U = np.stack([cp * np.sin(W[:, 1]), cp * np.cos(W[:, 1]), sp], axis=1)
+            Xs = np.hstack([self.q_b + W[:, :1] * U, W[:, 3:4] * U])
+            x, P = moment_match(wts, Xs, np.zeros((len(wts), 6, 6)))
+            P[3:, 3:] += sv2 * (np.eye(3) - np.outer(u, u))
+        else:
+            dq = np.column_stack([
+                u,
+                d * np.array([math.cos(phi) * math.cos(theta), -math.cos(phi) * math.sin(theta), 0.0]),
+                d * np.array([-math.sin(phi) * math.sin(theta), -math.sin(phi) * math.cos(theta),
+                              math.cos(phi)])])
+            var = np.array([(SPEED_OF_LIGHT / 2) ** 2 * c.c_tau, c.c_theta, c.c_phi]) / snr
+            P[:3, :3] = dq @ np.diag(var) @ dq.T
+            svr2 = (SPEED_OF_LIGHT / (2 * self.fc)) ** 2 * c.c_nu / snr
+            P[3:, 3:] = svr2 * np.outer(u, u) + sv2 * (np.eye(3) - np.outer(u, u))
+        xs = np.concatenate([x, self.motion.extra_mean])
+        Ps = np.zeros((self.dim, self.dim))
+        Ps[:6, :6] = P
+        Ps[6:, 6:] = np.diag(self.motion.extra_var)
+        self.xs, self.Ps = xs, Ps
+        self.xs_pred, self.Ps_pred = xs.copy(), Ps.copy()
+        self.y = self.S = None
+        self.initialised = True
+        return self.posterior()
+
+    # ------------------------------------------------------------------ predict
+    def predict_state(self) -> None:
+        """alpha_hat[n|n-1] = f(alpha_hat[n-1]); C[n|n-1] = lambda F C F^T + Q (eq. 11)."""
+        m = self.motion
+        if self.filter == "ukf":
+            X, w = sigma_points(self.xs, self.Ps, self.lam)
+            xp, Pf = moment_match(w, m.f(X), np.zeros((len(w), self.dim, self.dim)))
+        else:
+            F = m.jacobian(self.xs)
+            xp, Pf = m.f(self.xs), F @ self.Ps @ F.T
+        if self.params.adaptive and self._nis_hist:
+            self.fading = float(np.clip(np.mean(self._nis_hist) / DIM_Z, 1.0,
+                                        self.params.adaptive_max))
+        Pp = self.fading * Pf + m.Q
+        self.xs, self.Ps = xp, 0.5 * (Pp + Pp.T)
+        self.xs_pred, self.Ps_pred = self.xs.copy(), self.Ps.copy()
+
+    def predict(self) -> Prediction:
+        """Predict and return what the allocator needs (:class:`Prediction`)."""
+        self.predict_state()
+        return self.prediction()
+
+    # ------------------------------------------------------------------ update
+    def _h(self, X, A):
+        return measurement_function(X[..., :6], self.q_b, self.fc) @ A.T
+
+    def update(self, beta, snr: float, *, A=None, R=None) -> Posterior:
+        """Measurement update, eqs. (13)-(16), with beta_e[n] (physical units).
+
+        ``snr`` is the MF output SNR of this slot's echo (the MF peak gives it); Q_beta is
+        evaluated at the predicted angles (``A``, ``R``: a reduced measurement given by
+        an IMM, common to its modes).  A NaN measurement or snr <= 0 skips the update.
+        """
+        beta = np.asarray(beta, float)
+        if not snr > 0 or not np.all(np.isfinite(beta)):
+            self.y = self.S = None
+            self.loglik = 0.0
+            return self.posterior()
+        if A is None:
+            A, R = self.reduced_measurement(self.xs_pred[:6], snr)
+        z = A @ beta
+        xp, Pp = self.xs_pred, self.Ps_pred
+        if self.filter == "ukf":
+            X, w = sigma_points(xp, Pp, self.lam)
+            Z = self._h(X, A)
+            zm = w @ Z
+            dZ, dX = Z - zm, X - xp
+            S = (w[:, None] * dZ).T @ dZ + R
+            C = (w[:, None] * dX).T @ dZ
+            K = np.linalg.solve(S, C.T).T
+            y = z - zm
+            x = xp + K @ y
+            P = Pp - K @ S @ K.T
+        else:
+            n_it = 1 if self.filter == "ekf" else max(1, int(self.params.iterations))
+            xi = xp
+            for _ in range(n_it):
+                # Gauss-Newton (IEKF) step x_pred + K_i (z - g(x_i) - G_i (x_pred - x_i));
+                # one step at x_0 = prediction is the paper's EKF
+                G = np.zeros((DIM_Z, self.dim))
+                G[:, :6] = A @ measurement_jacobian(xi[:6], self.q_b, self.fc)
+                gi = A @ measurement_function(xi[:6], self.q_b, self.fc)
+                S = G @ Pp @ G.T + R
+                K = np.linalg.solve(S, G @ Pp).T
+                y = z - gi - G @ (xp - xi)
+                xi = xp + K @ y
+            x = xi
+            IKG = np.eye(self.dim) - K @ G
+            P = IKG @ Pp
+            y = z - A @ measurement_function(xp[:6], self.q_b, self.fc) if n_it > 1 else y
+        self.xs, self.Ps = x, 0.5 * (P + P.T)
+        self.y, self.S = y, S
+        q = nis(y, S)
+        self.loglik = float(-0.5 * (q + np.linalg.slogdet(2 * math.pi * S)[1]))
+        self._nis_hist.append(q)
+        return self.posterior()
+
+
+def build_tracker(scenario, consts: SensingConstants | None = None,
+                  rng: np.random.Generator | None = None):
+    """The tracker named by the scenario's ``tracker`` section (IMM or one model)."""
+    if scenario.tracker.model == "imm":
+        from .imm import IMMTracker
+        return IMMTracker(scenario, consts, rng)
+    return EUAVTracker(scenario, consts, rng)
 
 
 # ------------------------------------------------------------------ calibration helpers
