@@ -428,10 +428,11 @@ def track_fixed_beam(scenario, truths, rng: np.random.Generator, *, p_an_w: floa
     The stand-in for the allocator in tracking studies: slot 0 initialises from a
     measurement with the beam on the true direction (acquisition), later slots aim at
     alpha_hat[n|n-1].  Returns per-slot arrays: t, x, x_true, sq_err, nees, nis, snr,
-    post_mse, pred_mse (and x_pred, c_pred, P with ``keep_cov``).
+    post_mse, pred_mse (and x_pred, c_pred, P with ``keep_cov``; ``mode_prob`` for an
+    IMM).  The tracker is the scenario's (:func:`build_tracker`).
     """
     sensor = RadarSensor(scenario, consts)
-    trk = EUAVTracker(scenario, sensor.consts, rng=np.random.default_rng(rng.integers(2**63)))
+    trk = build_tracker(scenario, sensor.consts, rng=np.random.default_rng(rng.integers(2**63)))
     rows = {k: [] for k in ("t", "x", "x_true", "sq_err", "nees", "nis", "snr", "post_mse",
                             "pred_mse", "x_pred", "c_pred", "P")}
     for i, ts in enumerate(truths):
@@ -457,6 +458,8 @@ def track_fixed_beam(scenario, truths, rng: np.random.Generator, *, p_an_w: floa
         rows["snr"].append(snr)
         rows["pred_mse"].append(pred_mse)
         rows["P"].append(trk.P)
+        if hasattr(trk, "mu"):
+            rows.setdefault("mode_prob", []).append(trk.mu.copy())
     out = {k: np.asarray(v) for k, v in rows.items() if keep_cov or k not in ("x_pred", "c_pred", "P")}
     return out
 
@@ -466,9 +469,12 @@ def representative_cases(scenario, rng: np.random.Generator, n_runs: int = 6) ->
     """(x_pred, C_pred) pairs from fixed-beam tracking of synthetic fixed-wing flights.
 
     Flights at 22 m/s, 60-150 m altitude, 50-300 m from the I-UAV: straight CV legs
-    and S-turns at 15 deg/s, MRT AN powers 0.1-1 W (the default geometry's regime).
+    and S-turns at 15 deg/s, MRT AN powers 0.1-1 W (the default geometry's regime),
+    tracked by the CV model under the iterated EKF (the filter the documented gamma was
+    fitted with; at these ranges the filters' covariances agree).
     """
     from .consistency import cv_trajectory, turn_trajectory
+    scenario = scenario.replace(**{"tracker.model": "cv", "tracker.filter": "iekf"})
     cases = []
     for i in range(n_runs):
         alt = rng.uniform(60.0, 150.0)

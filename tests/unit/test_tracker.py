@@ -43,7 +43,7 @@ def _tracked(sc, rng, n=6):
 
 
 def test_ekf_equals_numpy_implementation_of_eqs_11_to_16():
-    sc = SC.replace(**{"tracker.iterations": 1})
+    sc = SC.replace(**{"tracker.filter": "ekf"})
     rng = np.random.default_rng(21)
     trk, sen, truths = _tracked(sc, rng)
     F, Q = _paper_F_Q(1.0, sc.tracker.accel_psd)
@@ -71,7 +71,7 @@ def test_ekf_equals_numpy_implementation_of_eqs_11_to_16():
 
 
 def test_predicted_posterior_covariance_eq18_equals_update_at_prediction():
-    sc = SC.replace(**{"tracker.iterations": 1})
+    sc = SC.replace(**{"tracker.filter": "ekf"})
     rng = np.random.default_rng(22)
     trk, sen, truths = _tracked(sc, rng)
     trk.predict()
@@ -83,7 +83,7 @@ def test_predicted_posterior_covariance_eq18_equals_update_at_prediction():
 
 
 def test_initialisation_inverts_g():
-    trk = EUAVTracker(SC)
+    trk = EUAVTracker(SC.replace(**{"tracker.filter": "ekf"}))
     x = np.array([-80.0, 150.0, 70.0, 12.0, -5.0, 2.0])
     trk.initialise(measurement_function(x, QB, FC), snr=0.05)
     assert np.allclose(trk.x[:3], x[:3], atol=1e-6)

@@ -1,0 +1,136 @@
+"""The IMM tracker: mixing and combination against a hand-written two-model reference,
+the Tracker protocol of every built-in tracker, and the scenario keys."""
+
+import math
+
+import numpy as np
+import pytest
+
+from isjc_cosim.errors import InputError
+from isjc_cosim.isjc.consistency import turn_trajectory
+from isjc_cosim.isjc.imm import IMMTracker
+from isjc_cosim.isjc.interfaces import Posterior, Prediction, Tracker
+from isjc_cosim.isjc.motion import make_model
+from isjc_cosim.isjc.sensing import (MEASUREMENT_SCALE, RadarSensor, measurement_covariance,
+                                     measurement_function, measurement_jacobian)
+from isjc_cosim.isjc.tracker import build_tracker
+from isjc_cosim.scenario import Scenario
+
+SC = Scenario()
+QB = np.array(SC.geometry.iuav_enu)
+FC = SC.sensing.fc_hz
+
+
+def _measurements(n=8, seed=3):
+    truths, _ = turn_trajectory([-150.0, -120.0, 110.0], 90.0, 22.0, [(3, 0), (n, 20)], 1.0)
+    sen, rng = RadarSensor(SC), np.random.default_rng(seed)
+    w = np.full(16, math.sqrt(0.5 / 16))
+    return [sen.measure(ts, w, rng) for ts in truths[:n]]
+
+
+def _reduced(x6, snr, consts):
+    """A = T^T S and R at x6, written out (tangent of (sin, cos) at the azimuth)."""
+    r = x6[:3] - QB
+    rho = math.hypot(r[0], r[1])
+    s, c = r[0] / rho, r[1] / rho
+    T = np.zeros((5, 4))
+    T[0, 0] = T[1, 1] = T[4, 3] = 1.0
+    T[2, 2], T[3, 2] = c, -s
+    A = T.T @ np.diag(MEASUREMENT_SCALE)
+    return A, A @ measurement_covariance(x6, snr, consts, QB) @ A.T
+
+
+def test_imm_matches_hand_written_two_model_reference():
+    sc = SC.replace(**{"tracker.model": "imm", "tracker.filter": "ekf",
+                       "tracker.imm_models": "cv,ct", "tracker.imm_switch_prob": 0.1})
+    imm = IMMTracker(sc)
+    meas = _measurements()
+    beta0, snr0 = meas[0]
+    imm.initialise(beta0, snr0)
+    tp = sc.tracker
+    cv, ct = make_model("cv", 1.0, tp), make_model("ct", 1.0, tp)
+    w_var = math.radians(tp.init_turn_rate_std_dps) ** 2
+    # reference state: per mode (x, P); CV 6-dim, CT 7-dim
+    x_cv, P_cv = imm.modes[0].xs.copy(), imm.modes[0].Ps.copy()
+    x_ct, P_ct = imm.modes[1].xs.copy(), imm.modes[1].Ps.copy()
+    mu = np.array([0.5, 0.5])
+    p = 0.1
+    Pi = np.array([[1 - p, p], [p, 1 - p]])
+    for beta, snr in meas[1:]:
+        # -- mixing (c_j, mu_i|j), CV's estimate extended by the turn-rate prior in CT
+        c = np.array([Pi[0, 0] * mu[0] + Pi[1, 0] * mu[1], Pi[0, 1] * mu[0] + Pi[1, 1] * mu[1]])
+        m = np.array([[Pi[i, j] * mu[i] / c[j] for j in range(2)] for i in range(2)])
+        cv_in_ct = np.append(x_cv, 0.0)
+        Pcv_in_ct = np.zeros((7, 7))
+        Pcv_in_ct[:6, :6], Pcv_in_ct[6, 6] = P_cv, w_var
+        x0_cv = m[0, 0] * x_cv + m[1, 0] * x_ct[:6]
+        P0_cv = (m[0, 0] * (P_cv + np.outer(x_cv - x0_cv, x_cv - x0_cv))
+                 + m[1, 0] * (P_ct[:6, :6] + np.outer(x_ct[:6] - x0_cv, x_ct[:6] - x0_cv)))
+        x0_ct = m[0, 1] * cv_in_ct + m[1, 1] * x_ct
+        P0_ct = (m[0, 1] * (Pcv_in_ct + np.outer(cv_in_ct - x0_ct, cv_in_ct - x0_ct))
+                 + m[1, 1] * (P_ct + np.outer(x_ct - x0_ct, x_ct - x0_ct)))
+        # -- mode predictions (EKF)
+        xp_cv, Pp_cv = cv.F @ x0_cv, cv.F @ P0_cv @ cv.F.T + cv.Q
+        Fct = ct.jacobian(x0_ct)
+        xp_ct, Pp_ct = ct.f(x0_ct), Fct @ P0_ct @ Fct.T + ct.Q
+        xp = c[0] * xp_cv + c[1] * xp_ct[:6]
+        pred = imm.predict()
+        assert np.allclose(pred.x, xp, rtol=0, atol=1e-9)
+        assert np.allclose(pred.extras["mode_prob_cv"], c[0], atol=1e-12)
+        # -- updates with the reduced measurement at the mixture's prediction
+        A, R = _reduced(xp, snr, imm.consts)
+        z = A @ beta
+        post, lik = [], []
+        for xm, Pm in ((xp_cv, Pp_cv), (xp_ct, Pp_ct)):
+            H = np.zeros((4, len(xm)))
+            H[:, :6] = A @ measurement_jacobian(xm[:6], QB, FC)
+            S = H @ Pm @ H.T + R
+            K = Pm @ H.T @ np.linalg.inv(S)
+            y = z - A @ measurement_function(xm[:6], QB, FC)
+            post.append((xm + K @ y, (np.eye(len(xm)) - K @ H) @ Pm))
+            lik.append(math.exp(-0.5 * y @ np.linalg.inv(S) @ y)
+                       / math.sqrt(np.linalg.det(2 * math.pi * S)))
+        (x_cv, P_cv), (x_ct, P_ct) = post
+        P_cv, P_ct = 0.5 * (P_cv + P_cv.T), 0.5 * (P_ct + P_ct.T)
+        mu = c * np.array(lik) / np.dot(c, lik)
+        # -- combination
+        x = mu[0] * x_cv + mu[1] * x_ct[:6]
+        P = (mu[0] * (P_cv + np.outer(x_cv - x, x_cv - x))
+             + mu[1] * (P_ct[:6, :6] + np.outer(x_ct[:6] - x, x_ct[:6] - x)))
+        got = imm.update(beta, snr)
+        assert np.allclose([got.extras["mode_prob_cv"], got.extras["mode_prob_ct"]], mu,
+                           rtol=0, atol=1e-9)
+        assert np.allclose(got.x, x, rtol=0, atol=1e-9)
+        assert np.allclose(got.cov, P, rtol=1e-9, atol=1e-9)
+    assert mu[1] > 0.5            # in a sustained 20 deg/s turn the CT mode is the likelier
+
+
+@pytest.mark.parametrize("model", ["cv", "ct", "ca", "imm"])
+@pytest.mark.parametrize("filt", ["ekf", "iekf", "ukf"])
+def test_every_tracker_implements_the_protocol(model, filt):
+    sc = SC.replace(**{"tracker.model": model, "tracker.filter": filt})
+    trk = build_tracker(sc)
+    assert isinstance(trk, Tracker) and trk.model == model
+    meas = _measurements(3)
+    post = trk.initialise(*meas[0])
+    assert isinstance(post, Posterior) and post.x.shape == (6,) and post.cov.shape == (6, 6)
+    pred = trk.predict()
+    assert isinstance(pred, Prediction)
+    assert pred.x.shape == (6,) and pred.c_pred.shape == (6, 6)
+    assert pred.fisher_per_snr.shape == (6, 6) and pred.h_be_hat.shape == (16,)
+    assert pred.sigma_h2 > 0 and pred.snr_per_w > 0
+    assert np.all(np.linalg.eigvalsh(pred.c_pred) > 0)
+    post = trk.update(*meas[1])
+    assert np.isfinite(post.nis) and np.all(np.linalg.eigvalsh(post.cov) > 0)
+    assert np.trace(post.cov) < np.trace(pred.c_pred)
+    if model == "imm":
+        p = [post.extras[f"mode_prob_{m}"] for m in ("cv", "ct")]
+        assert sum(p) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("key,value", [("tracker.model", "ekf"), ("tracker.filter", "kf"),
+                                       ("tracker.imm_models", "cv,cv"),
+                                       ("tracker.imm_switch_prob", 0.0)])
+def test_bad_tracker_key_is_one_clear_error(key, value):
+    with pytest.raises(InputError, match=key.replace(".", r"\.")):
+        SC.replace(**{key: value})
