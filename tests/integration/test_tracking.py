@@ -8,7 +8,6 @@ import math
 
 import numpy as np
 
-from isjc_cosim.isjc.consistency import chi2_band
 from isjc_cosim.isjc.tracker import c4_power_table, track_fixed_beam
 from isjc_cosim.scenario import Scenario
 
@@ -24,24 +23,51 @@ def _slots(track, max_range_m=None):
     return states
 
 
-def _anees(sc, truths, seeds):
-    return np.mean([track_fixed_beam(sc, truths, np.random.default_rng(s))["nees"]
-                    for s in seeds], axis=0)
+def _slot_loop_anees(recorded_track, overrides, seeds, n_slots, burn_in=5):
+    """ANEES of the real slot loop (allocator included) on the recorded straight flight."""
+    from isjc_cosim.cosim import simulate
+    track = recorded_track("straight")
+    nees = []
+    for s in seeds:
+        sc = SC.replace(**{"seed": s, **overrides})
+        slots, _ = simulate(sc, track, n_slots=n_slots, flightplan="straight")
+        nees.append(slots["nees"].to_numpy()[burn_in:])
+    return np.mean(nees) / 6
 
 
-def test_straight_plan_anees_inside_band_with_tuned_q(recorded_track):
-    """Tune q on 20 seeds (bisection on log q for ANEES = 6), then check 50 fresh seeds."""
-    truths = _slots(recorded_track("straight"), max_range_m=400.0)
-    assert len(truths) >= 25
-    lo_q, hi_q = -8.0, 1.0                       # log10 q; ANEES decreases with q
-    for _ in range(7):
-        mid = 0.5 * (lo_q + hi_q)
-        a = _anees(SC.replace(**{"tracker.accel_psd": 10 ** mid}), truths, range(20)).mean()
-        lo_q, hi_q = (mid, hi_q) if a > 6.0 else (lo_q, mid)
-    sc = SC.replace(**{"tracker.accel_psd": 10 ** (0.5 * (lo_q + hi_q))})
-    anees = _anees(sc, truths, range(100, 150))
-    lo, hi = chi2_band(6, 50)
-    assert lo < anees.mean() < hi, (anees.mean(), lo, hi, sc.tracker.accel_psd)
+def test_default_tracker_consistent_on_straight_plan_far_range(recorded_track):
+    """Default scenario and tracker settings, the real slot loop, the far-range slots
+    (1070-440 m, echo SNR -54..-38 dB) where the paper's EKF is overconfident: ANEES in
+    [0.5, 2] for the default; the paper's EKF is outside (the range sphere's curvature,
+    docs/calibration.md).  The 50-seed per-slot check: benchmarks/tracker_consistency.py."""
+    seeds, n = range(6), 28
+    default = _slot_loop_anees(recorded_track, {}, seeds, n)
+    ekf = _slot_loop_anees(recorded_track, {"tracker.filter": "ekf"}, seeds, n)
+    print(f"far-range ANEES: default {default:.2f}, paper EKF {ekf:.2f}")
+    assert 0.5 <= default <= 2.0, default
+    assert ekf > 2.0, ekf
+
+
+def test_imm_halves_position_error_in_turns_of_s_turns(recorded_track):
+    """IMM (CV + CT) against CV on the recorded s_turns flight, fixed-beam stand-in:
+    position RMSE over the turn slots (horizontal acceleration > 2 m/s^2) at least 2x
+    lower, and the IMM's ANEES within [0.5, 2]."""
+    truths = _slots(recorded_track("s_turns"))
+    v = np.array([s.vel_enu for s in truths])
+    acc = np.zeros(len(truths))
+    acc[1:-1] = np.linalg.norm((v[2:] - v[:-2])[:, :2], axis=1) / 2.0
+    turn = (acc > 2.0) & (np.arange(len(truths)) >= 5)
+    res = {}
+    for model in ("cv", "imm"):
+        sc = SC.replace(**{"tracker.model": model})
+        runs = [track_fixed_beam(sc, truths, np.random.default_rng(s), p_an_w=1.0)
+                for s in range(4)]
+        se = np.array([np.sum((r["x"][:, :3] - r["x_true"][:, :3]) ** 2, axis=1) for r in runs])
+        res[model] = (math.sqrt(se[:, turn].mean()), np.mean([r["nees"][5:] for r in runs]) / 6)
+    print(res)
+    assert turn.sum() >= 10
+    assert res["imm"][0] <= 0.5 * res["cv"][0], res
+    assert 0.5 <= res["imm"][1] <= 2.0, res
 
 
 def test_s_turns_plan_squared_error_larger_at_turns_than_straight(recorded_track):
