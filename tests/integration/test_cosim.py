@@ -41,6 +41,51 @@ def _track(n=10, turn_from=None, t0=3.0):
     return TruthTrack(t, pos, vel, sc.geometry.frame(), source="synthetic")
 
 
+def test_tracker_columns_and_a_users_tracker_in_the_loop():
+    """The tracker columns: sigma_h^2 the allocator assumed, the true channel error and
+    the inside flag agree; an IMM adds its mode probabilities; ``simulate(tracker=...)``
+    drives any :class:`Tracker` through the same loop."""
+    from isjc_cosim.isjc.channel import channel_vector
+    from isjc_cosim.isjc.tracker import build_tracker
+    sc = Scenario().replace(**{"tracker.model": "imm"})
+    a, sa = cosim.simulate(sc, _track(), n_slots=4)
+    assert sa["tracker_model"] == "imm" and (a["tracker_model"] == "imm").all()
+    assert list(a.columns[-2:]) == ["mode_prob_cv", "mode_prob_ct"]
+    assert np.allclose(a[["mode_prob_cv", "mode_prob_ct"]].sum(axis=1), 1.0)
+    rest = a.iloc[1:]
+    assert pd.isna(a["inside_bound"].iloc[0]) and np.isnan(a["sigma_h2"].iloc[0])
+    assert ((rest["true_channel_err2"] <= rest["sigma_h2"]) == rest["inside_bound"]).all()
+    s = sc.system
+    q_b = np.array(sc.geometry.iuav_enu)
+
+    class Recording:
+        """Wraps a built-in tracker and records its predictions (a user's tracker)."""
+        model = "recorded-imm"
+
+        def __init__(self):
+            self.inner, self.preds = build_tracker(sc, rng=cosim._rng(sc.seed, 4)), []
+
+        def initialise(self, beta, snr):
+            return self.inner.initialise(beta, snr)
+
+        def predict(self):
+            self.preds.append(self.inner.predict())
+            return self.preds[-1]
+
+        def update(self, beta, snr):
+            return self.inner.update(beta, snr)
+
+    rec = Recording()
+    b, sb = cosim.simulate(sc, _track(), n_slots=4, tracker=rec)
+    assert sb["tracker_model"] == "recorded-imm"
+    pd.testing.assert_frame_equal(a.drop(columns=TIMING + ["tracker_model"]),
+                                  b.drop(columns=TIMING + ["tracker_model"]))
+    h_true = channel_vector(q_b, b[["true_x", "true_y", "true_z"]].to_numpy()[1:], s.beta0,
+                            s.tx_array)
+    err2 = np.sum(np.abs(h_true - np.array([p.h_be_hat for p in rec.preds])) ** 2, axis=1)
+    assert np.allclose(err2, b["true_channel_err2"].iloc[1:])
+
+
 def test_allocation_is_causal():
     """Changing the truth from slot k on changes nothing the I-UAV decided for slot k
     (it used only estimates up to k-1) and nothing before k."""
@@ -64,7 +109,8 @@ def test_loop_is_deterministic_and_meets_c4():
     pd.testing.assert_frame_equal(a.drop(columns=TIMING), b.drop(columns=TIMING))
     c, _ = cosim.simulate(sc.replace(seed=6), _track(), n_slots=2)
     assert not np.allclose(a["est_x"][:2], c["est_x"])          # the seed reaches the noise
-    assert tuple(a.columns) == results.SLOT_COLUMNS and tuple(sa) == results.SUMMARY_KEYS
+    assert tuple(a.columns) == results.SLOT_COLUMNS + results.TRACKER_COLUMNS
+    assert tuple(sa) == results.SUMMARY_KEYS and sa["tracker_model"] == "cv"
     assert a["slot"].tolist() == list(range(1, 6))
     assert (a["n_scheduled"] > 0).any()                           # the allocator was exercised
     assert np.allclose(np.diff(a["t_s"]), sc.system.slot_s)
@@ -102,7 +148,8 @@ def test_run_default_writes_every_output(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "MSE_max 14" in p.stdout and "scheduled" in p.stdout
     slots = pd.read_parquet(out / "slots.parquet")
-    assert tuple(slots.columns) == results.SLOT_COLUMNS and len(slots) == 8
+    assert tuple(slots.columns) == results.SLOT_COLUMNS + results.TRACKER_COLUMNS
+    assert len(slots) == 8
     assert (slots["flightplan"] == "paper_intercept").all() and (slots["scheme"] == "isjc").all()
     summary = json.loads((out / "summary.json").read_text())
     assert tuple(summary) == results.SUMMARY_KEYS and summary["slots"] == 8
