@@ -156,3 +156,29 @@ def test_turns_raise_squared_error_several_times():
     settled = (~turning) & (idx >= 5) & (idx - last_turn > 5)
     ratio = se[turning].mean() / se[settled].mean()
     assert ratio > 3.0, ratio
+
+
+def test_adaptive_fading_factor_rule_and_effect_in_turns():
+    """lambda = clip(mean NIS of the window / 4, 1, adaptive_max) scales F C F^T; on
+    S-turns (CV mismatch) it lowers the NEES in the turns."""
+    sc = SC.replace(**{"tracker.adaptive": True, "tracker.adaptive_window": 3,
+                       "tracker.adaptive_max": 5.0})
+    trk, _, _ = _tracked(sc, np.random.default_rng(5))
+    P0 = trk.Ps.copy()
+    F, Q = _paper_F_Q(1.0, sc.tracker.accel_psd)
+    for hist, lam in (([2.0, 3.0, 1.0], 1.0), ([8.0, 8.0, 8.0], 2.0), ([40.0, 1.0, 1.0], 3.5),
+                      ([90.0, 90.0, 90.0], 5.0)):
+        trk._nis_hist.clear()
+        trk._nis_hist.extend(hist)
+        trk.set_state(trk.xs, P0)
+        trk.predict_state()
+        assert trk.fading == pytest.approx(lam)
+        # the filter is the UKF: F C F^T of a linear model, exactly
+        assert np.allclose(trk.c_pred, lam * F @ P0 @ F.T + Q, rtol=1e-9)
+    truths, turning = s_turns()
+    nees = {}
+    for adaptive in (False, True):
+        s2 = SC.replace(**{"tracker.adaptive": adaptive})
+        nees[adaptive] = np.mean([track_fixed_beam(s2, truths, np.random.default_rng(s))["nees"]
+                                  for s in range(4)], axis=0)[turning].mean()
+    assert nees[True] < nees[False], nees
