@@ -123,24 +123,28 @@ def cost(n_slots: int, cache: str):
     echoes = [sensor.measure(ts, w, rng) for ts in truths]
     cases = [("cv", "ekf")] + [(m, "ukf") for m in ("cv", "ct", "ca", "imm")] + \
             [("imm", "ekf")]
+    cases = [(m, f, {}) for m, f in cases] + [("imm", "ukf", {"tracker.imm_models": "cv,ct,ca"})]
     times = {}
-    for model, filt in cases:
-        sc = Scenario().replace(**{"tracker.model": model, "tracker.filter": filt})
+    for model, filt, extra in cases:
+        sc = Scenario().replace(**{"tracker.model": model, "tracker.filter": filt, **extra})
+        if extra:
+            model = f"{model}({sc.tracker.imm_models})"
         best = np.inf
         for _ in range(3):
             trk = build_tracker(sc)
             trk.initialise(*echoes[0])
-            t = time.perf_counter()
+            t = time.process_time()
             for beta, snr in echoes[1:]:
                 trk.predict()
                 trk.update(beta, snr)
-            best = min(best, (time.perf_counter() - t) / (len(echoes) - 1))
+            best = min(best, (time.process_time() - t) / (len(echoes) - 1))
         times[(model, filt)] = best
     ref = times[("cv", "ekf")]
-    print(f"tracker cost per slot (predict, incl. Prediction, + update), best of 3, "
+    # CPU time of this process (the machine is shared: wall time would count the others)
+    print(f"tracker CPU time per slot (predict incl. the Prediction, + update), best of 3, "
           f"{n_slots} slots; reference: the paper's CV EKF = {ref * 1e3:.2f} ms")
     for (model, filt), t in times.items():
-        print(f"  {model:4s} {filt:5s} {t * 1e3:7.2f} ms   {t / ref:5.2f} x")
+        print(f"  {model:14s} {filt:5s} {t * 1e3:7.2f} ms   {t / ref:5.2f} x")
 
 
 def main(argv=None) -> int:
