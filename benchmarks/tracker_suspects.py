@@ -71,21 +71,30 @@ def _run(cls, sc, truths, seeds, p_w):
     return np.mean(np.array(nees)[:, 5:]) / 6
 
 
-def main(argv=None):
+def recorded_straight(sc, n: int) -> list:
+    """The first ``n`` slot-rate truth states of tests/data/straight.tlog."""
+    tr = read_truth(TEST_DATA_DIR / "straight.tlog", sc.geometry.frame())
+    return [tr.at(float(t)) for t in tr.t0 + np.arange(n)]
+
+
+def seeds_arg(argv) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=20)
-    a = ap.parse_args(argv)
+    return ap.parse_args(argv).seeds
+
+
+def main(argv=None):
+    n_seeds = seeds_arg(argv)
     sc = Scenario()
-    tr = read_truth(TEST_DATA_DIR / "straight.tlog", sc.geometry.frame())
-    truths = [tr.at(float(t)) for t in tr.t0 + np.arange(26)]
-    seeds = range(a.seeds)
+    truths = recorded_straight(sc, 26)
+    seeds = range(n_seeds)
     ekf = sc.replace(**{"tracker.filter": "ekf"})
     rows = [("ekf (the paper's)", T.EUAVTracker, ekf),
             ("ekf, Q_beta at the true angles", _TrueAngles, ekf),
             ("ekf, unscented initialiser", _UnscentedInit, ekf),
             ("iekf (3 steps)", T.EUAVTracker, sc.replace(**{"tracker.filter": "iekf"})),
             ("ukf (default)", T.EUAVTracker, sc)]
-    print(f"straight plan, slots 6-25 (1070-440 m), {a.seeds} seeds, fixed MRT beam "
+    print(f"straight plan, slots 6-25 (1070-440 m), {n_seeds} seeds, fixed MRT beam "
           f"{sc.system.p_max_w:g} W: ANEES")
     for name, cls, s in rows:
         print(f"  {name:32s} {_run(cls, s, truths, seeds, sc.system.p_max_w):6.2f}", flush=True)
