@@ -137,7 +137,7 @@ class TrackerParams:
     jerk_psd: float = _f(1.0, lo=0.0, lo_open=True, doc="'ca': white-jerk PSD [m^2/s^5]")
     init_accel_std_mps2: float = _f(3.0, lo=0.0, lo_open=True,
                                     doc="'ca': prior std of the acceleration [m/s^2]")
-    imm_models: str = _f("cv,ct", choices=("cv,ct", "cv,ca", "cv,ct,ca"),
+    imm_models: str = _f("cv,ct,ca", choices=("cv,ct", "cv,ca", "cv,ct,ca"),
                          doc="'imm': its modes, comma separated")
     imm_switch_prob: float = _f(0.05, lo=0.0, lo_open=True, hi=0.5,
                                 doc="'imm': probability of leaving a mode per slot")

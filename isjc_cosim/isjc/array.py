@@ -14,6 +14,8 @@ stacked row-major, index m_x * M_y + m_y.  Every entry has unit modulus, so
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -25,10 +27,17 @@ def direction_cosines(theta, phi):
     return c * np.sin(theta), c * np.cos(theta)
 
 
+@functools.lru_cache(maxsize=32)
 def element_indices(mx: int, my: int) -> tuple[np.ndarray, np.ndarray]:
-    """Row and column indices (m_x, m_y) of the stacked UPA elements, row-major."""
+    """Row and column indices (m_x, m_y) of the stacked UPA elements, row-major.
+
+    Cached (the steering vector is evaluated several times per slot); read-only arrays.
+    """
     m_x, m_y = np.meshgrid(np.arange(mx), np.arange(my), indexing="ij")
-    return m_x.ravel().astype(float), m_y.ravel().astype(float)
+    out = m_x.ravel().astype(float), m_y.ravel().astype(float)
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def upa_steering(theta, phi, mx: int, my: int) -> np.ndarray:

@@ -50,8 +50,9 @@ def test_tracker_columns_and_a_users_tracker_in_the_loop():
     sc = Scenario().replace(**{"tracker.model": "imm"})
     a, sa = cosim.simulate(sc, _track(), n_slots=4)
     assert sa["tracker_model"] == "imm" and (a["tracker_model"] == "imm").all()
-    assert list(a.columns[-2:]) == ["mode_prob_cv", "mode_prob_ct"]
-    assert np.allclose(a[["mode_prob_cv", "mode_prob_ct"]].sum(axis=1), 1.0)
+    modes = [f"mode_prob_{m}" for m in sc.tracker.imm_models.split(",")]
+    assert list(a.columns[-len(modes):]) == modes
+    assert np.allclose(a[modes].sum(axis=1), 1.0)
     rest = a.iloc[1:]
     assert pd.isna(a["inside_bound"].iloc[0]) and np.isnan(a["sigma_h2"].iloc[0])
     assert ((rest["true_channel_err2"] <= rest["sigma_h2"]) == rest["inside_bound"]).all()

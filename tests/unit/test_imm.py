@@ -124,7 +124,7 @@ def test_every_tracker_implements_the_protocol(model, filt):
     assert np.isfinite(post.nis) and np.all(np.linalg.eigvalsh(post.cov) > 0)
     assert np.trace(post.cov) < np.trace(pred.c_pred)
     if model == "imm":
-        p = [post.extras[f"mode_prob_{m}"] for m in ("cv", "ct")]
+        p = [post.extras[f"mode_prob_{m}"] for m in sc.tracker.imm_models.split(",")]
         assert sum(p) == pytest.approx(1.0)
 
 
