@@ -3,7 +3,7 @@
 Causality, as in the paper (Sec. 2, Fig. 2).  At the start of slot n the I-UAV knows
 only its estimates up to slot n-1:
 
-1. the EKF predicts alpha_hat[n|n-1] and C_e[n|n-1] (eq. 11);
+1. the tracker predicts alpha_hat[n|n-1] and C_e[n|n-1] (eq. 11): a ``Prediction``;
 2. the slot problem is built from what the I-UAV knows -- the GU channels from the
    geometry, the predicted E-UAV channel h_be[n|n-1] (eq. 12) and its uncertainty
    radius sigma_h^2, the predicted steering vector and SNR per unit beam gain
