@@ -3,7 +3,7 @@
 Causality, as in the paper (Sec. 2, Fig. 2).  At the start of slot n the I-UAV knows
 only its estimates up to slot n-1:
 
-1. the EKF predicts alpha_hat[n|n-1] and C_e[n|n-1] (eq. 11);
+1. the tracker predicts alpha_hat[n|n-1] and C_e[n|n-1] (eq. 11): a ``Prediction``;
 2. the slot problem is built from what the I-UAV knows -- the GU channels from the
    geometry, the predicted E-UAV channel h_be[n|n-1] (eq. 12) and its uncertainty
    radius sigma_h^2, the predicted steering vector and SNR per unit beam gain
@@ -106,7 +106,7 @@ def slot_times(track, slot_s: float, n_slots: int | None) -> np.ndarray:
 def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str = "",
              progress: bool = False, realtime: bool = False,
              on_slot: Callable[[int, dict], None] | None = None,
-             allocator=None) -> tuple[pd.DataFrame, dict]:
+             allocator=None, tracker=None) -> tuple[pd.DataFrame, dict]:
     """Run the slot loop on a MAVLink truth track; return (slots table, summary).
 
     Parameters
@@ -129,14 +129,19 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
         default the built-in :class:`~isjc_cosim.isjc.allocation.allocator.SlotAllocator`
         of the scenario's ``[allocation]`` section (deadline on the wall clock when
         ``realtime``, on its deterministic work budget otherwise).
+    tracker : :class:`~isjc_cosim.isjc.interfaces.Tracker`, optional
+        The E-UAV tracker; default built from the scenario's ``tracker`` section.  The
+        slot problem is built from its :class:`Prediction` alone; squared error and NEES
+        come from its :class:`Posterior` and the truth, the NIS from ``Posterior.nis``.
     """
     from .isjc.allocation.problem import SlotProblem
     from .isjc.allocation.allocator import SlotAllocator
     from .isjc.allocation.scoring import score
     from .isjc.array import angles, upa_steering
     from .isjc.channel import channel_vector
+    from .isjc.consistency import nees, squared_error
     from .isjc.sensing import RadarSensor, SensingConstants, measurement_function
-    from .isjc.tracker import EUAVTracker
+    from .isjc.tracker import build_tracker
 
     t_wall = time.perf_counter()
     s, g, al = sc.system, sc.geometry, sc.allocation
@@ -146,7 +151,8 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
     h_users = channel_vector(q_b, users, s.beta0, s.tx_array)
     consts = SensingConstants.from_scenario(sc)
     sensor = RadarSensor(sc, consts)
-    tracker = EUAVTracker(sc, consts, rng=_rng(sc.seed, _STREAM_TRACKER))
+    if tracker is None:
+        tracker = build_tracker(sc, consts, rng=_rng(sc.seed, _STREAM_TRACKER))
     rng_cue, rng_radar, rng_alloc = (_rng(sc.seed, k) for k in
                                      (_STREAM_CUE, _STREAM_RADAR, _STREAM_ALLOC))
     if allocator is None:
@@ -175,10 +181,12 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                                      + [sc.tracker.init_vel_std_mps ** 2] * 3))
                 beta, snr = sensor.measure(truth, w_e, rng_radar, prior=cue_prior)
                 if np.all(np.isfinite(beta)):
-                    tracker.initialise(beta, snr)
+                    post = tracker.initialise(beta, snr)
                 else:
                     # no detection (waveform sensing): start from the cue itself
-                    tracker.initialise(measurement_function(cue_prior[0], q_b, sc.sensing.fc_hz))
+                    post = tracker.initialise(
+                        measurement_function(cue_prior[0], q_b, sc.sensing.fc_hz), None)
+                pred, err2 = None, float("nan")
                 sched: tuple[int, ...] = ()
                 status, solve_s, pred_mse = "an_only", float("nan"), float("nan")
                 p_info, p_an = 0.0, float(np.sum(np.abs(w_e) ** 2))
@@ -186,13 +194,11 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                           "min_true_rate": math.nan, "true_leakage": []}
             else:
                 # ---- start of slot n: predict, build, allocate (no truth used)
-                tracker.predict()
+                pred = tracker.predict()
                 problem = SlotProblem(
-                    h_users=h_users, h_be_hat=tracker.predicted_channel(),
-                    sigma_h2=float(tracker.channel_uncertainty()),
-                    a_sense=tracker.predicted_steering(),
-                    snr_per_w=tracker.predicted_snr_per_w(), c_pred=tracker.c_pred,
-                    fisher_per_snr=tracker.fisher_per_snr(),
+                    h_users=h_users, h_be_hat=pred.h_be_hat, sigma_h2=float(pred.sigma_h2),
+                    a_sense=pred.a_sense, snr_per_w=float(pred.snr_per_w), c_pred=pred.c_pred,
+                    fisher_per_snr=pred.fisher_per_snr,
                     p_max=s.p_max_w, r_min=s.r_min, r_leakage=s.r_leakage,
                     sigma_k2=s.sigma_k2_w, sigma_e2=s.sigma_e2_w, m_e=s.m_e,
                     mse_max=al.mse_max, meta={"slot": n, "scheme": al.scheme})
@@ -205,13 +211,15 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                 # sensing (ISJC: w_e; baseline: its probe, MF gain scaled by rho)
                 w_sense = alloc.w_sense if alloc.w_sense is not None else alloc.w_e
                 beta, snr = measure_echo(sensor, truth, w_sense, float(alloc.sense_gain),
-                                         rng_radar, prior=(tracker.x_pred, tracker.c_pred))
-                tracker.update(beta, snr)
+                                         rng_radar, prior=(pred.x, pred.c_pred))
+                post = tracker.update(beta, snr)
                 # ---- scoring with the TRUE E-UAV channel
-                scored = score(alloc, problem, channel_vector(q_b, alpha[:3], s.beta0,
-                                                              s.tx_array))
-            x_hat = tracker.x
-            met = tracker.metrics(alpha)
+                h_true = channel_vector(q_b, alpha[:3], s.beta0, s.tx_array)
+                scored = score(alloc, problem, h_true)
+                err2 = float(np.sum(np.abs(h_true - pred.h_be_hat) ** 2))
+            x_hat = np.asarray(post.x, float)
+            met = {"post_mse": float(np.trace(post.cov)), "sq_err": squared_error(x_hat, alpha),
+                   "nees": nees(x_hat, post.cov, alpha), "nis": float(post.nis)}
             row = {
                 "scheme": al.scheme, "mse_max": al.mse_max, "seed": sc.seed,
                 "flightplan": flightplan, "slot": n, "t_s": float(t_n),
@@ -228,6 +236,7 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
                 "p_info_w": p_info, "p_an_w": p_an,
                 "sensing_snr_db": 10.0 * math.log10(snr) if snr > 0 else float("-inf"),
                 "solve_s": solve_s, "status": status,
+                **results.tracker_columns(tracker, pred, post, err2),
             }
             rows.append(row)
             leaking.append(int(np.sum(np.asarray(scored["true_leakage"], float)
