@@ -21,6 +21,9 @@ import pytest
 # the installed entry point registers the same module under this name: no double load
 pytest_plugins = ("isjc_cosim.pytest_plugin",)
 
+# the example project under data/ is a user's suite, run in a subprocess of its own
+collect_ignore_glob = ["data/*"]
+
 DATA_DIR = Path(__file__).resolve().parent / "data"
 SYNTHETIC = ("synthetic_straight", "synthetic_turn", "ardupilot_copter", "copter_far",
              "px4_copter", "two_copters", "copter_reboot")
