@@ -157,13 +157,13 @@ class SensingParams:
                             doc="c_i of the 'paper' set = paper_scale * the 'crb' set (calibrated)")
     measurement: str = _f("gaussian", choices=("gaussian", "waveform"),
                           doc="beta_e[n]: 'gaussian' draw of eq. (9) or 'waveform' echo + matched filter")
-    max_range_m: float = _f(1000.0, lo=0.0, lo_open=True,
+    max_range_m: float = _f(1000.0, lo=0.0, lo_open=True, hi=MAX_RANGE_M, unit="m",
                             doc="waveform: delay window of the matched filter [m]")
-    max_speed_mps: float = _f(50.0, lo=0.0, lo_open=True,
+    max_speed_mps: float = _f(50.0, lo=0.0, lo_open=True, hi=MAX_SPEED_MPS, unit="m/s",
                               doc="waveform: Doppler window, radial speed [m/s]")
-    gate_sigma: float = _f(3.0, lo=0.0, lo_open=True,
+    gate_sigma: float = _f(3.0, lo=0.0, lo_open=True, hi=100.0, unit="",
                            doc="waveform: search gate half-width in predicted std (>= 1 resolution cell)")
-    detection_pfa: float = _f(1e-3, lo=0.0, hi=1.0, lo_open=True,
+    detection_pfa: float = _f(1e-3, lo=0.0, hi=1.0, lo_open=True, unit="",
                               doc="waveform: false-alarm probability of the peak test (1: report every peak)")
 
 
@@ -215,9 +215,9 @@ class AllocationParams:
     mse_max: float = _f(14.0, lo=0.0, lo_open=True, hi=1e6, unit="m^2", doc="MSE_max of C4, Tr(C_hat_e) [m^2 + (m/s)^2]")
     scheme: str = _f("isjc", choices=("isjc", "separate"), doc="proposed ISJC or separate-sensing baseline")
     solver: str = _f("clarabel", choices=("clarabel", "scs"), doc="conic solver")
-    deadline_s: float = _f(0.0, lo=0.0, doc="allocation deadline per slot [s]; 0: system.slot_s - deadline_margin_s")
-    deadline_margin_s: float = _f(0.2, lo=0.0, doc="slot time kept for sensing, tracker update and scoring [s]")
-    lockstep_iter_s: float = _f(0.03, lo=0.0, lo_open=True, doc="lockstep deadline: calibrated seconds per robust Clarabel iteration")
+    deadline_s: float = _f(0.0, lo=0.0, hi=MAX_SLOT_S, unit="s", doc="allocation deadline per slot [s]; 0: system.slot_s - deadline_margin_s")
+    deadline_margin_s: float = _f(0.2, lo=0.0, hi=MAX_SLOT_S, unit="s", doc="slot time kept for sensing, tracker update and scoring [s]")
+    lockstep_iter_s: float = _f(0.03, lo=0.0, lo_open=True, hi=10.0, unit="s", doc="lockstep deadline: calibrated seconds per robust Clarabel iteration")
     warm_start: bool = _f(True, doc="start each slot's de-selection at the previous slot's scheduled count")
 
 
