@@ -165,6 +165,9 @@ class SensingParams:
                            doc="waveform: search gate half-width in predicted std (>= 1 resolution cell)")
     detection_pfa: float = _f(1e-3, lo=0.0, hi=1.0, lo_open=True, unit="",
                               doc="waveform: false-alarm probability of the peak test (1: report every peak)")
+    max_angle_std_rad: float = _f(0.5, lo=0.0, lo_open=True, hi=10.0, unit="rad",
+                                  doc="gaussian: an echo whose angle std sqrt(c_theta / SNR) exceeds "
+                                      "this is not detected (eq. 9's small-noise model is void)")
 
 
 @dataclass

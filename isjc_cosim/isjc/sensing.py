@@ -289,7 +289,8 @@ class RadarSensor:
         self.rx_array = tuple(s.rx_array)
         self.m_r = int(s.rx_array[0] * s.rx_array[1])
         self._link = (s.beta0, s.rcs_m2, s.g_mf, self.m_r, s.sigma_b2_w)
-        self.mode = getattr(se, "measurement", "gaussian")
+        self.mode = se.measurement
+        self.max_angle_std_rad = se.max_angle_std_rad
         self.waveform = None
         if self.mode == "waveform":
             from .echo import EchoWaveform
@@ -307,6 +308,17 @@ class RadarSensor:
         a = upa_steering(theta, phi, *self.tx_array)
         return float(mf_snr_per_w(d, *self._link) * abs(np.vdot(a, w_e)) ** 2)
 
+    def detects(self, snr: float) -> bool:
+        """Whether a Gaussian-model echo of MF output SNR ``snr`` is a measurement at all.
+
+        Eq. (9)'s variances come from a small-noise linearisation (sigma_theta, sigma_phi
+        -> 0).  Past ``sensing.max_angle_std_rad`` (0.5 rad: a drawn direction cosine then
+        leaves [-1, 1] with probability up to 5 %) the echo says nothing of the angles and
+        is treated as not detected: beta is NaN and the tracker coasts on its prediction.
+        """
+        lim2 = self.max_angle_std_rad ** 2
+        return snr > 0 and max(self.consts.c_theta, self.consts.c_phi) / snr <= lim2
+
     def measure(self, truth, w_e, rng: np.random.Generator,
                 prior=None) -> tuple[np.ndarray, float]:
         """(beta_e[n] in physical units, SNR) for a TruthState (or a state vector).
@@ -322,9 +334,12 @@ class RadarSensor:
         g = measurement_function(alpha, self.q_b, self.fc)
         if snr <= 0:
             return np.full(5, np.nan), snr
-        Q = measurement_covariance(alpha, snr, self.consts, self.q_b)
-        # rank-one block: draw through a factor, never a Cholesky of the singular Q
+        # rank-one block: draw through a factor, never a Cholesky of the singular Q (the
+        # draw comes first, so the radar stream stays aligned whether or not it detects)
         e = rng.standard_normal(4)
+        if not self.detects(snr):
+            return np.full(5, np.nan), snr
+        Q = measurement_covariance(alpha, snr, self.consts, self.q_b)
         s, c, cphi = _angle_terms(alpha, self.q_b)
         noise = np.array([math.sqrt(Q[0, 0]) * e[0], math.sqrt(Q[1, 1]) * e[1],
                           c * math.sqrt(self.consts.c_theta / snr) * e[2],

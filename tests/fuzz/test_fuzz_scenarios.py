@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import random
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -145,26 +146,8 @@ def _corner_cases() -> list[tuple[str, object]]:
     return out
 
 
-#: corners where the echo is so weak (sensing SNR below about -130 dB: 1 uW, no matched-
-#: filter gain, or the I-UAV 100 km away) that the EKF's covariance sigma^2 = c / SNR
-#: overflows into NaN and numpy raises LinAlgError inside the slot loop.  A tracker that
-#: treats such an echo as no detection fixes them; until then they are expected failures
-#: (strict: a fix makes them pass and this list must shrink).
-WEAK_ECHO = {("system.p_max_dbm", -30.0), ("system.g_mf", 1.0),
-             ("geometry.iuav_enu", (100000.0, 100000.0, 10000.0)),
-             ("geometry.iuav_enu", (-99900.0, -99900.0, 1.001))}
-
-
 def _corner_params(cases):
-    import numpy as np
-    out = []
-    for key, v in cases:
-        ident = (key, tuple(v) if isinstance(v, list) else v)
-        marks = [pytest.mark.xfail(raises=np.linalg.LinAlgError, strict=True,
-                                   reason="EKF at an echo SNR below -130 dB")] \
-            if ident in WEAK_ECHO else []
-        out.append(pytest.param(key, v, marks=marks, id=f"{key}={str(v)[:30]}"))
-    return out
+    return [pytest.param(key, v, id=f"{key}={str(v)[:30]}") for key, v in cases]
 
 
 CORNERS = _corner_cases()
@@ -175,6 +158,10 @@ def _run_corner(track, key, value):
     sc = Scenario().replace(**{key: value})          # a value at a stated bound loads
     slots, summary = expect_clean(lambda: simulate(sc, track, n_slots=3), "4 numbers")
     assert len(slots) == 3
+    # a weak echo is no measurement, never a diverged filter: finite estimates and
+    # positive definite covariances (NEES >= 0)
+    est = slots[["est_x", "est_y", "est_z", "est_vx", "est_vy", "est_vz"]].to_numpy()
+    assert np.isfinite(est).all() and (slots["nees"] >= 0).all(), slots[["slot", "nees"]]
 
 
 @pytest.mark.parametrize("key, value", _corner_params(random.Random(17).sample(CORNERS, 4)))
