@@ -10,7 +10,7 @@ ms on this machine.
 
 ``plans``: each library plan flown once by JSBSim (default scenario, cached under
 --cache); each seed draws fresh radar noise.  Tracking study with the fixed-beam stand-in
-for the allocator (:func:`isjc_cosim.isjc.tracker.track_fixed_beam`, MRT AN beam of
+for the allocator (:func:`isjc_cosim.isjc.calibration.track_fixed_beam`, MRT AN beam of
 p_max on the prediction).  Per plan and model: position RMSE over the turn slots (true
 horizontal acceleration > 2 m/s^2, after a 5-slot burn-in) and over all slots after the
 burn-in, ANEES (mean NEES / 6) after the burn-in, and the share of slots with the true
@@ -30,9 +30,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from isjc_cosim import cosim  # noqa: E402
 from isjc_cosim.isjc.array import upa_steering, angles  # noqa: E402
-from isjc_cosim.isjc.channel import channel_vector  # noqa: E402
+from isjc_cosim.isjc.calibration import track_fixed_beam  # noqa: E402
+from isjc_cosim.isjc.channel import channel_vector, mrt_beam  # noqa: E402
 from isjc_cosim.isjc.sensing import RadarSensor  # noqa: E402
-from isjc_cosim.isjc.tracker import build_tracker, mrt_beam, track_fixed_beam  # noqa: E402
+from isjc_cosim.isjc.tracker import build_tracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 
 LIBRARY = ("straight", "s_turns", "evasive_jinks", "figure8", "paper_intercept", "racetrack",

@@ -20,8 +20,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from isjc_cosim.isjc.consistency import cv_trajectory  # noqa: E402
-from isjc_cosim.isjc.tracker import track_fixed_beam  # noqa: E402
+from isjc_cosim.synthetic.trajectories import cv_trajectory  # noqa: E402
+from isjc_cosim.isjc.calibration import track_fixed_beam  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 from tracker_suspects import recorded_straight, seeds_arg  # noqa: E402
 

@@ -28,6 +28,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from isjc_cosim.isjc import tracker as T  # noqa: E402
+from isjc_cosim.isjc.channel import mrt_beam  # noqa: E402
+from isjc_cosim.isjc.sensing import RadarSensor  # noqa: E402
 from isjc_cosim.mavlink import read_truth  # noqa: E402
 from isjc_cosim.resources import TEST_DATA_DIR  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
@@ -51,7 +53,7 @@ class _UnscentedInit(T.EUAVTracker):
 
 def _run(cls, sc, truths, seeds, p_w):
     from isjc_cosim.isjc.array import angles, upa_steering
-    sensor = T.RadarSensor(sc)
+    sensor = RadarSensor(sc)
     nees = []
     for s in seeds:
         rng = np.random.default_rng(s)
@@ -60,10 +62,10 @@ def _run(cls, sc, truths, seeds, p_w):
         for i, ts in enumerate(truths):
             if i == 0:
                 th, ph, _ = angles(trk.q_b, ts.pos_enu)
-                trk.initialise(*sensor.measure(ts, T.mrt_beam(upa_steering(th, ph, *trk.tx_array), p_w), rng))
+                trk.initialise(*sensor.measure(ts, mrt_beam(upa_steering(th, ph, *trk.tx_array), p_w), rng))
             else:
                 trk.predict_state()
-                beta, snr = sensor.measure(ts, T.mrt_beam(trk.predicted_steering(), p_w), rng)
+                beta, snr = sensor.measure(ts, mrt_beam(trk.predicted_steering(), p_w), rng)
                 trk.truth = ts.state
                 trk.update(beta, snr)
             out.append(T.nees(trk.x, trk.P, ts.state))

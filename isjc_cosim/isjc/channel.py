@@ -83,32 +83,6 @@ def leakage_rate(h_be, w_users, w_e, m_e: float, sigma_e2: float, u=None) -> np.
     return np.log2(1.0 + sinr_leakage(h_be, w_users, w_e, m_e, sigma_e2, u))
 
 
-def received_signal_user(h_k, w_users, s, w_e, a_e, v_k, u=None) -> np.ndarray:
-    """y_k(n, t) of eq. (1) for symbol sequences.
-
-    Parameters
-    ----------
-    h_k : (Nt,) channel of GU k.  w_users : (K, Nt).  s : (K, T) information symbols.
-    w_e : (Nt,).  a_e : (T,) AN symbols.  v_k : (T,) noise samples.  u : (K,) scheduling.
-
-    Returns
-    -------
-    (T,) complex
-    """
-    w_users = np.atleast_2d(w_users)
-    u = np.ones(w_users.shape[0]) if u is None else np.asarray(u, dtype=float)
-    coef = _inner(h_k, w_users) * u                  # (K,)
-    return coef @ s + _inner(h_k, w_e) * a_e + v_k
-
-
-def received_signal_eve(h_be, w_users, s, w_e, a_e, v_e, m_e: float, u=None) -> np.ndarray:
-    """y_e(n, t) of eq. (2) after MRC at the E-UAV: sqrt(M_e) h_be^H (...) + v_e."""
-    w_users = np.atleast_2d(w_users)
-    u = np.ones(w_users.shape[0]) if u is None else np.asarray(u, dtype=float)
-    coef = np.sqrt(m_e) * _inner(h_be, w_users) * u
-    return coef @ s + np.sqrt(m_e) * _inner(h_be, w_e) * a_e + v_e
-
-
 def reflection_coefficient(d, rcs: float):
     """epsilon_e = sqrt(vartheta_e / (4 pi d^2)), Sec. 2 (after eq. 6)."""
     return np.sqrt(rcs / (4.0 * np.pi * np.asarray(d, dtype=float) ** 2))
@@ -127,25 +101,6 @@ def round_trip_channel(q_b, q_e, beta0: float, rcs: float, tx_array, rx_array) -
     return reflection_coefficient(d, rcs) * beta0 / (2.0 * d) * np.outer(a_r, np.conj(a_t))
 
 
-def echo(h_round, w_users, s_delayed, w_e, a_delayed, nu: float, t, v_b, u=None) -> np.ndarray:
-    """r_b(n, t) of eq. (5) at sample times ``t``.
-
-    Parameters
-    ----------
-    h_round : (Nr, Nt) H^r_be, eq. (6).
-    s_delayed : (K, T) s_k(n, t - tau_e).  a_delayed : (T,) a_e(n, t - tau_e).
-    nu : Doppler shift [Hz].  t : (T,) times [s].  v_b : (Nr, T) noise + residual SI.
-
-    Returns
-    -------
-    (Nr, T) complex
-    """
-    w_users = np.atleast_2d(w_users)
-    u = np.ones(w_users.shape[0]) if u is None else np.asarray(u, dtype=float)
-    tx = (w_users * u[:, None]).T @ s_delayed + np.outer(w_e, a_delayed)   # (Nt, T)
-    return np.exp(2j * np.pi * nu * np.asarray(t))[None, :] * (h_round @ tx) + v_b
-
-
 def mf_snr_per_w(d, beta0: float, rcs: float, g_mf: float, m_r: int, sigma_b2: float):
     """The factor kappa of eq. (7) with SNR = kappa |A_tx^H w_e|^2 [1/W].
 
@@ -155,24 +110,10 @@ def mf_snr_per_w(d, beta0: float, rcs: float, g_mf: float, m_r: int, sigma_b2: f
     return rcs * beta0 ** 2 * g_mf * m_r / (16.0 * np.pi * sigma_b2 * d ** 4)
 
 
-def mf_snr(a_tx, w_e, d, beta0: float, rcs: float, g_mf: float, m_r: int, sigma_b2: float):
-    """Matched-filter output SNR, eq. (7).
+def mrt_beam(a, p_w: float) -> np.ndarray:
+    """Maximum-ratio beam sqrt(p) a / ||a|| of power ``p_w`` [W] along ``a`` (Sec. 4.2).
 
-    SNR = vartheta_e beta0^2 G_MF M_b^r |A_tx^H(theta_e, phi_e) w_e|^2 / (16 pi sigma_b^2 d_e^4).
-
-    Parameters
-    ----------
-    a_tx : (Nt,) A_{M^tx,M^ty}(theta_e, phi_e).  w_e : (Nt,) AN beamformer [sqrt(W)].
-    d : distance [m].  m_r : number of receive antennas M_b^r.  sigma_b2 : [W].
+    The AN-only fallback on the predicted channel, the separate baseline's probing beam on
+    the sensing direction, and the initialisation slot's AN beam on an external cue.
     """
-    gain = np.abs(np.vdot(a_tx, w_e)) ** 2
-    return mf_snr_per_w(d, beta0, rcs, g_mf, m_r, sigma_b2) * gain
-
-
-def mf_snr_from_scenario(sc, q_e, w_e):
-    """Eq. (7) at E-UAV position ``q_e`` with the scenario's link budget (true geometry)."""
-    s = sc.system
-    theta, phi, d = angles(np.asarray(sc.geometry.iuav_enu, float), q_e)
-    a_tx = upa_steering(theta, phi, *s.tx_array)
-    m_r = int(s.rx_array[0] * s.rx_array[1])
-    return float(mf_snr(a_tx, w_e, d, s.beta0, s.rcs_m2, s.g_mf, m_r, s.sigma_b2_w))
+    return np.sqrt(p_w) * a / np.linalg.norm(a)

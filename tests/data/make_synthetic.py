@@ -9,7 +9,7 @@
                             VFR_HUD, RC_CHANNELS and a ground-station HEARTBEAT (sysid 255)
 
 Real vehicles' logs, far from the scenario origin, with their ground phases
-(``isjc_cosim.mavlink.synthetic.write_vehicle_log``; a copter powered on, 30 s on the
+(``isjc_cosim.synthetic.telemetry.write_vehicle_log``; a copter powered on, 30 s on the
 ground, climbing to 20 m, figure eights, landing, 20 s on the ground):
 
 - copter_far.tlog           ArduCopter at a field near Boston (6,074 km away): GLOBAL_POSITION_INT
@@ -35,8 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from isjc_cosim.frames import LocalFrame
-from isjc_cosim.mavlink import synthetic as syn
 from isjc_cosim.scenario import Scenario
+from isjc_cosim.synthetic import telemetry as syn
+from isjc_cosim.synthetic import trajectories
 
 HERE = Path(__file__).resolve().parent
 SEED = 2026
@@ -74,7 +75,7 @@ def write_vehicle_logs(out: Path) -> None:
     V = syn.VehicleLog
     syn.write_vehicle_log(out / "copter_far.tlog", [V(heartbeat_v1=True)],
                           rng=np.random.default_rng(SEED + 1))
-    short = syn.CopterFlight(loops=1)
+    short = trajectories.CopterFlight(loops=1)
     syn.write_vehicle_log(out / "px4_copter.tlog", [V(flight=short, home=syn.PX4_HOME, style="px4",
                                                       rate_hz=(4.0, 10.0))],
                           rng=np.random.default_rng(SEED + 2))
@@ -82,7 +83,7 @@ def write_vehicle_logs(out: Path) -> None:
                           [V(sysid=1, flight=short), V(sysid=2, flight=short, offset_enu=(40.0, 0.0, 0.0))],
                           rng=np.random.default_rng(SEED + 3))
     syn.write_vehicle_log(out / "copter_reboot.tlog",
-                          [V(flight=syn.CopterFlight(loops=1, ground_s=40.0), reboot_at_s=20.0)],
+                          [V(flight=trajectories.CopterFlight(loops=1, ground_s=40.0), reboot_at_s=20.0)],
                           rng=np.random.default_rng(SEED + 4))
 
 
@@ -90,8 +91,8 @@ def main(out: Path = HERE) -> None:
     frame = scenario_frame()
     write_vehicle_logs(out)
     write_hexagon_plan(out / "hexagon_loiter.waypoints", frame)
-    syn.write_tlog(out / "synthetic_straight.tlog", frame, syn.constant_velocity().states(92.0, 10.0))
-    syn.write_tlog(out / "synthetic_turn.tlog", frame, syn.coordinated_turn().states(92.0, 10.0))
+    syn.write_tlog(out / "synthetic_straight.tlog", frame, trajectories.constant_velocity().states(92.0, 10.0))
+    syn.write_tlog(out / "synthetic_turn.tlog", frame, trajectories.coordinated_turn().states(92.0, 10.0))
     syn.write_ardupilot_style(out / "ardupilot_copter.tlog", rng=np.random.default_rng(SEED))
     for f in sorted(out.glob("*.tlog")):
         print(f"{f.name:28s} {f.stat().st_size:8d} bytes")

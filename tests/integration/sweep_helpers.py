@@ -58,10 +58,10 @@ def _synthetic_record_flight(sc, tlog_path, *, duration_s, mavlink_out=None):
     """Stand-in for JSBSim: a straight flight, seeded by the scenario seed, recorded
     slowly through the real :class:`TelemetryRecorder` (so a kill leaves ``.part``)."""
     from isjc_cosim.mavlink import TelemetryRecorder
-    from isjc_cosim.mavlink import synthetic as syn
+    from isjc_cosim.synthetic import trajectories
 
     rng = np.random.default_rng(sc.seed)
-    traj = syn.constant_velocity(p0=tuple(rng.uniform(-300, 300, 3) + [0, 0, 400]),
+    traj = trajectories.constant_velocity(p0=tuple(rng.uniform(-300, 300, 3) + [0, 0, 400]),
                                  v=tuple(rng.uniform(-10, 10, 3)))
     states = traj.states(duration_s, 5.0)
     with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog_path) as rec:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from isjc_cosim.mavlink import TelemetryRecorder, read_truth
-from isjc_cosim.mavlink import synthetic as syn
+from isjc_cosim.synthetic import trajectories
 
 
 def _start_reader(port, out_npz, *extra):
@@ -40,7 +40,7 @@ def _compare(npz, tlog, frame):
 def test_udp_stream_equals_the_tlog(tmp_path, scenario_frame, free_udp_port):
     port = free_udp_port
     npz, tlog = tmp_path / "live.npz", tmp_path / "sent.tlog"
-    states = syn.coordinated_turn().states(10.0, 10.0)
+    states = trajectories.coordinated_turn().states(10.0, 10.0)
     proc = _start_reader(port, npz, "--duration", "10")
     try:
         with TelemetryRecorder(scenario_frame, tlog_path=tlog, mavlink_out=f"udpout:127.0.0.1:{port}",

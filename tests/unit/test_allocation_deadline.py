@@ -13,7 +13,8 @@ import pytest
 from allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation.allocator import SlotAllocator, deadline_seconds
 from isjc_cosim.isjc.allocation.deadline import Deadline
-from isjc_cosim.isjc.allocation.scheduling import allocate, correlation_order
+from isjc_cosim.isjc.allocation.allocator import allocate
+from isjc_cosim.isjc.allocation.scheduling import correlation_order
 from isjc_cosim.isjc.allocation.verify import verify_allocation
 from isjc_cosim.isjc.interfaces import Allocator
 

@@ -9,7 +9,8 @@ import pytest
 
 from allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation.problem import FeasibilityResult
-from isjc_cosim.isjc.allocation.scheduling import allocate, correlation_order, mrt_an
+from isjc_cosim.isjc.allocation.allocator import allocate
+from isjc_cosim.isjc.allocation.scheduling import correlation_order, mrt_an
 from isjc_cosim.isjc.allocation.verify import verify_allocation
 
 

@@ -16,13 +16,13 @@ import pytest
 
 from isjc_cosim.errors import InputError
 from isjc_cosim.isjc.array import angles, upa_steering
-from isjc_cosim.isjc.channel import echo as channel_echo
 from isjc_cosim.isjc.channel import round_trip_channel
 from isjc_cosim.isjc.echo import (EchoWaveform, Gate, direction_cosine_crb,
                                   estimation_trials)
 from isjc_cosim.isjc.sensing import (GATE_FLOOR_CELLS, SPEED_OF_LIGHT, RadarSensor,
                                      SensingConstants, measurement_function)
 from isjc_cosim.scenario import Scenario
+from signal_model import echo as channel_echo
 
 SC = Scenario()
 TARGET = {"tau": 2 * 250.0 / SPEED_OF_LIGHT, "nu": 600.0,
@@ -45,7 +45,7 @@ def _track_gate(wf):
 
 
 def test_synthesised_echo_is_eq5_with_eq6():
-    """Noise-free echo = channel.echo (eq. 5) with H^r_be of eq. (6), the AN alone."""
+    """Noise-free echo = signal_model.echo (eq. 5) with H^r_be of eq. (6), the AN alone."""
     wf = EchoWaveform(256, 20e6, (4, 4), 2e-6, 2e3)
     rng = np.random.default_rng(0)
     spec = wf.an_spectrum(rng)

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from isjc_cosim.errors import InputError
-from isjc_cosim.isjc.consistency import turn_trajectory
 from isjc_cosim.isjc.imm import IMMTracker
 from isjc_cosim.isjc.interfaces import Posterior, Prediction, Tracker
 from isjc_cosim.isjc.motion import make_model
@@ -15,6 +14,7 @@ from isjc_cosim.isjc.sensing import (MEASUREMENT_SCALE, RadarSensor, measurement
                                      measurement_function, measurement_jacobian)
 from isjc_cosim.isjc.tracker import build_tracker
 from isjc_cosim.scenario import Scenario
+from isjc_cosim.synthetic.trajectories import turn_trajectory
 
 SC = Scenario()
 QB = np.array(SC.geometry.iuav_enu)

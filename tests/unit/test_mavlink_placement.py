@@ -12,9 +12,10 @@ from pymavlink.dialects.v20 import ardupilotmega as apm
 from isjc_cosim.errors import SourceError
 from isjc_cosim.frames import LocalFrame
 from isjc_cosim.mavlink import TelemetryWarning, read_truth
-from isjc_cosim.mavlink import synthetic as syn
 from isjc_cosim.mavlink.placement import (AIRBORNE_HEIGHT_M, great_circle_m, parse_anchor,
                                           parse_window)
+from isjc_cosim.synthetic import telemetry as syn
+from isjc_cosim.synthetic import trajectories
 
 #: degE7 quantisation (half a step, 5.6 mm) + mm altitude + 0.5 ms clock rounding at
 #: 10 m/s + the reconciliation's bounded shift: positions agree to 2 cm
@@ -31,7 +32,7 @@ def _read(path, frame=None, **kw):
 
 def _truth(tr, flight=None, boot=BOOT):
     """ENU about the log's home at the track's sample instants (analytic)."""
-    fl = flight or syn.CopterFlight()
+    fl = flight or trajectories.CopterFlight()
     return np.array([fl.pos_vel(t - boot)[0] for t in tr.t])
 
 
@@ -110,7 +111,7 @@ def test_a_twenty_metre_copter_flies_at_the_scenario_altitude(far, scenario_fram
 
 def test_ground_phase_is_skipped_by_the_armed_flag(far, scenario_frame):
     tr = _read(far, scenario_frame, anchor="first-fix:0,0")
-    fl = syn.CopterFlight()
+    fl = trajectories.CopterFlight()
     every = _read(far, scenario_frame, anchor="first-fix:0,0", window="all")
     h = np.array([fl.pos_vel(t - BOOT)[0][2] for t in every.t])
     v = np.array([np.hypot(*fl.pos_vel(t - BOOT)[1][:2]) for t in every.t])
@@ -127,7 +128,7 @@ def test_ground_phase_is_skipped_by_the_armed_flag(far, scenario_frame):
 def test_px4_log_uses_the_landed_state(recorded_tlog, scenario_frame):
     path = recorded_tlog("px4_copter")
     tr = _read(path, scenario_frame, anchor="first-fix:0,0")
-    fl = syn.CopterFlight(loops=1)
+    fl = trajectories.CopterFlight(loops=1)
     assert "EXTENDED_SYS_STATE" in tr.notes[0]
     # landed_state says TAKEOFF from the take-off instant on (before any height threshold)
     assert 0.0 <= tr.t0 - BOOT - fl.takeoff_s < 0.25 + 1e-6
@@ -151,14 +152,14 @@ def test_several_vehicles_and_a_ground_station(recorded_tlog, scenario_frame):
     pt = f"{syn.BOSTON_FIELD[0]},{syn.BOSTON_FIELD[1]},{syn.BOSTON_FIELD[2]}"
     t1 = _read(path, scenario_frame, eve_sysid=1, anchor=pt)
     t2 = _read(path, scenario_frame, eve_sysid=2, anchor=pt)
-    fl = syn.CopterFlight(loops=1)
+    fl = trajectories.CopterFlight(loops=1)
     assert np.max(np.abs(t1.pos - _truth(t1, fl))) < TOL_M
     assert np.max(np.abs(t2.pos - (_truth(t2, fl) + [40.0, 0.0, 0.0]))) < TOL_M
 
 
 def test_reboot_uses_the_boot_that_flies(recorded_tlog, scenario_frame):
     path = recorded_tlog("copter_reboot")
-    vl = syn.VehicleLog(flight=syn.CopterFlight(loops=1, ground_s=40.0), reboot_at_s=20.0)
+    vl = syn.VehicleLog(flight=trajectories.CopterFlight(loops=1, ground_s=40.0), reboot_at_s=20.0)
     with pytest.warns(TelemetryWarning, match=r"went back \(32\.\d -> 4\.\d s: a reboot\); using boot 2 of 2"):
         tr = read_truth(path, scenario_frame, anchor="first-fix:0,0")
     P = np.array([vl.flight.pos_vel(t - vl.reboot_clock_s + vl.reboot_at_s)[0] for t in tr.t])
@@ -166,7 +167,7 @@ def test_reboot_uses_the_boot_that_flies(recorded_tlog, scenario_frame):
 
 
 def test_two_flights_interleaved_under_one_sysid_are_refused(tmp_path, scenario_frame):
-    fl = syn.CopterFlight(loops=1, ground_s=2.0, after_s=2.0)
+    fl = trajectories.CopterFlight(loops=1, ground_s=2.0, after_s=2.0)
     path = tmp_path / "mixed.tlog"
     syn.write_vehicle_log(path, [syn.VehicleLog(flight=fl, rate_hz=(10.0, 20.0)),
                                  syn.VehicleLog(flight=fl, rate_hz=(10.0, 20.0),

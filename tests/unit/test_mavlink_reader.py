@@ -12,7 +12,8 @@ from pymavlink.dialects.v20 import ardupilotmega as apm
 from isjc_cosim.errors import SourceError
 from isjc_cosim.frames import LocalFrame
 from isjc_cosim.mavlink import TelemetryWarning, read_truth
-from isjc_cosim.mavlink import synthetic as syn
+from isjc_cosim.synthetic import telemetry as syn
+from isjc_cosim.synthetic import trajectories
 
 
 HALF_DEG_E7_M = 0.5e-7 * np.pi / 180 * 6.40e6  # half a degE7 step in metres (upper bound)
@@ -55,7 +56,7 @@ def test_own_log_matches_the_flown_trajectory(recorded_tlog, scenario_frame):
     assert len(tr) == 921 and tr.t0 == 0.0 and tr.duration == pytest.approx(92.0)
     ts = np.linspace(0, 92, 1237)
     P, V = tr.sample(ts)
-    Pt, Vt = _truth(syn.coordinated_turn(), ts)
+    Pt, Vt = _truth(trajectories.coordinated_turn(), ts)
     assert np.max(np.abs(P - Pt)) < 1e-3 and np.max(np.abs(V - Vt)) < 1e-3
     s = tr.at(40.0)  # attitude of a coordinated turn: bank atan(V^2 / g R)
     assert s.roll_rad == pytest.approx(np.arctan(20.0 ** 2 / (9.80665 * 150.0)), abs=1e-5)
@@ -80,7 +81,7 @@ def test_message_priority_and_fallbacks(tmp_path, recorded_tlog, scenario_frame,
     assert tr.message == expect
     ts = np.linspace(0, 92, 500)
     P, V = tr.sample(ts)
-    Pt, Vt = _truth(syn.constant_velocity(), ts)
+    Pt, Vt = _truth(trajectories.constant_velocity(), ts)
     if "LOCAL" in expect:  # float32 positions and velocities
         assert np.max(np.abs(P - Pt)) < 1e-3 and np.max(np.abs(V - Vt)) < 1e-3
     else:  # degE7 / mm positions, cm/s velocities: half a quantum, and the velocity
@@ -96,17 +97,17 @@ def test_reconciled_velocities_at_10_hz_in_a_turn(tmp_path, recorded_tlog, scena
     assert tr.message == "GLOBAL_POSITION_INT"
     ts = np.linspace(0, 92, 3001)
     P, V = tr.sample(ts)
-    Pt, Vt = _truth(syn.coordinated_turn(), ts)
+    Pt, Vt = _truth(trajectories.coordinated_turn(), ts)
     assert np.max(np.abs(P - Pt)) < HALF_DEG_E7_M and np.max(np.abs(V - Vt)) < 0.03
 
 
 def test_local_positions_about_another_origin_are_not_mixed_in(tmp_path, scenario_frame):
     # a log written about another origin: its LOCAL_POSITION_NED disagrees with our frame
     other = LocalFrame(scenario_frame.lat0_deg + 0.01, scenario_frame.lon0_deg, 300.0)
-    syn.write_tlog(tmp_path / "o.tlog", other, syn.constant_velocity().states(10.0, 10.0))
+    syn.write_tlog(tmp_path / "o.tlog", other, trajectories.constant_velocity().states(10.0, 10.0))
     tr = _quiet_read(tmp_path / "o.tlog", scenario_frame)
     assert tr.message == "HIL_STATE_QUATERNION"
-    p_other, _ = syn.constant_velocity().pos_vel(5.0)
+    p_other, _ = trajectories.constant_velocity().pos_vel(5.0)
     expect = scenario_frame.geodetic_to_enu(*other.enu_to_geodetic(p_other))
     assert np.allclose(tr.at(5.0).pos_enu, expect, atol=0.02)
 
@@ -115,7 +116,7 @@ def test_local_positions_about_another_origin_are_not_mixed_in(tmp_path, scenari
 def _copter_truth(tr, ts, boot=35.2):
     """The figure eight at vehicle clock ts, in the track's frame."""
     home = LocalFrame(*syn.CMAC_HOME)
-    P, V = _truth(syn.figure_eight(), ts - boot)
+    P, V = _truth(trajectories.figure_eight(), ts - boot)
     P = tr.frame.geodetic_to_enu(*home.enu_to_geodetic(P))
     return P, V
 
@@ -214,7 +215,7 @@ def test_corrupt_bytes_are_skipped_and_counted(tmp_path, recorded_tlog, scenario
         tr = read_truth(tmp_path / "c.tlog", scenario_frame)
     assert 900 < len(tr) < 921 and tr.duration == pytest.approx(92.0)
     # whatever survived is the truth (CRC-checked), to the quantisation
-    Pt, Vt = _truth(syn.coordinated_turn(), tr.t)  # float32 where LOCAL_POSITION_NED survived,
+    Pt, Vt = _truth(trajectories.coordinated_turn(), tr.t)  # float32 where LOCAL_POSITION_NED survived,
     assert np.max(np.abs(tr.pos - Pt)) < HALF_DEG_E7_M + 1e-3  # else degE7 / cm/s
     assert np.max(np.abs(tr.vel - Vt)) < 0.005 + 1e-3
 
@@ -237,7 +238,7 @@ def test_a_bad_crc_never_becomes_a_wrong_position(tmp_path, recorded_tlog):
 
 def test_zero_velocities_fall_back_to_finite_differences(tmp_path, scenario_frame):
     frame = scenario_frame
-    traj = syn.figure_eight()
+    traj = trajectories.figure_eight()
     mav = apm.MAVLink(None, srcSystem=3, srcComponent=1)
     out = b""
     for k in range(61):

@@ -10,8 +10,9 @@ import pytest
 
 from isjc_cosim.errors import SourceError
 from isjc_cosim.mavlink import EPOCH_US, TelemetryRecorder
-from isjc_cosim.mavlink import synthetic as syn
 from isjc_cosim.mavlink.tlog import FrameStats, _umask, iter_tlog
+from isjc_cosim.synthetic import telemetry as syn
+from isjc_cosim.synthetic import trajectories
 
 
 def walk(data: bytes):
@@ -27,13 +28,13 @@ def walk(data: bytes):
 
 
 def _states(seconds=5.0, rate=10.0):
-    return syn.coordinated_turn().states(seconds, rate)
+    return trajectories.coordinated_turn().states(seconds, rate)
 
 
 def test_same_flight_gives_identical_bytes(tmp_path, scenario_frame, recorded_tlog):
     a, b = tmp_path / "a.tlog", tmp_path / "b.tlog"
-    syn.write_tlog(a, scenario_frame, syn.coordinated_turn().states(92.0, 10.0))
-    syn.write_tlog(b, scenario_frame, syn.coordinated_turn().states(92.0, 10.0))
+    syn.write_tlog(a, scenario_frame, trajectories.coordinated_turn().states(92.0, 10.0))
+    syn.write_tlog(b, scenario_frame, trajectories.coordinated_turn().states(92.0, 10.0))
     assert a.read_bytes() == b.read_bytes()
     # and the committed test data is what tests/data/make_synthetic.py makes
     assert a.read_bytes() == recorded_tlog("synthetic_turn").read_bytes()

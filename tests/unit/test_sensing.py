@@ -12,7 +12,8 @@ from isjc_cosim.isjc.sensing import (MEASUREMENT_SCALE, SPEED_OF_LIGHT, RadarSen
                                      SensingConstants, fisher_per_snr, measurement_covariance,
                                      measurement_function, measurement_jacobian,
                                      posterior_covariance, posterior_mse, required_snr)
-from isjc_cosim.isjc.tracker import c4_steady_state, process_covariance, transition_matrix
+from isjc_cosim.isjc.calibration import c4_steady_state
+from isjc_cosim.isjc.motion import process_covariance, transition_matrix
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.truth import TruthState
 

@@ -2,7 +2,7 @@
 slot loop uses unless it is given another (paper Sec. 4, Fig. 2).
 
 One object per run.  Each :meth:`SlotAllocator.allocate` call is one slot's
-correlation scheduling over (17) (:func:`scheduling.allocate`) with
+correlation scheduling over (17) (:func:`allocate`) with
 
 - a **warm start**: the de-selection search starts at the previous slot's scheduled
   count and verifies upwards or downwards along the slot's own correlation order
@@ -24,10 +24,13 @@ from __future__ import annotations
 
 import math
 import threading
+from typing import Callable
 
 import numpy as np
 
+from ...errors import InputError
 from . import scheduling
+from .baseline import allocate_separate
 from .deadline import Deadline
 from .problem import SlotProblem
 
@@ -47,12 +50,34 @@ def deadline_seconds(slot_s: float, deadline_s: float, margin_s: float) -> float
     return max(float(slot_s) - float(margin_s), 0.0)
 
 
+def allocate(problem: SlotProblem, *, scheme: str = "isjc", solver: str = "clarabel",
+             method: str = "fast", search: str = "linear", rng: np.random.Generator | None = None,
+             feasibility: Callable | None = None, start_size: int | None = None,
+             deadline=None) -> scheduling.Allocation:
+    """One slot's allocation: ``scheme="isjc"`` (paper Sec. 4) or ``"separate"`` (baseline).
+
+    ``start_size``: warm start of the linear search, ``deadline``: the anytime cut (see
+    :func:`scheduling.schedule`; the separate-sensing baseline passes both to its sub-slot
+    search).
+    """
+    if scheme == "isjc":
+        return scheduling.schedule(problem, solver=solver, method=method, search=search,
+                                   rng=rng, feasibility=feasibility, start_size=start_size,
+                                   deadline=deadline)
+    if scheme == "separate":
+        return allocate_separate(problem, solver=solver, method=method, search=search, rng=rng,
+                                 feasibility=feasibility, start_size=start_size,
+                                 deadline=deadline)
+    raise InputError(f"unknown scheme {scheme!r} (expected one of {scheduling.SCHEMES})",
+                     key="allocation.scheme")
+
+
 class SlotAllocator:
     """Per-slot ISJC (or separate-baseline) allocation with warm start and deadline.
 
     Parameters
     ----------
-    scheme, solver, method, search : as :func:`scheduling.allocate`.
+    scheme, solver, method, search : as :func:`allocate`.
     deadline_s : float
         Allocation deadline of each slot [s] (``inf``: none).
     realtime : bool
@@ -101,16 +126,16 @@ class SlotAllocator:
         if self.realtime and dl is not None and self.scheme == "isjc":
             a = _within(problem, kw, dl)
         else:
-            a = scheduling.allocate(problem, **kw)
+            a = allocate(problem, **kw)
         if not (a.status == "deadline" and not a.scheduled):
             self.previous = a.n_scheduled    # a slot cut empty-handed says nothing new
         return a
 
 
 def _within(problem: SlotProblem, kw: dict, dl: Deadline):
-    """:func:`scheduling.allocate` in a worker thread, returned by the wall deadline."""
+    """:func:`allocate` in a worker thread, returned by the wall deadline."""
     out = []
-    worker = threading.Thread(target=lambda: out.append(scheduling.allocate(problem, **kw)),
+    worker = threading.Thread(target=lambda: out.append(allocate(problem, **kw)),
                               daemon=True, name="isjc-allocation")
     worker.start()
     worker.join(max(dl.wall_s - JOIN_GUARD_S - dl.elapsed_s(), 0.0))

@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from ..channel import mrt_beam
 from ..sensing import required_snr
 from .problem import SlotProblem
 from .scheduling import Allocation, an_only, schedule
@@ -32,8 +33,7 @@ from .verify import predicted_mse
 
 def probe_beam(problem: SlotProblem) -> np.ndarray:
     """w_s = sqrt(p_max) a / ||a||: all power on the predicted E-UAV direction."""
-    a = problem.a_sense
-    return math.sqrt(problem.p_max) * a / np.linalg.norm(a)
+    return mrt_beam(problem.a_sense, problem.p_max)
 
 
 def probe_snr(problem: SlotProblem) -> float:

@@ -90,7 +90,7 @@ def scale_slot(problem: SlotProblem) -> ScaledSlot:
 
 #: Clarabel settings: a larger static regularisation than the default (1e-8) avoids the
 #: NumericalError / InsufficientProgress Clarabel otherwise ends with on most infeasible
-#: and many feasible slots (measured on allocation.synthetic problems: with the
+#: and many feasible slots (measured on synthetic.slot_problems problems: with the
 #: default 11/20 solver errors; 1e-7: 3/8 optimal_inaccurate; 1e-6: 0/8).
 CLARABEL_SETTINGS = {"static_regularization_constant": 1e-6}
 SCS_SETTINGS = {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iters": 100000}

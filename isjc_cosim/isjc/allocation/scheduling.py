@@ -21,7 +21,6 @@ The feasibility routine is pluggable: ``method="fast"`` is issue 7's
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -29,6 +28,7 @@ from typing import Callable
 import numpy as np
 
 from ...errors import InputError
+from ..channel import mrt_beam
 from .problem import FeasibilityResult, SlotProblem
 from .recovery import recover_beamformers
 from .verify import predicted_mse, sensing_snr, verify_allocation
@@ -79,8 +79,7 @@ def correlation_order(problem: SlotProblem) -> np.ndarray:
 
 def mrt_an(problem: SlotProblem) -> np.ndarray:
     """AN-only fallback: w_e = sqrt(p_max) h_be_hat / ||h_be_hat||."""
-    h = problem.h_be_hat
-    return math.sqrt(problem.p_max) * h / np.linalg.norm(h)
+    return mrt_beam(problem.h_be_hat, problem.p_max)
 
 
 def _feasibility_fn(method: str, feasibility: Callable | None) -> Callable:
@@ -272,23 +271,3 @@ def _verified(problem: SlotProblem, found, status: str, common: dict) -> Allocat
                       rank_one=rank_one, eig_ratio=ratio, sensing_snr=snr,
                       w_sense=np.asarray(we, complex),
                       info={"max_residual": rep.max_residual}, **common)
-
-
-def allocate(problem: SlotProblem, *, scheme: str = "isjc", solver: str = "clarabel",
-             method: str = "fast", search: str = "linear", rng: np.random.Generator | None = None,
-             feasibility: Callable | None = None, start_size: int | None = None,
-             deadline=None) -> Allocation:
-    """One slot's allocation: ``scheme="isjc"`` (paper Sec. 4) or ``"separate"`` (baseline).
-
-    ``start_size``: warm start of the linear search, ``deadline``: the anytime cut (see
-    :func:`schedule`; the separate-sensing baseline passes both to its sub-slot search).
-    """
-    if scheme == "isjc":
-        return schedule(problem, solver=solver, method=method, search=search, rng=rng,
-                        feasibility=feasibility, start_size=start_size, deadline=deadline)
-    if scheme == "separate":
-        from .baseline import allocate_separate
-        return allocate_separate(problem, solver=solver, method=method, search=search, rng=rng,
-                                 feasibility=feasibility, start_size=start_size,
-                                 deadline=deadline)
-    raise InputError(f"unknown scheme {scheme!r} (expected one of {SCHEMES})", key="allocation.scheme")

@@ -1,13 +1,12 @@
-"""Synthetic truth trajectories and telemetry logs (test data; no JSBSim needed).
+"""Synthetic telemetry logs of :mod:`.trajectories` (test data; no JSBSim needed).
 
-- :class:`Kinematic` trajectories with analytic position and velocity:
-  :func:`constant_velocity`, :func:`coordinated_turn` (level circle, bank
-  tan(phi) = V^2 / (g R)), :func:`figure_eight` (a multicopter pattern).
 - :func:`write_tlog`: our own recorder's log of a trajectory.
 - :func:`write_ardupilot_style`: a log in the style of an ArduPilot multicopter seen by
   a ground station: only GLOBAL_POSITION_INT as position, at irregular 1-4 Hz, stamped
   with the vehicle's boot clock, among SYS_STATUS / VFR_HUD / RC_CHANNELS / HEARTBEAT
   from the vehicle and a MAVLink 1 ground-station HEARTBEAT from sysid 255.
+- :func:`write_vehicle_log`: a ground station's log of several vehicles
+  (:class:`VehicleLog`: ArduPilot or PX4 style, reboots, mixed MAVLink versions).
 
 ``tests/data/make_synthetic.py`` writes the files in ``tests/data/`` with these.
 """
@@ -17,83 +16,16 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as apm
 
 from ..frames import LocalFrame, enu_to_ned
-from ..truth import TruthState
-from .encode import G0
-from .tlog import TelemetryRecorder
+from ..mavlink.tlog import TelemetryRecorder
+from .trajectories import CopterFlight, Kinematic, figure_eight
 
 #: ArduPilot SITL's default home (CMAC, Canberra): lat, lon [deg], alt MSL [m]
 CMAC_HOME = (-35.363261, 149.165230, 584.0)
-
-
-@dataclass
-class Kinematic:
-    """An analytic trajectory: ``pos_vel(t) -> (pos_enu, vel_enu)``, plus attitude."""
-
-    pos_vel: Callable[[float], tuple[np.ndarray, np.ndarray]]
-    bank: Callable[[float], float] = lambda t: 0.0
-    yaw_rate: Callable[[float], float] = lambda t: 0.0
-
-    def state(self, t: float) -> TruthState:
-        """Truth at ``t`` with heading along the ground track, pitch = flight-path angle."""
-        p, v = self.pos_vel(t)
-        vn, ve, vd = enu_to_ned(v)
-        yaw = math.atan2(ve, vn)
-        pitch = math.atan2(-vd, math.hypot(vn, ve))
-        roll = self.bank(t)
-        r = self.yaw_rate(t)
-        rates = np.array([-r * math.sin(pitch), r * math.sin(roll) * math.cos(pitch),
-                          r * math.cos(roll) * math.cos(pitch)])
-        acc = np.array([G0 * math.sin(pitch), 0.0, -G0 * math.cos(pitch) / math.cos(roll)])
-        return TruthState(t_s=float(t), pos_enu=p, vel_enu=v, roll_rad=roll, pitch_rad=pitch,
-                          yaw_rad=yaw, rates_rps=rates, accel_body_mps2=acc,
-                          airspeed_mps=float(np.linalg.norm(v)))
-
-    def states(self, duration_s: float = 92.0, rate_hz: float = 10.0) -> list[TruthState]:
-        """Samples at ``rate_hz`` from 0 to ``duration_s`` inclusive."""
-        n = int(round(duration_s * rate_hz))
-        return [self.state(k / rate_hz) for k in range(n + 1)]
-
-
-def constant_velocity(p0=(-400.0, 250.0, 120.0), v=(9.0, -3.0, 0.4)) -> Kinematic:
-    """Straight, unaccelerated flight p(t) = p0 + v t."""
-    p0, v = np.asarray(p0, float), np.asarray(v, float)
-    return Kinematic(lambda t: (p0 + v * t, v.copy()))
-
-
-def coordinated_turn(centre=(0.0, 100.0), radius=150.0, speed=20.0, alt=120.0,
-                     clockwise=True, phase0=math.pi) -> Kinematic:
-    """Level circle at constant speed (a coordinated turn: bank tan(phi) = V^2/(g R))."""
-    c = np.asarray(centre, float)
-    w = speed / radius * (-1.0 if clockwise else 1.0)  # angular rate about +z (ENU)
-
-    def pv(t):
-        a = phase0 + w * t
-        p = np.array([c[0] + radius * math.cos(a), c[1] + radius * math.sin(a), alt])
-        v = np.array([-radius * w * math.sin(a), radius * w * math.cos(a), 0.0])
-        return p, v
-
-    bank = math.atan(speed ** 2 / (G0 * radius)) * (1.0 if clockwise else -1.0)
-    yaw_rate = speed / radius * (1.0 if clockwise else -1.0)  # heading rate (clockwise +)
-    return Kinematic(pv, bank=lambda t: bank, yaw_rate=lambda t: yaw_rate)
-
-
-def figure_eight(a=60.0, b=40.0, period=60.0, z0=30.0, dz=8.0) -> Kinematic:
-    """A multicopter's figure eight x = a sin(wt), y = b sin(2wt), z = z0 + dz sin(wt/2)."""
-    w = 2 * math.pi / period
-
-    def pv(t):
-        p = np.array([a * math.sin(w * t), b * math.sin(2 * w * t), z0 + dz * math.sin(w * t / 2)])
-        v = np.array([a * w * math.cos(w * t), 2 * b * w * math.cos(2 * w * t),
-                      dz * w / 2 * math.cos(w * t / 2)])
-        return p, v
-
-    return Kinematic(pv)
 
 
 def write_tlog(path, frame: LocalFrame, states, **recorder_kw) -> None:
@@ -184,89 +116,6 @@ def write_ardupilot_style(path, traj: Kinematic | None = None, *, rng: np.random
 BOSTON_FIELD = (42.360100, -71.058900, 12.0)
 #: PX4 SITL's default home (Zurich): lat, lon [deg], alt MSL [m]
 PX4_HOME = (47.397742, 8.545594, 488.0)
-
-
-@dataclass
-class CopterFlight:
-    """A multicopter's whole flight: on the ground, vertical climb, figure eights, vertical
-    descent, on the ground again (ENU about home; t = 0 at power-on).
-
-    ``ground_s`` before takeoff and ``after_s`` after landing; it arms ``arm_lead_s``
-    before takeoff and disarms that long after landing.  The figure eights are entered
-    and left over ``ramp_s`` (the path parameter's rate rises as (1 - cos)/2), so the
-    acceleration stays finite, as a real vehicle's does.
-    """
-
-    ground_s: float = 30.0
-    climb_s: float = 8.0
-    height_m: float = 20.0
-    loops: int = 2
-    period_s: float = 60.0
-    a_m: float = 60.0
-    b_m: float = 40.0
-    after_s: float = 20.0
-    arm_lead_s: float = 3.0
-    ramp_s: float = 10.0
-
-    @property
-    def takeoff_s(self) -> float:
-        return self.ground_s
-
-    @property
-    def landing_s(self) -> float:
-        """Touch-down time."""
-        return self.ground_s + 2 * self.climb_s + self.loops * self.period_s + self.ramp_s
-
-    def _sigma(self, tau: float) -> tuple[float, float]:
-        """Path parameter of the figure eights and its rate at ``tau`` into them."""
-        r, S = self.ramp_s, self.loops * self.period_s
-        D = S + r
-
-        def ramp(x):
-            return x / 2 - r / (2 * math.pi) * math.sin(math.pi * x / r), (1 - math.cos(math.pi * x / r)) / 2
-
-        if tau < r:
-            return ramp(tau)
-        if tau > D - r:
-            s, ds = ramp(D - tau)
-            return S - s, ds
-        return tau - r / 2, 1.0
-
-    @property
-    def duration_s(self) -> float:
-        return self.landing_s + self.after_s
-
-    def armed(self, t: float) -> bool:
-        return self.takeoff_s - self.arm_lead_s <= t <= self.landing_s + self.arm_lead_s
-
-    def landed_state(self, t: float) -> int:
-        """MAV_LANDED_STATE: 1 on ground, 3 takeoff, 2 in air, 4 landing."""
-        if t < self.takeoff_s or t > self.landing_s:
-            return 1
-        if t < self.takeoff_s + self.climb_s:
-            return 3
-        if t > self.landing_s - self.climb_s:
-            return 4
-        return 2
-
-    def pos_vel(self, t: float):
-        t0, c, h = self.takeoff_s, self.climb_s, self.height_m
-        p, v = np.zeros(3), np.zeros(3)
-        if t <= t0 or t >= self.landing_s:
-            return p, v
-        if t < t0 + c:                                  # cosine climb
-            s = (t - t0) / c
-            p[2], v[2] = h * (1 - math.cos(math.pi * s)) / 2, h * math.pi / (2 * c) * math.sin(math.pi * s)
-            return p, v
-        if t > self.landing_s - c:                      # cosine descent
-            s = (self.landing_s - t) / c
-            p[2], v[2] = h * (1 - math.cos(math.pi * s)) / 2, -h * math.pi / (2 * c) * math.sin(math.pi * s)
-            return p, v
-        w = 2 * math.pi / self.period_s
-        sg, ds = self._sigma(t - t0 - c)
-        p[:] = (self.a_m * math.sin(w * sg), self.b_m * math.sin(2 * w * sg), h)
-        v[:] = (self.a_m * w * math.cos(w * sg) * ds, 2 * self.b_m * w * math.cos(2 * w * sg) * ds, 0.0)
-        return p, v
 
 
 @dataclass

@@ -22,12 +22,12 @@ import math
 
 import numpy as np
 
-from isjc_cosim.isjc.allocation.problem import SlotProblem
-from isjc_cosim.isjc.array import angles, upa_steering
-from isjc_cosim.isjc.channel import channel_vector, mf_snr_per_w
-from isjc_cosim.isjc.sensing import posterior_mse
-from isjc_cosim.isjc.tracker import process_covariance, transition_matrix
-from isjc_cosim.scenario import Scenario
+from ..isjc.allocation.problem import SlotProblem
+from ..isjc.array import angles, upa_steering
+from ..isjc.channel import channel_vector, mf_snr_per_w
+from ..isjc.motion import process_covariance, transition_matrix
+from ..isjc.sensing import posterior_mse
+from ..scenario import Scenario
 
 def _cv_prediction_cov(rng: np.random.Generator, delta: float = 1.0, q: float = 1.0) -> np.ndarray:
     """C[n|n-1] = F C F^T + Q_alpha (eq. 11) from a plausible posterior C[n-1]."""
