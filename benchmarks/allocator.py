@@ -9,7 +9,7 @@ allocator is captured (``simulate(allocator=)``: a wrapper around the built-in
 trajectory's duration, and its ``deadline_misses``).  The slots that need an SDP
 (``--slots`` of them, spread over the run) are the benchmark's problems.  Only when the
 tlog cannot be read or yields too few such slots does it fall back, with a printed note,
-to ``isjc_cosim.isjc.allocation.synthetic.make_slot_problems`` (fixed seed).  Then
+to ``isjc_cosim.synthetic.slot_problems.make_slot_problems`` (fixed seed).  Then
 
 1. times one slot's whole ISJC allocation (scheduling search, recovery and numpy
    verification included), A/B in this process, slot by slot: the production path
@@ -28,7 +28,7 @@ to ``isjc_cosim.isjc.allocation.synthetic.make_slot_problems`` (fixed seed).  Th
    the reference on 20 of them (about 30-50 minutes: 64-234 s per reference solve);
 3. measures the solver levers (real vs complex span model, objective forms, precheck)
    on ``--lever-cases`` boundary problems (fast path only);
-4. checks every fast SDR solution in numpy (``fast.sdr_residuals``, full-space C3).
+4. checks every fast SDR solution in numpy (``verify.sdr_residuals``, full-space C3).
 
 Ends with one line ``median_slot_s=... p95_slot_s=... speedup=... agreement=...
 max_residual=...``.  Run from the repository root: ``python3 -m benchmarks.allocator
@@ -47,9 +47,11 @@ import numpy as np
 from isjc_cosim.isjc.allocation import fast
 from isjc_cosim.isjc.allocation.allocator import SlotAllocator
 from isjc_cosim.isjc.allocation.deadline import Deadline
+from isjc_cosim.isjc.allocation.reduction import c4_sensing_fraction
 from isjc_cosim.isjc.allocation.scheduling import correlation_order, schedule
-from isjc_cosim.isjc.allocation.synthetic import make_slot_problems
+from isjc_cosim.isjc.allocation.verify import sdr_residuals
 from isjc_cosim.resources import RECORDED_DIR
+from isjc_cosim.synthetic.slot_problems import make_slot_problems
 
 
 class CapturingAllocator:
@@ -210,7 +212,7 @@ def main(argv=None) -> int:
         same = "" if len(uncut) <= 1 else " MISMATCH"
         if a_prod.status == "deadline":
             same += f" (cut: plain {len(a_pl.scheduled)})"
-        tau = fast.c4_sensing_fraction(p)
+        tau = c4_sensing_fraction(p)
         print(f" {i:4d} {tau:5.2f} {a_prod.n_solves:6d} {work['production'][-1]:6.1f} "
               f"{row['production'][1]:9.3f} {a_pl.n_solves:5d} {work['plain'][-1]:5.1f} "
               f"{row['plain'][1]:8.3f} {row['warm_screen'][1]:9.3f} "
@@ -260,7 +262,7 @@ def main(argv=None) -> int:
         t_cplx.append(t3 - t2)
         agree.append(rr.feasible == rf.feasible and not rr.solver_failed)
         ref_failed += int(rr.solver_failed)
-        res = fast.sdr_residuals(p, users, rf.W_users, rf.W_e)["max"] if rf.feasible else np.nan
+        res = sdr_residuals(p, users, rf.W_users, rf.W_e)["max"] if rf.feasible else np.nan
         if rf.feasible:
             resid.append(res)
         print(f" {i:4d} {len(users):3d} {'F' if rr.feasible else '-':>4} {'F' if rf.feasible else '-':>5}"

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from allocation_cases import make_slot_problems
 
-from isjc_cosim.isjc.allocation import fast
-from isjc_cosim.isjc.allocation.verify import VERIFY_TOL, predicted_mse
+from isjc_cosim.isjc.allocation import conic, fast, reduction, solvers
+from isjc_cosim.isjc.allocation.verify import VERIFY_TOL, predicted_mse, sdr_residuals
+from isjc_cosim.isjc.sensing import required_snr
 from isjc_cosim.isjc.array import upa_steering
 
 
@@ -18,13 +19,13 @@ def test_steering_vectors_become_real():
     V = np.array([upa_steering(t, f, 4, 4) * np.exp(1j * ph) for t, f, ph in
                   zip(rng.uniform(-np.pi, np.pi, 8), rng.uniform(-1.5, 1.5, 8),
                       rng.uniform(0, 6, 8))])
-    T, R = fast._realify(V)
+    T, R = reduction._realify(V)
     assert np.allclose(T.conj().T @ T, np.eye(16), atol=1e-13)
     # R holds T^H (alpha v): same Gram moduli as V (phases are free in v v^H)
     G_v = np.abs(V.conj() @ V.T)
     G_r = np.abs(R @ R.T)
     assert np.allclose(G_v, G_r, atol=1e-10)
-    assert fast._realify(rng.standard_normal((3, 16)) + 1j * rng.standard_normal((3, 16))) is None
+    assert reduction._realify(rng.standard_normal((3, 16)) + 1j * rng.standard_normal((3, 16))) is None
 
 
 def test_real_and_complex_span_models_agree():
@@ -55,10 +56,10 @@ def test_scalar_c4_equals_lmi_form():
             L = cp.bmat([[Ci + s * Js, e], [e.T, cp.reshape(t[i], (1, 1), order="C")]])
             cons.append(0.5 * (L + L.T) >> 0)
         cp.Problem(cp.Minimize(s), cons).solve(solver=cp.CLARABEL)
-        s_min = fast.required_snr(p.c_pred, p.fisher_per_snr, p.mse_max)
+        s_min = required_snr(p.c_pred, p.fisher_per_snr, p.mse_max)
         assert s.value == pytest.approx(s_min, rel=1e-5)
         # and the share tau reproduces Tr(C_hat) = MSE_max at the MRT sensing SNR
-        tau = fast.c4_sensing_fraction(p)
+        tau = reduction.c4_sensing_fraction(p)
         snr = tau * p.snr_per_w * p.p_max * np.vdot(p.a_sense, p.a_sense).real
         assert predicted_mse(p, snr) == pytest.approx(p.mse_max, rel=1e-8)
 
@@ -74,7 +75,7 @@ def _check_against_reference(p, users):
     assert not rr.solver_failed
     assert rf.feasible == rr.feasible
     if rf.feasible:
-        res = fast.sdr_residuals(p, users, rf.W_users, rf.W_e)
+        res = sdr_residuals(p, users, rf.W_users, rf.W_e)
         assert res["max"] <= VERIFY_TOL, res           # C3 checked on the full 16-dim ball
     return rf.feasible
 
@@ -134,9 +135,9 @@ def test_residual_check_detects_violations():
     p = make_slot_problems(1, 3, n_users=2)[0]
     r = fast.solve_feasibility_fast(p, (0, 1))
     assert r.feasible
-    ok = fast.sdr_residuals(p, (0, 1), r.W_users, r.W_e)
+    ok = sdr_residuals(p, (0, 1), r.W_users, r.W_e)
     assert ok["max"] <= VERIFY_TOL
-    bad = fast.sdr_residuals(p, (0, 1), r.W_users * 1.5, r.W_e * 0.2)
+    bad = sdr_residuals(p, (0, 1), r.W_users * 1.5, r.W_e * 0.2)
     assert bad["c1"] > 0 or bad["c3"].max() > 0 or bad["c4"] > 0
 
 
@@ -160,7 +161,7 @@ def test_solver_panic_is_a_solver_failure(monkeypatch):
     import clarabel
 
     import isjc_cosim.isjc.allocation.reference as ref
-    from isjc_cosim.isjc.allocation.scheduling import allocate
+    from isjc_cosim.isjc.allocation.allocator import allocate
 
     p = make_slot_problems(1, 4, n_users=3, array=(2, 2))[0]
 
@@ -195,11 +196,11 @@ def test_matrix_from_params_matches_the_basis_sum():
     rng = np.random.default_rng(3)
     for field in ("real", "complex"):
         for r in (1, 4, 11):
-            E = fast._sym_basis(r, field)
+            E = conic._sym_basis(r, field)
             x = rng.standard_normal((3, E.shape[0]))
-            np.testing.assert_array_equal(fast.matrix_from_params(x, r, field),
+            np.testing.assert_array_equal(conic.matrix_from_params(x, r, field),
                                           np.tensordot(x, E, axes=(1, 0)))
-            np.testing.assert_array_equal(fast.matrix_from_params(x[0], r, field),
+            np.testing.assert_array_equal(conic.matrix_from_params(x[0], r, field),
                                           np.tensordot(x[0], E, axes=(0, 0)))
 
 
@@ -223,14 +224,14 @@ def test_margin_dual_bound_is_weak_duality_and_tight():
     rng = np.random.default_rng(5)
     for i, p in enumerate(make_slot_problems(4, 12, n_users=4)):
         p = dataclasses.replace(p, r_min=[5.0, 12.5][i % 2])
-        cd = fast.build_conic(p, (0, 1, 2, 3))
+        cd = conic.build_conic(p, (0, 1, 2, 3))
         t_opt, z = _clarabel_optimum(cd)
-        lb = fast.margin_dual_bound(cd, z, p, t_floor=-1.0)
+        lb = conic.margin_dual_bound(cd, z, p, t_floor=-1.0)
         assert lb <= -t_opt + 1e-7
         assert lb >= -t_opt - 1e-5
         for _ in range(5):                                    # arbitrary (non-optimal) duals
             zz = z * rng.uniform(0.5, 1.5, z.size) + 0.01 * rng.standard_normal(z.size)
-            assert fast.margin_dual_bound(cd, zz, p, t_floor=-1.0) <= -t_opt + 1e-7
+            assert conic.margin_dual_bound(cd, zz, p, t_floor=-1.0) <= -t_opt + 1e-7
 
 
 def test_early_infeasibility_stop_keeps_the_verdict():
@@ -262,12 +263,12 @@ def test_nominal_c3_is_a_relaxation_of_the_robust_lmi():
         users = (0, 1, 2, 3)
         margins = []
         for robust in ([False] * 4, [True, False, False, False], None):
-            cd = fast.build_conic(p, users, robust=robust)
-            x, status, verdict, _ = fast._run_clarabel(cd, tight)
-            assert verdict == "feasible", status
-            margins.append(float(x[cd.margin_index]))
-        ref = fast.build_conic(p, users)
-        x, *_ = fast._run_clarabel(ref, tight)
+            cd = conic.build_conic(p, users, robust=robust)
+            out = solvers.run_clarabel(cd, tight)
+            assert out.verdict == "feasible", out.status
+            margins.append(float(out.x[cd.margin_index]))
+        ref = conic.build_conic(p, users)
+        x = solvers.run_clarabel(ref, tight).x
         assert margins[2] == pytest.approx(float(x[ref.margin_index]), abs=1e-9)
         tol = 1e-8 * (1.0 + abs(margins[2]))         # solved to a gap of 1e-10
         assert margins[0] >= margins[1] - tol and margins[1] >= margins[2] - tol
@@ -279,21 +280,20 @@ def test_feasibility_dual_bound_is_weak_duality():
     rng = np.random.default_rng(3)
     p = make_slot_problems(2, 13, n_users=4)[1]      # feasible (margin form: t* = 0.15)
     users = (0, 1, 2, 3)
-    cd = fast.build_conic(p, users, objective="none")
-    x, status, verdict, _ = fast._run_clarabel(cd, None)
-    assert verdict == "feasible"
+    cd = conic.build_conic(p, users, objective="none")
+    assert solvers.run_clarabel(cd, None).verdict == "feasible"
     for _ in range(20):
         z = np.abs(rng.standard_normal(cd.A.shape[0]))
-        assert fast.feasibility_dual_bound(cd, z, p) <= 1e-12
+        assert conic.feasibility_dual_bound(cd, z, p) <= 1e-12
     hard = dataclasses.replace(p, r_min=12.6)                 # t* = -0.03
     full = fast.solve_feasibility_fast(hard, users, objective="margin", screen=False,
                                        early_stop=False, precheck=False)
     assert not full.feasible and full.info["margin"] < 0
-    cdh = fast.build_conic(hard, users, objective="none")
-    x, status, verdict, _ = fast._run_clarabel(
-        cdh, None, lambda z: fast.feasibility_dual_bound(cdh, z, hard) > 0.0,
-        stop=fast._FeasibilityStop(), resolve=False)
-    assert status == "DualCertificate" and verdict == "infeasible"
+    cdh = conic.build_conic(hard, users, objective="none")
+    out = solvers.run_clarabel(
+        cdh, None, lambda z: conic.feasibility_dual_bound(cdh, z, hard) > 0.0,
+        stop=solvers.FeasibilityStop(), resolve=False)
+    assert out.status == "DualCertificate" and out.verdict == "infeasible"
 
 
 def test_default_pipeline_keeps_the_margin_verdict():
@@ -312,7 +312,7 @@ def test_default_pipeline_keeps_the_margin_verdict():
         stages.add(auto.info["stage"])
         if auto.feasible:
             assert auto.info["stage"] in ("feasibility", "margin")
-            res = fast.sdr_residuals(p, users, auto.W_users, auto.W_e)
+            res = sdr_residuals(p, users, auto.W_users, auto.W_e)
             assert res["max"] <= 1e-6
         else:
             assert auto.n_solves >= 1

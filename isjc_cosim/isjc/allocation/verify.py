@@ -1,4 +1,5 @@
-"""Independent numpy checks of C1-C4 on recovered beamformers (paper eq. (16)/(17)).
+"""Independent numpy checks of C1-C4 on recovered beamformers (paper eq. (16)/(17)),
+and on the SDR matrices of a conic solution (:func:`sdr_residuals`).
 
 Nothing here uses a conic solver: the rates are evaluated from eqs. (3)/(4), the
 worst-case leakage over the uncertainty ball ||Delta h_be||^2 <= sigma_h^2 is found
@@ -234,3 +235,48 @@ def verify_allocation(problem: SlotProblem, users, w_users: np.ndarray, w_e: np.
     c4 = mse / problem.mse_max - 1.0 if math.isfinite(problem.mse_max) else -math.inf
     return VerifyReport(c1=c1, c2=c2, c3=c3, c4=c4, worst_leakage_rate=leak,
                         rates=np.log2(1.0 + sinr), pred_mse=mse, tol=tol, worst_h=hs)
+
+
+# ------------------------------------------------------------------ SDR matrices
+
+def sdr_residuals(problem: SlotProblem, users, W_users: np.ndarray, W_e: np.ndarray) -> dict:
+    """Relative residuals (<= 0 holds) of C1-C4 on SDR matrices, checked in numpy.
+
+    The conventions of the beamformer checks above: C1 power / p_max - 1;
+    C2 1 - SINR_k / Gamma with traces h^H W h; C3 the worst-case leakage SINR over the
+    full Nt-dimensional uncertainty ball (Dinkelbach on the exact trust-region maximum)
+    / Gamma_e - 1; C4 Tr(C_hat) / MSE_max - 1 at the SNR a^H W_e a delivers.
+    """
+    users = list(users)
+    W_users = np.asarray(W_users)
+    quad = lambda v, W: float(np.real(np.vdot(v, W @ v)))  # noqa: E731
+    c1 = (sum(np.trace(W).real for W in W_users) + np.trace(W_e).real) / problem.p_max - 1.0
+    c2 = []
+    for a, k in enumerate(users):
+        h = problem.h_users[k]
+        interf = sum(quad(h, W_users[j]) for j in range(len(users)) if j != a)
+        interf += quad(h, W_e) + problem.sigma_k2
+        c2.append(1.0 - quad(h, W_users[a]) / (problem.gamma_min * interf))
+    s = np.linalg.norm(problem.h_be_hat)
+    u = problem.h_be_hat / s
+    rho = float(np.sqrt(problem.sigma_h2)) / s
+    f = s * s * problem.m_e / problem.sigma_e2
+    Pe = f * W_e
+    c3 = []
+    for a in range(len(users)):
+        Pk = f * W_users[a]
+        g, z = 0.0, u
+        for _ in range(100):                      # Dinkelbach: max N / (D + 1) on the ball
+            val, z = _trs_max(Pk - g * Pe, u, rho)
+            if val - g <= 1e-12 * max(g, 1e-300):
+                break
+            g = quad(z, Pk) / (quad(z, Pe) + 1.0)
+        c3.append(g / problem.gamma_leak - 1.0)
+    if np.isfinite(problem.mse_max):
+        c4 = predicted_mse(problem, problem.snr_per_w * quad(problem.a_sense, W_e)) \
+            / problem.mse_max - 1.0
+    else:
+        c4 = -np.inf
+    psd = min([float(np.linalg.eigvalsh(W)[0]) for W in list(W_users) + [W_e]]) / problem.p_max
+    return {"c1": c1, "c2": np.array(c2), "c3": np.array(c3), "c4": c4, "psd": -psd,
+            "max": float(max([c1, c4, -psd] + c2 + c3))}
