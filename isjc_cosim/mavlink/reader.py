@@ -333,9 +333,13 @@ def _to_frame(pos, vel, src: LocalFrame, dst: LocalFrame):
     return p, v
 
 
-def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
-                 anchor: Anchor, alt_mode, window, start_enu, max_gap_s: float,
-                 problems: list, notes: list, refuse_far_m=None, far_hint="") -> TruthTrack:
+def _position_stream(col: _Collector, sysid: int, anchor: Anchor, *, source: str,
+                     problems: list):
+    """Step 1: the vehicle's best position message and its busiest component.
+
+    Returns (kind, compid, msgs, local_origin): LOCAL_POSITION_NED's origin is the
+    vehicle's GPS_GLOBAL_ORIGIN when it sends one (else None: the scenario origin).
+    """
     kind = next(k for k in POSITION_MESSAGES if any(key[0] == sysid and key[2] == k for key in col.pos))
     comps = {key[1]: len(v) for key, v in col.pos.items() if key[0] == sysid and key[2] == kind}
     compid = max(sorted(comps), key=lambda c: comps[c])
@@ -351,15 +355,23 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
         elif anchor.mode == "none":
             problems.append("LOCAL_POSITION_NED without GPS_GLOBAL_ORIGIN: assuming its origin is "
                             "the scenario origin")
-    local_base = local_origin or frame
+    return kind, compid, msgs, local_origin
 
-    # one boot of the vehicle's clock; impossible values; the flying part
+
+def _flying_part(col: _Collector, sysid: int, msgs, kind, frame: LocalFrame, local_origin, *,
+                 window, source: str, problems: list, notes: list):
+    """Steps 2-3: one boot of the vehicle's clock, impossible values refused, the flying part.
+
+    Returns (msgs, geo, flying, keep_w, home_alt, home_from): the kept messages, their
+    (t, lat, lon, alt) rows and flying flags, the window mask over the boot's samples and
+    the home altitude with where it came from.
+    """
     msgs = _one_clock(msgs, kind, problems, source, sysid)
     geo = _geodetic(msgs, kind, frame, local_origin)
     speeds = np.array([_speed_h(m) for m in msgs])
     vd = np.array([m.vz * (1.0 if kind == "LOCAL_POSITION_NED" else 1e-2) for m in msgs], float)
     check_impossible(geo[:, 0], geo[:, 3], np.hypot(speeds, vd), source=source, sysid=sysid)
-    home_alt, home_from = _home_alt(col, sysid, kind, local_origin, local_base, geo)
+    home_alt, home_from = _home_alt(col, sysid, kind, local_origin, local_origin or frame, geo)
     lo, hi = msgs[0]._isjc_seq, msgs[-1]._isjc_seq
     flying, signal = flying_flags(geo[:, 0], geo[:, 3] - home_alt, speeds,
                                   landed=_events(col.landed[sysid], lo, hi),
@@ -368,33 +380,33 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
     if note:
         notes.append(note + (f" (flying by {signal})" if window == "auto" else ""))
     msgs = [m for m, k in zip(msgs, keep_w) if k]
-    geo, flying = geo[keep_w], flying[keep_w]
-    i0 = int(np.argmax(flying)) if np.any(flying) else 0
+    return msgs, geo[keep_w], flying[keep_w], keep_w, home_alt, home_from
 
-    dec, off, out_frame = _placement(anchor, alt_mode, frame, start_enu, geo[i0, 1:], home_alt)
-    if anchor.mode != "none":
-        notes.append(f"placed by anchor {anchor} (altitude {alt_mode}; home {home_alt:.1f} m "
-                     f"MSL from {home_from}): first flying fix at t = {geo[i0, 0]:.1f} s "
-                     f"({geo[i0, 1]:.7f}, {geo[i0, 2]:.7f}) -> ENU "
-                     f"{np.array2string(dec.geodetic_to_enu(*geo[i0, 1:]) + off, precision=2)} m")
 
+def _decode(msgs, kind, dec: LocalFrame, frame: LocalFrame, local_origin, off, *,
+            sysid: int, source: str):
+    """Step 5: (t, pos, vel, extras) of the finite samples in the decoding frame, shifted
+    by the placement offset; fewer than two is an error."""
+    local_base = local_origin or frame
     rows = []
     for m in msgs:
         r = decode_position(m, dec, local_origin=local_base if dec is not frame else local_origin)
         if r is not None and math.isfinite(r[0]) and np.all(np.isfinite(r[1])) and np.all(np.isfinite(r[2])):
             rows.append((r[0], r[1] + off, r[2], r[3]))
-    keep = rows
-    if len(keep) < 2:
-        raise SourceError(f"only {len(keep)} usable {kind} sample(s) from sysid {sysid}; "
+    if len(rows) < 2:
+        raise SourceError(f"only {len(rows)} usable {kind} sample(s) from sysid {sysid}; "
                           "a track needs at least two", source=source)
-    t = np.array([r[0] for r in keep])
-    pos = np.array([r[1] for r in keep])
-    vel = np.array([r[2] for r in keep])
-    if kind != "LOCAL_POSITION_NED":
-        kind = _refine_with_local(col.pos.get((sysid, compid, "LOCAL_POSITION_NED"), []),
-                                  t, pos, vel, kind, dec is not frame)
+    t = np.array([r[0] for r in rows])
+    pos = np.array([r[1] for r in rows])
+    vel = np.array([r[2] for r in rows])
+    return t, pos, vel, [r[3] for r in rows]
 
-    # velocities: the reported ones, unless the source reports none (all zero while moving)
+
+def _velocities(t, pos, vel, kind, dec: LocalFrame, *, max_gap_s: float, source: str,
+                sysid: int, problems: list):
+    """Step 7: the reported velocities, unless the source reports none (all zero while
+    moving: finite differences instead); position jumps against them are reported, and
+    quantised geodetic positions are reconciled with them.  Returns (pos, vel)."""
     fd = np.gradient(pos, t, axis=0)
     zero_vel = np.all(vel == 0) and np.median(np.linalg.norm(fd, axis=1)) > 0.5
     if not zero_vel:
@@ -411,10 +423,11 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
         q = np.array([q_n * math.cos(math.radians(dec.lat0_deg)), q_n, 1e-3])
         pos = reconcile_positions(t, pos, vel, q / math.sqrt(12.0), 0.01 / math.sqrt(12.0),
                                   RECONCILE_JERK_MPS3)
+    return pos, vel
 
-    if anchor.mode == "none" and dec is not frame:
-        pos, vel = _to_frame(pos, vel, dec, frame)
 
+def _gaps(t, max_gap_s: float, problems: list) -> list:
+    """Step 9: the spans longer than ``max_gap_s`` without a position (reported)."""
     dt = np.diff(t)
     gaps = [(float(t[i]), float(t[i + 1])) for i in np.nonzero(dt > max_gap_s)[0]]
     if gaps:
@@ -422,8 +435,13 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
         more = f" and {len(gaps) - 5} more" if len(gaps) > 5 else ""
         problems.append(f"{len(gaps)} gap(s) longer than max_gap_s = {max_gap_s:g} s with no "
                         f"position: {listed}{more}; the track refuses instants inside them")
+    return gaps
 
-    d0 = great_circle_m(geo[0, 1], geo[0, 2], frame.lat0_deg, frame.lon0_deg)
+
+def _check_distance(first_geo, frame: LocalFrame, anchor: Anchor, *, refuse_far_m, far_hint,
+                    source: str, problems: list) -> None:
+    """Step 10: an unplaced first fix far from the scenario origin is refused or reported."""
+    d0 = great_circle_m(first_geo[1], first_geo[2], frame.lat0_deg, frame.lon0_deg)
     if anchor.mode == "none" and refuse_far_m is not None and d0 > refuse_far_m:
         raise SourceError(f"the first fix is {d0 / 1e3:,.0f} km from the scenario origin (more than "
                           f"{refuse_far_m / 1e3:g} km); {far_hint}", source=source)
@@ -432,17 +450,47 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
                         f"({frame.lat0_deg:.4f}, {frame.lon0_deg:.4f}); place the track with an "
                         "anchor (--anchor first-fix, --origin-from-first-fix)")
 
-    extras = [r[3] for r in keep]
 
-    def _stack(key, width):
-        if not any(key in e for e in extras):
-            return None
-        fill = np.full(width, np.nan) if width > 1 else np.nan
-        return np.array([e.get(key, fill) for e in extras], dtype=float)
+def _stack(extras: list, key: str, width: int):
+    """The per-sample attitude / rates / acceleration / airspeed, or None if none has it."""
+    if not any(key in e for e in extras):
+        return None
+    fill = np.full(width, np.nan) if width > 1 else np.nan
+    return np.array([e.get(key, fill) for e in extras], dtype=float)
 
+
+def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
+                 anchor: Anchor, alt_mode, window, start_enu, max_gap_s: float,
+                 problems: list, notes: list, refuse_far_m=None, far_hint="") -> TruthTrack:
+    """The vehicle's track in ``frame``, step by step (each a function above)."""
+    kind, compid, msgs, local_origin = _position_stream(col, sysid, anchor, source=source,
+                                                        problems=problems)
+    msgs, geo, flying, keep_w, home_alt, home_from = _flying_part(
+        col, sysid, msgs, kind, frame, local_origin, window=window, source=source,
+        problems=problems, notes=notes)
+    # step 4: where the track goes
+    i0 = int(np.argmax(flying)) if np.any(flying) else 0
+    dec, off, out_frame = _placement(anchor, alt_mode, frame, start_enu, geo[i0, 1:], home_alt)
+    if anchor.mode != "none":
+        notes.append(f"placed by anchor {anchor} (altitude {alt_mode}; home {home_alt:.1f} m "
+                     f"MSL from {home_from}): first flying fix at t = {geo[i0, 0]:.1f} s "
+                     f"({geo[i0, 1]:.7f}, {geo[i0, 2]:.7f}) -> ENU "
+                     f"{np.array2string(dec.geodetic_to_enu(*geo[i0, 1:]) + off, precision=2)} m")
+    t, pos, vel, extras = _decode(msgs, kind, dec, frame, local_origin, off, sysid=sysid,
+                                  source=source)
+    if kind != "LOCAL_POSITION_NED":             # step 6: float local positions if ours
+        kind = _refine_with_local(col.pos.get((sysid, compid, "LOCAL_POSITION_NED"), []),
+                                  t, pos, vel, kind, dec is not frame)
+    pos, vel = _velocities(t, pos, vel, kind, dec, max_gap_s=max_gap_s, source=source,
+                           sysid=sysid, problems=problems)
+    if anchor.mode == "none" and dec is not frame:   # step 8: back into the scenario's axes
+        pos, vel = _to_frame(pos, vel, dec, frame)
+    gaps = _gaps(t, max_gap_s, problems)
+    _check_distance(geo[0], frame, anchor, refuse_far_m=refuse_far_m, far_hint=far_hint,
+                    source=source, problems=problems)
     return TruthTrack(t, pos, vel, out_frame, gaps=gaps, source=source, sysid=sysid, compid=compid,
-                      message=kind, att=_stack("att", 3), rates=_stack("rates", 3),
-                      accel=_stack("accel", 3), airspeed=_stack("airspeed", 1),
+                      message=kind, att=_stack(extras, "att", 3), rates=_stack(extras, "rates", 3),
+                      accel=_stack(extras, "accel", 3), airspeed=_stack(extras, "airspeed", 1),
                       notes=list(notes), placed=anchor.mode != "none" or not bool(np.all(keep_w)))
 
 
