@@ -83,7 +83,8 @@ def write_vehicle_logs(out: Path) -> None:
                           [V(sysid=1, flight=short), V(sysid=2, flight=short, offset_enu=(40.0, 0.0, 0.0))],
                           rng=np.random.default_rng(SEED + 3))
     syn.write_vehicle_log(out / "copter_reboot.tlog",
-                          [V(flight=trajectories.CopterFlight(loops=1, ground_s=40.0), reboot_at_s=20.0)],
+                          [V(flight=trajectories.CopterFlight(loops=1, ground_s=40.0),
+                             reboot_at_s=20.0)],
                           rng=np.random.default_rng(SEED + 4))
 
 
@@ -91,8 +92,10 @@ def main(out: Path = HERE) -> None:
     frame = scenario_frame()
     write_vehicle_logs(out)
     write_hexagon_plan(out / "hexagon_loiter.waypoints", frame)
-    syn.write_tlog(out / "synthetic_straight.tlog", frame, trajectories.constant_velocity().states(92.0, 10.0))
-    syn.write_tlog(out / "synthetic_turn.tlog", frame, trajectories.coordinated_turn().states(92.0, 10.0))
+    syn.write_tlog(out / "synthetic_straight.tlog", frame,
+                   trajectories.constant_velocity().states(92.0, 10.0))
+    syn.write_tlog(out / "synthetic_turn.tlog", frame,
+                   trajectories.coordinated_turn().states(92.0, 10.0))
     syn.write_ardupilot_style(out / "ardupilot_copter.tlog", rng=np.random.default_rng(SEED))
     for f in sorted(out.glob("*.tlog")):
         print(f"{f.name:28s} {f.stat().st_size:8d} bytes")

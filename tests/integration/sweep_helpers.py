@@ -62,7 +62,7 @@ def _synthetic_record_flight(sc, tlog_path, *, duration_s, mavlink_out=None):
 
     rng = np.random.default_rng(sc.seed)
     traj = trajectories.constant_velocity(p0=tuple(rng.uniform(-300, 300, 3) + [0, 0, 400]),
-                                 v=tuple(rng.uniform(-10, 10, 3)))
+                                          v=tuple(rng.uniform(-10, 10, 3)))
     states = traj.states(duration_s, 5.0)
     with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog_path) as rec:
         for st in states:

@@ -75,9 +75,9 @@ def _workspace(ws: Path) -> dict[Path, bytes]:
     files.update({p: p.read_bytes() for p in (ws / "study").rglob("*") if p.is_file()
                   and p.name != outputs.MARKER})
     (ws / "empty").mkdir()
+    from isjc_cosim.scenario import Scenario
     from isjc_cosim.synthetic import telemetry as syn
     from isjc_cosim.synthetic import trajectories
-    from isjc_cosim.scenario import Scenario
     syn.write_tlog(ws / "ours.tlog", Scenario().geometry.frame(),
                    trajectories.constant_velocity().states(1.0))
     (ws / "study.toml").write_text('[study]\nname = "tiny"\nseeds = 1\nslots = 3\nfigures = []\n'

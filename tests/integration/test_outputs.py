@@ -155,9 +155,9 @@ def test_empty_folder_is_used(workspace, quick_figures):
 # --------------------------------------------------------------------------- fly --out
 
 def _our_tlog(path: Path) -> None:
+    from isjc_cosim.scenario import Scenario
     from isjc_cosim.synthetic import telemetry as syn
     from isjc_cosim.synthetic import trajectories
-    from isjc_cosim.scenario import Scenario
     syn.write_tlog(path, Scenario().geometry.frame(), trajectories.constant_velocity().states(1.0))
 
 

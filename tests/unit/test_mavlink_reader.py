@@ -215,8 +215,9 @@ def test_corrupt_bytes_are_skipped_and_counted(tmp_path, recorded_tlog, scenario
         tr = read_truth(tmp_path / "c.tlog", scenario_frame)
     assert 900 < len(tr) < 921 and tr.duration == pytest.approx(92.0)
     # whatever survived is the truth (CRC-checked), to the quantisation
-    Pt, Vt = _truth(trajectories.coordinated_turn(), tr.t)  # float32 where LOCAL_POSITION_NED survived,
-    assert np.max(np.abs(tr.pos - Pt)) < HALF_DEG_E7_M + 1e-3  # else degE7 / cm/s
+    # float32 where LOCAL_POSITION_NED survived, else degE7 / cm/s
+    Pt, Vt = _truth(trajectories.coordinated_turn(), tr.t)
+    assert np.max(np.abs(tr.pos - Pt)) < HALF_DEG_E7_M + 1e-3
     assert np.max(np.abs(tr.vel - Vt)) < 0.005 + 1e-3
 
 
