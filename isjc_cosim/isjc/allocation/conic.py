@@ -191,9 +191,8 @@ def build_conic(problem: SlotProblem, users, *, solver: str = "clarabel",
         tau = c4_sensing_fraction(problem, mg)
     hb2 = float(np.vdot(problem.h_be_hat, problem.h_be_hat).real)
     rho = float(np.sqrt(problem.sigma_h2 / hb2))
-    sc = {"rho": rho,
-          "c3": problem.gamma_leak * (1.0 - mg) * problem.sigma_e2 / (problem.p_max * hb2 * problem.m_e),
-          "tau": tau, "gamma_e": problem.gamma_leak * (1.0 - mg)}
+    c3 = problem.gamma_leak * (1.0 - mg) * problem.sigma_e2 / (problem.p_max * hb2 * problem.m_e)
+    sc = {"rho": rho, "c3": c3, "tau": tau, "gamma_e": problem.gamma_leak * (1.0 - mg)}
     trc = _coeffs(np.eye(r), field)
     L, rhs = _linear_rows(problem, users, coords, robust, lay, trc, field, mg, sc)
     A, b, n_lin, psd_dims = _assemble(L, rhs, lay, np.flatnonzero(robust), r, solver, field, sc)

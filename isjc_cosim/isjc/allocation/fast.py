@@ -41,7 +41,7 @@ much smaller conic programme fed directly to Clarabel (or SCS):
    most infeasible sets infeasible in a fraction of the time; the robust problem is then
    solved as a pure feasibility problem, fewer iterations than the margin form, with
    "infeasible" accepted only with a checked Farkas certificate
-   (:func:`feasibility_dual_bound`); the margin form decides whatever is left.
+   (:func:`.conic.feasibility_dual_bound`); the margin form decides whatever is left.
 
 The steps live in their own modules: the reductions (1, 2, 4) in :mod:`.reduction`, the
 conic data and its duality bounds (3, 5, 6) in :mod:`.conic`, the Clarabel and SCS
@@ -176,7 +176,7 @@ def _screen(run: _Pipeline) -> FeasibilityResult | None:
 
 def _feasibility(run: _Pipeline) -> FeasibilityResult | None:
     """Step 3: the robust problem as a pure feasibility problem (Clarabel, at most
-    :data:`FEASIBILITY_MAX_ITER` iterations); a result when it is solved or certified
+    :data:`.solvers.FEASIBILITY_MAX_ITER` iterations); a result when it is solved or certified
     infeasible, None to hand the set to the margin form."""
     cd = run.conic("none")
     run.info.update(r=cd.r, field=cd.field)
@@ -245,7 +245,7 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
        :func:`_feasibility`: 8-18 Clarabel iterations on feasible sets against 15-22 for
        the margin form, and its interior solution keeps slack in every constraint, so the
        principal eigenvectors pass the numpy verification.  Only "Solved" is accepted from it.
-    4. Otherwise (not solved within :data:`FEASIBILITY_MAX_ITER` iterations, or
+    4. Otherwise (not solved within :data:`.solvers.FEASIBILITY_MAX_ITER` iterations, or
        infeasible): the margin form, whose verdict is sign(t*) or a weak-duality
        certificate, never Clarabel's infeasibility detection (:func:`_decide`).
 
