@@ -31,6 +31,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
+from .isjc.consistency import chi2_band  # noqa: E402
+
 FORMATS = ("png", "svg")
 MANEUVER_ACCEL_MPS2 = 2.0
 _SCHEME_STYLE = {"isjc": dict(color="C0", marker="o", label="proposed ISJC"),
@@ -103,11 +105,6 @@ def shade_maneuvers(ax, slots: pd.DataFrame, threshold: float = MANEUVER_ACCEL_M
                    label=(f"maneuver (|a_h| > {threshold:g} m/s²)" if label and j == 0 else None))
 
 
-def nees_band(dim: int = 6, p: float = 0.95) -> tuple[float, float]:
-    """Two-sided chi-square band of one NEES sample with ``dim`` degrees of freedom."""
-    return float(stats.chi2.ppf((1 - p) / 2, dim)), float(stats.chi2.ppf((1 + p) / 2, dim))
-
-
 def mean_ci(values, p: float = 0.95) -> tuple[float, float]:
     """Mean and the half-width of its Student-t confidence interval (0 for one value)."""
     v = np.asarray(values, float)
@@ -169,7 +166,7 @@ def slot_figure(slots: pd.DataFrame, out_dir, name: str = "slots") -> list[Path]
     ax.legend(fontsize=7, ncol=2)
     ax = axs[1]
     shade_maneuvers(ax, slots, label=False)
-    lo, hi = nees_band(6)
+    lo, hi = chi2_band(6)
     ax.semilogy(n, slots["nees"], "-", color="k", lw=1, label="NEES")
     ax.axhspan(lo, hi, color="C2", alpha=0.2, label="95 % χ²(6) band")
     ax.set_ylabel("NEES")
@@ -258,7 +255,7 @@ def maneuver_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir,
     m_mid = ms[len(ms) // 2]
     fig, axs = plt.subplots(3, len(plans), figsize=(3.2 * len(plans), 7.5), sharex="col",
                             squeeze=False)
-    lo, hi = nees_band(6)
+    lo, hi = chi2_band(6)
     for j, plan in enumerate(plans):
         sub = slots[(slots["flightplan"] == plan) & (slots["mse_max"] == m_mid)]
         first = sub[sub["run_id"] == sub["run_id"].iloc[0]].sort_values("slot")

@@ -332,8 +332,6 @@ class RadarSensor:
             return self._measure_waveform(alpha, w_e, rng, prior)
         snr = self.snr(alpha, w_e)
         g = measurement_function(alpha, self.q_b, self.fc)
-        if snr <= 0:
-            return np.full(5, np.nan), snr
         # rank-one block: draw through a factor, never a Cholesky of the singular Q (the
         # draw comes first, so the radar stream stays aligned whether or not it detects)
         e = rng.standard_normal(4)

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError, SourceError
+from ..scenario import MAX_ALT_M, MAX_RANGE_M
 
 #: "flying" thresholds where the source has no landed state: height above home [m]
 AIRBORNE_HEIGHT_M = 2.0
@@ -144,6 +145,10 @@ def parse_anchor(value, key: str = "--eve-anchor") -> Anchor:
         if not rest.startswith(":"):
             raise InputError(f"expected first-fix or first-fix:X,Y[,Z], got {text!r}", key=key)
         v = _numbers(rest[1:], "first-fix target (ENU metres)", key, 2, 3)
+        if math.hypot(v[0], v[1]) > MAX_RANGE_M or (len(v) > 2 and not 0.0 <= v[2] <= MAX_ALT_M):
+            raise InputError(f"first-fix target {text[len('first-fix:'):]} outside the scenario "
+                             f"(horizontal distance <= {MAX_RANGE_M:g} m, 0 <= Z <= {MAX_ALT_M:g} m)",
+                             key=key)
         return Anchor("first-fix", target_enu=(v[0], v[1], v[2] if len(v) > 2 else None))
     v = _numbers(text, "anchor (none, first-fix or LAT,LON[,ALT])", key, 2, 3)
     if not (-90.0 <= v[0] <= 90.0 and -180.0 <= v[1] <= 180.0):
