@@ -30,9 +30,12 @@ RECORDED_PLANS: tuple[str, ...] = tuple(library_names(RECORDED_DIR, ".tlog"))
 
 #: Statuses of slots where the allocator ran and C4 was part of the problem it met:
 #: ``optimal`` is a verified feasible solution of (17) with C4 (the separate baseline
-#: chooses its sensing share to meet C4).  ``an_only`` (the initialisation slot, or no
-#: feasible user set) and ``solver_failed`` fall back to AN without C4.
-C4_STATUSES: tuple[str, ...] = ("optimal",)
+#: chooses its sensing share to meet C4); ``deadline`` serves the largest set already
+#: verified feasible with C4 when the deadline cut the search (checked where it serves
+#: anyone: a cut slot with no verified set sends AN only).  ``an_only`` (the
+#: initialisation slot, or no feasible user set) and ``solver_failed`` fall back to AN
+#: without C4.
+C4_STATUSES: tuple[str, ...] = ("optimal", "deadline")
 
 _TRACKS: dict = {}
 
@@ -71,9 +74,9 @@ class IsjcRun(NamedTuple):
 
 def make_scenario(source=None, **dotted):
     """A validated Scenario: the defaults, a TOML path or a Scenario, with dotted overrides."""
-    from .scenario import Scenario, load_scenario
+    from .api import _scenario
 
-    sc = source if isinstance(source, Scenario) else load_scenario(source)
+    sc = _scenario(source)
     return sc.replace(**dotted) if dotted else sc
 
 
@@ -85,23 +88,18 @@ def run_recorded(track: Any = "s_turns", *, tracker=None, allocator=None, scenar
     the paper's) also sets the ENU frame the track is read in.  ``tracker=`` and
     ``allocator=`` are passed to :func:`isjc_cosim.cosim.simulate` only when given.
     """
-    from .cosim import plan_label, simulate
+    from .api import simulate
+    from .cosim import plan_label
 
     sc = scenario if scenario is not None else make_scenario()
     label = ""
     if isinstance(track, (str, os.PathLike)):
         label = plan_label(str(track))
         track = recorded_track(track, sc)
-    # only what is given: a simulate without these keywords still runs the built-ins
-    for name, value in (("tracker", tracker), ("allocator", allocator)):
-        if value is not None:
-            simulate_kw[name] = value
     simulate_kw.setdefault("flightplan", label)
-    out = simulate(sc, track, n_slots=n_slots, **simulate_kw)
-    if hasattr(out, "slots"):
-        return IsjcRun(out.slots, out.summary)
-    slots, summary = out
-    return IsjcRun(slots, summary)
+    res = simulate(sc, track, n_slots=n_slots, tracker=tracker, allocator=allocator,
+                   **simulate_kw)
+    return IsjcRun(res.slots, res.summary)
 
 
 # --------------------------------------------------------------------------- assertions
@@ -226,7 +224,8 @@ def assert_c4(slots, *, rtol: float | None = None, n_worst: int = 5) -> None:
         from .isjc.allocation.verify import VERIFY_TOL
         rtol = VERIFY_TOL
     s = slots.reset_index(drop=True)
-    ran = s["status"].isin(C4_STATUSES).to_numpy()
+    ran = (s["status"].isin(C4_STATUSES) & ((s["status"] == "optimal")
+                                            | (s["n_scheduled"] > 0))).to_numpy()
     if not ran.any():
         counts = s["status"].value_counts().to_dict()
         raise AssertionError(f"C4 was never applied: no slot with status in {C4_STATUSES} "
