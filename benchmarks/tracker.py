@@ -29,6 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from isjc_cosim import cosim  # noqa: E402
+from isjc_cosim.app import flights, sources  # noqa: E402
 from isjc_cosim.isjc.array import upa_steering, angles  # noqa: E402
 from isjc_cosim.isjc.channel import channel_vector  # noqa: E402
 from isjc_cosim.isjc.sensing import RadarSensor  # noqa: E402
@@ -54,7 +55,7 @@ def plan_truth(plan: str, cache: str, n_slots: int | None = None):
     """Slot-rate truth states of a library plan and each slot's horizontal acceleration."""
     sc = Scenario().replace(**{"eve.flightplan": plan})
     n = n_slots or sc.system.n_slots
-    track = cosim.read_source(cosim.cached_flight(sc, cache, duration_s=cosim.flight_duration(sc, n)), sc)
+    track = sources.read_source(flights.cached_flight(sc, cache, duration_s=flights.flight_duration(sc, n)), sc)
     times = cosim.slot_times(track, sc.system.slot_s, None)[:n]
     truths = [track.at(float(t)) for t in times]
     h = 0.25

@@ -26,6 +26,7 @@ import pandas as pd
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from isjc_cosim import cosim  # noqa: E402
+from isjc_cosim.app import flights, sources  # noqa: E402
 from isjc_cosim.isjc.consistency import chi2_band  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 
@@ -46,7 +47,7 @@ def run(plan: str, seeds, n_slots: int | None, overrides: dict, cache: str) -> p
     for s in seeds:
         sc = Scenario().replace(**{"eve.flightplan": plan, "seed": int(s), **overrides})
         n = n_slots or sc.system.n_slots
-        track = cosim.read_source(cosim.cached_flight(sc, cache, duration_s=cosim.flight_duration(sc, n)), sc)
+        track = sources.read_source(flights.cached_flight(sc, cache, duration_s=flights.flight_duration(sc, n)), sc)
         slots, _ = cosim.simulate(sc, track, n_slots=n, flightplan=plan)
         frames.append(slots)
         print(f"seed {s}: ANEES {slots['nees'].mean() / 6:.2f}", file=sys.stderr, flush=True)

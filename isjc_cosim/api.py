@@ -62,7 +62,8 @@ def fly(plan: str | os.PathLike, *, scenario: Scenario | str | os.PathLike | Non
     ``out`` keeps the ``.tlog`` (otherwise it is written to a temporary folder);
     ``duration_s`` defaults to the scenario's N slots.
     """
-    from .cosim import flight_duration, read_source, record_flight
+    from .app.flights import flight_duration, record_flight
+    from .app.sources import read_source
     sc = _scenario(scenario)
     over: dict[str, Any] = {"eve.flightplan": str(plan)}
     if seed is not None:
@@ -117,7 +118,8 @@ def sweep(study, out: str | os.PathLike, *, workers: int | None = None,
     """Run a study (a :class:`~isjc_cosim.study.Study`, a study TOML path or a library
     study name) into the folder ``out``, as ``isjc-cosim sweep`` does."""
     from .resources import resolve_study
-    from .study import Study, load_study, run_sweep
+    from .app.sweep import run_sweep
+    from .study import Study, load_study
     if not isinstance(study, Study):
         study = load_study(resolve_study(study))
     runs, slots = run_sweep(study, out, workers=workers, dask_address=dask, resume=resume)

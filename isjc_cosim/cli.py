@@ -1,7 +1,7 @@
-"""The ``isjc-cosim`` command (DESIGN.md section 3): ``fly``, ``run``, ``sweep``.
+"""The ``isjc-cosim`` command: ``fly``, ``run``, ``sweep``, ``inspect``.
 
-Each sub-command parses its arguments here and hands them to the module that owns
-the concept.  Bad input ends in one line on stderr and exit status 2, never a
+Each sub-command parses its arguments here and hands them to its module of the
+application layer (:mod:`isjc_cosim.app`).  Bad input ends in one line on stderr and exit status 2, never a
 traceback.
 """
 
@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 from .errors import InputError
+from .scenario import choices
 
 
 def _add_fly(sub) -> None:
@@ -21,7 +22,7 @@ def _add_fly(sub) -> None:
     p.add_argument("--aircraft", default=None, help="aircraft: ours (package data) or one JSBSim ships")
     p.add_argument("--wind", nargs=3, type=float, metavar=("N", "E", "D"), default=None,
                    help="steady wind towards north, east, down [m/s]")
-    p.add_argument("--turbulence", choices=("none", "light", "moderate", "severe"), default=None)
+    p.add_argument("--turbulence", choices=choices("eve.turbulence"), default=None)
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--rate", type=float, default=None, help="telemetry rate [Hz], 1..50 (default 10)")
     p.add_argument("--duration", type=float, default=None,
@@ -47,11 +48,11 @@ def _add_run(sub) -> None:
                    help="part of the source's clock [s] to use (default auto: takeoff to landing)")
     p.add_argument("--eve-strict", action="store_true",
                    help="the source's warnings (position jumps, gaps, reboots) are errors")
-    p.add_argument("--scheme", choices=("isjc", "separate"), default=None)
+    p.add_argument("--scheme", choices=choices("allocation.scheme"), default=None)
     p.add_argument("--mse-max", type=float, default=None)
     p.add_argument("--slots", type=int, default=None)
     p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--solver", choices=("clarabel", "scs"), default=None)
+    p.add_argument("--solver", choices=choices("allocation.solver"), default=None)
     p.add_argument("--out", default="out/run", help="output folder (default out/run)")
     p.add_argument("--mavlink-out", default=None, help="stream the truth live to a ground station")
     p.add_argument("--realtime", action="store_true", help="live mode: pace slots to the wall clock")
@@ -78,6 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_fly(sub)
     _add_run(sub)
     _add_sweep(sub)
+    from .app.inspect import add_parser
+    add_parser(sub)
     return ap
 
 
@@ -160,14 +163,17 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         if args.command == "fly":
-            from .flight.fly import fly_command
+            from .app.fly import fly_command
             return fly_command(args)
         if args.command == "run":
-            from .cosim import run_command
+            from .app.run import run_command
             return run_command(args)
         if args.command == "sweep":
-            from .study import sweep_command
+            from .app.sweep import sweep_command
             return sweep_command(args)
+        if args.command == "inspect":
+            from .app.inspect import inspect_command
+            return inspect_command(args)
     except KeyboardInterrupt:
         print("isjc-cosim: interrupted", file=sys.stderr)
         return 130

@@ -12,7 +12,7 @@ The column and key names are the interface contract of DESIGN.md section 3:
 Every file is written atomically (a temporary file in the same folder, then
 :func:`os.replace`), so a reader sees either the old complete file or the new complete
 file, never a partial one.  A whole output folder is assembled next to its final place
-and renamed into it (:func:`staged_dir`).
+and renamed into it by the application (:func:`isjc_cosim.app.staging.staged_dir`).
 """
 
 from __future__ import annotations
@@ -87,6 +87,33 @@ def tracker_columns(tracker, prediction, posterior, true_channel_err2: float) ->
     extras = getattr(posterior, "extras", None) or {}
     out.update({k: float(v) for k, v in extras.items() if k.startswith(MODE_PROB_PREFIX)})
     return out
+
+
+def slot_row(labels: dict, slot: int, t_s: float, truth_state, estimate, *, pred_mse: float,
+             post_mse: float, sq_err: float, nees: float, nis: float, scheduled,
+             scored: dict, p_info_w: float, p_an_w: float, snr: float, solve_s: float,
+             status: str) -> dict:
+    """One row of :data:`SLOT_COLUMNS`: the run's ``labels`` (scheme, mse_max, seed,
+    flightplan), the slot, the TRUE state alpha and the estimate alpha_hat[n|n], the
+    tracking metrics, the allocation (``scheduled``: 0-based user indices) and its score
+    against the truth (``scored``: :func:`~isjc_cosim.isjc.allocation.scoring.score`)."""
+    a, x = truth_state, estimate
+    return {
+        **{k: labels[k] for k in ("scheme", "mse_max", "seed", "flightplan")},
+        "slot": slot, "t_s": float(t_s),
+        "true_x": a[0], "true_y": a[1], "true_z": a[2],
+        "true_vx": a[3], "true_vy": a[4], "true_vz": a[5],
+        "est_x": x[0], "est_y": x[1], "est_z": x[2],
+        "est_vx": x[3], "est_vy": x[4], "est_vz": x[5],
+        "pred_mse": pred_mse, "post_mse": post_mse, "sq_err": sq_err, "nees": nees, "nis": nis,
+        "n_scheduled": len(scheduled), "scheduled": format_scheduled(scheduled),
+        "n_secure_true": int(scored["n_secure_true"]),
+        "max_true_leakage": float(scored["max_true_leakage"]),
+        "min_true_rate": float(scored["min_true_rate"]),
+        "p_info_w": p_info_w, "p_an_w": p_an_w,
+        "sensing_snr_db": 10.0 * math.log10(snr) if snr > 0 else float("-inf"),
+        "solve_s": solve_s, "status": status,
+    }
 
 
 def slots_frame(rows: list[dict]) -> pd.DataFrame:
@@ -257,17 +284,3 @@ def read_run_file(path: str | Path) -> tuple[pd.DataFrame, dict]:
         raise InputError("not a run file (no run metadata)", source=str(path))
     df = table.to_pandas()
     return df, json.loads(meta.decode("utf-8"))
-
-
-@contextlib.contextmanager
-def staged_dir(final: str | Path, *, command: str = "run") -> Iterator[Path]:
-    """Build a result folder next to ``final`` and rename it into place on success.
-
-    On an exception the staging folder is removed and ``final`` is untouched, so a
-    failed run never leaves a half-written result.  ``final`` must be new, empty or an
-    earlier result holding nothing but its own files; it is replaced only once the new
-    folder is complete (the output policy of :mod:`isjc_cosim.outputs`).
-    """
-    from .outputs import staged_result
-    with staged_result(final, command=command) as stage:
-        yield stage

@@ -259,11 +259,7 @@ class Scenario:
         """A copy with ``{"allocation.mse_max": 8, "seed": 3}`` style overrides, validated."""
         d = self.to_dict()
         for key, value in dotted.items():
-            node = d
-            *path, last = key.split(".")
-            for p in path:
-                node = node[p]
-            node[last] = value
+            set_dotted(d, key, value)
         return scenario_from_dict(d, source="<override>")
 
 
@@ -409,6 +405,24 @@ def scenario_field(dotted: str) -> dataclasses.Field:
         if not dataclasses.is_dataclass(cls):
             raise KeyError(dotted)
     return {f.name: f for f in dataclasses.fields(cls)}[last]
+
+
+def choices(dotted: str) -> tuple:
+    """The values a choice key allows (its field's ``choices``): the one definition that
+    validation, the study validator and the command line's ``choices=`` all use."""
+    allowed = scenario_field(dotted).metadata.get("choices")
+    if not allowed:
+        raise KeyError(f"{dotted} is not a choice key")
+    return tuple(allowed)
+
+
+def set_dotted(d: dict, dotted: str, value: Any) -> None:
+    """``d["a"]["b"] = value`` for the dotted key ``"a.b"`` of a nested scenario dict."""
+    node = d
+    *path, last = dotted.split(".")
+    for p in path:
+        node = node[p]
+    node[last] = value
 
 
 def check_key(dotted: str, value: Any, *, source: str | None = None,

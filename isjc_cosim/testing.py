@@ -85,7 +85,8 @@ def run_recorded(track: Any = "s_turns", *, tracker=None, allocator=None, scenar
     the paper's) also sets the ENU frame the track is read in.  ``tracker=`` and
     ``allocator=`` are passed to :func:`isjc_cosim.cosim.simulate` only when given.
     """
-    from .cosim import plan_label, simulate
+    from .app.flights import plan_label
+    from .cosim import simulate
 
     sc = scenario if scenario is not None else make_scenario()
     label = ""

@@ -29,7 +29,6 @@ is in trimmed level cruise over the first row, and that run-in is never reported
 from __future__ import annotations
 
 import math
-import sys
 import time
 from dataclasses import dataclass
 from typing import Iterator
@@ -38,7 +37,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..resources import resolve_flightplan
-from ..scenario import MAX_FLIGHT_S, Scenario, check_key, check_option, load_scenario
+from ..scenario import MAX_FLIGHT_S, Scenario, check_key
 from ..truth import TruthState
 from .aircraft import AircraftSpec, resolve_aircraft
 from .autopilot import Autopilot
@@ -311,51 +310,6 @@ def check_duration(duration_s, *, source: str | None = None, key: str = "duratio
         raise InputError(f"expected a flight time in (0, {MAX_FLIGHT_S:g}] s (the longest "
                          f"flight), got {duration_s!r}", source=source, key=key)
     return float(duration_s)
-
-
-def _check_fly_args(args, sc: Scenario) -> None:
-    """The ``fly`` options, checked before any work against the fields they override;
-    the aircraft (option or scenario key) must exist."""
-    if args.duration is not None:
-        check_duration(args.duration, key="--duration")
-    for dotted, value, flag in (("eve.telemetry_hz", args.rate, "--rate"),
-                                ("eve.wind_ned_mps", args.wind, "--wind"),
-                                ("seed", args.seed, "--seed"),
-                                ("eve.aircraft", args.aircraft, "--aircraft")):
-        if value is not None:
-            check_option(dotted, value, flag)
-    name, key, src = ((args.aircraft, "--aircraft", None) if args.aircraft is not None else
-                      (sc.eve.aircraft, "eve.aircraft", args.scenario))
-    try:
-        resolve_aircraft(name)
-    except InputError as exc:
-        raise InputError(exc.message, source=src and str(src), key=key) from None
-
-
-def fly_command(args) -> int:
-    """``isjc-cosim fly FLIGHTPLAN --out FILE.tlog ...`` (DESIGN.md section 3)."""
-    from ..mavlink import TelemetryRecorder
-    from ..outputs import check_tlog_target
-
-    check_tlog_target(args.out)     # before any work: never replaces what is not ours
-    sc = load_scenario(args.scenario)
-    _check_fly_args(args, sc)
-    flight = Flight(args.flightplan, scenario=sc, aircraft=args.aircraft, wind_ned=args.wind,
-                    turbulence=args.turbulence, seed=args.seed, duration_s=args.duration,
-                    rate_hz=args.rate)
-    n = 0
-    with TelemetryRecorder(flight.frame, tlog_path=args.out, mavlink_out=args.mavlink_out,
-                           realtime=bool(args.realtime), home=flight.home_geodetic) as rec:
-        for st in flight.states():
-            rec.record(st)
-            n += 1
-    passes = flight.executor.waypoint_passes()
-    print(f"flew {flight.plan_path.name} with {flight.spec.name}: {n} states at {flight.rate_hz:g} Hz "
-          f"over {flight.duration_s:g} s, {len(passes)} waypoints reached, min AGL "
-          f"{flight.min_agl_m:.1f} m, wall {flight.wall_s:.2f} s -> {args.out}", file=sys.stdout)
-    print(end_of_plan_note(flight, "--duration"), file=sys.stdout if flight.end_s is not None
-          else sys.stderr)
-    return 0
 
 
 def end_of_plan_note(flight: Flight, option: str) -> str:

@@ -5,7 +5,7 @@
   live pymavlink connection (``udpout:127.0.0.1:14550``).
 - :func:`read_truth` reads a ``.tlog`` or a live connection string back into a
   :class:`TruthTrack` in local ENU, interpolated to any instant.
-- ``python3 -m isjc_cosim.mavlink.reader SOURCE`` prints a summary of a source.
+- ``isjc-cosim inspect SOURCE`` prints a summary of a source (:mod:`isjc_cosim.app.inspect`).
 """
 
 from .encode import EPOCH_US, TruthEncoder, decode_state

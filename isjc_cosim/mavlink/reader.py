@@ -24,16 +24,13 @@ last record, gaps longer than ``max_gap_s``, non-increasing time stamps) are iss
 ``strict=True`` turns them into SourceError.  A track refuses :meth:`TruthTrack.at`
 inside a gap.  Unreadable sources raise :class:`~isjc_cosim.errors.SourceError`.
 
-Command line: ``python3 -m isjc_cosim.mavlink.reader SOURCE`` prints a summary; exit
-status 0 = clean, 1 = read with warnings, 2 = error (one line on stderr, no traceback).
+Command line: ``isjc-cosim inspect SOURCE`` prints a summary (:mod:`isjc_cosim.app.inspect`).
 """
 
 from __future__ import annotations
 
-import argparse
 import logging
 import math
-import sys
 import time
 import warnings
 from collections import defaultdict
@@ -585,69 +582,3 @@ def _read_live(name, col, *, eve_sysid, timeout_s, duration_s, problems, on_open
             conn.close()
         except Exception:  # noqa: BLE001
             pass
-
-
-# ------------------------------------------------------------------ command line
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python3 -m isjc_cosim.mavlink.reader",
-                                 description="Read E-UAV truth from a .tlog or a MAVLink connection "
-                                             "and print a summary of the track.")
-    ap.add_argument("source", help=".tlog file or pymavlink connection string (udpin:HOST:PORT, tcp:...)")
-    ap.add_argument("--scenario", default=None, help="scenario TOML giving the origin (default: paper)")
-    ap.add_argument("--eve-sysid", type=int, default=None, help="system id of the E-UAV")
-    ap.add_argument("--origin-from-first-fix", action="store_true",
-                    help="origin under the first flying fix, z above home (= --anchor first-fix:0,0)")
-    ap.add_argument("--anchor", default="none", metavar="none|first-fix[:X,Y[,Z]]|LAT,LON[,ALT]",
-                    help="place the track (first-fix without a point: the scenario's E-UAV start)")
-    ap.add_argument("--alt", default="anchor", metavar="anchor|home|DZ",
-                    help="altitude: as the anchor says, height above home, or that plus DZ [m]")
-    ap.add_argument("--window", default="auto", metavar="auto|all|START:END",
-                    help="which part of the source's clock [s] (default: takeoff to landing)")
-    ap.add_argument("--max-gap", type=float, default=5.0, help="longest gap without position [s]")
-    ap.add_argument("--timeout", type=float, default=10.0, help="live: time-out for silence [s]")
-    ap.add_argument("--duration", type=float, default=None, help="live: stop after this much track [s]")
-    ap.add_argument("--strict", action="store_true", help="treat warnings as errors")
-    ap.add_argument("--save-npz", default=None, help="store t, pos, vel in this .npz")
-    return ap
-
-
-def main(argv=None) -> int:
-    prog = "isjc_cosim.mavlink.reader"
-    args = build_parser().parse_args(argv)
-
-    def _show(message, category, filename, lineno, file=None, line=None):
-        print(f"{prog}: warning: {message}", file=sys.stderr)
-
-    warnings.showwarning = _show
-    try:
-        from ..scenario import load_scenario
-        sc = load_scenario(args.scenario)
-        frame = sc.geometry.frame()
-
-        def _ready():
-            print(f"listening on {args.source}", flush=True)
-
-        from ..cosim import eve_start_enu
-        anchor = parse_anchor(args.anchor)
-        start = eve_start_enu(sc) if anchor.mode == "first-fix" and anchor.target_enu is None else None
-        track = read_truth(args.source, frame, eve_sysid=args.eve_sysid,
-                           origin_from_first_fix=args.origin_from_first_fix, anchor=anchor,
-                           alt=args.alt, window=args.window, start_enu=start, max_gap_s=args.max_gap,
-                           timeout_s=args.timeout, duration_s=args.duration, strict=args.strict,
-                           on_open=_ready)
-        print(track.summary(), flush=True)
-        for note in track.notes:
-            print(f"note     {note}", flush=True)
-        if args.save_npz:
-            track.save_npz(args.save_npz)
-    except InputError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130
-    return 1 if track.warnings else 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -73,17 +73,17 @@ def _synthetic_record_flight(sc, tlog_path, *, duration_s, mavlink_out=None):
 
 def caching_run(spec):
     """``fake_run`` whose rows also carry the truth read back from a flight cached by
-    :func:`isjc_cosim.cosim.cached_flight` in the sweep's ``flights/`` (a corrupt or
+    :func:`isjc_cosim.app.flights.cached_flight` in the sweep's ``flights/`` (a corrupt or
     half-written cache would change the rows)."""
     from unittest import mock
 
-    from isjc_cosim import cosim
+    from isjc_cosim.app import flights, sources
 
     sc = spec.build_scenario()
-    dur = cosim.flight_duration(sc, sc.system.n_slots)
-    with mock.patch.object(cosim, "record_flight", _synthetic_record_flight):
-        path = cosim.cached_flight(sc, spec.cache_dir, duration_s=dur)
-    track = cosim.read_source(path, sc)
+    dur = flights.flight_duration(sc, sc.system.n_slots)
+    with mock.patch.object(flights, "record_flight", _synthetic_record_flight):
+        path = flights.cached_flight(sc, spec.cache_dir, duration_s=dur)
+    track = sources.read_source(path, sc)
     slots, _ = fake_run(spec)
     for i in range(len(slots)):
         p = track.at(track.t0 + i * sc.system.slot_s).state

@@ -45,7 +45,8 @@ def test_bad_run_input(tmp_path, args, needles):
 def test_real_sweep_pool_equals_dask(tmp_path):
     """A real 2-run sweep (3 slots) on the local pool and on a Dask LocalCluster."""
     distributed = pytest.importorskip("dask.distributed")
-    from isjc_cosim.study import run_sweep, study_from_dict
+    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.study import study_from_dict
     data = {"study": {"name": "mini", "seeds": 1, "slots": 3, "figures": ["fig4"]},
             "grid": {"allocation.scheme": ["isjc", "separate"]}}
     study = tmp_path / "mini.toml"

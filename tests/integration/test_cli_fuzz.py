@@ -28,7 +28,8 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from isjc_cosim import outputs, results  # noqa: E402
+from isjc_cosim import results  # noqa: E402
+from isjc_cosim.app import staging as outputs  # noqa: E402
 from isjc_cosim.cli import main  # noqa: E402
 from isjc_cosim.resources import RECORDED_DIR
 
@@ -64,13 +65,14 @@ def _workspace(ws: Path) -> dict[Path, bytes]:
     """Sentinels, two earlier run results (one with a user's file), a study, ours.tlog."""
     files = _sentinels(ws)
     for name in ("prev", "prevx"):
-        with results.staged_dir(ws / name) as stage:
+        with outputs.staged_dir(ws / name) as stage:
             (stage / "summary.json").write_text("{}")
             (stage / "figures").mkdir()
             (stage / "figures" / "scene.png").write_bytes(b"png")
     (ws / "prevx" / "my_notes.md").write_bytes(b"notes")
     files[ws / "prevx" / "my_notes.md"] = b"notes"
-    from isjc_cosim.study import run_sweep, study_from_dict
+    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.study import study_from_dict
     run_sweep(_tiny_study(), ws / "study", sweep_helpers.fake_run, workers=1)
     files.update({p: p.read_bytes() for p in (ws / "study").rglob("*") if p.is_file()
                   and p.name != outputs.MARKER})
@@ -178,14 +180,15 @@ def _check_case(cmd, out_class, args) -> None:
 @pytest.fixture
 def fast_physics(monkeypatch):
     """Stub the figures and the sweep's run function (not what is fuzzed here)."""
-    from isjc_cosim import cosim, plots
+    from isjc_cosim import plots
+    from isjc_cosim.app import flights
 
     def stub(*a, **kw):
         return []
 
     monkeypatch.setattr(plots, "run_figures", stub)
     monkeypatch.setattr(plots, "study_figures", stub)
-    monkeypatch.setattr(cosim, "run_spec", sweep_helpers.fake_run)
+    monkeypatch.setattr(flights, "run_spec", sweep_helpers.fake_run)
 
 
 _FUZZ = dict(deadline=None, derandomize=True, database=None, report_multiple_bugs=False,

@@ -1,4 +1,4 @@
-"""The reader's command line: a summary on success; damaged or unreachable sources give
+"""``isjc-cosim inspect``: a summary on success; damaged or unreachable sources give
 one clear line on stderr, a non-zero exit status, no traceback, well within 30 s."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-READER = [sys.executable, "-m", "isjc_cosim.mavlink.reader"]
+READER = [sys.executable, "-m", "isjc_cosim.cli", "inspect"]
 
 
 def _run(*args, timeout=30):

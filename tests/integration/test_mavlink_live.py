@@ -21,7 +21,7 @@ from isjc_cosim.mavlink import synthetic as syn
 
 
 def _start_reader(port, out_npz, *extra):
-    cmd = [sys.executable, "-m", "isjc_cosim.mavlink.reader", f"udpin:127.0.0.1:{port}",
+    cmd = [sys.executable, "-m", "isjc_cosim.cli", "inspect", f"udpin:127.0.0.1:{port}",
            "--timeout", "3", "--save-npz", str(out_npz), *extra]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = proc.stdout.readline()  # "listening on ..." once the socket is bound

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from isjc_cosim import outputs
+from isjc_cosim.app import staging as outputs
 from isjc_cosim.cli import EXIT_BUG, main
 from isjc_cosim.resources import RECORDED_DIR
 
@@ -137,7 +137,8 @@ def test_run_never_replaces_a_study_folder(workspace, capsys, quick_figures):
     import sys
     sys.path.insert(0, str(Path(__file__).parent))
     import sweep_helpers
-    from isjc_cosim.study import run_sweep, study_from_dict
+    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.study import study_from_dict
     st = study_from_dict({"study": {"name": "s", "seeds": 1, "slots": 2, "figures": []}},
                          source="s.toml")
     run_sweep(st, workspace / "study", sweep_helpers.fake_run, workers=1)

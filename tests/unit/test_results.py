@@ -9,7 +9,8 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from isjc_cosim import outputs, results
+from isjc_cosim import results
+from isjc_cosim.app import staging as outputs
 
 
 def _rows(n, rng, scheme="isjc"):
@@ -104,17 +105,17 @@ def test_failed_write_keeps_the_old_file(tmp_path, monkeypatch):
 
 def test_staged_dir_is_all_or_nothing(tmp_path):
     final = tmp_path / "run"
-    with results.staged_dir(final) as st:
+    with outputs.staged_dir(final) as st:
         (st / "a.txt").write_text("1")
     assert (final / "a.txt").read_text() == "1"
     with pytest.raises(RuntimeError):
-        with results.staged_dir(final) as st:
+        with outputs.staged_dir(final) as st:
             (st / "a.txt").write_text("2")
             (st / "b.txt").write_text("half")
             raise RuntimeError("bad input midway")
     assert (final / "a.txt").read_text() == "1" and not (final / "b.txt").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
-    with results.staged_dir(final) as st:
+    with outputs.staged_dir(final) as st:
         (st / "c.txt").write_text("3")
     assert sorted(p.name for p in final.iterdir()) == [outputs.MARKER, "c.txt"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]

@@ -19,7 +19,7 @@ Nothing isjc-cosim did not write is ever deleted or overwritten.
 * A ``.tlog`` output (``fly --out``) may replace only an empty file or a tlog written by
   isjc-cosim (first record stamped at the simulation epoch); anything else is refused.
 * A study folder (``sweep``) is never replaced: it is created, or resumed
-  (:class:`isjc_cosim.study.Store`).
+  (:class:`isjc_cosim.app.store.Store`).
 
 Refusals are :class:`~isjc_cosim.errors.InputError` naming the path and ``--out``.
 """
@@ -39,7 +39,10 @@ import tempfile
 from pathlib import Path
 from typing import Iterator
 
-from .errors import InputError
+from ..errors import InputError
+from ..mavlink.encode import EPOCH_US
+from ..mavlink.tlog import _STAMP
+from ..results import _umask, write_json
 
 #: Name of the manifest written into every result folder.
 MARKER = ".isjc-result.json"
@@ -82,7 +85,7 @@ def _sha256(path: Path) -> str:
 
 
 def _version() -> str:
-    from . import __version__
+    from .. import __version__
     return __version__
 
 
@@ -112,7 +115,6 @@ def read_marker(folder: Path) -> dict | None:
 
 def write_marker(folder: Path, data: dict) -> None:
     """Write the marker atomically."""
-    from .results import write_json
     write_json(Path(folder) / MARKER, data)
 
 
@@ -233,7 +235,6 @@ def staged_result(out, *, command: str = "run", option: str = "--out") -> Iterat
     before the swap.  On an exception the staging folder (ours alone) is removed and
     the target is untouched.
     """
-    from .results import _umask
     final, _ = check_result_dir(out, option=option)
     final.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{final.name}.", suffix=".partial", dir=final.parent))
@@ -269,8 +270,6 @@ def _swap_in(stage: Path, out, final: Path, option: str) -> None:
 
 def _written_by_us(path: Path) -> bool:
     """A tlog of ours: its first record stamped at the simulation epoch (t = 0)."""
-    from .mavlink.encode import EPOCH_US
-    from .mavlink.tlog import _STAMP
     with open(path, "rb") as fh:
         head = fh.read(9)
     return len(head) == 9 and _STAMP.unpack(head[:8])[0] == EPOCH_US and head[8] in (0xFD, 0xFE)
@@ -300,3 +299,8 @@ def check_tlog_target(out, *, option: str = "--out") -> Path:
         raise _refuse(out, "exists and is not a tlog written by isjc-cosim; it is never "
                       "replaced -- choose another name", option)
     return final
+
+
+
+#: a run's result folder, assembled next to ``--out`` and renamed into place when complete
+staged_dir = staged_result

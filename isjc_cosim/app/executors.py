@@ -1,0 +1,213 @@
+"""Executors of a sweep: one ``concurrent.futures`` loop over this process, a local
+process pool or a Dask cluster (distributed's ``Client.get_executor()``).
+
+Results always travel back to this process, which alone writes the store.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import FIRST_COMPLETED, CancelledError, Executor, Future, ProcessPoolExecutor, wait
+from typing import Callable
+
+import pandas as pd
+
+from ..errors import InputError
+from ..study import RunSpec
+
+RunFn = Callable[[RunSpec], "tuple[pd.DataFrame, dict]"]
+OnResult = Callable[[RunSpec, pd.DataFrame, dict], None]
+
+#: How long a Dask sweep waits for a worker: at the start, for the first one to join,
+#: and later, when every worker has left [s] (``--dask-wait``).
+DASK_WORKER_WAIT_S = 60.0
+_DASK_POLL_S = 1.0
+#: Loggers of the Dask stack silenced during a Dask sweep: a lost scheduler is reported
+#: in one line (:class:`ClusterLost`), not as their pages of asyncio tracebacks.
+_DASK_LOGGERS = ("distributed", "asyncio", "tornado")
+
+
+class ClusterLost(RuntimeError):
+    """The Dask scheduler went away, or every worker left for longer than the wait."""
+
+
+def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
+            on_result: OnResult,
+            on_error: Callable[[RunSpec, BaseException], None] | None = None,
+            dask_client=None, dask_wait_s: float = DASK_WORKER_WAIT_S) -> None:
+    """Run ``run_fn`` on every spec; call ``on_result`` in this process as each finishes.
+
+    ``workers == 1`` (or one spec) runs in this process; otherwise a local
+    :class:`~concurrent.futures.ProcessPoolExecutor` with ``workers`` processes
+    (default: the CPU count), or the Dask cluster of ``dask_client`` (from
+    :func:`connect_dask`).  A run that raises is passed to ``on_error`` (the others go
+    on); without ``on_error`` the exception propagates.  A lost Dask scheduler, or a
+    cluster without workers for ``dask_wait_s``, raises :class:`ClusterLost`.
+    """
+    if not specs:
+        return
+
+    def failed(spec, exc):
+        if on_error is None or isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise exc
+        on_error(spec, exc)
+
+    if dask_client is not None:
+        watch = _DaskWatch(dask_client, dask_wait_s)
+        with _quiet_dask():
+            drain(dask_client.get_executor(pure=False), specs, run_fn, on_result, failed,
+                  poll_s=_DASK_POLL_S, watch=watch)
+        return
+    n = workers or os.cpu_count() or 1
+    if n < 1:
+        raise InputError(f"expected at least 1 worker, got {n}", key="--workers")
+    if n == 1 or len(specs) == 1:
+        drain(_InProcess(), specs, run_fn, on_result, failed, in_flight=1)
+        return
+    with ProcessPoolExecutor(max_workers=min(n, len(specs))) as pool:
+        drain(pool, specs, run_fn, on_result, failed)
+
+
+def drain(executor: Executor, specs: list[RunSpec], run_fn: RunFn, on_result: OnResult,
+          failed: Callable[[RunSpec, BaseException], None], *, poll_s: float | None = None,
+          watch: "_DaskWatch | None" = None, in_flight: int | None = None) -> None:
+    """Submit the specs to ``executor`` and hand each outcome on as it completes.
+
+    At most ``in_flight`` runs are submitted at a time (default: all at once), so an
+    executor that runs a call on submission stores each result before the next run.
+    ``watch`` (Dask) is asked after each poll whether the cluster is still there, and
+    tells a run's own exception from one the lost cluster gave its future."""
+    queue = list(reversed(specs))
+    pending: dict[Future, RunSpec] = {}
+
+    def top_up() -> None:
+        while queue and (in_flight is None or len(pending) < in_flight):
+            s = queue.pop()
+            pending[executor.submit(run_fn, s, **(
+                {"key": f"isjc-run-{s.run_id}"} if watch else {}))] = s
+
+    try:
+        top_up()
+        while pending:
+            done, _ = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
+            for fut in done:
+                spec = pending.pop(fut)
+                try:
+                    slots, summary = fut.result()
+                except Exception as exc:
+                    if watch is not None:
+                        watch.check_outcome(exc)
+                    failed(spec, exc)
+                    continue
+                on_result(spec, slots, summary)
+            top_up()
+            if watch is not None and pending:
+                watch.check_cluster(progressed=bool(done))
+    except BaseException:
+        for fut in pending:
+            fut.cancel()
+        raise
+
+
+class _InProcess(Executor):
+    """Runs each submitted call at once, in this process (one worker, or one run)."""
+
+    def submit(self, fn, /, *args, **kwargs) -> Future:
+        fut: Future = Future()
+        try:
+            fut.set_result(fn(*args, **kwargs))
+        except Exception as exc:
+            fut.set_exception(exc)
+        return fut
+
+
+class _DaskWatch:
+    """The Dask cluster's health between polls: the scheduler still connected, and a
+    worker present (or one back within ``wait_s``)."""
+
+    def __init__(self, client, wait_s: float):
+        self.client, self.wait_s = client, wait_s
+        self.address = client.scheduler.address if client.scheduler is not None else "?"
+        self.no_workers_since: float | None = None
+
+    def lost(self, why: str) -> ClusterLost:
+        return ClusterLost(f"lost the Dask scheduler at {self.address} ({why})")
+
+    def check_outcome(self, exc: BaseException) -> None:
+        """A future cancelled, or failed while the client is down: the cluster's doing,
+        not the run's."""
+        if isinstance(exc, CancelledError) or self.client.status != "running":
+            raise self.lost(type(exc).__name__) from None
+
+    def check_cluster(self, *, progressed: bool) -> None:
+        if progressed:
+            self.no_workers_since = None
+            return
+        if self.client.status != "running":
+            raise self.lost(f"client {self.client.status}")
+        try:
+            n_workers = len(self.client.scheduler_info().get("workers", {}))
+        except Exception as exc:
+            raise self.lost(type(exc).__name__) from None
+        if n_workers:
+            self.no_workers_since = None
+        elif self.no_workers_since is None:
+            self.no_workers_since = time.monotonic()
+        elif time.monotonic() - self.no_workers_since > self.wait_s:
+            raise ClusterLost(f"every Dask worker of the scheduler at {self.address} left, "
+                              f"and none joined within {self.wait_s:g} s")
+
+
+def connect_dask(address: str, wait_s: float = DASK_WORKER_WAIT_S):
+    """A client of the Dask scheduler at ``address`` with at least one worker.
+
+    InputError (one line) if the scheduler cannot be reached within 10 s or no worker
+    joins it within ``wait_s`` seconds."""
+    try:
+        from dask.distributed import Client
+    except ImportError:
+        raise InputError("--dask needs the optional extra: python3 -m pip install "
+                         "'isjc-cosim[dask]'", key="--dask") from None
+    with _quiet_dask():
+        try:
+            client = Client(address, timeout=10)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {address} "
+                             f"({' '.join(str(exc).split())})", key="--dask") from None
+        try:
+            client.wait_for_workers(1, timeout=wait_s)
+        except (OSError, TimeoutError):
+            close_dask(client)
+            raise InputError(f"no Dask worker joined the scheduler at {address} within "
+                             f"{wait_s:g} s (start one with: dask worker {address}; "
+                             "--dask-wait sets the wait)", key="--dask") from None
+    return client
+
+
+def close_dask(client) -> None:
+    with _quiet_dask():
+        try:
+            client.close(timeout=5)
+        except Exception:   # a client of a lost scheduler may fail to close; nothing to keep
+            pass
+
+
+class _quiet_dask:
+    """Silence the Dask stack's loggers (see :data:`_DASK_LOGGERS`) inside the block."""
+
+    def __enter__(self):
+        import logging
+        names = set(_DASK_LOGGERS) | {n for n in logging.root.manager.loggerDict
+                                      if n.split(".")[0] in _DASK_LOGGERS}
+        self._levels = []
+        for name in sorted(names):     # children carry levels of their own (dask config)
+            log = logging.getLogger(name)
+            self._levels.append((log, log.level))
+            log.setLevel(logging.CRITICAL + 1)
+        return self
+
+    def __exit__(self, *exc):
+        for log, level in self._levels:
+            log.setLevel(level)
+        return False

@@ -1,0 +1,70 @@
+"""``isjc-cosim inspect SOURCE``: read E-UAV truth from a ``.tlog`` or a live MAVLink
+connection and print a summary of the track.
+
+Exit status 0: read clean; 1: read with warnings (one line each on stderr); 2: an error
+(one line, from the command's error boundary, no traceback).
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+
+from ..mavlink import read_truth
+from ..mavlink.placement import parse_anchor
+from ..scenario import load_scenario
+from .sources import eve_start_enu
+
+
+def add_parser(sub) -> None:
+    """The ``inspect`` sub-command's options."""
+    ap = sub.add_parser("inspect", help="summarise the E-UAV track a .tlog or a MAVLink "
+                                        "connection carries",
+                        description="Read E-UAV truth from a .tlog or a MAVLink connection "
+                                    "and print a summary of the track.")
+    ap.add_argument("source", help=".tlog file or pymavlink connection string (udpin:HOST:PORT, tcp:...)")
+    ap.add_argument("--scenario", default=None, help="scenario TOML giving the origin (default: paper)")
+    ap.add_argument("--eve-sysid", type=int, default=None, help="system id of the E-UAV")
+    ap.add_argument("--origin-from-first-fix", action="store_true",
+                    help="origin under the first flying fix, z above home (= --anchor first-fix:0,0)")
+    ap.add_argument("--anchor", default="none", metavar="none|first-fix[:X,Y[,Z]]|LAT,LON[,ALT]",
+                    help="place the track (first-fix without a point: the scenario's E-UAV start)")
+    ap.add_argument("--alt", default="anchor", metavar="anchor|home|DZ",
+                    help="altitude: as the anchor says, height above home, or that plus DZ [m]")
+    ap.add_argument("--window", default="auto", metavar="auto|all|START:END",
+                    help="which part of the source's clock [s] (default: takeoff to landing)")
+    ap.add_argument("--max-gap", type=float, default=5.0, help="longest gap without position [s]")
+    ap.add_argument("--timeout", type=float, default=10.0, help="live: time-out for silence [s]")
+    ap.add_argument("--duration", type=float, default=None, help="live: stop after this much track [s]")
+    ap.add_argument("--strict", action="store_true", help="treat warnings as errors")
+    ap.add_argument("--save-npz", default=None, help="store t, pos, vel in this .npz")
+
+
+def inspect_command(args) -> int:
+    """Print the summary of ``args.source``; 1 when it was read with warnings."""
+    def _show(message, category, filename, lineno, file=None, line=None):
+        print(f"isjc-cosim: warning: {message}", file=sys.stderr)
+
+    sc = load_scenario(args.scenario)
+
+    def _ready():
+        print(f"listening on {args.source}", flush=True)
+
+    anchor = parse_anchor(args.anchor)
+    start = eve_start_enu(sc) if anchor.mode == "first-fix" and anchor.target_enu is None else None
+    shown = warnings.showwarning
+    warnings.showwarning = _show
+    try:
+        track = read_truth(args.source, sc.geometry.frame(), eve_sysid=args.eve_sysid,
+                           origin_from_first_fix=args.origin_from_first_fix, anchor=anchor,
+                           alt=args.alt, window=args.window, start_enu=start,
+                           max_gap_s=args.max_gap, timeout_s=args.timeout,
+                           duration_s=args.duration, strict=args.strict, on_open=_ready)
+    finally:
+        warnings.showwarning = shown
+    print(track.summary(), flush=True)
+    for note in track.notes:
+        print(f"note     {note}", flush=True)
+    if args.save_npz:
+        track.save_npz(args.save_npz)
+    return 1 if track.warnings else 0

@@ -1,0 +1,160 @@
+"""``isjc-cosim run``: one co-simulation run into a result folder.
+
+Builds the validated :class:`~isjc_cosim.scenario.Scenario` from the file and the
+options, sources the truth (JSBSim through the flight cache, or a recorded or live
+MAVLink source), runs the slot loop and writes ``slots.parquet``, ``summary.json``,
+``telemetry.tlog`` and ``figures/`` atomically (:func:`~.staging.staged_dir`).
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import threading
+import warnings
+from pathlib import Path
+
+from .. import plots, results
+from ..cosim import simulate
+from ..errors import InputError
+from ..flight.aircraft import resolve_aircraft
+from ..flight.mission import load_mission
+from ..mavlink import TelemetryRecorder
+from ..resources import resolve_flightplan
+from ..scenario import Scenario, load_scenario, with_overrides
+from .flights import flight_duration, plan_label, record_flight
+from .sources import read_source
+from .staging import staged_dir
+
+
+def _scenario_from_args(args) -> Scenario:
+    sc = load_scenario(args.scenario)
+    over = {}
+    if args.flightplan is not None:
+        resolve_flightplan(args.flightplan)
+        over["eve.flightplan"] = (args.flightplan, "--flightplan")
+    if args.scheme is not None:
+        over["allocation.scheme"] = (args.scheme, "--scheme")
+    if args.mse_max is not None:
+        over["allocation.mse_max"] = (args.mse_max, "--mse-max")
+    if args.solver is not None:
+        over["allocation.solver"] = (args.solver, "--solver")
+    if args.seed is not None:
+        over["seed"] = (args.seed, "--seed")
+    if args.slots is not None:
+        over["system.n_slots"] = (args.slots, "--slots")
+    sc = with_overrides(sc, over, base_source=args.scenario and str(args.scenario)) if over else sc
+    if not args.eve_source:
+        _check_flight_names(sc, args.scenario)
+    return sc
+
+
+def _check_flight_names(sc: Scenario, source) -> None:
+    """The plan and the aircraft JSBSim will fly exist: checked at load, naming the key."""
+    for key, resolve, value in (("eve.flightplan", resolve_flightplan, sc.eve.flightplan),
+                                ("eve.aircraft", resolve_aircraft, sc.eve.aircraft)):
+        try:
+            resolve(value)
+        except InputError as exc:
+            raise InputError(exc.message, source=None if source is None else str(source),
+                             key=key) from None
+
+
+def _replay(states, sc: Scenario, conn: str, stop: threading.Event, home=None) -> None:
+    """Stream recorded truth states to a live MAVLink link, paced to the wall clock
+    (``home``: the flight plan's, for HOME_POSITION and ``relative_alt``)."""
+    with TelemetryRecorder(sc.geometry.frame(), mavlink_out=conn, realtime=True,
+                           home=home) as rec:
+        for st in states:
+            if stop.is_set():
+                break
+            rec.record(st)
+
+
+def format_summary(summary: dict, out: Path) -> str:
+    """A few readable lines for the terminal."""
+    s = summary
+    return "\n".join([
+        f"isjc-cosim run: scheme {s['scheme']}, MSE_max {s['mse_max']:g}, {s['slots']} slots "
+        f"in {s['wall_s']:.1f} s",
+        f"  users scheduled per slot   {s['avg_scheduled']:.2f}   securely served (true) "
+        f"{s['avg_secure_true']:.2f}   secrecy outage rate {s['secrecy_outage_rate']:.3f}",
+        f"  tracking RMSE              position {s['pos_rmse_m']:.2f} m   velocity "
+        f"{s['vel_rmse_mps']:.2f} m/s   ANEES {s['anees']:.2f}",
+        f"  allocation time per slot   median {s['median_solve_s'] * 1e3:.1f} ms   "
+        f"p95 {s['p95_solve_s'] * 1e3:.1f} ms   deadline misses {s['deadline_misses']}",
+        f"  wrote {out}/slots.parquet, summary.json, telemetry.tlog, figures/",
+    ])
+
+
+def run_command(args) -> int:
+    """``isjc-cosim run [SCENARIO.toml] [...]``."""
+    if args.eve_source and args.flightplan:
+        raise InputError("give either --flightplan (JSBSim flies it) or --eve-source "
+                         "(recorded or live MAVLink), not both", key="--eve-source")
+    if args.slots is not None and args.slots < 2:
+        raise InputError(f"expected at least 2 slots (slot 1 initialises the tracker), "
+                         f"got {args.slots}", key="--slots")
+    sc = _scenario_from_args(args)
+    out = Path(args.out)
+    progress = not getattr(args, "no_progress", False) and sys.stderr.isatty()
+    frame_label = plan_label(sc.eve.flightplan)
+    with staged_dir(args.out) as stage:     # refuses a target not ours
+        tlog = stage / "telemetry.tlog"
+        states = None
+        if args.eve_source:
+            src = args.eve_source
+            live_s = None if args.slots is None else (args.slots - 1) * sc.system.slot_s
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                track = read_source(src, sc, eve_sysid=args.eve_sysid, duration_s=live_s,
+                                    anchor=getattr(args, "eve_anchor", None),
+                                    alt=getattr(args, "eve_alt", None),
+                                    window=getattr(args, "eve_window", None),
+                                    strict=True if getattr(args, "eve_strict", False) else None)
+            for w in caught:  # the source's problems, one line each
+                print(f"isjc-cosim: warning: {w.message}", file=sys.stderr)
+            for note in track.notes:
+                print(f"isjc-cosim: {src}: {note}", file=sys.stderr)
+            if Path(src).is_file() and not track.placed:
+                shutil.copyfile(src, tlog)
+            else:  # live, or placed/cut: store the truth the run used
+                with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog) as rec:
+                    for st in track.states():
+                        rec.record(st)
+            frame_label = Path(src).stem if Path(src).is_file() else str(src)
+            n_slots = args.slots
+        else:
+            n_slots = sc.system.n_slots
+            if progress:
+                print(f"flying {frame_label} in JSBSim ({flight_duration(sc, n_slots):.0f} s)",
+                      file=sys.stderr)
+            states = record_flight(sc, tlog, duration_s=flight_duration(sc, n_slots),
+                                   mavlink_out=None if args.realtime else args.mavlink_out,
+                                   on_plan_end=lambda note: print(f"isjc-cosim: warning: {note}",
+                                                                  file=sys.stderr))
+            track = read_source(tlog, sc)
+        stop = threading.Event()
+        streamer = None
+        if args.realtime and args.mavlink_out:
+            if states is None:
+                states = track.states()
+            home = None
+            if not args.eve_source:
+                home = load_mission(resolve_flightplan(sc.eve.flightplan),
+                                    sc.geometry.frame()).home_geodetic
+            streamer = threading.Thread(target=_replay, args=(states, sc, args.mavlink_out, stop,
+                                                              home), daemon=True)
+            streamer.start()
+        try:
+            slots, summary = simulate(sc, track, n_slots=n_slots, flightplan=frame_label,
+                                      progress=progress, realtime=args.realtime)
+        finally:
+            stop.set()
+            if streamer is not None:
+                streamer.join(timeout=5)
+        results.write_parquet(stage / "slots.parquet", slots)
+        results.write_json(stage / "summary.json", summary)
+        plots.run_figures(sc, slots, stage / "figures")
+    print(format_summary(summary, out))
+    return 0

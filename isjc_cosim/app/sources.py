@@ -1,0 +1,51 @@
+"""Truth sourcing: a TruthTrack from a recorded tlog or a live MAVLink connection."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..flight.mission import load_mission
+from ..mavlink import read_truth
+from ..mavlink.placement import parse_alt, parse_anchor, parse_window
+from ..resources import is_file, resolve_flightplan
+from ..scenario import Scenario
+
+
+def eve_start_enu(sc: Scenario) -> np.ndarray:
+    """The scenario's E-UAV start: the first navigation row of its flight plan (where the
+    JSBSim flight begins), ENU [m]."""
+    return load_mission(resolve_flightplan(sc.eve.flightplan), sc.geometry.frame()).first_leg()[0]
+
+
+#: ``run`` refuses a source whose first fix lies farther from the scenario origin [m]
+MAX_UNANCHORED_M = 10e3
+
+
+def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
+                duration_s: float | None = None, anchor=None, alt=None, window=None,
+                strict: bool | None = None):
+    """A TruthTrack from a tlog path or a pymavlink connection string (MAVLink only).
+
+    ``duration_s`` bounds a live source (stop once the track covers it).  ``anchor``,
+    ``alt``, ``window`` and ``strict`` default to the scenario's ``eve`` keys; with no
+    anchor a first fix more than :data:`MAX_UNANCHORED_M` from the scenario origin is
+    refused (never computed on)."""
+    ev = sc.eve
+
+    def _opt(value, name, parse):  # a CLI value, else the scenario's key
+        return parse(getattr(ev, name), f"eve.{name}") if value is None else parse(
+            value, f"--eve-{name}")
+
+    anchor = _opt(anchor, "anchor", parse_anchor)
+    start = (eve_start_enu(sc) if anchor.mode == "first-fix" and anchor.target_enu is None
+             else None)
+    kw = dict(eve_sysid=eve_sysid, anchor=anchor, alt=_opt(alt, "alt", parse_alt),
+              window=_opt(window, "window", parse_window), start_enu=start,
+              strict=ev.strict if strict is None else strict, refuse_far_m=MAX_UNANCHORED_M,
+              far_hint="place it with --eve-anchor first-fix (or LAT,LON[,ALT]; scenario key "
+                       "eve.anchor)")
+    if is_file(str(source)):
+        return read_truth(str(source), sc.geometry.frame(), **kw)
+    return read_truth(str(source), sc.geometry.frame(), duration_s=duration_s, **kw)
+
+

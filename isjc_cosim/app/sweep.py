@@ -1,0 +1,159 @@
+"""``isjc-cosim sweep``: a study's runs through the executors into its store."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from .. import plots, results
+from ..study import RUN_ID_COLUMNS, RunSpec, Study, load_study
+from ..errors import InputError
+from . import staging as outputs
+from .executors import DASK_WORKER_WAIT_S, ClusterLost, RunFn, _quiet_dask, close_dask, connect_dask, execute
+from . import flights
+from .store import Store
+
+
+def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
+              workers: int | None = None, dask_address: str | None = None,
+              resume: bool = False, progress: bool = False,
+              rebuild_every_s: float = 30.0,
+              dask_wait_s: float = DASK_WORKER_WAIT_S) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Run a study into ``out`` and return (runs, slots) tables.
+
+    ``run_fn`` defaults to :func:`isjc_cosim.app.flights.run_spec`; tests inject their own.
+    The output is checked and the Dask cluster (if any) reached before the folder is
+    created, so a refused target or an unreachable scheduler leaves nothing behind.
+    """
+    if run_fn is None:
+        run_fn = flights.run_spec     # looked up now: tests replace it
+    store = Store(out)
+    store.check()
+    with _quiet_dask() if dask_address is not None else contextlib.nullcontext():
+        # the client's event loop logs reconnection attempts from its own thread
+        client = connect_dask(dask_address, dask_wait_s) if dask_address is not None else None
+        try:
+            store.open(study, resume=resume)
+            return _sweep_into(store, study, run_fn, workers=workers, client=client,
+                               resume=resume, progress=progress,
+                               rebuild_every_s=rebuild_every_s, dask_wait_s=dask_wait_s)
+        finally:
+            store.close()
+            if client is not None:
+                close_dask(client)
+
+
+def _sweep_into(store: Store, study: Study, run_fn: RunFn, *, workers, client, resume,
+                progress, rebuild_every_s, dask_wait_s) -> tuple[pd.DataFrame, pd.DataFrame]:
+    specs = study.runs(cache_dir=str(store.flights_dir.resolve()))
+    done = store.finished() if resume else set()
+    todo = [s for s in specs if s.run_id not in done]
+
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+        bar = tqdm(total=len(specs), initial=len(specs) - len(todo), unit="run",
+                   desc=study.name, file=sys.stderr, dynamic_ncols=True)
+    last = [time.monotonic()]
+
+    def on_result(spec: RunSpec, slots: pd.DataFrame, summary: dict) -> None:
+        store.save(spec, slots, summary)
+        if bar is not None:
+            bar.update(1)
+        if time.monotonic() - last[0] > rebuild_every_s:
+            store.rebuild(specs)
+            last[0] = time.monotonic()
+
+    errors: list[tuple[RunSpec, BaseException]] = []
+
+    def on_error(spec: RunSpec, exc: BaseException) -> None:
+        errors.append((spec, exc))
+        if bar is not None:
+            bar.update(1)
+
+    lost = None
+    try:
+        execute(todo, run_fn, workers=workers, dask_client=client, on_result=on_result,
+                on_error=on_error, dask_wait_s=dask_wait_s)
+    except ClusterLost as exc:
+        lost = exc
+    finally:
+        if bar is not None:
+            bar.close()
+    tables = store.rebuild(specs)
+    if lost is not None:
+        stored = {str(r) for r in tables[0]["run_id"]} if len(tables[0]) else set()
+        missing = [s.run_id for s in specs if s.run_id not in stored]
+        raise RunsFailed(f"{lost}; {len(stored)} of {len(specs)} runs are stored in "
+                         f"{store.root}, --resume runs the other {len(missing)}", missing, tables)
+    if errors:
+        spec, exc = errors[0]
+        raise RunsFailed(f"{len(errors)} of {len(specs)} runs failed (first: run {spec.run_id} "
+                         f"{spec.params} replicate {spec.replicate}: {type(exc).__name__}: "
+                         f"{exc}); the {len(tables[0])} finished runs are stored, "
+                         f"--resume retries the others", [s.run_id for s, _ in errors], tables)
+    return tables
+
+
+class RunsFailed(RuntimeError):
+    """Some runs of a sweep raised; the others are stored (``run_ids``: the failed ones)."""
+
+    def __init__(self, message: str, run_ids: list[str], tables=None):
+        super().__init__(message)
+        self.run_ids = run_ids
+        self.tables = tables          # (runs, slots) of the finished runs
+
+
+def format_study_table(runs: pd.DataFrame) -> str:
+    """Average scheduled / securely served users per scheme and MSE_max (mean over seeds)."""
+    if runs.empty:
+        return "(no runs)"
+    keys = [c for c in ("flightplan", "scheme", "mse_max") if runs[c].nunique() > 1] or ["scheme"]
+    extra = [c for c in runs.columns if c not in results.SUMMARY_KEYS
+             and c not in RUN_ID_COLUMNS and runs[c].nunique() > 1]
+    g = runs.groupby(keys + extra, sort=True)
+    table = g.agg(runs=("run_id", "count"), avg_scheduled=("avg_scheduled", "mean"),
+                  avg_secure_true=("avg_secure_true", "mean"),
+                  outage=("secrecy_outage_rate", "mean"), pos_rmse_m=("pos_rmse_m", "mean"),
+                  anees=("anees", "mean"))
+    return table.to_string(float_format=lambda x: f"{x:.3f}")
+
+
+def sweep_command(args) -> int:
+    """``isjc-cosim sweep STUDY.toml [--out DIR] [--workers N] [--dask ADDR] [--resume]``."""
+    study = load_study(args.study)
+    if args.out is not None:
+        outputs.check_target(args.out)      # "" is refused, not taken as the default
+    out = Path(args.out) if args.out is not None else Path("out") / study.name
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"expected at least 1, got {args.workers}", key="--workers")
+    wait_s = getattr(args, "dask_wait", None)
+    if wait_s is not None and not (0 < wait_s <= 86400):
+        raise InputError(f"expected seconds in (0, 86400], got {wait_s}", key="--dask-wait")
+    Store(out).check(study, resume=args.resume)   # before any work or output
+    progress = not getattr(args, "no_progress", False) and sys.stderr.isatty()
+    n = len(study.replicates) * math.prod(len(v) for v in study.axes.values())
+    print(f"study {study.name}: {n} runs -> {out}", file=sys.stderr)
+    t0 = time.monotonic()
+    failed = None
+    try:
+        runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
+                                resume=args.resume, progress=progress,
+                                dask_wait_s=getattr(args, "dask_wait", None)
+                                or DASK_WORKER_WAIT_S)
+    except RunsFailed as exc:
+        failed = exc
+        runs, slots = exc.tables
+    written = plots.study_figures(study, runs, slots, out / "figures")
+    print(format_study_table(runs))
+    print(f"\n{len(runs)} runs in {time.monotonic() - t0:.1f} s; wrote {out / 'runs.parquet'}, "
+          f"{out / 'slots.parquet'}, {len(written)} figure files in {out / 'figures'}")
+    if failed is not None:
+        print(f"isjc-cosim: sweep incomplete: {failed}", file=sys.stderr)
+        return 1
+    return 0
