@@ -5,8 +5,8 @@
 Prints the N largest modules (lines) and functions (lines from ``def`` to the last line
 of the body), then every intra-package import edge between layers, any import cycle
 between modules, and any upward arrow: a library module (scenario, results, isjc/,
-flight/, mavlink/, ...) importing the application layer (``isjc_cosim.app`` or
-``isjc_cosim.cli``).  Exits 1 when there is a cycle or an upward arrow.
+flight/, mavlink/, ...) importing the application layer (``isjc_cosim.app``,
+``cli`` and the public facades ``api``, ``testing``, ``pytest_plugin``).  Exits 1 when there is a cycle or an upward arrow.
 """
 
 from __future__ import annotations
@@ -17,7 +17,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1] / "isjc_cosim"
-APP = ("isjc_cosim.app", "isjc_cosim.cli")
+#: the application layer and the public facades above it (they call the commands' parts)
+APP = ("isjc_cosim.app", "isjc_cosim.cli", "isjc_cosim.api", "isjc_cosim.testing",
+       "isjc_cosim.pytest_plugin")
 #: generator scripts shipped beside the package data: they may call the commands
 SCRIPTS = ("isjc_cosim.data",)
 
@@ -127,8 +129,9 @@ def main() -> int:
     up = sorted((a, b) for a, deps in graph.items() for b in deps if not is_app(a) and not is_app(a, SCRIPTS) and is_app(b))
     app_edges = sorted((a, b) for a, deps in graph.items() for b in deps if is_app(a) and not is_app(b))
     print(f"app -> library imports ({len(app_edges)}):")
-    for a, b in app_edges:
-        print(f"  {a} -> {b}")
+    for a in sorted({a for a, _ in app_edges}):
+        short = [b.removeprefix("isjc_cosim.") or "isjc_cosim" for x, b in app_edges if x == a]
+        print(f"  {a.removeprefix('isjc_cosim.')} -> {', '.join(short)}")
     print(f"upward arrows library -> app ({len(up)}):")
     for a, b in up:
         print(f"  {a} -> {b}")

@@ -1,4 +1,4 @@
-"""The co-simulation slot loop (DESIGN.md section 1) and ``isjc-cosim run``.
+"""The co-simulation slot loop (paper Fig. 2).
 
 Causality, as in the paper (Sec. 2, Fig. 2).  At the start of slot n the I-UAV knows
 only its estimates up to slot n-1:
@@ -15,9 +15,15 @@ only its estimates up to slot n-1:
    the MF gain scaled by the sensing share rho); the EKF updates (eqs. 13-15);
 5. the slot is scored against the truth (true rates and leakage).
 
+Each step is a function of its own: :func:`init_slot`, then per slot :func:`predict` ->
+:func:`build_problem` -> :func:`allocate` -> :func:`sense` -> :func:`update` ->
+:func:`score_slot` (together :func:`slot`); :func:`simulate` runs them over the slots
+and :func:`isjc_cosim.results.slot_row` lays out each row.
+
 The truth (a :class:`~isjc_cosim.mavlink.TruthTrack` read from MAVLink) enters only
 steps 4 and 5.  Nothing in :func:`simulate` imports the flight side: the run command
-flies the E-UAV first (:func:`record_flight`, lockstep JSBSim -> MAVLink tlog) and the
+flies the E-UAV first (:func:`isjc_cosim.app.flights.record_flight`, lockstep JSBSim ->
+MAVLink tlog) and the
 loop reads the truth back from that tlog, exactly as it reads any other source.
 
 Slot 1 (initialisation).  Before slot 1 nothing is known of the E-UAV.  We assume an

@@ -87,6 +87,61 @@ def format_summary(summary: dict, out: Path) -> str:
     ])
 
 
+def _recorded_truth(args, sc: Scenario, tlog: Path):
+    """The truth of ``--eve-source`` (a tlog or a live link), its problems said one line
+    each; the truth the run used is stored as the result's ``telemetry.tlog``."""
+    src = args.eve_source
+    live_s = None if args.slots is None else (args.slots - 1) * sc.system.slot_s
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        track = read_source(src, sc, eve_sysid=args.eve_sysid, duration_s=live_s,
+                            anchor=getattr(args, "eve_anchor", None),
+                            alt=getattr(args, "eve_alt", None),
+                            window=getattr(args, "eve_window", None),
+                            strict=True if getattr(args, "eve_strict", False) else None)
+    for w in caught:  # the source's problems, one line each
+        print(f"isjc-cosim: warning: {w.message}", file=sys.stderr)
+    for note in track.notes:
+        print(f"isjc-cosim: {src}: {note}", file=sys.stderr)
+    if Path(src).is_file() and not track.placed:
+        shutil.copyfile(src, tlog)
+    else:  # live, or placed/cut: store the truth the run used
+        with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog) as rec:
+            for st in track.states():
+                rec.record(st)
+    return track, (Path(src).stem if Path(src).is_file() else str(src))
+
+
+def _flown_truth(args, sc: Scenario, tlog: Path, label: str, progress: bool):
+    """JSBSim flies the scenario's plan for N slots into ``tlog``; the truth is read back
+    from it through MAVLink.  Returns the track and the flown states (for live replay)."""
+    dur = flight_duration(sc, sc.system.n_slots)
+    if progress:
+        print(f"flying {label} in JSBSim ({dur:.0f} s)", file=sys.stderr)
+    states = record_flight(sc, tlog, duration_s=dur,
+                           mavlink_out=None if args.realtime else args.mavlink_out,
+                           on_plan_end=lambda note: print(f"isjc-cosim: warning: {note}",
+                                                          file=sys.stderr))
+    return read_source(tlog, sc), states
+
+
+def _start_replay(args, sc: Scenario, track, states, stop: threading.Event):
+    """Live mode with ``--mavlink-out``: a thread streaming the truth in step with the
+    slots (None otherwise)."""
+    if not (args.realtime and args.mavlink_out):
+        return None
+    if states is None:
+        states = track.states()
+    home = None
+    if not args.eve_source:
+        home = load_mission(resolve_flightplan(sc.eve.flightplan),
+                            sc.geometry.frame()).home_geodetic
+    streamer = threading.Thread(target=_replay, args=(states, sc, args.mavlink_out, stop, home),
+                                daemon=True)
+    streamer.start()
+    return streamer
+
+
 def run_command(args) -> int:
     """``isjc-cosim run [SCENARIO.toml] [...]``."""
     if args.eve_source and args.flightplan:
@@ -98,56 +153,20 @@ def run_command(args) -> int:
     sc = _scenario_from_args(args)
     out = Path(args.out)
     progress = not getattr(args, "no_progress", False) and sys.stderr.isatty()
-    frame_label = plan_label(sc.eve.flightplan)
     with staged_dir(args.out) as stage:     # refuses a target not ours
         tlog = stage / "telemetry.tlog"
         states = None
         if args.eve_source:
-            src = args.eve_source
-            live_s = None if args.slots is None else (args.slots - 1) * sc.system.slot_s
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                track = read_source(src, sc, eve_sysid=args.eve_sysid, duration_s=live_s,
-                                    anchor=getattr(args, "eve_anchor", None),
-                                    alt=getattr(args, "eve_alt", None),
-                                    window=getattr(args, "eve_window", None),
-                                    strict=True if getattr(args, "eve_strict", False) else None)
-            for w in caught:  # the source's problems, one line each
-                print(f"isjc-cosim: warning: {w.message}", file=sys.stderr)
-            for note in track.notes:
-                print(f"isjc-cosim: {src}: {note}", file=sys.stderr)
-            if Path(src).is_file() and not track.placed:
-                shutil.copyfile(src, tlog)
-            else:  # live, or placed/cut: store the truth the run used
-                with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog) as rec:
-                    for st in track.states():
-                        rec.record(st)
-            frame_label = Path(src).stem if Path(src).is_file() else str(src)
+            track, label = _recorded_truth(args, sc, tlog)
             n_slots = args.slots
         else:
+            label = plan_label(sc.eve.flightplan)
+            track, states = _flown_truth(args, sc, tlog, label, progress)
             n_slots = sc.system.n_slots
-            if progress:
-                print(f"flying {frame_label} in JSBSim ({flight_duration(sc, n_slots):.0f} s)",
-                      file=sys.stderr)
-            states = record_flight(sc, tlog, duration_s=flight_duration(sc, n_slots),
-                                   mavlink_out=None if args.realtime else args.mavlink_out,
-                                   on_plan_end=lambda note: print(f"isjc-cosim: warning: {note}",
-                                                                  file=sys.stderr))
-            track = read_source(tlog, sc)
         stop = threading.Event()
-        streamer = None
-        if args.realtime and args.mavlink_out:
-            if states is None:
-                states = track.states()
-            home = None
-            if not args.eve_source:
-                home = load_mission(resolve_flightplan(sc.eve.flightplan),
-                                    sc.geometry.frame()).home_geodetic
-            streamer = threading.Thread(target=_replay, args=(states, sc, args.mavlink_out, stop,
-                                                              home), daemon=True)
-            streamer.start()
+        streamer = _start_replay(args, sc, track, states, stop)
         try:
-            slots, summary = simulate(sc, track, n_slots=n_slots, flightplan=frame_label,
+            slots, summary = simulate(sc, track, n_slots=n_slots, flightplan=label,
                                       progress=progress, realtime=args.realtime)
         finally:
             stop.set()

@@ -243,22 +243,22 @@ def test_full_disk_keeps_the_earlier_result(workspace, capsys, quick_figures, mo
     (RecursionError("maximum recursion depth exceeded"), "nested too deeply"),
 ])
 def test_decoding_and_nesting_errors_are_one_line(workspace, capsys, monkeypatch, exc, needle):
-    from isjc_cosim import cosim
+    from isjc_cosim.app import run as run_cmd
 
     def boom(*a, **kw):
         raise exc
 
-    monkeypatch.setattr(cosim, "load_scenario", boom)
+    monkeypatch.setattr(run_cmd, "load_scenario", boom)
     one_line_error(capsys, main(["run", "mine.toml", "--out", "o"]), needle, "mine.toml")
 
 
 def test_a_bug_is_one_line_and_a_log_file(workspace, capsys, monkeypatch):
-    from isjc_cosim import cosim
+    from isjc_cosim.app import run as run_cmd
 
     def bug(*a, **kw):
         return 1 / 0
 
-    monkeypatch.setattr(cosim, "simulate", bug)
+    monkeypatch.setattr(run_cmd, "simulate", bug)
     files = sentinels(workspace)
     err = one_line_error(capsys, main(run_args("results/run")), "internal error",
                          "ZeroDivisionError", code=EXIT_BUG)
@@ -271,12 +271,12 @@ def test_a_bug_is_one_line_and_a_log_file(workspace, capsys, monkeypatch):
 
 
 def test_interrupt_is_130(workspace, capsys, monkeypatch):
-    from isjc_cosim import cosim
+    from isjc_cosim.app import run as run_cmd
 
     def interrupted(*a, **kw):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cosim, "simulate", interrupted)
+    monkeypatch.setattr(run_cmd, "simulate", interrupted)
     assert main(run_args("o")) == 130
     assert "Traceback" not in capsys.readouterr().err
     assert not (workspace / "o").exists()
