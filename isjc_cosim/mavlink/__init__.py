@@ -17,8 +17,8 @@ __all__ = ["TelemetryRecorder", "read_truth", "TruthTrack", "TelemetryWarning", 
 
 
 def __getattr__(name):
-    # the reader is imported lazily so that ``python3 -m isjc_cosim.mavlink.reader``
-    # does not find it in sys.modules before running it
+    # the reader loads on first use: it pulls in pymavlink's mavutil for live links,
+    # which writing telemetry does not need
     if name in ("read_truth", "TelemetryWarning"):
         from . import reader
         return getattr(reader, name)
