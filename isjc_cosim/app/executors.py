@@ -55,7 +55,7 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
 
     if dask_client is not None:
         watch = _DaskWatch(dask_client, dask_wait_s)
-        with _quiet_dask():
+        with quiet_dask():
             drain(dask_client.get_executor(pure=False), specs, run_fn, on_result, failed,
                   poll_s=_DASK_POLL_S, watch=watch)
         return
@@ -169,7 +169,7 @@ def connect_dask(address: str, wait_s: float = DASK_WORKER_WAIT_S):
     except ImportError:
         raise InputError("--dask needs the optional extra: python3 -m pip install "
                          "'isjc-cosim[dask]'", key="--dask") from None
-    with _quiet_dask():
+    with quiet_dask():
         try:
             client = Client(address, timeout=10)
         except (OSError, TimeoutError, ValueError) as exc:
@@ -186,14 +186,14 @@ def connect_dask(address: str, wait_s: float = DASK_WORKER_WAIT_S):
 
 
 def close_dask(client) -> None:
-    with _quiet_dask():
+    with quiet_dask():
         try:
             client.close(timeout=5)
         except Exception:   # a client of a lost scheduler may fail to close; nothing to keep
             pass
 
 
-class _quiet_dask:
+class quiet_dask:
     """Silence the Dask stack's loggers (see :data:`_DASK_LOGGERS`) inside the block."""
 
     def __enter__(self):

@@ -21,7 +21,7 @@ import pandas as pd
 from .. import results
 from ..errors import InputError
 from ..study import RUN_ID_COLUMNS, RunSpec, Study, _canonical
-from . import staging as outputs
+from . import staging
 
 
 class Store:
@@ -58,13 +58,13 @@ class Store:
 
     def _state(self) -> str:
         """``"new"`` (nothing there, or only what a killed start left) or ``"study"``."""
-        root = outputs.check_target(self.root)
+        root = staging.check_target(self.root)
         if not root.exists():
             return "new"
         if not root.is_dir():
             raise InputError("exists and is not a folder; choose another --out",
                              source=str(self.root), key="--out")
-        mark = outputs.read_marker(root)
+        mark = staging.read_marker(root)
         if mark is not None and mark["kind"] != "study":
             raise InputError(f"holds a result of '{mark.get('command')}', not a study; a "
                              "sweep never replaces it -- choose another --out",
@@ -84,10 +84,10 @@ class Store:
         ``study.json`` leaves: the marker, temporary files, empty store folders."""
         ours = {p.name for p in self._subdirs()}
         for e in self.root.iterdir():
-            if e.name == outputs.MARKER or (e.is_file() and outputs.TEMP_FILE.match(e.name)):
+            if e.name == staging.MARKER or (e.is_file() and staging.TEMP_FILE.match(e.name)):
                 continue
             if e.name in ours and e.is_dir() and not e.is_symlink() and all(
-                    f.is_file() and outputs.TEMP_FILE.match(f.name) for f in e.iterdir()):
+                    f.is_file() and staging.TEMP_FILE.match(f.name) for f in e.iterdir()):
                 continue
             return False
         return True
@@ -97,7 +97,7 @@ class Store:
         out = []
         for d in (self.root, *self._subdirs()):
             if d.is_dir():
-                out += [p for p in d.iterdir() if p.is_file() and outputs.TEMP_FILE.match(p.name)]
+                out += [p for p in d.iterdir() if p.is_file() and staging.TEMP_FILE.match(p.name)]
         return sorted(out)
 
     def open(self, study: Study, *, resume: bool) -> None:
@@ -113,8 +113,8 @@ class Store:
         self._lock()
         for stale in self.stale_files():
             stale.unlink(missing_ok=True)
-        if outputs.read_marker(self.root) is None:
-            outputs.write_marker(self.root, outputs.manifest("study", "sweep", study=study.name))
+        if staging.read_marker(self.root) is None:
+            staging.write_marker(self.root, staging.manifest("study", "sweep", study=study.name))
         if state == "new":
             results.write_json(meta, json.loads(_canonical(study.definition())))
         self.runs_dir.mkdir(exist_ok=True)

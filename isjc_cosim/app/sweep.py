@@ -13,8 +13,9 @@ import pandas as pd
 from .. import plots, results
 from ..study import RUN_ID_COLUMNS, RunSpec, Study, load_study
 from ..errors import InputError
-from . import staging as outputs
-from .executors import DASK_WORKER_WAIT_S, ClusterLost, RunFn, _quiet_dask, close_dask, connect_dask, execute
+from . import staging
+from .executors import (DASK_WORKER_WAIT_S, ClusterLost, RunFn, close_dask, connect_dask, execute,
+                        quiet_dask)
 from . import flights
 from .store import Store
 
@@ -34,7 +35,7 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
         run_fn = flights.run_spec     # looked up now: tests replace it
     store = Store(out)
     store.check()
-    with _quiet_dask() if dask_address is not None else contextlib.nullcontext():
+    with quiet_dask() if dask_address is not None else contextlib.nullcontext():
         # the client's event loop logs reconnection attempts from its own thread
         client = connect_dask(dask_address, dask_wait_s) if dask_address is not None else None
         try:
@@ -128,7 +129,7 @@ def sweep_command(args) -> int:
     """``isjc-cosim sweep STUDY.toml [--out DIR] [--workers N] [--dask ADDR] [--resume]``."""
     study = load_study(args.study)
     if args.out is not None:
-        outputs.check_target(args.out)      # "" is refused, not taken as the default
+        staging.check_target(args.out)      # "" is refused, not taken as the default
     out = Path(args.out) if args.out is not None else Path("out") / study.name
     if args.workers is not None and args.workers < 1:
         raise InputError(f"expected at least 1, got {args.workers}", key="--workers")
