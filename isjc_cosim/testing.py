@@ -89,7 +89,7 @@ def run_recorded(track: Any = "s_turns", *, tracker=None, allocator=None, scenar
     ``allocator=`` are passed to :func:`isjc_cosim.cosim.simulate` only when given.
     """
     from .api import simulate
-    from .cosim import plan_label
+    from .app.flights import plan_label
 
     sc = scenario if scenario is not None else make_scenario()
     label = ""

@@ -5,7 +5,7 @@
   live pymavlink connection (``udpout:127.0.0.1:14550``).
 - :func:`read_truth` reads a ``.tlog`` or a live connection string back into a
   :class:`TruthTrack` in local ENU, interpolated to any instant.
-- ``python3 -m isjc_cosim.mavlink.reader SOURCE`` prints a summary of a source.
+- ``isjc-cosim inspect SOURCE`` prints a summary of a source (:mod:`isjc_cosim.app.inspect`).
 """
 
 from .encode import EPOCH_US, TruthEncoder, decode_state
@@ -17,8 +17,8 @@ __all__ = ["TelemetryRecorder", "read_truth", "TruthTrack", "TelemetryWarning", 
 
 
 def __getattr__(name):
-    # the reader is imported lazily so that ``python3 -m isjc_cosim.mavlink.reader``
-    # does not find it in sys.modules before running it
+    # the reader loads on first use: it pulls in pymavlink's mavutil for live links,
+    # which writing telemetry does not need
     if name in ("read_truth", "TelemetryWarning"):
         from . import reader
         return getattr(reader, name)

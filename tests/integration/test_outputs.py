@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from isjc_cosim import outputs
+from isjc_cosim.app import staging as outputs
 from isjc_cosim.cli import EXIT_BUG, main
 from isjc_cosim.resources import RECORDED_DIR
 
@@ -137,7 +137,8 @@ def test_run_never_replaces_a_study_folder(workspace, capsys, quick_figures):
     import sys
     sys.path.insert(0, str(Path(__file__).parent))
     import sweep_helpers
-    from isjc_cosim.study import run_sweep, study_from_dict
+    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.study import study_from_dict
     st = study_from_dict({"study": {"name": "s", "seeds": 1, "slots": 2, "figures": []}},
                          source="s.toml")
     run_sweep(st, workspace / "study", sweep_helpers.fake_run, workers=1)
@@ -243,22 +244,22 @@ def test_full_disk_keeps_the_earlier_result(workspace, capsys, quick_figures, mo
     (RecursionError("maximum recursion depth exceeded"), "nested too deeply"),
 ])
 def test_decoding_and_nesting_errors_are_one_line(workspace, capsys, monkeypatch, exc, needle):
-    from isjc_cosim import cosim
+    from isjc_cosim.app import run as run_cmd
 
     def boom(*a, **kw):
         raise exc
 
-    monkeypatch.setattr(cosim, "load_scenario", boom)
+    monkeypatch.setattr(run_cmd, "load_scenario", boom)
     one_line_error(capsys, main(["run", "mine.toml", "--out", "o"]), needle, "mine.toml")
 
 
 def test_a_bug_is_one_line_and_a_log_file(workspace, capsys, monkeypatch):
-    from isjc_cosim import cosim
+    from isjc_cosim.app import run as run_cmd
 
     def bug(*a, **kw):
         return 1 / 0
 
-    monkeypatch.setattr(cosim, "simulate", bug)
+    monkeypatch.setattr(run_cmd, "simulate", bug)
     files = sentinels(workspace)
     err = one_line_error(capsys, main(run_args("results/run")), "internal error",
                          "ZeroDivisionError", code=EXIT_BUG)
@@ -271,12 +272,12 @@ def test_a_bug_is_one_line_and_a_log_file(workspace, capsys, monkeypatch):
 
 
 def test_interrupt_is_130(workspace, capsys, monkeypatch):
-    from isjc_cosim import cosim
+    from isjc_cosim.app import run as run_cmd
 
     def interrupted(*a, **kw):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cosim, "simulate", interrupted)
+    monkeypatch.setattr(run_cmd, "simulate", interrupted)
     assert main(run_args("o")) == 130
     assert "Traceback" not in capsys.readouterr().err
     assert not (workspace / "o").exists()
