@@ -34,7 +34,7 @@ from isjc_cosim.isjc.array import upa_steering, angles  # noqa: E402
 from isjc_cosim.isjc.calibration import track_fixed_beam  # noqa: E402
 from isjc_cosim.isjc.channel import channel_vector, mrt_beam  # noqa: E402
 from isjc_cosim.isjc.sensing import RadarSensor  # noqa: E402
-from isjc_cosim.isjc.tracker import build_tracker  # noqa: E402
+from isjc_cosim.isjc.trackers import build_tracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 
 LIBRARY = ("straight", "s_turns", "evasive_jinks", "figure8", "paper_intercept", "racetrack",

@@ -24,7 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from isjc_cosim import cosim  # noqa: E402
-from isjc_cosim.isjc.tracker import build_tracker  # noqa: E402
+from isjc_cosim.isjc.trackers import build_tracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 from tracker_consistency import BANDS, _value  # noqa: E402
 

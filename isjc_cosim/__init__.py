@@ -19,7 +19,7 @@ _EXPORTS = {
     "Tracker": "isjc.interfaces", "Allocator": "isjc.interfaces",
     "Prediction": "isjc.interfaces", "Posterior": "isjc.interfaces",
     "SlotProblem": "isjc.allocation.problem", "Allocation": "isjc.allocation.scheduling",
-    "build_tracker": "isjc.tracker", "SlotAllocator": "isjc.allocation.allocator",
+    "build_tracker": "isjc.trackers", "SlotAllocator": "isjc.allocation.allocator",
     "InputError": "errors",
     "recorded_track": "testing", "RECORDED_PLANS": "testing",
     "assert_consistent": "testing", "assert_secure": "testing", "assert_c4": "testing",

@@ -63,7 +63,7 @@ def fly(plan: str | os.PathLike, *, scenario: Scenario | str | os.PathLike | Non
     ``duration_s`` defaults to the scenario's N slots.
     """
     from .app.flights import flight_duration, record_flight
-    from .app.sources import read_source
+    from .app.sources import read_own_flight
     sc = _scenario(scenario)
     over: dict[str, Any] = {"eve.flightplan": str(plan)}
     if seed is not None:
@@ -71,12 +71,14 @@ def fly(plan: str | os.PathLike, *, scenario: Scenario | str | os.PathLike | Non
     sc = sc.replace(**over)
     dur = flight_duration(sc, sc.system.n_slots) if duration_s is None else float(duration_s)
     if out is not None:
+        from .app.staging import check_tlog_target
+        check_tlog_target(out, option="out")     # never replaces a file we did not write
         record_flight(sc, out, duration_s=dur)
-        return read_source(out, sc)
+        return read_own_flight(out, sc)
     with tempfile.TemporaryDirectory(prefix="isjc-fly-") as tmp:
         tlog = Path(tmp) / "telemetry.tlog"
         record_flight(sc, tlog, duration_s=dur)
-        return read_source(tlog, sc)
+        return read_own_flight(tlog, sc)
 
 
 def read_truth(source: str | os.PathLike, *,

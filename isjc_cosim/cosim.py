@@ -58,10 +58,10 @@ from .isjc.allocation.allocator import SlotAllocator
 from .isjc.allocation.problem import SlotProblem
 from .isjc.allocation.scoring import score
 from .isjc.array import angles, upa_steering
-from .isjc.channel import channel_vector
+from .isjc.channel import channel_vector, mrt_beam
 from .isjc.consistency import nees, squared_error
 from .isjc.sensing import RadarSensor, SensingConstants, measurement_function
-from .isjc.tracker import build_tracker
+from .isjc.trackers import build_tracker
 from .scenario import MAX_SLOTS, Scenario
 
 _STREAM_CUE, _STREAM_RADAR, _STREAM_ALLOC, _STREAM_TRACKER = 1, 2, 3, 4
@@ -168,7 +168,7 @@ def init_slot(run: _Run, truth) -> _Slot:
     cue = alpha[:3] + run.rng_cue.normal(0.0, sc.tracker.init_pos_std_m, 3)
     th, ph, _ = angles(run.q_b, cue)
     a = upa_steering(th, ph, *s.tx_array)
-    w_e = math.sqrt(s.p_max_w) * a / np.linalg.norm(a)
+    w_e = mrt_beam(a, s.p_max_w)
     cue_prior = (np.concatenate([cue, np.zeros(3)]),
                  np.diag([sc.tracker.init_pos_std_m ** 2] * 3
                          + [sc.tracker.init_vel_std_mps ** 2] * 3))

@@ -20,7 +20,7 @@ from ..mavlink import TelemetryRecorder
 from ..errors import InputError
 from ..resources import FLIGHTPLAN_DIR, resolve_flightplan
 from ..scenario import Scenario
-from .sources import read_source
+from .sources import read_own_flight
 
 
 def flight_key(sc: Scenario, duration_s: float) -> str:
@@ -83,12 +83,12 @@ def run_spec(spec) -> tuple[pd.DataFrame, dict]:
     n = sc.system.n_slots
     dur = flight_duration(sc, n)
     if spec.cache_dir:
-        track = read_source(cached_flight(sc, spec.cache_dir, duration_s=dur), sc)
+        track = read_own_flight(cached_flight(sc, spec.cache_dir, duration_s=dur), sc)
     else:
         with tempfile.TemporaryDirectory(prefix="isjc-flight-") as tmp:
             tlog = Path(tmp) / "telemetry.tlog"
             record_flight(sc, tlog, duration_s=dur)
-            track = read_source(tlog, sc)
+            track = read_own_flight(tlog, sc)
     return simulate(sc, track, n_slots=n, flightplan=plan_label(sc.eve.flightplan))
 
 

@@ -23,7 +23,7 @@ from ..mavlink import TelemetryRecorder
 from ..resources import resolve_flightplan
 from ..scenario import Scenario, load_scenario, with_overrides
 from .flights import flight_duration, plan_label, record_flight
-from .sources import read_source
+from .sources import read_own_flight, read_source
 from .staging import staged_dir
 
 
@@ -122,7 +122,7 @@ def _flown_truth(args, sc: Scenario, tlog: Path, label: str, progress: bool):
                            mavlink_out=None if args.realtime else args.mavlink_out,
                            on_plan_end=lambda note: print(f"isjc-cosim: warning: {note}",
                                                           file=sys.stderr))
-    return read_source(tlog, sc), states
+    return read_own_flight(tlog, sc), states
 
 
 def _start_replay(args, sc: Scenario, track, states, stop: threading.Event):
@@ -147,6 +147,15 @@ def run_command(args) -> int:
     if args.eve_source and args.flightplan:
         raise InputError("give either --flightplan (JSBSim flies it) or --eve-source "
                          "(recorded or live MAVLink), not both", key="--eve-source")
+    if not args.eve_source:
+        for flag in ("eve_anchor", "eve_alt", "eve_window", "eve_sysid"):
+            if getattr(args, flag, None) is not None:
+                raise InputError("places or selects a recorded or live source: it needs "
+                                 "--eve-source (JSBSim's own flight is in the scenario's frame)",
+                                 key="--" + flag.replace("_", "-"))
+        if getattr(args, "eve_strict", False):
+            raise InputError("checks a recorded or live source: it needs --eve-source",
+                             key="--eve-strict")
     if args.slots is not None and args.slots < 2:
         raise InputError(f"expected at least 2 slots (slot 1 initialises the tracker), "
                          f"got {args.slots}", key="--slots")

@@ -49,3 +49,9 @@ def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
     return read_truth(str(source), sc.geometry.frame(), duration_s=duration_s, **kw)
 
 
+def read_own_flight(tlog, sc: Scenario):
+    """The truth of our own JSBSim flight of the scenario, read back from its tlog: it
+    already lies in the scenario's frame and is flown for exactly the run, so the
+    placement keys of foreign logs (``eve.anchor``, ``eve.alt``, ``eve.window``) do not
+    apply to it."""
+    return read_source(tlog, sc, anchor="none", alt="anchor", window="all")

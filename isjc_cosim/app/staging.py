@@ -110,7 +110,23 @@ def read_marker(folder: Path) -> dict | None:
         return None
     if not isinstance(m, dict) or m.get("tool") != TOOL or m.get("kind") not in ("run", "study"):
         return None
+    files = m.get("files", {})
+    if not isinstance(files, dict) or not all(map(_plain_entry, files.items())):
+        return None           # a manifest we could not have written: not ours
     return m
+
+
+def _plain_entry(item) -> bool:
+    """A manifest entry as we write it: a relative path inside the folder (no ``..``, not
+    absolute) with its integer size and SHA-256 text."""
+    rel, rec = item
+    if not isinstance(rel, str) or not rel or "\\" in rel:
+        return False
+    parts = Path(rel).parts
+    if Path(rel).is_absolute() or any(p in ("", ".", "..") for p in parts):
+        return False
+    return (isinstance(rec, dict) and isinstance(rec.get("size"), int)
+            and isinstance(rec.get("sha256"), str))
 
 
 def write_marker(folder: Path, data: dict) -> None:
@@ -210,9 +226,12 @@ def check_result_dir(out, *, option: str = "--out") -> tuple[Path, str]:
 def _remove_result(folder: Path, mark: dict) -> bool:
     """Delete the files of an old result that still match its manifest; True if all gone."""
     files = mark.get("files") or {}
+    inside = folder.resolve()
     for rel, rec in files.items():
         p = folder / rel
-        if _matches(p, rec):
+        # never through a link out of the folder: only files that really lie in it
+        if (not p.is_symlink() and p.resolve().parent.is_relative_to(inside)
+                and _matches(p, rec)):
             p.unlink()
     (folder / MARKER).unlink(missing_ok=True)
     dirs = sorted({p for rel in files for p in (folder / rel).parents

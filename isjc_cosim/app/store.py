@@ -69,7 +69,7 @@ class Store:
             raise InputError(f"holds a result of '{mark.get('command')}', not a study; a "
                              "sweep never replaces it -- choose another --out",
                              source=str(self.root), key="--out")
-        if (root / "study.json").exists():
+        if (root / "study.json").exists() and mark is not None:
             return "study"
         if self._only_leftovers():
             return "new"
@@ -82,8 +82,11 @@ class Store:
     def _only_leftovers(self) -> bool:
         """True if the folder holds nothing but what a sweep killed before writing
         ``study.json`` leaves: the marker, temporary files, empty store folders."""
+        entries = list(self.root.iterdir())
+        if entries and staging.read_marker(self.root) is None:
+            return False          # the marker is written first: without it, not ours
         ours = {p.name for p in self._subdirs()}
-        for e in self.root.iterdir():
+        for e in entries:
             if e.name == staging.MARKER or (e.is_file() and staging.TEMP_FILE.match(e.name)):
                 continue
             if e.name in ours and e.is_dir() and not e.is_symlink() and all(
@@ -95,9 +98,12 @@ class Store:
     def stale_files(self) -> list[Path]:
         """Temporary files a killed sweep left (``.NAME.XXXXXXXX.tmp|part``)."""
         out = []
+        if staging.read_marker(self.root) is None:
+            return out            # only a folder a sweep marked holds our temporaries
         for d in (self.root, *self._subdirs()):
-            if d.is_dir():
-                out += [p for p in d.iterdir() if p.is_file() and staging.TEMP_FILE.match(p.name)]
+            if d.is_dir() and not d.is_symlink():   # never through a link out of the folder
+                out += [p for p in d.iterdir() if p.is_file() and not p.is_symlink()
+                        and staging.TEMP_FILE.match(p.name)]
         return sorted(out)
 
     def open(self, study: Study, *, resume: bool) -> None:

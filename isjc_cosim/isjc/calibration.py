@@ -25,7 +25,8 @@ from .channel import mf_snr_per_w, mrt_beam
 from .motion import process_covariance, transition_matrix
 from .sensing import (RadarSensor, SensingConstants, fisher_per_snr, posterior_covariance,
                       required_snr)
-from .tracker import build_tracker, channel_error_samples
+from .tracker import channel_error_samples
+from .trackers import build_tracker
 
 
 def c4_steady_state(scenario, q_e, v_e, mse_max: float, consts: SensingConstants | None = None,

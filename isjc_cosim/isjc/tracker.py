@@ -372,12 +372,3 @@ class EUAVTracker(_SlotSide):
         self.loglik = float(-0.5 * (q + np.linalg.slogdet(2 * math.pi * S)[1]))
         self._nis_hist.append(q)
         return self.posterior()
-
-
-def build_tracker(scenario, consts: SensingConstants | None = None,
-                  rng: np.random.Generator | None = None):
-    """The tracker named by the scenario's ``tracker`` section (IMM or one model)."""
-    if scenario.tracker.model == "imm":
-        from .imm import IMMTracker
-        return IMMTracker(scenario, consts, rng)
-    return EUAVTracker(scenario, consts, rng)

@@ -45,7 +45,7 @@ def test_tracker_columns_and_a_users_tracker_in_the_loop():
     the inside flag agree; an IMM adds its mode probabilities; ``simulate(tracker=...)``
     drives any :class:`Tracker` through the same loop."""
     from isjc_cosim.isjc.channel import channel_vector
-    from isjc_cosim.isjc.tracker import build_tracker
+    from isjc_cosim.isjc.trackers import build_tracker
     sc = Scenario().replace(**{"tracker.model": "imm"})
     a, sa = cosim.simulate(sc, _track(), n_slots=4)
     assert sa["tracker_model"] == "imm" and (a["tracker_model"] == "imm").all()

@@ -12,7 +12,7 @@ from isjc_cosim.isjc.interfaces import Posterior, Prediction, Tracker
 from isjc_cosim.isjc.motion import make_model
 from isjc_cosim.isjc.sensing import (MEASUREMENT_SCALE, RadarSensor, measurement_covariance,
                                      measurement_function, measurement_jacobian)
-from isjc_cosim.isjc.tracker import build_tracker
+from isjc_cosim.isjc.trackers import build_tracker
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic.trajectories import turn_trajectory
 
