@@ -245,7 +245,7 @@ def main(argv=None) -> int:
         t1 = time.perf_counter()
         ref_clarabel_failed += int(rr.solver_failed and args.solver == "clarabel")
         if rr.solver_failed and args.solver == "clarabel" and args.ref_scs:
-            # the straightforward model with its other solver (issue 5: SCS the
+            # the straightforward model with its other solver (SCS the
             # alternative) decides; only Clarabel's failed attempt is timed (t_ref)
             rr = solve_feasibility_reference(p, users, solver="scs", objective="margin")
             rr.status = "scs:" + str(rr.status)

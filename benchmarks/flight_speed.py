@@ -1,4 +1,4 @@
-"""Real-time factor of flying a plan in lockstep (issue 2: must be >= 100x).
+"""Real-time factor of flying a plan in lockstep (must be >= 100x).
 
 Flies ``paper_intercept`` (the default of ``isjc-cosim run``) for the paper's 92 slots
 with the Aerosonde, still air and with moderate turbulence, and prints

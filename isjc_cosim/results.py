@@ -1,6 +1,6 @@
 """Result records of a co-simulation: the per-slot table, the run summary, safe writing.
 
-The column and key names are the interface contract of DESIGN.md section 3:
+The column and key names are the interface contract of docs/usage.md:
 
 * ``slots.parquet`` -- one row per slot, columns :data:`SLOT_COLUMNS` in that order;
   ``scheduled`` is a string of the 1-based indices of the scheduled ground users in
@@ -32,7 +32,7 @@ import pyarrow.parquet as pq
 
 from .errors import InputError
 
-#: DESIGN.md section 3, ``slots.parquet`` columns, in order.
+#: The interface contract (docs/usage.md), ``slots.parquet`` columns, in order.
 SLOT_COLUMNS: tuple[str, ...] = (
     "scheme", "mse_max", "seed", "flightplan", "slot", "t_s",
     "true_x", "true_y", "true_z", "true_vx", "true_vy", "true_vz",
@@ -50,7 +50,7 @@ TRACKER_COLUMNS: tuple[str, ...] = ("tracker_model", "true_channel_err2", "sigma
                                     "inside_bound")
 MODE_PROB_PREFIX = "mode_prob_"
 
-#: DESIGN.md section 3, ``summary.json`` keys, in order (``tracker_model`` last).
+#: The interface contract (docs/usage.md), ``summary.json`` keys, in order (``tracker_model`` last).
 SUMMARY_KEYS: tuple[str, ...] = (
     "scheme", "mse_max", "slots", "avg_scheduled", "avg_secure_true", "secrecy_outage_rate",
     "pos_rmse_m", "vel_rmse_mps", "anees", "median_solve_s", "p95_solve_s", "wall_s",
@@ -159,7 +159,7 @@ def _mean(a) -> float:
 
 def summarise(slots: pd.DataFrame, *, n_leaking: Iterable[int] | None = None,
               wall_s: float = float("nan"), state_dim: int = 6) -> dict[str, Any]:
-    """The run summary of DESIGN.md section 3 from one run's ``slots`` table.
+    """The run summary (docs/usage.md) from one run's ``slots`` table.
 
     Parameters
     ----------

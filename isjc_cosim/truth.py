@@ -2,7 +2,7 @@
 
 The flight side produces :class:`TruthState` samples from JSBSim; the MAVLink encoder
 turns them into messages; the MAVLink reader turns any source back into
-:class:`TruthState` samples.  The I-UAV side sees only these (DESIGN.md section 1).
+:class:`TruthState` samples.  The I-UAV side sees only these (docs/architecture.md).
 """
 
 from __future__ import annotations

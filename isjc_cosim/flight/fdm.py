@@ -12,7 +12,7 @@ Environment (``docs/calibration.md``):
   "Milspec"), severity mapped to the 20 ft wind speed and the probability-of-exceedance
   index as in MIL-F-8785C Fig. 10 and FlightGear's presets (:data:`TURBULENCE`);
 * JSBSim's random generator is seeded through ``simulation/randomseed`` before the
-  first step, so a run repeats bit for bit for a given seed (DESIGN.md section 5).
+  first step, so a run repeats bit for bit for a given seed.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The MAVLink boundary (DESIGN.md section 1): truth telemetry out, any MAVLink source in.
+"""The MAVLink boundary (docs/architecture.md): truth telemetry out, any MAVLink source in.
 
 - :class:`TelemetryRecorder` writes :class:`~isjc_cosim.truth.TruthState` samples as
   MAVLink 2 (``common`` dialect) to a ``.tlog`` (stamped with simulation time) and/or a

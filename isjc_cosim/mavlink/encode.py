@@ -1,7 +1,7 @@
 """TruthState <-> MAVLink 2 messages (``common`` dialect), units and frames.
 
 The ISJC side is ENU about the scenario origin; MAVLink is NED and geodetic
-(DESIGN.md section 1).  One recorded state becomes (MAVLink ``common`` field units):
+(docs/architecture.md).  One recorded state becomes (MAVLink ``common`` field units):
 
 =======================  ==========================================================
 HEARTBEAT                MAV_TYPE of the aircraft, once per second of simulation time

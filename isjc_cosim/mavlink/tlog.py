@@ -1,7 +1,7 @@
 """``.tlog`` files: writing the truth telemetry (TelemetryRecorder) and framing records.
 
 A ``.tlog`` record is an 8-byte big-endian microsecond time stamp followed by one raw
-MAVLink packet (DESIGN.md section 5).  We stamp records with SIMULATION time,
+MAVLink packet.  We stamp records with SIMULATION time,
 ``EPOCH_US + round(1e6 t_s)``, so the same flight always gives a byte-identical file.
 """
 

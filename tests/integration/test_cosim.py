@@ -142,7 +142,7 @@ def _cli(*args, timeout=300):
 
 
 def test_run_default_writes_every_output(tmp_path):
-    """``isjc-cosim run`` (paper defaults; 8 slots for speed) writes DESIGN.md section 3."""
+    """``isjc-cosim run`` (paper defaults; 8 slots for speed) writes every output of docs/usage.md."""
     out = tmp_path / "run"
     p = _cli("run", "--slots", "8", "--out", str(out))
     assert p.returncode == 0, p.stderr

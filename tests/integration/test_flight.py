@@ -1,5 +1,5 @@
 """The E-UAV flying in JSBSim: coordinated-turn physics, cruise holding, the library
-plans, environment and repeatability (issue 2).  All flights are lockstep."""
+plans, environment and repeatability.  All flights are lockstep."""
 
 import math
 
@@ -229,7 +229,7 @@ def test_a_shipped_jsbsim_aircraft_flies_the_same_guidance():
 
 
 def test_tlog_reads_back_as_the_flown_truth(tmp_path):
-    """What fly_command records is what fly() yields (through helper M's reader)."""
+    """What fly_command records is what fly() yields (through reader)."""
     from isjc_cosim.mavlink import read_truth
 
     out = tmp_path / "f8.tlog"

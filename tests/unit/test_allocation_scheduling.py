@@ -190,7 +190,7 @@ class MemoFeasibility:
 
 
 def test_warm_start_size_returns_the_plain_linear_answer():
-    """start_size (issue 7 warm scheduling) finds the same set as the search from all users,
+    """start_size (warm scheduling) finds the same set as the search from all users,
     from every starting size, and needs at most 2 solves when the hint is right."""
     probs = (make_slot_problems(3, 41, array=(2, 2)) + make_slot_problems(3, 42, array=(3, 3))
              + make_slot_problems(2, 43, array=(3, 3), n_users=6))

@@ -91,7 +91,7 @@ class FeasibilityResult:
     solve_s: float = 0.0
     n_solves: int = 1                       # conic programmes solved (0: a precheck decided)
     info: dict = field(default_factory=dict)
-    # added by helper A (issue 5): True when the solver raised or ended with a status
+    # True when the solver raised or ended with a status
     # other than optimal/infeasible (e.g. optimal_inaccurate); the scheduler then falls
     # back to AN only for the whole slot (status "solver_failed").  When ``w_users`` /
     # ``w_e`` are None on a feasible result the scheduler recovers them from W_users /

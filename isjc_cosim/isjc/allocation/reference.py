@@ -20,7 +20,7 @@ Hermitian PSD matrices W_k (k in S, full Nt x Nt), W_e (the AN) and t_1..t_6:
   C_hat^-1 = C_e[n|n-1]^-1 + snr_per_w (a^H W_e a) J affine in W_e (eq. 14); only the AN's
   echo is used for sensing.
 
-Scaling (DESIGN.md section 5: in physical units Clarabel fails): W = p_max X; user k's
+Scaling (in physical units Clarabel fails: docs/calibration.md): W = p_max X; user k's
 channel is used as the unit vector u_k = h_k/||h_k|| with its C2 divided by ||h_k||^2,
 so its noise term is 1/snr0_k, snr0_k = p_max ||h_k||^2 / sigma_k^2; the E-UAV channel
 as h = s (v + delta), s = ||h_hat||, ||delta|| <= rho = sigma_h / s, with the C3 bound
@@ -34,7 +34,7 @@ depend on it; minimum power favours rank-one W_k and W_e).  ``MSE_max = inf`` dr
 (the separate-sensing baseline's communication sub-slot).
 
 This model is slow (about 30 s per solve at K = 10, Nt = 16, Clarabel, on 2 cores); it is
-the reference the fast path (``fast.py``, issue 7) is checked against.
+the reference the fast path (``fast.py``) is checked against.
 """
 
 from __future__ import annotations

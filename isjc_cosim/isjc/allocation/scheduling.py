@@ -14,7 +14,7 @@ to AN only with status ``solver_failed``.  An allocation deadline (:mod:`deadlin
 makes the search anytime: when it comes, the slot keeps the largest set already
 verified feasible, or AN only, with status ``deadline``.
 
-The feasibility routine is pluggable: ``method="fast"`` is issue 7's
+The feasibility routine is pluggable: ``method="fast"`` is
 ``fast.solve_feasibility_fast``, ``method="reference"`` the cvxpy model of
 :mod:`reference`, or pass ``feasibility=callable(problem, users, solver=...)``.
 """

@@ -1,4 +1,4 @@
-"""Scoring one slot's allocation against the truth (DESIGN.md section 3).
+"""Scoring one slot's allocation against the truth (docs/usage.md).
 
 With the TRUE E-UAV channel h_be (true position from MAVLink, eq. (12) evaluated at the
 truth, via ``channel.channel_vector``) the true rate (eq. 3) and the true leakage

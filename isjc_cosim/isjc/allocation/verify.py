@@ -31,7 +31,7 @@ from scipy.optimize import brentq
 from ..channel import sinr_leakage, sinr_user
 from .problem import SlotProblem
 
-#: relative tolerance of the numpy verification (issue 7: "no constraint violated beyond 1e-6")
+#: relative tolerance of the numpy verification ("no constraint violated beyond 1e-6")
 VERIFY_TOL = 1e-6
 #: relative tightening of C1-C4 inside the conic models (reference and fast paths share it)
 MODEL_MARGIN = 1e-5
