@@ -229,7 +229,7 @@ def test_a_shipped_jsbsim_aircraft_flies_the_same_guidance():
 
 
 def test_tlog_reads_back_as_the_flown_truth(tmp_path):
-    """What fly_command records is what fly() yields (through reader)."""
+    """What fly_command records is what fly() yields (read back through the MAVLink reader)."""
     from isjc_cosim.mavlink import read_truth
 
     out = tmp_path / "f8.tlog"

@@ -110,7 +110,7 @@ def test_fast_agrees_with_reference_more():
 def test_clarabel_and_scs_agree_on_20_slot_problems():
     """Issue 5: same feasibility verdict from both solvers (fast path, K=3 user sets).
 
-    Every verdict SCS reaches must match Clarabel's.  Measured : SCS stops
+    Every verdict SCS reaches must match Clarabel's.  Measured: SCS stops
     at max_iters, unconverged, on 7 of these 20 problems (recorded as ``solver_failed``,
     which the scheduler turns into an AN-only slot); it must still decide most of them.
     """
