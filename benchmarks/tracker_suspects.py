@@ -31,7 +31,7 @@ from isjc_cosim.isjc import tracker as T  # noqa: E402
 from isjc_cosim.isjc.channel import mrt_beam  # noqa: E402
 from isjc_cosim.isjc.sensing import RadarSensor  # noqa: E402
 from isjc_cosim.mavlink import read_truth  # noqa: E402
-from isjc_cosim.resources import TEST_DATA_DIR  # noqa: E402
+from isjc_cosim.resources import RECORDED_DIR  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 
 
@@ -75,7 +75,7 @@ def _run(cls, sc, truths, seeds, p_w):
 
 def recorded_straight(sc, n: int) -> list:
     """The first ``n`` slot-rate truth states of tests/data/straight.tlog."""
-    tr = read_truth(TEST_DATA_DIR / "straight.tlog", sc.geometry.frame())
+    tr = read_truth(RECORDED_DIR / "straight.tlog", sc.geometry.frame())
     return [tr.at(float(t)) for t in tr.t0 + np.arange(n)]
 
 

@@ -101,6 +101,22 @@ def test_out_a_folder_not_ours_is_refused(workspace, capsys, quick_figures):
     assert_intact(files)
 
 
+def test_a_manifest_naming_files_outside_its_folder_is_not_ours(workspace, capsys, quick_figures):
+    """A result folder received from elsewhere whose manifest names ``../victim.txt`` or an
+    absolute path (with the right hashes) is refused: nothing outside it is deleted."""
+    import hashlib
+    victim = workspace / "victim.txt"
+    victim.write_text("precious user data")
+    rec = {"size": victim.stat().st_size, "sha256": hashlib.sha256(victim.read_bytes()).hexdigest()}
+    for name, key in (("received", "../victim.txt"), ("received_abs", str(victim))):
+        folder = workspace / name
+        folder.mkdir()
+        (folder / outputs.MARKER).write_text(json.dumps(
+            {"tool": outputs.TOOL, "kind": "run", "files": {key: rec}}))
+        one_line_error(capsys, main(run_args(name)), name, outputs.MARKER)
+        assert victim.read_text() == "precious user data"
+
+
 def test_rerun_replaces_a_whole_result_but_never_a_users_file(workspace, capsys, quick_figures):
     files = sentinels(workspace)
     assert main(run_args("out/run")) == 0

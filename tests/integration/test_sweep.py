@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import shutil
 import os
 import signal
 import subprocess
@@ -190,11 +191,13 @@ def test_kills_at_random_moments_resume_to_the_uninterrupted_rows(tmp_path):
 
 
 def test_resume_accepts_what_a_kill_before_study_json_left(tmp_path):
-    """Older sweeps made runs/ before study.json; a kill in between, or one during flight
-    caching, leaves empty store folders and temporary files, which a resume cleans."""
+    """A sweep writes its marker first: a kill before study.json, or one during flight
+    caching, leaves the marker, empty store folders and temporary files, which a resume
+    cleans."""
     st = _study(seeds=1)
     out = tmp_path / "o"
     (out / "runs").mkdir(parents=True)
+    outputs.write_marker(out, outputs.manifest("study", "sweep", study=st.name))
     (out / "flights").mkdir()
     (out / "flights" / ".paper_intercept-0123456789abcdef.tlog.k3j_x9q2.part").write_bytes(b"x")
     (out / ".study.json.ab12cd34.tmp").write_text("{")
@@ -206,6 +209,26 @@ def test_resume_accepts_what_a_kill_before_study_json_left(tmp_path):
     run_sweep(st, out, sweep_helpers.fake_run, workers=1, resume=True)
     assert not list(out.rglob("*.tmp"))
     assert json.loads((out / outputs.MARKER).read_text())["kind"] == "study"
+
+
+def test_a_folder_without_the_marker_keeps_files_named_like_ours(tmp_path):
+    """Only a folder a sweep marked holds our temporaries: a user's folder whose files
+    merely look like them (and a store folder linked elsewhere) is refused, untouched."""
+    st = _study(seeds=1)
+    user = tmp_path / "user"
+    user.mkdir()
+    (user / ".notes.20261216.tmp").write_text("my notes")
+    with pytest.raises(InputError, match="not a study folder"):
+        run_sweep(st, user, sweep_helpers.fake_run, workers=1)
+    assert (user / ".notes.20261216.tmp").read_text() == "my notes"
+    out, ext = tmp_path / "o", tmp_path / "ext"
+    run_sweep(st, out, sweep_helpers.fake_run, workers=1)
+    ext.mkdir()
+    (ext / ".draft.abcdefgh.part").write_text("keep")
+    shutil.rmtree(out / "flights")
+    (out / "flights").symlink_to(ext, target_is_directory=True)
+    run_sweep(st, out, sweep_helpers.fake_run, workers=1, resume=True)
+    assert (ext / ".draft.abcdefgh.part").read_text() == "keep"
 
 
 def test_a_second_sweep_into_a_running_folder_is_refused(tmp_path):
