@@ -23,7 +23,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from isjc_cosim import cosim  # noqa: E402
 from isjc_cosim.app import flights, sources  # noqa: E402

@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from isjc_cosim import cosim  # noqa: E402
 from isjc_cosim.isjc.trackers import build_tracker  # noqa: E402

@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from isjc_cosim.synthetic.trajectories import cv_trajectory  # noqa: E402
 from isjc_cosim.isjc.calibration import track_fixed_beam  # noqa: E402

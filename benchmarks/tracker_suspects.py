@@ -25,7 +25,6 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from isjc_cosim.isjc import tracker as T  # noqa: E402
 from isjc_cosim.isjc.channel import mrt_beam  # noqa: E402

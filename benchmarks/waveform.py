@@ -46,7 +46,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 from isjc_cosim.isjc.echo import (EchoWaveform, Gate, angle_crb,  # noqa: E402
                                   direction_cosine_crb, estimation_trials)

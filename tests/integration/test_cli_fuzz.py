@@ -33,7 +33,6 @@ from isjc_cosim.app import staging as outputs  # noqa: E402
 from isjc_cosim.cli import main  # noqa: E402
 from isjc_cosim.resources import RECORDED_DIR
 
-sys.path.insert(0, str(Path(__file__).parent))
 import sweep_helpers  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1] / "data"

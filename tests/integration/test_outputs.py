@@ -150,8 +150,6 @@ def test_rerun_replaces_a_whole_result_but_never_a_users_file(workspace, capsys,
 
 
 def test_run_never_replaces_a_study_folder(workspace, capsys, quick_figures):
-    import sys
-    sys.path.insert(0, str(Path(__file__).parent))
     import sweep_helpers
     from isjc_cosim.app.sweep import run_sweep
     from isjc_cosim.study import study_from_dict
