@@ -35,6 +35,7 @@ from isjc_cosim.isjc.channel import channel_vector, mrt_beam  # noqa: E402
 from isjc_cosim.isjc.sensing import RadarSensor  # noqa: E402
 from isjc_cosim.isjc.trackers import build_tracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
+from tracker_consistency import _value  # noqa: E402  (a sibling script: one --set parser)
 
 LIBRARY = ("straight", "s_turns", "evasive_jinks", "figure8", "paper_intercept", "racetrack",
            "climbing_spiral", "speed_change")
@@ -42,13 +43,6 @@ BURN_IN = 5
 TURN_ACCEL = 2.0
 
 
-def _value(text):
-    for conv in (int, float):
-        try:
-            return conv(text)
-        except ValueError:
-            pass
-    return {"true": True, "false": False}.get(text, text)
 
 
 def plan_truth(plan: str, cache: str, n_slots: int | None = None):

@@ -2,24 +2,12 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 
 import pandas as pd
 import pytest
 
 
-def _cli(*args, timeout=300, cwd=None):
-    return subprocess.run([sys.executable, "-m", "isjc_cosim.cli", *args], capture_output=True,
-                          text=True, timeout=timeout, cwd=cwd)
-
-
-def _one_line_error(p, *needles):
-    assert p.returncode == 2, (p.returncode, p.stderr)
-    err = p.stderr.strip()
-    assert "Traceback" not in err and len(err.splitlines()) == 1, err
-    for n in needles:
-        assert n in err, err
+from cli_helpers import cli as _cli, one_line_error as _one_line_error
 
 
 def test_bad_study_key_is_one_clear_error(tmp_path):

@@ -3,8 +3,6 @@ refused without an anchor, placed by one, and its ground phase skipped and repor
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,17 +12,7 @@ import pytest
 DATA = Path(__file__).resolve().parents[1] / "data"
 
 
-def _cli(*args, timeout=300, cwd=None):
-    return subprocess.run([sys.executable, "-m", "isjc_cosim.cli", *args], capture_output=True,
-                          text=True, timeout=timeout, cwd=cwd)
-
-
-def _one_line_error(p, *needles):
-    assert p.returncode == 2, (p.returncode, p.stderr)
-    err = p.stderr.strip()
-    assert "Traceback" not in err and len(err.splitlines()) == 1, err
-    for n in needles:
-        assert n in err, err
+from cli_helpers import cli as _cli, one_line_error as _one_line_error
 
 
 @pytest.mark.parametrize("log, km", [("copter_far", "6,074 km"), ("ardupilot_copter", "16,296 km")])
