@@ -35,6 +35,19 @@ def write_tlog(path, frame: LocalFrame, states, **recorder_kw) -> None:
             rec.record(s)
 
 
+def _write_record(f, msg, mav, v1: bool, wall_s: float, last_stamp: int,
+                  rng: np.random.Generator) -> int:
+    """One tlog record: a big-endian microsecond stamp at the wall time ``wall_s`` plus a
+    few ms of receive jitter (strictly after ``last_stamp``), then the packed packet as
+    MAVLink 1 or 2.  Returns the stamp written."""
+    buf = msg.pack(mav, force_mavlink1=v1)
+    mav.seq = (mav.seq + 1) % 256
+    jitter = float(rng.uniform(0.002, 0.02))
+    stamp = max(last_stamp + 1, int(round((wall_s + jitter) * 1e6)))
+    f.write(struct.pack(">Q", stamp) + bytes(buf))
+    return stamp
+
+
 def write_ardupilot_style(path, traj: Kinematic | None = None, *, rng: np.random.Generator,
                           duration_s: float = 92.0, home=CMAC_HOME, boot_offset_s: float = 35.2,
                           rate_hz=(1.0, 4.0), vehicles=(1,), wall_epoch_s: float = 1_700_000_000.0):
@@ -103,11 +116,7 @@ def write_ardupilot_style(path, traj: Kinematic | None = None, *, rng: np.random
                                                       0, 52, float(p[2] + home[2]), float(v[2]))
                 else:
                     msg = apm.MAVLink_rc_channels_message(boot_ms, 8, *([1500] * 8), *([0] * 10), 200)
-            buf = msg.pack(mav, force_mavlink1=v1)
-            mav.seq = (mav.seq + 1) % 256
-            jitter = float(rng.uniform(0.002, 0.02))
-            stamp = last_stamp = max(last_stamp + 1, int(round((wall_epoch_s + t + jitter) * 1e6)))
-            f.write(struct.pack(">Q", stamp) + bytes(buf))
+            last_stamp = _write_record(f, msg, mav, v1, wall_epoch_s + t, last_stamp, rng)
     return times
 
 
@@ -232,9 +241,5 @@ def write_vehicle_log(path, vehicles, *, rng: np.random.Generator, gcs: bool = T
                                                         float(np.linalg.norm(v[:2])), 0, 52,
                                                         float(p[2] + vl.home[2]), float(v[2]))]
             for msg in msgs:
-                buf = msg.pack(mav, force_mavlink1=v1)
-                mav.seq = (mav.seq + 1) % 256
-                jitter = float(rng.uniform(0.002, 0.02))
-                stamp = last_stamp = max(last_stamp + 1, int(round((wall_epoch_s + t + jitter) * 1e6)))
-                f.write(struct.pack(">Q", stamp) + bytes(buf))
+                last_stamp = _write_record(f, msg, mav, v1, wall_epoch_s + t, last_stamp, rng)
     return truth
