@@ -71,6 +71,12 @@ def _add_sweep(sub) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def _add_report(sub) -> None:
+    p = sub.add_parser("report", help="a study's results page (Markdown, HTML, figures)")
+    p.add_argument("study_dir", help="a finished study folder (isjc-cosim sweep --out)")
+    p.add_argument("--out", required=True, help="page folder (index.md, index.html, figures/)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="isjc-cosim", description=__doc__.splitlines()[0])
     from . import __version__
@@ -79,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_fly(sub)
     _add_run(sub)
     _add_sweep(sub)
+    _add_report(sub)
     from .app.inspect import add_parser
     add_parser(sub)
     return ap
@@ -171,6 +178,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "sweep":
             from .app.sweep import sweep_command
             return sweep_command(args)
+        if args.command == "report":
+            from .app.report import report_command
+            return report_command(args)
         if args.command == "inspect":
             from .app.inspect import inspect_command
             return inspect_command(args)

@@ -26,6 +26,7 @@ from typing import Iterable
 import matplotlib
 
 matplotlib.use("Agg")
+matplotlib.rcParams["svg.hashsalt"] = "isjc-cosim"
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
@@ -46,7 +47,9 @@ def save(fig, out_dir: str | Path, name: str) -> list[Path]:
     paths = []
     for ext in FORMATS:
         p = out_dir / f"{name}.{ext}"
-        fig.savefig(p, dpi=150 if ext == "png" else None, bbox_inches="tight")
+        # no date and a fixed id salt: the same figure gives the same bytes
+        fig.savefig(p, dpi=150 if ext == "png" else None, bbox_inches="tight",
+                    metadata={"Date": None} if ext == "svg" else None)
         paths.append(p)
     plt.close(fig)
     return paths
@@ -276,6 +279,21 @@ def maneuver_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir,
     axs[2, 0].set_ylabel("securely served users")
     axs[0, 0].legend(fontsize=6)
     fig.suptitle(f"Maneuvers at MSE_max = {m_mid:g} (mean over seeds and other grid values)")
+    fig.tight_layout()
+    return save(fig, out_dir, name)
+
+
+def mismatch_figure(cost: pd.DataFrame, out_dir, name: str = "mismatch_cost") -> list[Path]:
+    """Loss in securely served users per slot against ``straight``, per plan, with the
+    95 % interval over paired runs (``app.report.mismatch_cost``)."""
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    x = np.arange(len(cost))
+    ax.bar(x, cost["secure loss"], yerr=cost["95 % half-width"], capsize=4, color="C0")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xticks(x, cost["flightplan"], rotation=20, ha="right")
+    ax.set_ylabel("securely served users lost per slot")
+    ax.set_title("Mismatch cost against straight (error bars: 95 % CI over paired runs)")
+    ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     return save(fig, out_dir, name)
 

@@ -222,6 +222,7 @@ class AllocationParams:
     deadline_margin_s: float = _f(0.2, lo=0.0, hi=MAX_SLOT_S, unit="s", doc="slot time kept for sensing, tracker update and scoring [s]")
     lockstep_iter_s: float = _f(0.03, lo=0.0, lo_open=True, hi=10.0, unit="s", doc="lockstep deadline: calibrated seconds per robust Clarabel iteration")
     warm_start: bool = _f(True, doc="start each slot's de-selection at the previous slot's scheduled count")
+    witness: str = _f("zf", choices=("zf", "none"), doc="zf: a verified zero-forcing witness decides feasible sets without the SDR (its beamformers are sent); none: always the SDR")
 
 
 @dataclass

@@ -125,6 +125,21 @@ def format_study_table(runs: pd.DataFrame) -> str:
     return table.to_string(float_format=lambda x: f"{x:.3f}")
 
 
+def _record_session(out: Path, wall_s: float, args, n_runs: int) -> None:
+    """Append this sweep session's wall time to ``out/timing.json`` (the results page
+    reports it; a resumed study has several sessions)."""
+    import json
+    path = out / "timing.json"
+    try:
+        old = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {}
+    except (OSError, UnicodeError, ValueError):
+        old = {}
+    sessions = list(old.get("sessions") or [])
+    sessions.append({"wall_s": round(float(wall_s), 1), "workers": args.workers,
+                     "dask": args.dask, "runs_stored": int(n_runs)})
+    results.write_json(path, {"sessions": sessions})
+
+
 def sweep_command(args) -> int:
     """``isjc-cosim sweep STUDY.toml [--out DIR] [--workers N] [--dask ADDR] [--resume]``."""
     study = load_study(args.study)
@@ -150,6 +165,7 @@ def sweep_command(args) -> int:
     except RunsFailed as exc:
         failed = exc
         runs, slots = exc.tables
+    _record_session(out, time.monotonic() - t0, args, len(runs))
     written = plots.study_figures(study, runs, slots, out / "figures")
     print(format_study_table(runs))
     print(f"\n{len(runs)} runs in {time.monotonic() - t0:.1f} s; wrote {out / 'runs.parquet'}, "

@@ -7,12 +7,15 @@ whose solve the deadline interrupted.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
 from allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation.allocator import SlotAllocator, deadline_seconds
 from isjc_cosim.isjc.allocation.deadline import Deadline
+from isjc_cosim.isjc.allocation.fast import solve_feasibility_fast
 from isjc_cosim.isjc.allocation.allocator import allocate
 from isjc_cosim.isjc.allocation.scheduling import correlation_order
 from isjc_cosim.isjc.allocation.verify import verify_allocation
@@ -49,17 +52,20 @@ def _check_cut(p, a, full):
     return "verified" if a.status == "deadline" else "complete"
 
 
-def test_tiny_deadline_stops_with_a_verified_set_or_an_only(cases):
+@pytest.mark.parametrize("witness", [True, False], ids=["witness", "sdr-only"])
+def test_tiny_deadline_stops_with_a_verified_set_or_an_only(cases, witness):
     """Sweep a deterministic work budget from almost nothing to enough: every cut slot
-    keeps a verified set or AN only, and enough budget gives the uncut answer."""
+    keeps a verified set or AN only, and enough budget gives the uncut answer -- with the
+    zero-forcing witness deciding feasible sets (no work) and with the SDR deciding all."""
+    feas = functools.partial(solve_feasibility_fast, witness=witness)
     seen = set()
     for p, full in cases:
-        for work in [0.2, 2, 5, 8, 12, 18, 26, 40]:
+        for work in [0.2, 0.5, 1, 1.5, 2, 5, 8, 12, 18, 26, 40]:
             a = allocate(p, rng=np.random.default_rng(0), start_size=full.n_scheduled,
-                         deadline=Deadline(work=work))
+                         deadline=Deadline(work=work), feasibility=feas)
             seen.add(_check_cut(p, a, full))
         big = allocate(p, rng=np.random.default_rng(0), start_size=full.n_scheduled,
-                       deadline=Deadline(work=1e6))
+                       deadline=Deadline(work=1e6), feasibility=feas)
         assert big.status == full.status and big.scheduled == full.scheduled
     # the sweep met all three outcomes: AN only at the deadline, a verified set kept at
     # the deadline (cut while checking the next larger set), and the complete search

@@ -9,7 +9,7 @@ import pytest
 from allocation_cases import make_slot_problems
 
 from isjc_cosim.isjc.allocation import conic, fast, reduction, solvers
-from isjc_cosim.isjc.allocation.verify import VERIFY_TOL, predicted_mse, sdr_residuals
+from isjc_cosim.isjc.allocation.verify import verify_allocation, VERIFY_TOL, predicted_mse, sdr_residuals
 from isjc_cosim.isjc.sensing import required_snr
 from isjc_cosim.isjc.array import upa_steering
 
@@ -70,13 +70,18 @@ def _ref():
 
 
 def _check_against_reference(p, users):
-    rf = fast.solve_feasibility_fast(p, users)
+    """The default pipeline (zero-forcing witness first) and the SDR-only pipeline give
+    the reference's verdict; their beamformers / SDR matrices pass the numpy checks."""
+    rf = fast.solve_feasibility_fast(p, users, witness=False)
+    rw = fast.solve_feasibility_fast(p, users)
     rr = _ref()(p, users)
     assert not rr.solver_failed
-    assert rf.feasible == rr.feasible
+    assert rf.feasible == rr.feasible == rw.feasible
     if rf.feasible:
         res = sdr_residuals(p, users, rf.W_users, rf.W_e)
         assert res["max"] <= VERIFY_TOL, res           # C3 checked on the full 16-dim ball
+    if rw.feasible and rw.info["stage"] == "witness":
+        assert verify_allocation(p, users, rw.w_users, rw.w_e).ok
     return rf.feasible
 
 
@@ -133,7 +138,7 @@ def test_clarabel_and_scs_agree_on_20_slot_problems():
 
 def test_residual_check_detects_violations():
     p = make_slot_problems(1, 3, n_users=2)[0]
-    r = fast.solve_feasibility_fast(p, (0, 1))
+    r = fast.solve_feasibility_fast(p, (0, 1), witness=False)
     assert r.feasible
     ok = sdr_residuals(p, (0, 1), r.W_users, r.W_e)
     assert ok["max"] <= VERIFY_TOL
@@ -306,14 +311,19 @@ def test_default_pipeline_keeps_the_margin_verdict():
         users = (0, 1, 2, 3)
         full = fast.solve_feasibility_fast(p, users, objective="margin", screen=False,
                                            early_stop=False, precheck=False)
-        auto = fast.solve_feasibility_fast(p, users, precheck=False)
-        assert not full.solver_failed and not auto.solver_failed
+        auto = fast.solve_feasibility_fast(p, users, precheck=False, witness=False)
+        wit = fast.solve_feasibility_fast(p, users, precheck=False)
+        assert not full.solver_failed and not auto.solver_failed and not wit.solver_failed
         assert auto.feasible == full.feasible, (i, full.info.get("margin"), auto.info["stage"])
+        assert wit.feasible == full.feasible, (i, full.info.get("margin"), wit.info["stage"])
         stages.add(auto.info["stage"])
+        stages.add(wit.info["stage"])
         if auto.feasible:
             assert auto.info["stage"] in ("feasibility", "margin")
             res = sdr_residuals(p, users, auto.W_users, auto.W_e)
             assert res["max"] <= 1e-6
         else:
-            assert auto.n_solves >= 1
-    assert "feasibility" in stages
+            assert auto.n_solves >= 1 and wit.n_solves >= 1
+        if wit.info["stage"] == "witness":
+            assert wit.n_solves == 0 and verify_allocation(p, users, wit.w_users, wit.w_e).ok
+    assert {"feasibility", "witness"} <= stages

@@ -163,7 +163,7 @@ def test_recovery_power_scan_when_c4_is_slack(problems):
     from isjc_cosim.isjc.allocation.recovery import power_scan
     p = dataclasses.replace(problems[0], mse_max=1e3)
     users = tuple(int(k) for k in correlation_order(p)[5:])
-    res = solve_feasibility_fast(p, users)
+    res = solve_feasibility_fast(p, users, witness=False)
     assert res.feasible
     dirs = np.array([np.linalg.eigh(W)[1][:, -1] for W in res.W_users])
     v_e = np.linalg.eigh(res.W_e)[1][:, -1]

@@ -22,6 +22,7 @@ baseline's live search is cut inside its solves only.
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from typing import Callable
@@ -38,6 +39,9 @@ from .problem import SlotProblem
 #: seconds before the live deadline at which the caller stops waiting for the worker
 #: (thread wake-up and building the fallback allocation take a few ms under load)
 JOIN_GUARD_S = 0.02
+
+#: ``allocation.witness``: the fast path's zero-forcing witness on or off
+WITNESSES = ("zf", "none")
 
 
 def deadline_seconds(slot_s: float, deadline_s: float, margin_s: float) -> float:
@@ -87,16 +91,23 @@ class SlotAllocator:
         Calibrated wall time of one robust Clarabel iteration at K = 10 [s].
     warm : bool
         Start each slot's search at the previous slot's scheduled count.
+    witness : str
+        ``"zf"``: the fast path tries its zero-forcing witness before the SDR
+        (:mod:`.witness`); ``"none"``: the SDR decides every set.
     """
 
     def __init__(self, *, scheme: str = "isjc", solver: str = "clarabel", method: str = "fast",
                  search: str = "linear", deadline_s: float = math.inf, realtime: bool = False,
-                 lockstep_iter_s: float = 0.03, warm: bool = True):
+                 lockstep_iter_s: float = 0.03, warm: bool = True, witness: str = "zf"):
         self.scheme, self.solver, self.method, self.search = scheme, solver, method, search
         self.deadline_s = float(deadline_s)
         self.realtime = bool(realtime)
         self.lockstep_iter_s = float(lockstep_iter_s)
         self.warm = bool(warm)
+        if witness not in WITNESSES:
+            raise InputError(f"unknown witness {witness!r} (expected one of {WITNESSES})",
+                             key="allocation.witness")
+        self.witness = witness
         self.previous: int | None = None
 
     @classmethod
@@ -107,7 +118,7 @@ class SlotAllocator:
                    deadline_s=deadline_seconds(sc.system.slot_s, al.deadline_s,
                                                al.deadline_margin_s),
                    realtime=realtime, lockstep_iter_s=al.lockstep_iter_s,
-                   warm=al.warm_start)
+                   warm=al.warm_start, witness=al.witness)
 
     def new_deadline(self) -> Deadline | None:
         """A fresh budget for one slot (None when ``deadline_s`` is infinite)."""
@@ -123,6 +134,9 @@ class SlotAllocator:
         dl = self.new_deadline()
         kw = dict(scheme=self.scheme, solver=self.solver, method=self.method,
                   search=self.search, rng=rng, start_size=hint, deadline=dl)
+        if self.method == "fast" and self.witness == "none":
+            from .fast import solve_feasibility_fast
+            kw["feasibility"] = functools.partial(solve_feasibility_fast, witness=False)
         if self.realtime and dl is not None and self.scheme == "isjc":
             a = _within(problem, kw, dl)
         else:

@@ -36,8 +36,9 @@ much smaller conic programme fed directly to Clarabel (or SCS):
    verdict is sign(t*) and never rests on infeasibility detection.
 6. **Direct conic data** in the solver's scaled triangle format (Clarabel: upper
    triangle by columns; SCS: lower triangle by columns; off-diagonals times sqrt 2).
-7. **Screen, then feasibility, then margin** (:func:`solve_feasibility_fast`, default):
-   the nominal relaxation (C3 at h_be_hat only: linear rows in place of the LMIs) proves
+7. **Witness, screen, then feasibility, then margin** (:func:`solve_feasibility_fast`,
+   default): a zero-forcing witness (:mod:`.witness`, one LP in the powers and a numpy
+   check) proves most feasible sets feasible without a conic solve; the nominal relaxation (C3 at h_be_hat only: linear rows in place of the LMIs) proves
    most infeasible sets infeasible in a fraction of the time; the robust problem is then
    solved as a pure feasibility problem, fewer iterations than the margin form, with
    "infeasible" accepted only with a checked Farkas certificate
@@ -231,12 +232,16 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
                            objective: str | None = None, settings: dict | None = None,
                            precheck: bool = True, field: str = "auto",
                            margin_tol: float = 1e-9, early_stop: bool = True,
-                           screen: bool = True, deadline=None) -> FeasibilityResult:
+                           screen: bool = True, deadline=None,
+                           witness: bool = True) -> FeasibilityResult:
     """Exact fixed-user-set feasibility of (17) on the span-reduced conic model.
 
     The default pipeline (``objective=None``, Clarabel), each step exact:
 
-    1. ``precheck``: :func:`quick_infeasible` (no SDP), :func:`_precheck`.
+    1. ``precheck``: :func:`quick_infeasible` (no SDP), :func:`_precheck`; then
+       ``witness``: :func:`.witness.zf_witness`, verified zero-forcing beamformers from
+       one LP in the powers -- a sufficient condition, so a found witness decides
+       "feasible" (``stage="witness"``, no conic solve) and a failed one decides nothing.
     2. ``screen``: the *nominal relaxation* -- C3 at h_be_hat only (``build_conic(robust=
        all False)``, linear rows in place of the LMIs, 4-5x cheaper), :func:`_screen`.
        It is a relaxation, so its infeasibility (t* < 0, or the weak-duality certificate)
@@ -256,6 +261,8 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
     ============  ==========================================================================
     option        effect
     ============  ==========================================================================
+    witness       step 1's zero-forcing witness (default pipeline only); False: the
+                  beamformers always come from the SDR solution.
     objective     None: steps 1-4.  "margin": steps 1, 2, 4 (no pure-feasibility solve).
                   "power" / "none": steps 1 and 4 with that objective (no screen); the
                   verdict is the solver's own (minimum power, or pure feasibility).
@@ -299,6 +306,13 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
     done = _precheck(run, precheck)
     if done is not None:
         return done
+    if witness and objective is None:
+        from .witness import zf_witness
+        found = zf_witness(problem, run.users)
+        if found is not None:
+            found.info.update(tau=run.tau, solver=solver, iterations=0)
+            found.solve_s = time.perf_counter() - run.t0
+            return found
     pipeline = objective is None and solver == "clarabel"
     objective = "margin" if objective is None else objective
     if screen and solver == "clarabel" and objective == "margin" and run.users:

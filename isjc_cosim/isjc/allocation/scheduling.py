@@ -183,7 +183,8 @@ def schedule(problem: SlotProblem, *, solver: str = "clarabel", method: str = "f
             if res.w_users is not None and res.w_e is not None:
                 w, we = np.asarray(res.w_users), np.asarray(res.w_e)
                 rank_one, ratio = res.rank_one, res.eig_ratio
-                rep = verify_allocation(problem, users, w, we)
+                # a witness arrives verified on this very problem (witness.py)
+                rep = res.info.get("report") or verify_allocation(problem, users, w, we)
             else:
                 rec = recover_beamformers(problem, users, res.W_users, res.W_e, rng=rng)
                 w, we, rank_one, ratio, rep = (rec.w_users, rec.w_e, rec.rank_one,

@@ -1,0 +1,380 @@
+"""``isjc-cosim report STUDY_DIR --out PAGE_DIR``: a study's results page, from its tables.
+
+Everything on the page is computed here from the study folder's ``runs.parquet`` and
+``slots.parquet`` (and ``study.json`` / ``timing.json``); nothing is typed by hand.  The
+page folder holds ``index.md``, ``index.html`` (self-contained: the figures embedded as
+PNG) and ``figures/`` (PNG and SVG).  Regenerating from the same study folder gives the
+same bytes apart from the lines that carry times.
+
+Definitions (each column of the tables):
+
+* ``served`` / ``secure``: mean over the group's runs of ``avg_scheduled`` /
+  ``avg_secure_true`` (users per slot; *secure* checks rate and leakage with the TRUE
+  E-UAV channel);
+* ``outage``: mean over runs of ``secrecy_outage_rate`` (runs that never scheduled
+  anybody have none and are left out);
+* ``pos RMSE turn`` / ``straight`` [m] and the velocity pair [m/s]: sqrt of the mean
+  squared posterior error over the group's *turn* slots (true horizontal acceleration
+  above ``plots.MANEUVER_ACCEL_MPS2``, :func:`isjc_cosim.plots.maneuver_mask`) and over
+  the others;
+* ``ANEES``: mean over runs of ``anees``;
+* ``outside ball``: the share of slots with a prediction whose TRUE channel error
+  ||h_be - h_be_hat||^2 exceeded the allocator's sigma_h^2 (``inside_bound`` false);
+* ``AN power`` [W] and ``sensing SNR`` [dB]: means over slots;
+* ``max leakage`` [bit/s/Hz]: the largest true leakage rate of a scheduled user.
+
+The *mismatch cost* of a plan is the loss in securely served users per slot against
+``straight``, paired run by run (same other grid values and replicate), with a 95 %
+Student-t interval over the pairs.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import math
+import platform
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..errors import InputError
+from . import staging
+
+REFERENCE_PLAN = "straight"
+
+#: columns of the per-configuration table: (header, format)
+TABLE_FORMATS = {
+    "runs": "{:d}", "served": "{:.3f}", "secure": "{:.3f}", "outage": "{:.4f}",
+    "pos RMSE turn": "{:.2f}", "pos RMSE straight": "{:.2f}",
+    "vel RMSE turn": "{:.2f}", "vel RMSE straight": "{:.2f}",
+    "ANEES": "{:.2f}", "outside ball": "{:.3f}", "AN power": "{:.3f}",
+    "sensing SNR": "{:.1f}", "max leakage": "{:.4f}",
+}
+COST_FORMATS = {"pairs": "{:d}", "secure loss": "{:.3f}", "95 % half-width": "{:.3f}",
+                "served loss": "{:.3f}", "pos RMSE ratio": "{:.2f}"}
+VERSIONED = ("numpy", "scipy", "pandas", "cvxpy", "clarabel", "jsbsim", "pymavlink",
+             "filterpy", "matplotlib")
+
+
+# --------------------------------------------------------------------------- tables
+
+def _rmse(err2: np.ndarray) -> float:
+    err2 = err2[np.isfinite(err2)]
+    return math.sqrt(float(err2.mean())) if err2.size else float("nan")
+
+
+def slot_errors(slots: pd.DataFrame) -> pd.DataFrame:
+    """Per slot: squared position / velocity error and the turn flag (per run, by slot)."""
+    from ..plots import maneuver_mask
+    parts = []
+    for _, g in slots.groupby("run_id", sort=False):
+        g = g.sort_values("slot")
+        d = pd.DataFrame(index=g.index)
+        d["pos_err2"] = ((g[["est_x", "est_y", "est_z"]].to_numpy(float)
+                          - g[["true_x", "true_y", "true_z"]].to_numpy(float)) ** 2).sum(1)
+        d["vel_err2"] = ((g[["est_vx", "est_vy", "est_vz"]].to_numpy(float)
+                          - g[["true_vx", "true_vy", "true_vz"]].to_numpy(float)) ** 2).sum(1)
+        d["turn"] = maneuver_mask(g)
+        parts.append(d)
+    return pd.concat(parts).loc[slots.index] if parts else pd.DataFrame(
+        columns=["pos_err2", "vel_err2", "turn"])
+
+
+def _finite_mean(x) -> float:
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(x.mean()) if x.size else float("nan")
+
+
+def config_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """The per-configuration table (module docstring), one row per value of ``keys``."""
+    err = slot_errors(slots)
+    s = slots.join(err)
+    rows = []
+    for vals, g in runs.groupby(keys, sort=True):
+        vals = vals if isinstance(vals, tuple) else (vals,)
+        gs = s[s["run_id"].isin(g["run_id"])]
+        turn = gs["turn"].to_numpy(bool)
+        inside = gs["inside_bound"].dropna().astype(bool).to_numpy()
+        leak = gs["max_true_leakage"].to_numpy(float)
+        leak = leak[np.isfinite(leak)]
+        rows.append({**dict(zip(keys, vals)),
+                     "runs": int(len(g)),
+                     "served": float(g["avg_scheduled"].mean()),
+                     "secure": float(g["avg_secure_true"].mean()),
+                     "outage": _finite_mean(g["secrecy_outage_rate"]),
+                     "pos RMSE turn": _rmse(gs["pos_err2"].to_numpy(float)[turn]),
+                     "pos RMSE straight": _rmse(gs["pos_err2"].to_numpy(float)[~turn]),
+                     "vel RMSE turn": _rmse(gs["vel_err2"].to_numpy(float)[turn]),
+                     "vel RMSE straight": _rmse(gs["vel_err2"].to_numpy(float)[~turn]),
+                     "ANEES": _finite_mean(g["anees"]),
+                     "outside ball": (float(1.0 - inside.mean()) if inside.size
+                                      else float("nan")),
+                     "AN power": _finite_mean(gs["p_an_w"]),
+                     "sensing SNR": _finite_mean(gs["sensing_snr_db"]),
+                     "max leakage": float(leak.max()) if leak.size else float("nan")})
+    return pd.DataFrame(rows)
+
+
+def mismatch_cost(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """Per flight plan: the paired loss against ``straight`` (module docstring)."""
+    from ..plots import mean_ci
+    if "flightplan" not in keys or REFERENCE_PLAN not in set(runs["flightplan"]):
+        return pd.DataFrame()
+    pair = [k for k in keys if k != "flightplan"] + ["replicate"]
+    ref = runs[runs["flightplan"] == REFERENCE_PLAN].set_index(pair)
+    rows = []
+    for plan, g in runs[runs["flightplan"] != REFERENCE_PLAN].groupby("flightplan", sort=True):
+        g = g.set_index(pair)
+        common = g.index.intersection(ref.index)
+        d_sec = (ref.loc[common, "avg_secure_true"] - g.loc[common, "avg_secure_true"]).to_numpy()
+        d_srv = (ref.loc[common, "avg_scheduled"] - g.loc[common, "avg_scheduled"]).to_numpy()
+        mu, hw = mean_ci(d_sec)
+        ratio = (g.loc[common, "pos_rmse_m"] / ref.loc[common, "pos_rmse_m"]).to_numpy(float)
+        rows.append({"flightplan": plan, "pairs": int(len(common)), "secure loss": mu,
+                     "95 % half-width": hw, "served loss": _finite_mean(d_srv),
+                     "pos RMSE ratio": _finite_mean(ratio)})
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------- the page
+
+@dataclass
+class Page:
+    """A results page as blocks: ("h1"|"h2"|"p"|"code", text), ("table", DataFrame,
+    formats) and ("figure", name, caption)."""
+
+    blocks: list
+
+    def markdown(self) -> str:
+        out = []
+        for b in self.blocks:
+            if b[0] == "h1":
+                out.append(f"# {b[1]}\n")
+            elif b[0] == "h2":
+                out.append(f"## {b[1]}\n")
+            elif b[0] == "p":
+                out.append(b[1] + "\n")
+            elif b[0] == "code":
+                out.append("```\n" + b[1] + "\n```\n")
+            elif b[0] == "table":
+                out.append(_md_table(b[1], b[2]) + "\n")
+            elif b[0] == "figure":
+                out.append(f"![{b[2]}](figures/{b[1]}.png)\n\n*{b[2]}* "
+                           f"([SVG](figures/{b[1]}.svg))\n")
+        return "\n".join(out)
+
+    def html(self, figures: Path) -> str:
+        body = []
+        for b in self.blocks:
+            if b[0] in ("h1", "h2", "p"):
+                tag = b[0]
+                body.append(f"<{tag}>{_inline_html(b[1])}</{tag}>")
+            elif b[0] == "code":
+                body.append(f"<pre><code>{html.escape(b[1])}</code></pre>")
+            elif b[0] == "table":
+                body.append(_html_table(b[1], b[2]))
+            elif b[0] == "figure":
+                data = base64.b64encode((figures / f"{b[1]}.png").read_bytes()).decode()
+                body.append(f'<figure><img alt="{html.escape(b[2])}" '
+                            f'src="data:image/png;base64,{data}"/>'
+                            f"<figcaption>{html.escape(b[2])}</figcaption></figure>")
+        title = next((b[1] for b in self.blocks if b[0] == "h1"), "results")
+        style = ("body{font-family:sans-serif;max-width:70em;margin:2em auto;padding:0 1em}"
+                 "table{border-collapse:collapse;font-size:90%}"
+                 "td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}"
+                 "img{max-width:100%}code,pre{background:#f4f4f4}")
+        return ("<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>"
+                + html.escape(title) + "</title><style>" + style + "</style></head><body>\n"
+                + "\n".join(body) + "\n</body></html>\n")
+
+
+def _cell(v, fmt: str | None) -> str:
+    if isinstance(v, (float, np.floating)) and not np.isfinite(v):
+        return "–"
+    if fmt is None:
+        return str(v)
+    if fmt == "{:d}":
+        return fmt.format(int(v))
+    return fmt.format(float(v))
+
+
+def _md_table(df: pd.DataFrame, formats: dict) -> str:
+    head = "| " + " | ".join(df.columns) + " |"
+    rule = "|" + "|".join("---" for _ in df.columns) + "|"
+    rows = ["| " + " | ".join(_cell(r[c], formats.get(c)) for c in df.columns) + " |"
+            for _, r in df.iterrows()]
+    return "\n".join([head, rule] + rows)
+
+
+def _html_table(df: pd.DataFrame, formats: dict) -> str:
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns)
+    rows = "".join("<tr>" + "".join(f"<td>{html.escape(_cell(r[c], formats.get(c)))}</td>"
+                                    for c in df.columns) + "</tr>" for _, r in df.iterrows())
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>"
+
+
+def _inline_html(text: str) -> str:
+    """Escape, then render the one markdown span the page uses: `code`."""
+    parts = html.escape(text).split("`")
+    return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+
+
+def versions() -> str:
+    from importlib import metadata
+    from .. import __version__
+    out = [f"isjc-cosim {__version__}", f"Python {platform.python_version()}"]
+    for name in VERSIONED:
+        try:
+            out.append(f"{name} {metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            out.append(f"{name} (not installed)")
+    return ", ".join(out)
+
+
+def headline(runs: pd.DataFrame, slots: pd.DataFrame, cost: pd.DataFrame, r_leak: float) -> str:
+    """The page's three sentences, from the tables."""
+    s = []
+    if len(cost):
+        worst = cost.loc[cost["secure loss"].idxmax()]
+        best = cost.loc[cost["secure loss"].idxmin()]
+        text = (f"Against the constant-velocity reference `{REFERENCE_PLAN}`, "
+                f"`{worst['flightplan']}` costs the most: "
+                f"{worst['secure loss']:.3f} ± {worst['95 % half-width']:.3f} securely "
+                f"served users per slot (95 % interval over {int(worst['pairs'])} paired "
+                f"runs; negative: more than on `{REFERENCE_PLAN}`)")
+        if len(cost) > 1:
+            text += (f", and `{best['flightplan']}` the least "
+                     f"({best['secure loss']:.3f} ± {best['95 % half-width']:.3f})")
+        s.append(text + ".")
+    else:
+        s.append(f"{len(runs)} runs; the study has no `{REFERENCE_PLAN}` reference plan, so "
+                 "no mismatch cost is computed.")
+    leak = slots["max_true_leakage"].to_numpy(float)
+    leak = leak[np.isfinite(leak)]
+    over = slots[np.isfinite(slots["max_true_leakage"].to_numpy(float))
+                 & (slots["max_true_leakage"].to_numpy(float) > r_leak)]
+    if leak.size == 0:
+        s.append("No user was scheduled, so no leakage was measured.")
+    elif over.empty:
+        s.append(f"No scheduled user's true leakage exceeded R_Leakage = {r_leak:g} bit/s/Hz "
+                 f"in any slot: the largest was {leak.max():.4f} bit/s/Hz, a margin of "
+                 f"{r_leak - leak.max():.4f}.")
+    else:
+        s.append(f"The secrecy guarantee broke: in {len(over)} slots of "
+                 f"{over['run_id'].nunique()} runs a scheduled user's true leakage exceeded "
+                 f"R_Leakage = {r_leak:g} bit/s/Hz (largest {leak.max():.4f}).")
+    ratio = (slots["true_channel_err2"] / slots["sigma_h2"]).to_numpy(float)
+    ratio = ratio[np.isfinite(ratio)]
+    inside = slots["inside_bound"].dropna().astype(bool).to_numpy()
+    if ratio.size:
+        s.append(f"The true channel error lay outside the allocator's uncertainty ball in "
+                 f"{100 * (1 - inside.mean()):.1f} % of the slots; its largest squared norm "
+                 f"was {ratio.max():.2f} × sigma_h^2 (median {np.median(ratio):.3f}).")
+    return " ".join(s)
+
+
+def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
+    """Read the study folder, write the figures into ``figures``, return the page
+    (``page_dir``: the page folder as the command names it)."""
+    from .. import plots
+    from ..scenario import Scenario
+    runs_p, slots_p = study_dir / "runs.parquet", study_dir / "slots.parquet"
+    for p in (runs_p, slots_p, study_dir / "study.json"):
+        if not p.is_file():
+            raise InputError("not a finished study folder (no "
+                             f"{p.name}; run `isjc-cosim sweep` first)", source=str(study_dir))
+    runs, slots = pd.read_parquet(runs_p), pd.read_parquet(slots_p)
+    definition = json.loads((study_dir / "study.json").read_text(encoding="utf-8"))
+    name = definition.get("name", study_dir.name)
+    keys = [k.rsplit(".", 1)[-1] for k in definition.get("axes", {})]
+    keys = [k for k in keys if k in runs.columns] or ["flightplan"]
+    base = Scenario()
+    r_leak = float(definition.get("base", {}).get("system", {}).get("r_leakage",
+                                                                     base.system.r_leakage))
+    timing = {}
+    tp = study_dir / "timing.json"
+    if tp.is_file():
+        timing = json.loads(tp.read_text(encoding="utf-8"))
+    table = config_table(runs, slots, keys)
+    cost = mismatch_cost(runs, keys)
+    figs = []
+    study = _StudyFigures(definition.get("figures") or _figures_for(keys))
+    for p in plots.study_figures(study, runs, slots, figures):
+        if p.suffix == ".png":
+            figs.append(p.stem)
+    if len(cost):
+        plots.mismatch_figure(cost, figures)
+        figs.append("mismatch_cost")
+    blocks = [("h1", f"Study `{name}`: results"),
+              ("p", headline(runs, slots, cost, r_leak)),
+              ("h2", "How this page was made"),
+              ("code", f"isjc-cosim sweep {name} --out {study_dir} --workers "
+                       f"{_workers(timing)}\nisjc-cosim report {study_dir} --out {page_dir}"),
+              ("p", f"Software: {versions()}."),
+              ("p", _timing_text(runs, timing)),
+              ("h2", "Per configuration"),
+              ("p", "Means over runs (served, secure, outage, ANEES) or over slots (the "
+                    "rest); turn slots are those with true horizontal acceleration above "
+                    f"{plots.MANEUVER_ACCEL_MPS2:g} m/s^2. Units: users per slot, m, m/s, "
+                    "W, dB, bit/s/Hz."),
+              ("table", table, TABLE_FORMATS)]
+    if len(cost):
+        blocks += [("h2", f"Mismatch cost against `{REFERENCE_PLAN}`"),
+                   ("p", "Loss in securely served users per slot (straight minus plan), "
+                         "paired by the other grid values and the replicate; served loss "
+                         "the same for scheduled users; position RMSE ratio plan / straight."),
+                   ("table", cost, COST_FORMATS)]
+    blocks += [("h2", "Figures")]
+    captions = {"fig4": "The paper's Fig. 4: tracking MSE per slot and average scheduled "
+                        "users against MSE_max",
+                "maneuvers": "Per plan: tracking error, NEES and securely served users per slot",
+                "mismatch_cost": "Mismatch cost per plan with 95 % intervals over paired runs"}
+    blocks += [("figure", f, captions.get(f, f)) for f in figs]
+    return Page(blocks)
+
+
+@dataclass
+class _StudyFigures:
+    figures: list
+
+
+def _figures_for(keys: list[str]) -> list[str]:
+    return ["fig4"] if "mse_max" in keys else ["maneuvers"]
+
+
+def _workers(timing: dict) -> str:
+    sessions = timing.get("sessions") or [{}]
+    return str(sessions[-1].get("workers") or 2)
+
+
+def _timing_text(runs: pd.DataFrame, timing: dict) -> str:
+    per = runs["wall_s"].to_numpy(float)
+    text = (f"Run time: {len(runs)} runs, median {np.median(per):.1f} s per run, "
+            f"{per.sum():.0f} s in all (sum over runs).")
+    sessions = timing.get("sessions") or []
+    if sessions:
+        wall = sum(float(x.get("wall_s", 0.0)) for x in sessions)
+        workers = ", ".join(str(x.get("workers") or 1) for x in sessions)
+        text += (f" Sweep wall time {wall:.0f} s ({wall / 60:.1f} min) in "
+                 f"{len(sessions)} session(s), workers {workers}.")
+    return text
+
+
+def report_command(args) -> int:
+    """``isjc-cosim report STUDY_DIR --out PAGE_DIR``."""
+    study_dir = Path(args.study_dir)
+    if not study_dir.is_dir():
+        raise InputError("not a folder", source=str(study_dir))
+    out = args.out
+    with staging.staged_result(out, command="report") as stage:
+        page = build_page(study_dir, stage / "figures", page_dir=str(out))
+        (stage / "index.md").write_text(page.markdown(), encoding="utf-8")
+        (stage / "index.html").write_text(page.html(stage / "figures"), encoding="utf-8")
+    print(f"wrote {Path(out) / 'index.md'}, index.html, figures/", file=sys.stdout)
+    return 0

@@ -1,0 +1,168 @@
+"""A zero-forcing witness of (17): a cheap, exact *sufficient* test that a user set is feasible.
+
+The conic model of :mod:`.fast` decides a set; most of a run's sets are feasible, and for
+those any beamformers that satisfy C1-C4 prove it.  With fixed directions
+
+- ``u_k``: h_k projected off span{h_j (j in S, j != k), h_be_hat}, normalised (no
+  interference between the scheduled users, a null at the predicted E-UAV channel);
+- ``u_e(alpha)``: alpha h_be_hat / ||h_be_hat|| + (1 - alpha) P h_be_hat / ||P h_be_hat||,
+  normalised, with P the projector off the users' channels (AN towards the E-UAV, kept
+  partly or wholly off the users),
+
+every constraint of (16) is linear in the powers p_k = ||w_k||^2, p_e = ||w_e||^2
+(g_kj = |h_k^H u_j|^2, tightened by ``MODEL_MARGIN`` m exactly as the conic models):
+
+- C1: sum_k p_k + p_e <= p_max (1 - m);
+- C2: p_k g_kk >= Gamma (1 + m) (sum_{j != k} p_j g_kj + p_e g_ke + sigma_k^2);
+- C3: M_e p_k (|h_be_hat^H u_k| + sigma_h)^2
+  <= Gamma_e (1 - m) (M_e p_e (|h_be_hat^H u_e| - sigma_h)_+^2 + sigma_e^2), a conservative
+  form of the S-procedure constraint: over ||Delta|| <= sigma_h the leakage gain is at most
+  the first square and the AN gain at least the second;
+- C4: p_e |a^H u_e|^2 >= tau ||a||^2 p_max (:func:`.reduction.c4_sensing_fraction`).
+
+One LP per alpha (HiGHS, maximise the smallest normalised slack t <= 1).  Beamformers with
+t > 0 that pass :func:`.verify.verify_allocation` are a rank-one point of the tightened
+SDR, so the set is feasible: the verdict the conic model gives, without solving it.  A
+witness that fails says nothing; the caller solves the conic model.  The beamformers sent
+are then the witness's (zero-forcing, rank-one AN), not the SDR solution's
+(``allocation.witness = "none"`` keeps the SDR's).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .problem import FeasibilityResult, SlotProblem
+from .reduction import c4_sensing_fraction
+from .verify import MODEL_MARGIN, verify_allocation
+
+__all__ = ["zf_witness", "ALPHAS"]
+
+#: AN directions tried, in order: wholly off the users first, then half towards h_be_hat
+#: (measured on the 76 scheduled slots of the default recorded run: alpha = 0 gave a
+#: witness on 61, 0.25-0.75 on at most one more)
+ALPHAS = (0.0, 0.5)
+
+#: a direction shorter than this (relative) is numerically in the span it is projected off
+_RANK_TOL = 1e-9
+
+
+def _off(v: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """v projected off the column span of M (QR, M of full column rank or close)."""
+    if M.shape[1] == 0:
+        return v
+    Q, _ = np.linalg.qr(M)
+    return v - Q @ (Q.conj().T @ v)
+
+
+def zf_directions(problem: SlotProblem, users) -> np.ndarray | None:
+    """Unit u_k (rows, in ``users`` order) orthogonal to the other users' channels and
+    h_be_hat; None when a channel lies (numerically) in that span."""
+    H = problem.h_users[list(users)]
+    U = np.empty_like(H, dtype=complex)
+    for i in range(len(users)):
+        M = np.column_stack([H[j] for j in range(len(users)) if j != i] + [problem.h_be_hat])
+        v = _off(H[i], M)
+        n = np.linalg.norm(v)
+        if n <= _RANK_TOL * np.linalg.norm(H[i]):
+            return None
+        U[i] = v / n
+    return U
+
+
+def an_direction(problem: SlotProblem, users, alpha: float) -> np.ndarray | None:
+    """u_e(alpha) of the module docstring; None when it is undefined."""
+    h = problem.h_be_hat
+    hn = np.linalg.norm(h)
+    z = _off(h, problem.h_users[list(users)].T)
+    zn = np.linalg.norm(z)
+    if zn <= _RANK_TOL * hn:
+        if alpha <= 0.0:
+            return None
+        z, zn = np.zeros_like(h), 1.0
+    u = alpha * h / hn + (1.0 - alpha) * z / zn
+    un = np.linalg.norm(u)
+    return None if un <= _RANK_TOL else u / un
+
+
+def power_lp(problem: SlotProblem, users, U: np.ndarray, u_e: np.ndarray, tau: float,
+             margin: float = MODEL_MARGIN) -> np.ndarray | None:
+    """Powers (p_1..p_m, p_e) [W] of the LP of the module docstring, or None when its
+    optimal smallest slack is not positive."""
+    from scipy.optimize import linprog
+
+    p = problem
+    m = U.shape[0]
+    H = p.h_users[list(users)]
+    h = p.h_be_hat
+    sh = float(np.sqrt(p.sigma_h2))
+    gam = p.gamma_min * (1.0 + margin)
+    gle = p.gamma_leak * (1.0 - margin)
+    G = np.abs(np.conj(H) @ U.T) ** 2                     # G[k, j] = |h_k^H u_j|^2
+    ge = np.abs(np.conj(H) @ u_e) ** 2
+    # x = [p_1..p_m, p_e, t]; each row: (normalised constraint) + t <= bound
+    n = m + 2
+    rows = np.zeros((2 * m + 2, n))
+    b = np.zeros(2 * m + 2)
+    rows[0, :m + 1] = 1.0 / p.p_max                       # C1
+    rows[0, -1] = 1.0
+    b[0] = 1.0 - margin
+    s2 = gam * p.sigma_k2                                 # C2, over Gamma sigma_k^2
+    rows[1:m + 1, :m] = gam * G / s2
+    rows[1:m + 1, :m][np.diag_indices(m)] = -np.diag(G) / s2
+    rows[1:m + 1, m] = gam * ge / s2
+    rows[1:m + 1, -1] = 1.0
+    b[1:m + 1] = -1.0
+    se = gle * p.sigma_e2                                 # C3, over Gamma_e sigma_e^2
+    lk = (np.abs(np.conj(U) @ h) + sh) ** 2
+    le = max(float(abs(np.vdot(h, u_e))) - sh, 0.0) ** 2
+    rows[m + 1:2 * m + 1, :m][np.diag_indices(m)] = p.m_e * lk / se
+    rows[m + 1:2 * m + 1, m] = -gle * p.m_e * le / se
+    rows[m + 1:2 * m + 1, -1] = 1.0
+    b[m + 1:2 * m + 1] = 1.0
+    if tau > 0.0:                                         # C4, over tau ||a||^2 p_max
+        a = p.a_sense
+        c4 = float(abs(np.vdot(a, u_e)) ** 2 / (np.vdot(a, a).real * p.p_max))
+        rows[-1, m] = -c4 / tau
+        rows[-1, -1] = 1.0
+        b[-1] = -1.0
+    else:
+        rows, b = rows[:-1], b[:-1]
+    c = np.zeros(n)
+    c[-1] = -1.0
+    res = linprog(c, A_ub=rows, b_ub=b, bounds=[(0.0, None)] * (m + 1) + [(None, 1.0)],
+                  method="highs")
+    if res.status != 0 or not res.x[-1] > 0.0:
+        return None
+    return np.maximum(res.x[:m + 1], 0.0)
+
+
+def zf_witness(problem: SlotProblem, users, *, alphas=ALPHAS,
+               margin: float = MODEL_MARGIN) -> FeasibilityResult | None:
+    """A verified feasible :class:`FeasibilityResult` (``status="Witness"``, beamformers
+    set, no conic solve) for ``users``, or None when no direction of ``alphas`` gives one."""
+    users = tuple(int(k) for k in users)
+    if not users:
+        return None
+    tau = c4_sensing_fraction(problem, margin)
+    if not np.isfinite(tau) or tau > 1.0:
+        return None
+    U = zf_directions(problem, users)
+    if U is None:
+        return None
+    for alpha in alphas:
+        u_e = an_direction(problem, users, alpha)
+        if u_e is None:
+            continue
+        pw = power_lp(problem, users, U, u_e, tau, margin)
+        if pw is None:
+            continue
+        w = np.sqrt(pw[:-1])[:, None] * U
+        w_e = np.sqrt(pw[-1]) * u_e
+        rep = verify_allocation(problem, users, w, w_e)
+        if rep.ok:
+            return FeasibilityResult(users=users, feasible=True, w_users=w, w_e=w_e,
+                                     rank_one=True, eig_ratio=0.0, status="Witness",
+                                     n_solves=0, info={"stage": "witness", "alpha": alpha,
+                                                       "report": rep})
+    return None

@@ -1,0 +1,137 @@
+"""``isjc-cosim report``: every number of a results page equals the value computed from the
+study's own tables, and the page regenerates byte for byte.
+
+The tiny study: two plans (``straight`` and ``s_turns``) x 2 seeds, 8 slots each.  The
+expected values are computed here directly from ``runs.parquet`` / ``slots.parquet`` with
+plain pandas, not with the report's functions.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from isjc_cosim.cli import main
+
+TINY = """
+[study]
+name = "tiny_report"
+seed = 5
+seeds = 2
+figures = ["maneuvers"]
+[base]
+"system.n_slots" = 8
+[grid]
+"eve.flightplan" = ["straight", "s_turns"]
+"""
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory):
+    root = tmp_path_factory.mktemp("report")
+    (root / "tiny.toml").write_text(TINY, encoding="utf-8")
+    study = root / "study"
+    assert main(["sweep", str(root / "tiny.toml"), "--out", str(study), "--no-progress"]) == 0
+    assert main(["report", str(study), "--out", str(root / "page")]) == 0
+    return root, study, root / "page"
+
+
+def _tables(md: str) -> list[pd.DataFrame]:
+    """The Markdown tables of the page, as strings."""
+    out, rows = [], []
+    for line in md.splitlines() + [""]:
+        if line.startswith("|"):
+            rows.append([c.strip() for c in line.strip("|").split("|")])
+        elif rows:
+            out.append(pd.DataFrame(rows[2:], columns=rows[0]))
+            rows = []
+    return out
+
+
+def _fmt(x: float, digits: int) -> str:
+    return "–" if not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _turn_mask(g: pd.DataFrame) -> np.ndarray:
+    v = g[["true_vx", "true_vy"]].to_numpy(float)
+    t = g["t_s"].to_numpy(float)
+    a = np.hypot(*np.diff(v, axis=0).T) / np.diff(t)
+    return np.r_[a[:1], a] > 2.0
+
+
+def test_every_table_number_comes_from_the_study_tables(page):
+    _, study, pdir = page
+    runs = pd.read_parquet(study / "runs.parquet")
+    slots = pd.read_parquet(study / "slots.parquet")
+    config, cost = _tables((pdir / "index.md").read_text(encoding="utf-8"))
+    assert list(config["flightplan"]) == ["s_turns", "straight"]
+    for _, row in config.iterrows():
+        r = runs[runs["flightplan"] == row["flightplan"]]
+        s = slots[slots["flightplan"] == row["flightplan"]]
+        assert int(row["runs"]) == len(r) == 2
+        assert row["served"] == _fmt(r["avg_scheduled"].mean(), 3)
+        assert row["secure"] == _fmt(r["avg_secure_true"].mean(), 3)
+        assert row["outage"] == _fmt(r["secrecy_outage_rate"].dropna().mean()
+                                     if r["secrecy_outage_rate"].notna().any() else math.nan, 4)
+        assert row["ANEES"] == _fmt(r["anees"].mean(), 2)
+        pos, vel, turn = [], [], []
+        for _, g in s.groupby("run_id"):
+            g = g.sort_values("slot")
+            pos.append(((g[["est_x", "est_y", "est_z"]].to_numpy()
+                         - g[["true_x", "true_y", "true_z"]].to_numpy()) ** 2).sum(1))
+            vel.append(((g[["est_vx", "est_vy", "est_vz"]].to_numpy()
+                         - g[["true_vx", "true_vy", "true_vz"]].to_numpy()) ** 2).sum(1))
+            turn.append(_turn_mask(g))
+        pos, vel, turn = map(np.concatenate, (pos, vel, turn))
+        for name, e in (("pos", pos), ("vel", vel)):
+            for part, m in (("turn", turn), ("straight", ~turn)):
+                want = math.sqrt(e[m].mean()) if m.any() else math.nan
+                assert row[f"{name} RMSE {part}"] == _fmt(want, 2)
+        inside = s["inside_bound"].dropna().astype(bool)
+        assert row["outside ball"] == _fmt(1.0 - inside.mean(), 3)
+        assert row["AN power"] == _fmt(s["p_an_w"].mean(), 3)
+        assert row["sensing SNR"] == _fmt(s["sensing_snr_db"].mean(), 1)
+        leak = s["max_true_leakage"].dropna()
+        assert row["max leakage"] == _fmt(leak.max() if len(leak) else math.nan, 4)
+    # the mismatch cost: straight minus s_turns, paired by replicate, 95 % t interval
+    ref = runs[runs["flightplan"] == "straight"].set_index("replicate")
+    alt = runs[runs["flightplan"] == "s_turns"].set_index("replicate")
+    d = (ref["avg_secure_true"] - alt["avg_secure_true"]).to_numpy()
+    from scipy import stats
+    half = stats.t.ppf(0.975, len(d) - 1) * d.std(ddof=1) / math.sqrt(len(d))
+    row = cost.iloc[0]
+    assert row["flightplan"] == "s_turns" and int(row["pairs"]) == 2
+    assert row["secure loss"] == _fmt(d.mean(), 3)
+    assert row["95 % half-width"] == _fmt(half, 3)
+    assert row["served loss"] == _fmt((ref["avg_scheduled"] - alt["avg_scheduled"]).mean(), 3)
+
+
+def test_the_page_regenerates_byte_for_byte_and_stands_alone(page):
+    root, study, pdir = page
+    again = root / "again"
+    assert main(["report", str(study), "--out", str(again)]) == 0
+    for rel in ("figures/maneuvers.png", "figures/maneuvers.svg",
+                "figures/mismatch_cost.png", "figures/mismatch_cost.svg"):
+        assert (pdir / rel).read_bytes() == (again / rel).read_bytes(), rel
+
+    def strip(text: str) -> str:       # the lines that carry times or the page's own name
+        return "\n".join(l for l in text.splitlines()
+                         if not l.startswith(("Run time", "isjc-cosim report", "<p>Run time"))
+                         and "isjc-cosim report" not in l)
+    for name in ("index.md", "index.html"):
+        assert strip((pdir / name).read_text("utf-8")) == strip((again / name).read_text("utf-8"))
+    html = (pdir / "index.html").read_text("utf-8")
+    assert html.count("data:image/png;base64,") == 2 and "src=\"figures/" not in html
+
+
+def test_report_refuses_a_folder_that_is_not_a_study(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("mine", encoding="utf-8")
+    assert main(["report", str(tmp_path), "--out", str(tmp_path / "page")]) == 2
+    err = capsys.readouterr().err
+    assert "not a finished study folder" in err and err.count("\n") == 1
+    assert (tmp_path / "notes.txt").read_text(encoding="utf-8") == "mine"
+    assert not (tmp_path / "page").exists()
