@@ -106,3 +106,23 @@ def test_allocation_witness_key_switches_it_off(problems):
     assert a.n_solves >= 1
     with pytest.raises(InputError, match="allocation.witness"):
         with_overrides(Scenario(), {"allocation.witness": ("maybe", None)})
+
+
+def test_cutting_plane_witnesses_are_feasible_points_too(problems, monkeypatch):
+    """With the conservative C3 rows skipped, the cutting-plane rounds alone find
+    witnesses; each passes the numpy check and the SDR calls its set feasible."""
+    lp = wit.power_lp
+
+    def cuts_only(problem, users, U, u_e, tau, margin=wit.MODEL_MARGIN, cuts=None):
+        return None if cuts is None else lp(problem, users, U, u_e, tau, margin, cuts)
+    monkeypatch.setattr(wit, "power_lp", cuts_only)
+    rounds = []
+    for p in problems:
+        for users in _sets(p):
+            w = wit.zf_witness(p, users)
+            if w is None:
+                continue
+            rounds.append(w.info["cut_rounds"])
+            assert verify_allocation(p, users, w.w_users, w.w_e).ok
+            assert solve_feasibility_fast(p, users, witness=False).feasible, users
+    assert len(rounds) >= 3 and min(rounds) >= 1

@@ -376,3 +376,52 @@ def feasibility_dual_bound(cd: ConicData, z: np.ndarray, problem: SlotProblem, *
     if not np.isfinite(nz) or nz == 0.0:
         return -np.inf
     return _dual_bound(cd, z / nz, problem, solver)[2]
+
+
+# --------------------------------------------------------------------------- C3 cuts
+
+def c3_cut_points(cd: ConicData, x: np.ndarray, *, rel_tol: float = 1e-9) -> list:
+    """Ball points where the solution ``x`` of a (relaxed) model breaks C3: for each user
+    position a, the maximiser z of z^H B_a z over ||z - e_0|| <= rho (B_a = X_a - Gamma_e
+    X_e, the unit-ball form of the S-procedure constraint; exact trust-region solve), kept
+    when z^H B_a z > c3 (1 + rel_tol).  Returns [(a, z), ...]; z is pulled just inside the
+    ball, so each row of :func:`with_c3_cuts` is implied by C3 (a valid relaxation)."""
+    from .verify import _trs_max
+    m, r, field = cd.m, cd.r, cd.field
+    npar = _sym_basis(r, field).shape[0]
+    X = matrix_from_params(x[:(m + 1) * npar].reshape(m + 1, npar), r, field)
+    if field == "real":
+        X = X.real
+    rho, c3, ge = cd.scale["rho"], cd.scale["c3"], cd.scale["gamma_e"]
+    e0 = np.zeros(r, X.dtype)
+    e0[0] = 1.0
+    out = []
+    for a in range(m):
+        val, z = _trs_max(X[a] - ge * X[m], e0, rho)
+        if val > c3 * (1.0 + rel_tol):
+            d = z - e0
+            nd = float(np.linalg.norm(d))
+            if nd > rho:
+                z = e0 + d * (rho / nd)
+            z = e0 + (z - e0) * (1.0 - 1e-12)
+            out.append((a, z.real if field == "real" else z))
+    return out
+
+
+def with_c3_cuts(cd: ConicData, cuts: list) -> ConicData:
+    """``cd`` with one linear row z^H (X_a - Gamma_e X_e) z <= c3 per cut (a, z) added to
+    its linear block (C3 at the ball point e_0 + rho u: a relaxation of the LMI)."""
+    if not cuts:
+        return cd
+    import dataclasses
+    npar = _sym_basis(cd.r, cd.field).shape[0]
+    ie, ge = cd.m * npar, cd.scale["gamma_e"]
+    rows = np.zeros((len(cuts), cd.A.shape[1]))
+    for i, (a, z) in enumerate(cuts):
+        cv = _coeffs(np.outer(z, np.conj(z)), cd.field)
+        rows[i, a * npar:(a + 1) * npar] = cv
+        rows[i, ie:ie + npar] = -ge * cv
+    A = cd.A.tocsr()
+    A2 = sp.vstack([A[:cd.n_lin], _sparse(rows), A[cd.n_lin:]]).tocsc()
+    b2 = np.r_[cd.b[:cd.n_lin], np.full(len(cuts), cd.scale["c3"]), cd.b[cd.n_lin:]]
+    return dataclasses.replace(cd, A=A2, b=b2, n_lin=cd.n_lin + len(cuts))

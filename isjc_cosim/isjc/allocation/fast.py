@@ -38,7 +38,8 @@ much smaller conic programme fed directly to Clarabel (or SCS):
    triangle by columns; SCS: lower triangle by columns; off-diagonals times sqrt 2).
 7. **Witness, screen, then feasibility, then margin** (:func:`solve_feasibility_fast`,
    default): a zero-forcing witness (:mod:`.witness`, one LP in the powers and a numpy
-   check) proves most feasible sets feasible without a conic solve; the nominal relaxation (C3 at h_be_hat only: linear rows in place of the LMIs) proves
+   check) proves most feasible sets feasible without a conic solve; the nominal relaxation,
+   tightened by cutting planes on C3 and giving witness directions on the way, (C3 at h_be_hat only: linear rows in place of the LMIs) proves
    most infeasible sets infeasible in a fraction of the time; the robust problem is then
    solved as a pure feasibility problem, fewer iterations than the margin form, with
    "infeasible" accepted only with a checked Farkas certificate
@@ -56,8 +57,8 @@ import time
 import numpy as np
 
 from ...errors import InputError
-from .conic import (ConicData, _sym_basis, build_conic, feasibility_dual_bound,
-                    margin_dual_bound, matrix_from_params)
+from .conic import (ConicData, _sym_basis, build_conic, c3_cut_points, feasibility_dual_bound,
+                    margin_dual_bound, matrix_from_params, with_c3_cuts)
 from .problem import FeasibilityResult, SlotProblem
 from .reduction import c4_sensing_fraction
 from .solvers import (FEASIBILITY_MAX_ITER, FeasibilityStop, SolveOutcome, run_clarabel,
@@ -119,11 +120,12 @@ class _Pipeline:
     """One call of :func:`solve_feasibility_fast`: its options, clock and ``info`` record."""
 
     def __init__(self, problem: SlotProblem, users, *, solver, settings, field, margin_tol,
-                 early_stop, deadline):
+                 early_stop, deadline, witness=False):
         self.t0 = time.perf_counter()
         self.problem, self.users = problem, tuple(int(k) for k in users)
         self.solver, self.settings, self.field = solver, settings, field
         self.margin_tol, self.early_stop, self.deadline = margin_tol, early_stop, deadline
+        self.witness = witness
         self.tau = c4_sensing_fraction(problem, MODEL_MARGIN)
         self.info = {"tau": self.tau, "solver": solver, "iterations": 0, "n_solves": 0}
         self.t1 = self.t0
@@ -160,19 +162,58 @@ def _precheck(run: _Pipeline, precheck: bool) -> FeasibilityResult | None:
     return None
 
 
-def _screen(run: _Pipeline) -> FeasibilityResult | None:
-    """Step 2: the nominal relaxation (C3 at h_be_hat only); a result when it proves the
-    set infeasible (or the deadline cuts it)."""
+#: cutting-plane rounds of the screen after the nominal relaxation (measured on the 16
+#: infeasible sets of the default recorded run that the nominal screen missed: all were
+#: proven infeasible after 1-4 rounds of 0.08-0.18 s, against 1.1-1.6 s for the robust solve)
+SCREEN_CUT_ROUNDS = 4
+
+
+def _screen(run: _Pipeline, rounds: int = SCREEN_CUT_ROUNDS) -> FeasibilityResult | None:
+    """Step 2: the nominal relaxation (C3 at h_be_hat only), then up to ``rounds``
+    cutting-plane rounds (C3 added as linear rows at the ball points where the last
+    solution breaks it, :func:`.conic.c3_cut_points`): every round is a relaxation, so
+    a round that is infeasible proves the set infeasible.  A result when one does (or
+    the deadline cuts it); None when the rounds end feasible."""
     cdn = run.conic("margin", robust=np.zeros(len(run.users), bool))
-    out = _solve_margin(run.problem, cdn, run.solver, run.settings, run.margin_tol,
-                        run.early_stop, run.deadline)
-    run.count(out)
-    if out.verdict == "deadline":
-        return run.infeasible(out.status, "screen")
-    if out.verdict == "infeasible":
-        run.info["nominal_margin"] = None if out.x is None else float(out.x[cdn.margin_index])
-        return run.infeasible("nominal_" + out.status, "screen")
+    for rnd in range(rounds + 1):
+        out = _solve_margin(run.problem, cdn, run.solver, run.settings, run.margin_tol,
+                            run.early_stop, run.deadline)
+        run.count(out)
+        if out.verdict == "deadline":
+            return run.infeasible(out.status, "screen")
+        if out.verdict == "infeasible":
+            run.info["nominal_margin"] = (None if out.x is None
+                                          else float(out.x[cdn.margin_index]))
+            run.info["screen_rounds"] = rnd
+            return run.infeasible("nominal_" + out.status, "screen")
+        if out.verdict != "feasible" or out.x is None:
+            return None
+        if run.witness:
+            found = _relaxation_witness(run, cdn, out.x)
+            if found is not None:
+                run.info["screen_rounds"] = rnd
+                found.info.update(run.info, stage="screen_witness", iterations=run.info["iterations"])
+                found.n_solves = run.info["n_solves"]
+                found.solve_s = time.perf_counter() - run.t0
+                return found
+        if rnd == rounds:
+            return None
+        cuts = c3_cut_points(cdn, out.x)
+        if not cuts:
+            return None          # the relaxation's optimum keeps C3: the robust model decides
+        cdn = with_c3_cuts(cdn, cuts)
     return None
+
+
+def _relaxation_witness(run: _Pipeline, cd: ConicData, x: np.ndarray):
+    """A witness (:func:`.witness.direction_witness`) along the principal eigenvectors of
+    a relaxed solution's W_k and W_e: their directions with powers from the LP."""
+    from .witness import direction_witness
+    res = _result_from_x(run.problem, run.users, cd, x, "relaxed", run.t0, {"n_solves": 0})
+    U = np.array([np.linalg.eigh(W)[1][:, -1] for W in res.W_users])
+    u_e = np.linalg.eigh(res.W_e)[1][:, -1]
+    return direction_witness(run.problem, run.users, U, u_e, tau=None,
+                             stage="screen_witness")
 
 
 def _feasibility(run: _Pipeline) -> FeasibilityResult | None:
@@ -243,9 +284,13 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
        one LP in the powers -- a sufficient condition, so a found witness decides
        "feasible" (``stage="witness"``, no conic solve) and a failed one decides nothing.
     2. ``screen``: the *nominal relaxation* -- C3 at h_be_hat only (``build_conic(robust=
-       all False)``, linear rows in place of the LMIs, 4-5x cheaper), :func:`_screen`.
-       It is a relaxation, so its infeasibility (t* < 0, or the weak-duality certificate)
-       proves the set infeasible; measured to catch most infeasible sets of the recorded run.
+       all False)``, linear rows in place of the LMIs, 4-5x cheaper), :func:`_screen`,
+       then up to :data:`SCREEN_CUT_ROUNDS` cutting-plane rounds (C3 as linear rows at
+       the ball points where the last solution breaks it).  Each round is a relaxation,
+       so its infeasibility (t* < 0, or the weak-duality certificate) proves the set
+       infeasible; after each feasible round the principal eigenvectors of its W's are
+       tried as witness directions (:func:`.witness.direction_witness`, stage
+       ``screen_witness``), which proves the set feasible.
     3. The robust problem as a pure feasibility problem (``objective="none"``),
        :func:`_feasibility`: 8-18 Clarabel iterations on feasible sets against 15-22 for
        the margin form, and its interior solution keeps slack in every constraint, so the
@@ -302,7 +347,8 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
     if objective not in OBJECTIVES:
         raise ValueError(f"unknown objective {objective!r}")
     run = _Pipeline(problem, users, solver=solver, settings=settings, field=field,
-                    margin_tol=margin_tol, early_stop=early_stop, deadline=deadline)
+                    margin_tol=margin_tol, early_stop=early_stop, deadline=deadline,
+                    witness=witness and objective is None)
     done = _precheck(run, precheck)
     if done is not None:
         return done

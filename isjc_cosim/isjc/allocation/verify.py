@@ -81,10 +81,11 @@ def _trs_max(B: np.ndarray, c: np.ndarray, rho: float) -> tuple[float, np.ndarra
     lo = max(mu_max, 0.0)
     w2 = np.abs(cy) ** 2 * mu ** 2
 
+    terms = [(float(a), float(m)) for a, m in zip(w2, mu) if a > 0]
+
     def phi(eta):
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = np.where(w2 > 0, w2 / (eta - mu) ** 2, 0.0)
-        return float(np.sum(r))
+        # plain floats: called ~10 times per root on <= 3 terms (worst_case_leakage_sinr)
+        return sum(a / (eta - m) ** 2 if eta != m else math.inf for a, m in terms)
 
     scale = max(abs(mu).max(), 1e-300)
     if rho <= 0:
@@ -129,11 +130,13 @@ def worst_case_leakage_sinr(problem: SlotProblem, w_k: np.ndarray, w_e: np.ndarr
     h0 = problem.h_be_hat if h_be_hat is None else h_be_hat
     s2 = problem.sigma_h2 if sigma_h2 is None else sigma_h2
     s = np.linalg.norm(h0)
-    u = h0 / s
     rho = math.sqrt(max(s2, 0.0)) / s
-    # unit-free: h = s z, ||z - u|| <= rho; SINR = |z^H wk|^2 / (|z^H we|^2 + 1)
-    wk = w_k * s * math.sqrt(problem.m_e / problem.sigma_e2)
-    we = w_e * s * math.sqrt(problem.m_e / problem.sigma_e2)
+    # unit-free: h = s z, ||z - u|| <= rho; SINR = |z^H wk|^2 / (|z^H we|^2 + 1).  Only the
+    # part of z in span{u, w_k, w_e} changes the ratio, and a step outside it spends radius
+    # for nothing, so the maximiser lies in u + that span: solved in its (<= 3-dim) basis V.
+    f = s * math.sqrt(problem.m_e / problem.sigma_e2)
+    V = _span(h0 / s, w_k, w_e)
+    u, wk, we = V.conj().T @ (h0 / s), V.conj().T @ (w_k * f), V.conj().T @ (w_e * f)
     Pk = np.outer(wk, wk.conj())
     Pe = np.outer(we, we.conj())
 
@@ -152,8 +155,14 @@ def worst_case_leakage_sinr(problem: SlotProblem, w_k: np.ndarray, w_e: np.ndarr
         if g_new <= g:
             break
         z, g = z_new, g_new
-    h = s * z
+    h = s * (V @ z)
     return leakage_sinr(problem, h, w_k, w_e), h
+
+
+def _span(*vecs: np.ndarray) -> np.ndarray:
+    """Orthonormal basis (columns) of span{vecs}, numerically rank-revealing (SVD)."""
+    U, sv, _ = np.linalg.svd(np.column_stack(vecs), full_matrices=False)
+    return U[:, sv > 1e-12 * sv[0]] if sv[0] > 0 else U[:, :1]
 
 
 def c3_excess(problem: SlotProblem, w_k: np.ndarray, w_e: np.ndarray) -> float:

@@ -20,9 +20,15 @@ every constraint of (16) is linear in the powers p_k = ||w_k||^2, p_e = ||w_e||^
   the first square and the AN gain at least the second;
 - C4: p_e |a^H u_e|^2 >= tau ||a||^2 p_max (:func:`.reduction.c4_sensing_fraction`).
 
-One LP per alpha (HiGHS, maximise the smallest normalised slack t <= 1).  Beamformers with
-t > 0 that pass :func:`.verify.verify_allocation` are a rank-one point of the tightened
-SDR, so the set is feasible: the verdict the conic model gives, without solving it.  A
+One LP per alpha (HiGHS, maximise the smallest normalised slack t <= 1).  When its
+beamformers fail the exact check, C3 is refined by cutting planes: for fixed directions the
+exact C3 is max over the ball of M_e p_k |h^H u_k|^2 - Gamma_e M_e p_e |h^H u_e|^2, a
+maximum of functions linear in the powers, so each ball point h gives a valid linear row;
+the rows start at h_be_hat + sigma_h u_k and gain, each round, the worst-case h of every
+user whose C3 failed (:func:`.verify.worst_case_leakage_sinr`), for at most
+:data:`CUT_ROUNDS` rounds.  Beamformers that pass :func:`.verify.verify_allocation` are a
+rank-one point of the tightened SDR, so the set is feasible: the verdict the conic model
+gives, without solving it.  A
 witness that fails says nothing; the caller solves the conic model.  The beamformers sent
 are then the witness's (zero-forcing, rank-one AN), not the SDR solution's
 (``allocation.witness = "none"`` keeps the SDR's).
@@ -36,12 +42,17 @@ from .problem import FeasibilityResult, SlotProblem
 from .reduction import c4_sensing_fraction
 from .verify import MODEL_MARGIN, verify_allocation
 
-__all__ = ["zf_witness", "ALPHAS"]
+__all__ = ["zf_witness", "direction_witness", "ALPHAS"]
 
 #: AN directions tried, in order: wholly off the users first, then half towards h_be_hat
 #: (measured on the 76 scheduled slots of the default recorded run: alpha = 0 gave a
 #: witness on 61, 0.25-0.75 on at most one more)
 ALPHAS = (0.0, 0.5)
+
+#: cutting-plane rounds on C3 after the conservative LP fails the check (measured on the
+#: 15 scheduled slots of the default recorded run that the conservative LP missed: 8 got a
+#: witness after 2 rounds, the others' LP turned infeasible)
+CUT_ROUNDS = 4
 
 #: a direction shorter than this (relative) is numerically in the span it is projected off
 _RANK_TOL = 1e-9
@@ -86,9 +97,10 @@ def an_direction(problem: SlotProblem, users, alpha: float) -> np.ndarray | None
 
 
 def power_lp(problem: SlotProblem, users, U: np.ndarray, u_e: np.ndarray, tau: float,
-             margin: float = MODEL_MARGIN) -> np.ndarray | None:
+             margin: float = MODEL_MARGIN, cuts: dict | None = None) -> np.ndarray | None:
     """Powers (p_1..p_m, p_e) [W] of the LP of the module docstring, or None when its
-    optimal smallest slack is not positive."""
+    optimal smallest slack is not positive.  ``cuts`` ({user position: [h, ...]}): C3 as
+    one row per ball point h instead of the conservative row."""
     from scipy.optimize import linprog
 
     p = problem
@@ -128,6 +140,18 @@ def power_lp(problem: SlotProblem, users, U: np.ndarray, u_e: np.ndarray, tau: f
         b[-1] = -1.0
     else:
         rows, b = rows[:-1], b[:-1]
+    if cuts is not None:                                  # C3 at given ball points
+        extra = []
+        for k, points in cuts.items():
+            for hc in points:
+                r = np.zeros(n)
+                r[k] = p.m_e * abs(np.vdot(hc, U[k])) ** 2 / se
+                r[m] = -gle * p.m_e * abs(np.vdot(hc, u_e)) ** 2 / se
+                r[-1] = 1.0
+                extra.append(r)
+        keep = np.r_[np.arange(m + 1), np.arange(2 * m + 1, len(b))]
+        rows = np.vstack([rows[keep], extra])
+        b = np.r_[b[keep], np.ones(len(extra))]
     c = np.zeros(n)
     c[-1] = -1.0
     res = linprog(c, A_ub=rows, b_ub=b, bounds=[(0.0, None)] * (m + 1) + [(None, 1.0)],
@@ -154,15 +178,46 @@ def zf_witness(problem: SlotProblem, users, *, alphas=ALPHAS,
         u_e = an_direction(problem, users, alpha)
         if u_e is None:
             continue
-        pw = power_lp(problem, users, U, u_e, tau, margin)
+        found = direction_witness(problem, users, U, u_e, tau=tau, margin=margin)
+        if found is not None:
+            found.info["alpha"] = alpha
+            return found
+    return None
+
+
+def direction_witness(problem: SlotProblem, users, U: np.ndarray, u_e: np.ndarray, *,
+                      tau: float | None = None, margin: float = MODEL_MARGIN,
+                      stage: str = "witness") -> FeasibilityResult | None:
+    """The LP of the module docstring for given unit directions (rows of ``U`` for the
+    users, ``u_e`` for the AN): the conservative C3 rows, then up to :data:`CUT_ROUNDS`
+    cutting-plane rounds; a verified :class:`FeasibilityResult` or None."""
+    users = tuple(int(k) for k in users)
+    if tau is None:
+        tau = c4_sensing_fraction(problem, margin)
+    if not np.isfinite(tau) or tau > 1.0:
+        return None
+    sh = float(np.sqrt(problem.sigma_h2))
+    cuts = None
+    for rnd in range(CUT_ROUNDS + 1):
+        pw = power_lp(problem, users, U, u_e, tau, margin, cuts)
         if pw is None:
-            continue
+            if cuts is None:                # the conservative rows fail: try the cuts
+                cuts = {k: [problem.h_be_hat + sh * U[k]] for k in range(len(users))}
+                continue
+            return None
         w = np.sqrt(pw[:-1])[:, None] * U
         w_e = np.sqrt(pw[-1]) * u_e
         rep = verify_allocation(problem, users, w, w_e)
         if rep.ok:
             return FeasibilityResult(users=users, feasible=True, w_users=w, w_e=w_e,
                                      rank_one=True, eig_ratio=0.0, status="Witness",
-                                     n_solves=0, info={"stage": "witness", "alpha": alpha,
+                                     n_solves=0, info={"stage": stage, "cut_rounds": rnd,
                                                        "report": rep})
+        bad = [k for k in range(len(users)) if rep.c3[k] > -rep.tol]
+        if not bad or rep.c1 > 0 or np.max(rep.c2) > 0 or rep.c4 > 0:
+            return None                     # not a C3 failure: cuts cannot help
+        if cuts is None:
+            cuts = {k: [problem.h_be_hat + sh * U[k]] for k in range(len(users))}
+        for k in bad:
+            cuts[k].append(rep.worst_h[k])
     return None
