@@ -6,8 +6,8 @@ allocator with warm start and deadline budget) runs on the shipped ``paper_inter
 recording (read with ``isjc_cosim.mavlink.read_truth``) and every SlotProblem it hands to the
 allocator is captured (``simulate(allocator=)``: a wrapper around the built-in
 ``SlotAllocator``).  That run is the whole-run real-time check (wall time vs the
-trajectory's duration, and its ``deadline_misses``).  The slots that need an SDP
-(``--slots`` of them, spread over the run) are the benchmark's problems.  Only when the
+trajectory's duration, and its ``deadline_misses``).  The slots that need an SDP or get a
+witness (``--slots`` of them, spread over the run) are the benchmark's problems.  Only when the
 tlog cannot be read or yields too few such slots does it fall back, with a printed note,
 to ``isjc_cosim.synthetic.slot_problems.make_slot_problems`` (fixed seed).  Then
 
@@ -28,7 +28,8 @@ to ``isjc_cosim.synthetic.slot_problems.make_slot_problems`` (fixed seed).  Then
    the reference on 20 of them (about 30-50 minutes: 64-234 s per reference solve);
 3. measures the solver levers (real vs complex span model, objective forms, precheck)
    on ``--lever-cases`` boundary problems (fast path only);
-4. checks every fast SDR solution in numpy (``verify.sdr_residuals``, full-space C3).
+4. checks every fast SDR solution in numpy (``verify.sdr_residuals``, full-space C3), and
+   every witness's beamformers (``verify.verify_allocation``).
 
 Ends with one line ``median_slot_s=... p95_slot_s=... speedup=... agreement=...
 max_residual=...``.  Run from the repository root: ``python3 -m benchmarks.allocator
@@ -70,8 +71,8 @@ class CapturingAllocator:
 def recorded_problems(tlog: str, n: int, seed: int | None):
     """Run the slot loop on ``tlog`` and capture its SlotProblems (module docstring).
 
-    Returns (problems, hints, allocator): ``n`` problems that need an SDP, evenly spread
-    over the run, for each the previous slot's scheduled count (the warm-start hint),
+    Returns (problems, hints, allocator): ``n`` problems that need an SDP or a witness,
+    evenly spread over the run, for each the previous slot's scheduled count (the warm-start hint),
     and the run's allocator settings.
     """
     from isjc_cosim import cosim
@@ -94,7 +95,8 @@ def recorded_problems(tlog: str, n: int, seed: int | None):
           f"{summary['deadline_misses']} (lockstep budget {cap.inner.new_deadline().work:.1f} "
           f"work units = {cap.inner.deadline_s:.2f} s / {cap.inner.lockstep_iter_s:g} s)")
     prev = [None] + [a.n_scheduled for _, a, _ in captured[:-1]]
-    idx = [i for i, (_, a, _) in enumerate(captured) if a.n_solves > 0]
+    # the slots where the allocator had work: a conic solve or a verified witness
+    idx = [i for i, (_, a, _) in enumerate(captured) if a.n_solves > 0 or a.n_scheduled > 0]
     if len(idx) > n:
         idx = [idx[int(round(j))] for j in np.linspace(0, len(idx) - 1, n)]
     return [captured[i][0] for i in idx], [prev[i] for i in idx], cap.inner
@@ -144,7 +146,8 @@ def main(argv=None) -> int:
         except Exception as exc:  # noqa: BLE001 -- any failure: fall back, said loudly
             print(f"# NOTE: recorded trajectory unavailable ({type(exc).__name__}: {exc})")
         if probs is not None and len(probs) < args.slots:
-            print(f"# NOTE: only {len(probs)} slots of {args.tlog} need an SDP (< {args.slots})")
+            print(f"# NOTE: only {len(probs)} slots of {args.tlog} need an SDP or a witness "
+                  f"(< {args.slots})")
             probs = None
     if probs is None:
         args.seed = 7 if args.seed is None else args.seed
@@ -172,6 +175,10 @@ def main(argv=None) -> int:
         "production": ({}, True, budget),
         "plain": ({}, False, None),
         "warm_screen": ({"screen_start": True}, True, None),
+        # the same warm search with every set decided by the SDR (no zero-forcing or
+        # relaxation witness): allocation.witness = "none"
+        "sdr_only": ({"feasibility": partial(fast.solve_feasibility_fast, witness=False)},
+                     True, None),
     }
     if args.full:                      # the older alternatives, measured before
         searches["bisect"] = ({"search": "bisect"}, False, None)
@@ -183,7 +190,8 @@ def main(argv=None) -> int:
     resid_bf = []
     prod_status = []
     print("\n (production = SlotAllocator: warm start at the previous slot's count, no screen "
-          "on its first set, lockstep deadline budget; plain = linear search from all users "
+          "on its first set, lockstep deadline budget, witnesses on; sdr_only = the same "
+          "without witnesses; plain = linear search from all users "
           "(the previous production path); n = conic solves, w = work units (robust Clarabel "
           "iterations); margin_only = the margin form alone with older settings)")
     print(" slot  tau  n_prod w_prod t_prod[s] n_pln w_pln t_pln[s] t_wscr[s] "
@@ -262,7 +270,12 @@ def main(argv=None) -> int:
         t_cplx.append(t3 - t2)
         agree.append(rr.feasible == rf.feasible and not rr.solver_failed)
         ref_failed += int(rr.solver_failed)
-        res = sdr_residuals(p, users, rf.W_users, rf.W_e)["max"] if rf.feasible else np.nan
+        if not rf.feasible:
+            res = np.nan
+        elif rf.W_users is not None:
+            res = sdr_residuals(p, users, rf.W_users, rf.W_e)["max"]
+        else:                      # a witness: its beamformers' numpy check (verify.py)
+            res = rf.info["report"].max_residual
         if rf.feasible:
             resid.append(res)
         print(f" {i:4d} {len(users):3d} {'F' if rr.feasible else '-':>4} {'F' if rf.feasible else '-':>5}"

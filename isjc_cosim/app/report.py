@@ -237,6 +237,46 @@ def versions() -> str:
     return ", ".join(out)
 
 
+def _scheme_sentence(runs: pd.DataFrame) -> str | None:
+    """ISJC against the separate baseline over MSE_max (the paper's Fig. 4 claim)."""
+    if not {"scheme", "mse_max"} <= set(runs.columns) or runs["scheme"].nunique() < 2:
+        return None
+    tab = runs.groupby(["mse_max", "scheme"])["avg_secure_true"].mean().unstack("scheme")
+    if not {"isjc", "separate"} <= set(tab.columns) or len(tab) < 2:
+        return None
+    more = int((tab["isjc"] > tab["separate"]).sum())
+    best = float(tab["isjc"].idxmax())
+    lo, hi = tab.index.min(), tab.index.max()
+    return (f"The proposed scheme securely serves more users per slot than the separate-"
+            f"sensing baseline at {more} of {len(tab)} MSE_max values (from "
+            f"{tab.loc[lo, 'isjc']:.2f} against {tab.loc[lo, 'separate']:.2f} at MSE_max = "
+            f"{lo:g} to {tab.loc[hi, 'isjc']:.2f} against {tab.loc[hi, 'separate']:.2f} at "
+            f"{hi:g}); its curve is highest at MSE_max = {best:g}.")
+
+
+def _leak_sentence(slots: pd.DataFrame, r_leak: float) -> str:
+    """Whether any scheduled user's true leakage exceeded R_Leakage, per scheme."""
+    parts, broke = [], False
+    groups = slots.groupby("scheme") if "scheme" in slots else [("all", slots)]
+    for name, g in groups:
+        leak = g["max_true_leakage"].to_numpy(float)
+        ok = np.isfinite(leak)
+        if not ok.any():
+            parts.append(f"`{name}` scheduled nobody")
+            continue
+        over = g[ok & (leak > r_leak)]
+        if over.empty:
+            parts.append(f"`{name}`: never (largest {leak[ok].max():.4f}, a margin of "
+                         f"{r_leak - leak[ok].max():.4f})")
+        else:
+            broke = True
+            parts.append(f"`{name}`: in {len(over)} slots of {over['run_id'].nunique()} runs "
+                         f"(largest {leak[ok].max():.4f})")
+    head = ("The secrecy guarantee broke: a" if broke else "The secrecy guarantee held: no")
+    return (f"{head} scheduled user's true leakage exceeded R_Leakage = {r_leak:g} bit/s/Hz"
+            f"{' in some slots' if broke else ''} -- " + "; ".join(parts) + ".")
+
+
 def headline(runs: pd.DataFrame, slots: pd.DataFrame, cost: pd.DataFrame, r_leak: float) -> str:
     """The page's three sentences, from the tables."""
     s = []
@@ -253,22 +293,9 @@ def headline(runs: pd.DataFrame, slots: pd.DataFrame, cost: pd.DataFrame, r_leak
                      f"({best['secure loss']:.3f} ± {best['95 % half-width']:.3f})")
         s.append(text + ".")
     else:
-        s.append(f"{len(runs)} runs; the study has no `{REFERENCE_PLAN}` reference plan, so "
-                 "no mismatch cost is computed.")
-    leak = slots["max_true_leakage"].to_numpy(float)
-    leak = leak[np.isfinite(leak)]
-    over = slots[np.isfinite(slots["max_true_leakage"].to_numpy(float))
-                 & (slots["max_true_leakage"].to_numpy(float) > r_leak)]
-    if leak.size == 0:
-        s.append("No user was scheduled, so no leakage was measured.")
-    elif over.empty:
-        s.append(f"No scheduled user's true leakage exceeded R_Leakage = {r_leak:g} bit/s/Hz "
-                 f"in any slot: the largest was {leak.max():.4f} bit/s/Hz, a margin of "
-                 f"{r_leak - leak.max():.4f}.")
-    else:
-        s.append(f"The secrecy guarantee broke: in {len(over)} slots of "
-                 f"{over['run_id'].nunique()} runs a scheduled user's true leakage exceeded "
-                 f"R_Leakage = {r_leak:g} bit/s/Hz (largest {leak.max():.4f}).")
+        s.append(_scheme_sentence(runs) or f"{len(runs)} runs; the study has no "
+                 f"`{REFERENCE_PLAN}` reference plan, so no mismatch cost is computed.")
+    s.append(_leak_sentence(slots, r_leak))
     ratio = (slots["true_channel_err2"] / slots["sigma_h2"]).to_numpy(float)
     ratio = ratio[np.isfinite(ratio)]
     inside = slots["inside_bound"].dropna().astype(bool).to_numpy()

@@ -31,7 +31,8 @@ def test_bad_run_input(tmp_path, args, needles):
 
 
 def test_real_sweep_pool_equals_dask(tmp_path):
-    """A real 2-run sweep (3 slots) on the local pool and on a Dask LocalCluster."""
+    """A real 2-run sweep (3 slots) on the local pool and on a local two-worker Dask
+    cluster (worker processes, as on separate machines): the same rows."""
     distributed = pytest.importorskip("dask.distributed")
     from isjc_cosim.app.sweep import run_sweep
     from isjc_cosim.study import study_from_dict
@@ -48,7 +49,7 @@ def test_real_sweep_pool_equals_dask(tmp_path):
     assert (tmp_path / "pool" / "figures" / "fig4.png").exists()
     assert len(list((tmp_path / "pool" / "flights").glob("*.tlog"))) == 1   # shared flight
     st = study_from_dict(data, source=str(study))
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
         runs, slots = run_sweep(st, tmp_path / "dask", dask_address=cluster.scheduler_address)
     timing = ["wall_s", "median_solve_s", "p95_solve_s"]
