@@ -254,8 +254,39 @@ def _scheme_sentence(runs: pd.DataFrame) -> str | None:
             f"{hi:g}); its curve is highest at MSE_max = {best:g}.")
 
 
-def _leak_sentence(slots: pd.DataFrame, r_leak: float) -> str:
-    """Whether any scheduled user's true leakage exceeded R_Leakage, per scheme."""
+def _ranges(slots: pd.DataFrame, iuav) -> pd.Series:
+    """Median true I-UAV to E-UAV distance per flight plan [m]."""
+    d = np.sqrt((slots["true_x"] - iuav[0]) ** 2 + (slots["true_y"] - iuav[1]) ** 2
+                + (slots["true_z"] - iuav[2]) ** 2)
+    return d.groupby(slots["flightplan"]).median()
+
+
+def _cost_sentence(cost: pd.DataFrame, slots: pd.DataFrame, iuav) -> str:
+    worst = cost.loc[cost["secure loss"].idxmax()]
+    best = cost.loc[cost["secure loss"].idxmin()]
+    if worst["secure loss"] < 0 and "flightplan" in slots:
+        rng = _ranges(slots, iuav)
+        others = rng.drop(REFERENCE_PLAN, errors="ignore")
+        return (f"No maneuver cost securely served users against `{REFERENCE_PLAN}`: every "
+                f"plan served more per slot (from {-worst['secure loss']:.2f} more on "
+                f"`{worst['flightplan']}` to {-best['secure loss']:.2f} on "
+                f"`{best['flightplan']}`), because `{REFERENCE_PLAN}` flies farther from the "
+                f"I-UAV (median range {rng.get(REFERENCE_PLAN, float('nan')):.0f} m against "
+                f"{others.min():.0f}-{others.max():.0f} m), so at this geometry the served "
+                f"users measure range, not model mismatch.")
+    text = (f"Against the constant-velocity reference `{REFERENCE_PLAN}`, "
+            f"`{worst['flightplan']}` costs the most: "
+            f"{worst['secure loss']:.3f} ± {worst['95 % half-width']:.3f} securely "
+            f"served users per slot (95 % interval over {int(worst['pairs'])} paired runs)")
+    if len(cost) > 1:
+        text += (f", and `{best['flightplan']}` the least "
+                 f"({best['secure loss']:.3f} ± {best['95 % half-width']:.3f})")
+    return text + "."
+
+
+def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float) -> str:
+    """Whether any scheduled user's true leakage exceeded R_Leakage, per scheme, with the
+    plan of the highest true secrecy outage rate."""
     parts, broke = [], False
     groups = slots.groupby("scheme") if "scheme" in slots else [("all", slots)]
     for name, g in groups:
@@ -268,41 +299,51 @@ def _leak_sentence(slots: pd.DataFrame, r_leak: float) -> str:
         if over.empty:
             parts.append(f"`{name}`: never (largest {leak[ok].max():.4f}, a margin of "
                          f"{r_leak - leak[ok].max():.4f})")
-        else:
-            broke = True
-            parts.append(f"`{name}`: in {len(over)} slots of {over['run_id'].nunique()} runs "
-                         f"(largest {leak[ok].max():.4f})")
+            continue
+        broke = True
+        text = (f"`{name}`: in {len(over)} slots of {over['run_id'].nunique()} runs "
+                f"(largest {leak[ok].max():.4g} bit/s/Hz")
+        r = runs[runs["scheme"] == name] if "scheme" in runs else runs
+        if "flightplan" in r and r["flightplan"].nunique() > 1:
+            out = r.groupby("flightplan")["secrecy_outage_rate"].mean()
+            text += (f"; true secrecy outage rate up to {out.max():.4f}, on "
+                     f"`{out.idxmax()}`")
+        parts.append(text + ")")
     head = ("The secrecy guarantee broke: a" if broke else "The secrecy guarantee held: no")
     return (f"{head} scheduled user's true leakage exceeded R_Leakage = {r_leak:g} bit/s/Hz"
             f"{' in some slots' if broke else ''} -- " + "; ".join(parts) + ".")
 
 
-def headline(runs: pd.DataFrame, slots: pd.DataFrame, cost: pd.DataFrame, r_leak: float) -> str:
+def _ball_sentence(slots: pd.DataFrame) -> str | None:
+    ratio = (slots["true_channel_err2"] / slots["sigma_h2"]).to_numpy(float)
+    ratio = ratio[np.isfinite(ratio)]
+    s = slots[slots["inside_bound"].notna()]
+    if not ratio.size or s.empty:
+        return None
+    outside = 1.0 - s["inside_bound"].astype(bool).mean()
+    text = (f"The true channel error lay outside the allocator's uncertainty ball in "
+            f"{100 * outside:.1f} % of the slots")
+    if "flightplan" in s and s["flightplan"].nunique() > 1:
+        per = 1.0 - s.groupby("flightplan")["inside_bound"].apply(lambda x: x.astype(bool).mean())
+        text += (f" (from {100 * per.min():.1f} % on `{per.idxmin()}` to "
+                 f"{100 * per.max():.1f} % on `{per.idxmax()}`)")
+    return (text + f"; its largest squared norm was {ratio.max():.2f} × sigma_h^2 (median "
+            f"{np.median(ratio):.3f}).")
+
+
+def headline(runs: pd.DataFrame, slots: pd.DataFrame, cost: pd.DataFrame, r_leak: float,
+             iuav=(0.0, 0.0, 100.0)) -> str:
     """The page's three sentences, from the tables."""
     s = []
     if len(cost):
-        worst = cost.loc[cost["secure loss"].idxmax()]
-        best = cost.loc[cost["secure loss"].idxmin()]
-        text = (f"Against the constant-velocity reference `{REFERENCE_PLAN}`, "
-                f"`{worst['flightplan']}` costs the most: "
-                f"{worst['secure loss']:.3f} ± {worst['95 % half-width']:.3f} securely "
-                f"served users per slot (95 % interval over {int(worst['pairs'])} paired "
-                f"runs; negative: more than on `{REFERENCE_PLAN}`)")
-        if len(cost) > 1:
-            text += (f", and `{best['flightplan']}` the least "
-                     f"({best['secure loss']:.3f} ± {best['95 % half-width']:.3f})")
-        s.append(text + ".")
+        s.append(_cost_sentence(cost, slots, iuav))
     else:
         s.append(_scheme_sentence(runs) or f"{len(runs)} runs; the study has no "
                  f"`{REFERENCE_PLAN}` reference plan, so no mismatch cost is computed.")
-    s.append(_leak_sentence(slots, r_leak))
-    ratio = (slots["true_channel_err2"] / slots["sigma_h2"]).to_numpy(float)
-    ratio = ratio[np.isfinite(ratio)]
-    inside = slots["inside_bound"].dropna().astype(bool).to_numpy()
-    if ratio.size:
-        s.append(f"The true channel error lay outside the allocator's uncertainty ball in "
-                 f"{100 * (1 - inside.mean()):.1f} % of the slots; its largest squared norm "
-                 f"was {ratio.max():.2f} × sigma_h^2 (median {np.median(ratio):.3f}).")
+    s.append(_leak_sentence(runs, slots, r_leak))
+    ball = _ball_sentence(slots)
+    if ball:
+        s.append(ball)
     return " ".join(s)
 
 
@@ -324,6 +365,8 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
     base = Scenario()
     r_leak = float(definition.get("base", {}).get("system", {}).get("r_leakage",
                                                                      base.system.r_leakage))
+    iuav = definition.get("base", {}).get("geometry", {}).get("iuav_enu",
+                                                              base.geometry.iuav_enu)
     timing = {}
     tp = study_dir / "timing.json"
     if tp.is_file():
@@ -339,7 +382,7 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
         plots.mismatch_figure(cost, figures)
         figs.append("mismatch_cost")
     blocks = [("h1", f"Study `{name}`: results"),
-              ("p", headline(runs, slots, cost, r_leak)),
+              ("p", headline(runs, slots, cost, r_leak, iuav)),
               ("h2", "How this page was made"),
               ("code", f"isjc-cosim sweep {name} --out {study_dir} --workers "
                        f"{_workers(timing)}\nisjc-cosim report {study_dir} --out {page_dir}"),
@@ -372,7 +415,9 @@ class _StudyFigures:
 
 
 def _figures_for(keys: list[str]) -> list[str]:
-    return ["fig4"] if "mse_max" in keys else ["maneuvers"]
+    """The study figures a grid calls for (``study.json`` does not keep the list)."""
+    out = ["maneuvers"] if "flightplan" in keys else []
+    return out + (["fig4"] if "mse_max" in keys else [])
 
 
 def _workers(timing: dict) -> str:
