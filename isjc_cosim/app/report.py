@@ -288,7 +288,9 @@ def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float) -> st
     """Whether any scheduled user's true leakage exceeded R_Leakage, per scheme, with the
     plan of the highest true secrecy outage rate."""
     parts, broke = [], False
-    groups = slots.groupby("scheme") if "scheme" in slots else [("all", slots)]
+    by = next((c for c in ("scheme", "model") if c in slots and slots[c].nunique() > 1),
+              "scheme" if "scheme" in slots else None)
+    groups = slots.groupby(by) if by else [("all", slots)]
     for name, g in groups:
         leak = g["max_true_leakage"].to_numpy(float)
         ok = np.isfinite(leak)
@@ -303,7 +305,7 @@ def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float) -> st
         broke = True
         text = (f"`{name}`: in {len(over)} slots of {over['run_id'].nunique()} runs "
                 f"(largest {leak[ok].max():.4g} bit/s/Hz")
-        r = runs[runs["scheme"] == name] if "scheme" in runs else runs
+        r = runs[runs[by] == name] if by in runs else runs
         if "flightplan" in r and r["flightplan"].nunique() > 1:
             out = r.groupby("flightplan")["secrecy_outage_rate"].mean()
             text += (f"; true secrecy outage rate up to {out.max():.4f}, on "
