@@ -162,9 +162,9 @@ def _precheck(run: _Pipeline, precheck: bool) -> FeasibilityResult | None:
     return None
 
 
-#: cutting-plane rounds of the screen after the nominal relaxation (measured on the 16
-#: infeasible sets of the default recorded run that the nominal screen missed: all were
-#: proven infeasible after 1-4 rounds of 0.08-0.18 s, against 1.1-1.6 s for the robust solve)
+#: cutting-plane rounds of the screen after the nominal relaxation (``python3 -m
+#: benchmarks.witness``: with them the screen decides all 47 infeasible sets of the default
+#: recorded run, and one set of the run is left to the robust solve)
 SCREEN_CUT_ROUNDS = 4
 
 

@@ -45,13 +45,13 @@ from .verify import MODEL_MARGIN, verify_allocation
 __all__ = ["zf_witness", "direction_witness", "ALPHAS"]
 
 #: AN directions tried, in order: wholly off the users first, then half towards h_be_hat
-#: (measured on the 76 scheduled slots of the default recorded run: alpha = 0 gave a
-#: witness on 61, 0.25-0.75 on at most one more)
+#: (``python3 -m benchmarks.witness``: every witness of the default recorded run came
+#: from alpha = 0)
 ALPHAS = (0.0, 0.5)
 
-#: cutting-plane rounds on C3 after the conservative LP fails the check (measured on the
-#: 15 scheduled slots of the default recorded run that the conservative LP missed: 8 got a
-#: witness after 2 rounds, the others' LP turned infeasible)
+#: cutting-plane rounds on C3 after the conservative LP fails (``python3 -m
+#: benchmarks.witness``: witnesses on 63 of the 76 scheduled slots of the default recorded
+#: run with the conservative rows alone, 69 with the rounds)
 CUT_ROUNDS = 4
 
 #: a direction shorter than this (relative) is numerically in the span it is projected off
@@ -197,12 +197,15 @@ def direction_witness(problem: SlotProblem, users, U: np.ndarray, u_e: np.ndarra
     if not np.isfinite(tau) or tau > 1.0:
         return None
     sh = float(np.sqrt(problem.sigma_h2))
+
+    def start() -> dict:            # the first cut of each user: h_be_hat + sigma_h u_k
+        return {k: [problem.h_be_hat + sh * U[k]] for k in range(len(users))}
     cuts = None
     for rnd in range(CUT_ROUNDS + 1):
         pw = power_lp(problem, users, U, u_e, tau, margin, cuts)
         if pw is None:
             if cuts is None:                # the conservative rows fail: try the cuts
-                cuts = {k: [problem.h_be_hat + sh * U[k]] for k in range(len(users))}
+                cuts = start()
                 continue
             return None
         w = np.sqrt(pw[:-1])[:, None] * U
@@ -217,7 +220,7 @@ def direction_witness(problem: SlotProblem, users, U: np.ndarray, u_e: np.ndarra
         if not bad or rep.c1 > 0 or np.max(rep.c2) > 0 or rep.c4 > 0:
             return None                     # not a C3 failure: cuts cannot help
         if cuts is None:
-            cuts = {k: [problem.h_be_hat + sh * U[k]] for k in range(len(users))}
+            cuts = start()
         for k in bad:
             cuts[k].append(rep.worst_h[k])
     return None
