@@ -23,10 +23,22 @@ with ``sensing.measurement = "waveform"`` on tests/data/paper_intercept.tlog (wa
 against the 92 s it spans).  Ends with one line ``waveform_ms=... gaussian_ms=...
 ratio=... run_s=... realtime_factor=...``.
 
+``--ml-check``: is the departure at 10 dB the estimator's or the problem's?  Two parts,
+``--ml-trials`` trials each at ``--ml-snr`` dB (default 10 and 15):
+
+* ``exact ML``: on the echo in the tracking gate, this estimator against the exact
+  gated ML found by Newton ascent from 16 more starts (the gate centre +- a quarter
+  cell per axis) as well as from its own estimate;
+* ``d-D tone``: the gated ML of a d-dimensional complex tone (N = 8 samples per axis,
+  unknown amplitude and phase, the truth 0.1 cell off the gate centre, gate +- half a
+  cell, as the tracking gate) for d = 1..4: the same estimation problem with nothing of
+  this waveform, CRB 6 / (4 pi^2 (N^2 - 1) SNR) per axis.
+
 ``--compare RUN_DIR...``: tracking RMSE and ANEES (all slots and within 400 m), slots with
 an EKF update and the median sensing SNR of finished ``isjc-cosim run`` folders.
 
 Run: ``python3 benchmarks/waveform.py --validate [--pairs 250] [--workers 2]``,
+``python3 benchmarks/waveform.py --ml-check [--ml-trials 400] [--workers 2]``,
 ``python3 benchmarks/waveform.py --bench`` and ``... --compare out/w1 out/g1``.
 """
 
@@ -228,6 +240,119 @@ def bench(args) -> None:
           f"run_s={run_s:.1f} run_cpu_s={run_cpu:.1f} realtime_factor={run_s / span:.2f}")
 
 
+def _exact_ml_point(args):
+    """Errors (in cells) of this estimator and of the multi-start gated ML, one SNR."""
+    snr_db, pairs, seed = args
+    sc = Scenario()
+    wf = waveform_of(sc)
+    gate = track_gate(wf)
+    snr = 10 ** (snr_db / 10)
+    rng = np.random.default_rng(np.random.SeedSequence([seed, int(round(10 * snr_db)), 7]))
+    from isjc_cosim.isjc.array import direction_cosines, upa_steering
+    truth = np.array([TARGET["tau"] * wf.bw, TARGET["nu"] * wf.t_cpi,
+                      *direction_cosines(TARGET["theta"], TARGET["phi"])])
+    a = upa_steering(TARGET["theta"], TARGET["phi"], wf.mx, wf.my)
+    amp = math.sqrt(snr / (wf.m_r * wf.n))
+    lo, hi = wf._box(gate)
+    centre, quarter = 0.5 * (lo + hi), 0.25 * (hi - lo)
+    starts = centre + quarter * np.array(np.meshgrid(*[[-1.0, 1.0]] * 4,
+                                                     indexing="ij")).reshape(4, -1).T
+    step_max = np.array([0.5, 0.5, 1.0 / wf.mx, 1.0 / wf.my])
+    ours, best, moved = [], [], 0
+    for _ in range(pairs):
+        spec = wf.an_spectrum(rng)
+        x = wf.delayed(spec, TARGET["tau"])[0] * np.exp(2j * np.pi * TARGET["nu"] * wf.t)
+        sig = np.outer(amp * a, x)
+        noise = rng.standard_normal((2, wf.m_r, wf.n))
+        v = math.sqrt(0.5) * (noise[0] + 1j * noise[1])
+        for sgn in (1.0, -1.0):
+            r = sig + sgn * v
+            est = wf.estimate(r, spec, gate, 1.0)
+            p1 = np.array([est.tau * wf.bw, est.nu * wf.t_cpi, est.ux, est.uy])
+            rs = np.vstack([r.real, r.imag])
+            noise_lvl = float(np.mean(r.real ** 2 + r.imag ** 2)) * wf.m_r
+            f_best, p_best = abs(wf._terms(rs, spec, p1)[0]) ** 2, p1
+            for s0 in starts:
+                p, f, _ = wf.refine(rs, spec, s0, step_max, noise_lvl, lo, hi)
+                if f > f_best * (1.0 + 1e-9):
+                    f_best, p_best = f, p
+            moved += int(p_best is not p1)
+            ours.append(p1 - truth)
+            best.append(p_best - truth)
+    return snr_db, np.array(ours), np.array(best), moved
+
+
+def _tone_point(args):
+    """Gated ML errors of a d-D tone with unknown amplitude and phase, one (d, SNR)."""
+    from scipy.optimize import minimize
+    d, snr_db, trials, seed = args
+    n_ax = 8
+    k = np.arange(n_ax) - (n_ax - 1) / 2.0
+    rng = np.random.default_rng(np.random.SeedSequence([seed, d, int(round(10 * snr_db))]))
+    snr = 10 ** (snr_db / 10)
+    f0 = np.full(d, 0.1 / n_ax)                       # 0.1 cell off the gate centre
+    box = [(-0.5 / n_ax, 0.5 / n_ax)] * d
+    grid = np.array(np.meshgrid(*[np.linspace(-0.5 / n_ax, 0.5 / n_ax, 5)] * d,
+                                indexing="ij")).reshape(d, -1).T
+
+    def chi(y, f):
+        for i in range(d):
+            y = np.tensordot(np.exp(-2j * np.pi * f[i] * k), y, axes=([0], [0]))
+        return y
+
+    sig = np.ones([n_ax] * d, complex)
+    for i in range(d):
+        shape = [1] * d
+        shape[i] = n_ax
+        sig = sig * np.exp(2j * np.pi * f0[i] * k).reshape(shape)
+    amp = math.sqrt(snr / n_ax ** d)
+    err = []
+    for _ in range(trials):
+        y = amp * sig * np.exp(2j * np.pi * rng.uniform()) + (
+            rng.standard_normal(sig.shape) + 1j * rng.standard_normal(sig.shape)) / math.sqrt(2)
+        cost = lambda f: -abs(chi(y, f)) ** 2             # noqa: E731
+        p0 = min(grid, key=cost)
+        res = minimize(cost, p0, method="L-BFGS-B", bounds=box,
+                       options={"ftol": 1e-15, "gtol": 1e-13})
+        err.append(res.x - f0)
+    err = np.array(err)
+    crb_f = 6.0 / (4.0 * math.pi ** 2 * snr * (n_ax ** 2 - 1))
+    return d, snr_db, np.var(err, axis=0, ddof=1) / crb_f, err.mean(0) / err.std(0, ddof=1)
+
+
+def ml_check(args) -> None:
+    snrs = [float(v) for v in args.ml_snr.split(",")]
+    cell_crb = lambda snr: np.array([  # noqa: E731  CRB in cells (1/B, 1/T, u)
+        3.0 / (2.0 * math.pi ** 2), 6.0 / (4.0 * math.pi ** 2),
+        6.0 / (math.pi ** 2 * 15.0), 6.0 / (math.pi ** 2 * 15.0)]) / snr
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(max(1, args.workers)) as ex:
+        tones = [ex.submit(_tone_point, (d, s, args.ml_trials, args.seed))
+                 for d in (1, 2, 3, 4) for s in snrs]
+        echoes = [ex.submit(_exact_ml_point, (s, args.ml_trials // 2, args.seed))
+                  for s in snrs]
+        print("| estimator | SNR [dB] | trials | var/CRB tau | var/CRB nu | var/CRB ux "
+              "| var/CRB uy | max \|bias\|/std |")
+        print("|---|---|---|---|---|---|---|---|")
+        for f in echoes:
+            snr_db, ours, best, moved = f.result()
+            crb_c = cell_crb(10 ** (snr_db / 10))
+            for name, e in (("this MF", ours), (f"exact gated ML ({moved} moved)", best)):
+                v = np.var(e, axis=0, ddof=1) / crb_c
+                b = np.max(np.abs(e.mean(0) / e.std(0, ddof=1)))
+                print(f"| {name} | {snr_db:+.0f} | {len(e)} | "
+                      + " | ".join(f"{x:.2f}" for x in v) + f" | {b:.3f} |", flush=True)
+        print("\n| d-D tone, gated ML | SNR [dB] | trials | var/CRB per axis | mean | "
+              "max \|bias\|/std |")
+        print("|---|---|---|---|---|---|")
+        for f in tones:
+            d, snr_db, v, b = f.result()
+            print(f"| d = {d} | {snr_db:+.0f} | {args.ml_trials} | "
+                  + ", ".join(f"{x:.2f}" for x in v)
+                  + f" | {float(np.mean(v)):.2f} | {float(np.max(np.abs(b))):.3f} |", flush=True)
+    print(f"# {time.perf_counter() - t0:.0f} s")
+
+
 def compare(dirs) -> None:
     """Tracking RMSE, ANEES and the share of slots with an EKF update, per run folder."""
     import json
@@ -255,6 +380,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--validate", action="store_true")
     ap.add_argument("--bench", action="store_true")
+    ap.add_argument("--ml-check", action="store_true")
+    ap.add_argument("--ml-trials", type=int, default=400,
+                    help="trials per point of --ml-check")
+    ap.add_argument("--ml-snr", default="10,15", help="comma-separated SNRs of --ml-check")
     ap.add_argument("--compare", nargs="+", metavar="RUN_DIR",
                     help="tabulate tracking error of finished runs (isjc-cosim run --out)")
     ap.add_argument("--pairs", type=int, default=250, help="antithetic pairs per point, track")
@@ -274,14 +403,16 @@ def main(argv=None) -> int:
     ap.add_argument("--out-table", default=str(ROOT / "docs/results/waveform_crb.md"))
     ap.add_argument("--out-figure", default=str(ROOT / "docs/figures/waveform_crb"))
     args = ap.parse_args(argv)
-    if not (args.validate or args.bench or args.compare):
-        ap.error("give --validate, --bench or --compare")
+    if not (args.validate or args.bench or args.compare or args.ml_check):
+        ap.error("give --validate, --bench, --ml-check or --compare")
     if args.compare:
         compare(args.compare)
     if args.validate:
         validate(args)
     if args.bench:
         bench(args)
+    if args.ml_check:
+        ml_check(args)
     return 0
 
 

@@ -55,6 +55,8 @@ import pandas as pd
 from . import results
 from .errors import InputError
 from .isjc.allocation.allocator import SlotAllocator
+from .isjc.allocation.binding import NONE as binding_none
+from .isjc.allocation.binding import c4_binding
 from .isjc.allocation.problem import SlotProblem
 from .isjc.allocation.scoring import score
 from .isjc.array import angles, upa_steering
@@ -142,6 +144,7 @@ class _Slot:
     snr: float
     scored: dict
     err2: float                   # ||h_be,true - h_be[n|n-1]||^2
+    binding: dict                 # C4 against C3 on the AN beam (results.C4_COLUMNS)
 
 
 def _start(sc: Scenario, *, realtime: bool, allocator=None, tracker=None) -> _Run:
@@ -183,7 +186,7 @@ def init_slot(run: _Run, truth) -> _Slot:
                  pred_mse=math.nan, p_info_w=0.0, p_an_w=float(np.sum(np.abs(w_e) ** 2)),
                  snr=snr, scored={"n_secure_true": 0, "max_true_leakage": math.nan,
                                   "min_true_rate": math.nan, "true_leakage": []},
-                 err2=math.nan)
+                 err2=math.nan, binding=dict(binding_none))
 
 
 def predict(run: _Run):
@@ -229,7 +232,8 @@ def score_slot(run: _Run, truth, pred, problem, alloc, post, snr) -> _Slot:
                  status=str(alloc.status), solve_s=float(alloc.solve_s),
                  pred_mse=float(alloc.pred_mse), p_info_w=float(alloc.p_info_w),
                  p_an_w=float(alloc.p_an_w), snr=snr, scored=score(alloc, problem, h_true),
-                 err2=float(np.sum(np.abs(h_true - pred.h_be_hat) ** 2)))
+                 err2=float(np.sum(np.abs(h_true - pred.h_be_hat) ** 2)),
+                 binding=c4_binding(problem, alloc))
 
 
 def slot(run: _Run, n: int, truth) -> _Slot:
@@ -254,7 +258,8 @@ def _row(run: _Run, labels: dict, n: int, t_n: float, truth, out: _Slot) -> dict
                                scheduled=out.scheduled, scored=out.scored,
                                p_info_w=out.p_info_w, p_an_w=out.p_an_w, snr=out.snr,
                                solve_s=out.solve_s, status=out.status),
-            **results.tracker_columns(run.tracker, out.pred, post, out.err2)}
+            **results.tracker_columns(run.tracker, out.pred, post, out.err2),
+            **out.binding}
 
 
 def _n_leaking(run: _Run, out: _Slot) -> int:

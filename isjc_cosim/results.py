@@ -50,6 +50,12 @@ TRACKER_COLUMNS: tuple[str, ...] = ("tracker_model", "true_channel_err2", "sigma
                                     "inside_bound")
 MODE_PROB_PREFIX = "mode_prob_"
 
+#: Constraint columns after the tracker's (written by the slot loop,
+#: :func:`isjc_cosim.isjc.allocation.binding.c4_binding`): C4's SNR s_min, the AN power
+#: on the allocated beam that C4 needs and that C3 (jamming) alone needs, and whether C4
+#: needs more (NaN / NA for slots serving nobody and for the separate baseline).
+C4_COLUMNS: tuple[str, ...] = ("s_min", "an_c4_w", "an_jam_w", "c4_binds")
+
 #: The interface contract (docs/usage.md), ``summary.json`` keys, in order (``tracker_model`` last).
 SUMMARY_KEYS: tuple[str, ...] = (
     "scheme", "mse_max", "slots", "avg_scheduled", "avg_secure_true", "secrecy_outage_rate",
@@ -120,8 +126,9 @@ def slots_frame(rows: list[dict]) -> pd.DataFrame:
     """Rows (dicts with :data:`SLOT_COLUMNS`, optionally :data:`TRACKER_COLUMNS` and
     ``mode_prob_*``) -> the typed ``slots`` table in that column order."""
     cols = list(SLOT_COLUMNS)
-    if rows and all(c in rows[0] for c in TRACKER_COLUMNS):
-        cols += list(TRACKER_COLUMNS)
+    for group in (TRACKER_COLUMNS, C4_COLUMNS):
+        if rows and all(c in rows[0] for c in group):
+            cols += list(group)
     modes = [c for c in (rows[0] if rows else {}) if c.startswith(MODE_PROB_PREFIX)]
     cols += modes
     for i, row in enumerate(rows):
@@ -140,9 +147,10 @@ def _typed(df: pd.DataFrame) -> pd.DataFrame:
             df[c] = df[c].astype(str)
         elif c in _INT_COLS:
             df[c] = df[c].astype("int64")
-        elif c == "inside_bound":
+        elif c in ("inside_bound", "c4_binds"):
             df[c] = df[c].astype("boolean")
-        elif c in SLOT_COLUMNS or c in TRACKER_COLUMNS or c.startswith(MODE_PROB_PREFIX):
+        elif c in SLOT_COLUMNS or c in TRACKER_COLUMNS or c in C4_COLUMNS \
+                or c.startswith(MODE_PROB_PREFIX):
             df[c] = df[c].astype("float64")
     return df
 

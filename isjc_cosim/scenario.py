@@ -223,6 +223,7 @@ class AllocationParams:
     lockstep_iter_s: float = _f(0.03, lo=0.0, lo_open=True, hi=10.0, unit="s", doc="lockstep deadline: calibrated seconds per robust Clarabel iteration")
     warm_start: bool = _f(True, doc="start each slot's de-selection at the previous slot's scheduled count")
     witness: str = _f("zf", choices=("zf", "none"), doc="zf: a verified zero-forcing witness decides feasible sets without the SDR (its beamformers are sent); none: always the SDR")
+    baseline_leakage: str = _f("time_scaled", choices=("time_scaled", "per_symbol"), doc="separate baseline's leakage: time_scaled, a slot average over its 1 - rho data share (bound 2^(R_Leakage/(1-rho)) - 1); per_symbol, the bound 2^R_Leakage - 1 while it transmits")
 
 
 @dataclass

@@ -9,7 +9,7 @@ A study file (see the library studies ``isjc_cosim/data/studies/*.toml`` and ``d
     seed = 2022                   # master seed of the study (default 0)
     seeds = 5                     # replicates: a count (0..4) or a list of labels [0, 3, 7]
     slots = 92                    # optional: overrides system.n_slots
-    figures = ["fig4"]            # "fig4", "maneuvers" (default: chosen from the grid)
+    figures = ["fig4"]            # "fig4", "maneuvers", "regimes" (default: chosen from the grid)
 
     [base]                        # inline overrides of the base scenario
     "allocation.solver" = "clarabel"     # dotted keys, or nested tables ([base.eve] ...)
@@ -50,7 +50,7 @@ from .scenario import (MAX_SEED, Scenario, check_key, set_dotted, load_scenario,
 
 _STUDY_KEYS = ("name", "description", "scenario", "seed", "seeds", "slots", "figures")
 _TABLES = ("study", "base", "grid")
-_FIGURES = ("fig4", "maneuvers")
+_FIGURES = ("fig4", "maneuvers", "regimes")
 #: most values of one grid axis, and most runs of a study (axes x replicates): a grid
 #: beyond this is a typo (a range with a tiny step), refused before it is expanded
 MAX_AXIS_VALUES = 10_000

@@ -12,6 +12,7 @@ import pytest
 from isjc_cosim.cli import build_parser
 from isjc_cosim.errors import InputError
 from isjc_cosim.flight.fdm import TURBULENCE
+from isjc_cosim.isjc.allocation.baseline import LEAKAGE_READINGS
 from isjc_cosim.isjc.allocation.scheduling import SCHEMES
 from isjc_cosim.scenario import Scenario, choices
 from isjc_cosim.study import study_from_dict
@@ -33,10 +34,12 @@ def test_cli_choices_are_the_scenario_choices(command, dest, key):
 def test_tables_keyed_by_a_choice_cover_exactly_its_values():
     assert tuple(TURBULENCE) == choices("eve.turbulence")
     assert tuple(SCHEMES) == choices("allocation.scheme")
+    assert tuple(LEAKAGE_READINGS) == choices("allocation.baseline_leakage")
 
 
 @pytest.mark.parametrize("key", ["allocation.scheme", "allocation.solver", "eve.turbulence",
-                                 "tracker.model", "tracker.filter", "sensing.measurement"])
+                                 "tracker.model", "tracker.filter", "sensing.measurement",
+                                 "allocation.baseline_leakage"])
 def test_scenario_and_study_refuse_a_value_outside_the_choices(key):
     assert len(choices(key)) >= 2
     for value in choices(key):

@@ -31,7 +31,7 @@ import numpy as np
 
 from ...errors import InputError
 from . import scheduling
-from .baseline import allocate_separate
+from .baseline import LEAKAGE_READINGS, allocate_separate
 from .deadline import Deadline
 from .problem import SlotProblem
 
@@ -57,8 +57,9 @@ def deadline_seconds(slot_s: float, deadline_s: float, margin_s: float) -> float
 def allocate(problem: SlotProblem, *, scheme: str = "isjc", solver: str = "clarabel",
              method: str = "fast", search: str = "linear", rng: np.random.Generator | None = None,
              feasibility: Callable | None = None, start_size: int | None = None,
-             deadline=None) -> scheduling.Allocation:
-    """One slot's allocation: ``scheme="isjc"`` (paper Sec. 4) or ``"separate"`` (baseline).
+             deadline=None, baseline_leakage: str = "time_scaled") -> scheduling.Allocation:
+    """One slot's allocation: ``scheme="isjc"`` (paper Sec. 4) or ``"separate"`` (baseline,
+    its leakage bound read as ``baseline_leakage``, see :mod:`.baseline`).
 
     ``start_size``: warm start of the linear search, ``deadline``: the anytime cut (see
     :func:`scheduling.schedule`; the separate-sensing baseline passes both to its sub-slot
@@ -71,7 +72,7 @@ def allocate(problem: SlotProblem, *, scheme: str = "isjc", solver: str = "clara
     if scheme == "separate":
         return allocate_separate(problem, solver=solver, method=method, search=search, rng=rng,
                                  feasibility=feasibility, start_size=start_size,
-                                 deadline=deadline)
+                                 deadline=deadline, leakage=baseline_leakage)
     raise InputError(f"unknown scheme {scheme!r} (expected one of {scheduling.SCHEMES})",
                      key="allocation.scheme")
 
@@ -94,11 +95,14 @@ class SlotAllocator:
     witness : str
         ``"zf"``: the fast path tries its zero-forcing witness before the SDR
         (:mod:`.witness`); ``"none"``: the SDR decides every set.
+    baseline_leakage : str
+        The separate baseline's leakage reading (:data:`.baseline.LEAKAGE_READINGS`).
     """
 
     def __init__(self, *, scheme: str = "isjc", solver: str = "clarabel", method: str = "fast",
                  search: str = "linear", deadline_s: float = math.inf, realtime: bool = False,
-                 lockstep_iter_s: float = 0.03, warm: bool = True, witness: str = "zf"):
+                 lockstep_iter_s: float = 0.03, warm: bool = True, witness: str = "zf",
+                 baseline_leakage: str = "time_scaled"):
         self.scheme, self.solver, self.method, self.search = scheme, solver, method, search
         self.deadline_s = float(deadline_s)
         self.realtime = bool(realtime)
@@ -108,6 +112,10 @@ class SlotAllocator:
             raise InputError(f"unknown witness {witness!r} (expected one of {WITNESSES})",
                              key="allocation.witness")
         self.witness = witness
+        if baseline_leakage not in LEAKAGE_READINGS:
+            raise InputError(f"unknown leakage reading {baseline_leakage!r} (expected one "
+                             f"of {LEAKAGE_READINGS})", key="allocation.baseline_leakage")
+        self.baseline_leakage = baseline_leakage
         self.previous: int | None = None
 
     @classmethod
@@ -118,7 +126,8 @@ class SlotAllocator:
                    deadline_s=deadline_seconds(sc.system.slot_s, al.deadline_s,
                                                al.deadline_margin_s),
                    realtime=realtime, lockstep_iter_s=al.lockstep_iter_s,
-                   warm=al.warm_start, witness=al.witness)
+                   warm=al.warm_start, witness=al.witness,
+                   baseline_leakage=al.baseline_leakage)
 
     def new_deadline(self) -> Deadline | None:
         """A fresh budget for one slot (None when ``deadline_s`` is infinite)."""
@@ -133,7 +142,8 @@ class SlotAllocator:
         hint = self.previous if (self.warm and self.previous) else None
         dl = self.new_deadline()
         kw = dict(scheme=self.scheme, solver=self.solver, method=self.method,
-                  search=self.search, rng=rng, start_size=hint, deadline=dl)
+                  search=self.search, rng=rng, start_size=hint, deadline=dl,
+                  baseline_leakage=self.baseline_leakage)
         if self.method == "fast" and self.witness == "none":
             from .fast import solve_feasibility_fast
             kw["feasibility"] = functools.partial(solve_feasibility_fast, witness=False)

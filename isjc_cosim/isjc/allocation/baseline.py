@@ -11,6 +11,9 @@ Reading used (docs/model.md): each slot is split in time.
   no C4: that AN's echo is not used).  Rates and leakage are both slot averages, so the
   per-symbol targets are scaled: SINR target 2^(R_min/(1-rho)) - 1 and leakage bound
   2^(R_Leakage/(1-rho)) - 1 (the E-UAV hears the data only in 1 - rho of the slot).
+  ``leakage="per_symbol"`` keeps the leakage bound 2^R_Leakage - 1 unscaled (what
+  the E-UAV learns per symbol while the data flows; scored the same way), a reading
+  that does not credit the baseline for its silent sensing share.
 
 If C4 cannot be met even with rho = 1 (or rho = 1 exactly) the whole slot senses and
 no user is served (status ``an_only``, rho = 1).  If the communication part schedules
@@ -24,6 +27,7 @@ import math
 
 import numpy as np
 
+from ...errors import InputError
 from ..channel import mrt_beam
 from ..sensing import required_snr
 from .problem import SlotProblem
@@ -59,19 +63,29 @@ def max_single_user_rate(problem: SlotProblem) -> float:
     return math.log2(1.0 + problem.p_max * g / problem.sigma_k2)
 
 
-def communication_problem(problem: SlotProblem, rho: float) -> SlotProblem:
-    """The 1 - rho sub-slot's problem: targets time-scaled, C4 dropped (mse_max = inf)."""
+LEAKAGE_READINGS = ("time_scaled", "per_symbol")
+
+
+def communication_problem(problem: SlotProblem, rho: float,
+                          leakage: str = "time_scaled") -> SlotProblem:
+    """The 1 - rho sub-slot's problem: the rate target time-scaled, the leakage bound
+    too unless ``leakage="per_symbol"``, C4 dropped (mse_max = inf)."""
     f = 1.0 - rho
-    return dataclasses.replace(problem, r_min=problem.r_min / f, r_leakage=problem.r_leakage / f,
+    r_leak = problem.r_leakage / f if leakage == "time_scaled" else problem.r_leakage
+    return dataclasses.replace(problem, r_min=problem.r_min / f, r_leakage=r_leak,
                                mse_max=math.inf, meta=dict(problem.meta, rho=rho))
 
 
 def allocate_separate(problem: SlotProblem, *, solver: str = "clarabel", method: str = "fast",
                       search: str = "linear", rng: np.random.Generator | None = None,
                       feasibility=None, start_size: int | None = None,
-                      deadline=None) -> Allocation:
+                      deadline=None, leakage: str = "time_scaled") -> Allocation:
     """Baseline allocation of one slot (module docstring); ``start_size`` and
-    ``deadline`` as in :func:`scheduling.schedule`, for the communication sub-slot."""
+    ``deadline`` as in :func:`scheduling.schedule`, for the communication sub-slot;
+    ``leakage``: the reading of the leakage bound (:data:`LEAKAGE_READINGS`)."""
+    if leakage not in LEAKAGE_READINGS:
+        raise InputError(f"unknown leakage reading {leakage!r} (expected one of "
+                         f"{LEAKAGE_READINGS})", key="allocation.baseline_leakage")
     rho = sensing_share(problem)
     w_s = probe_beam(problem)
     kappa = probe_snr(problem)
@@ -82,13 +96,14 @@ def allocate_separate(problem: SlotProblem, *, solver: str = "clarabel", method:
         a = an_only(problem)  # the short data sub-slot cannot carry R_min for anyone
         rho_used = rho
     else:
-        a = schedule(communication_problem(problem, rho), solver=solver, method=method,
+        a = schedule(communication_problem(problem, rho, leakage), solver=solver, method=method,
                      search=search, rng=rng, feasibility=feasibility,
                      start_size=start_size, deadline=deadline)
         rho_used = rho
     snr = rho_used * kappa
     a.scheme = "separate"
     a.rho = rho_used
+    a.leakage_share = None if leakage == "time_scaled" else 1.0
     a.w_sense = w_s
     a.sense_gain = rho_used
     a.sensing_snr = snr

@@ -55,6 +55,8 @@ class Allocation:
     eig_ratio: float | None = None
     verify_failures: list = field(default_factory=list)
     rho: float = 0.0                # sensing sub-slot share (separate baseline); 0 for isjc
+    # factor on the leakage rate that is scored (None: 1 - rho, the rate's own share)
+    leakage_share: float | None = None
     sensing_snr: float = 0.0        # predicted MF SNR of the sensing echo (eq. 7, times sense_gain)
     # the beam whose echo is used for sensing and the factor on its eq. (7) SNR: isjc: w_e
     # and 1; separate: the probe beam sqrt(p_max) a/||a|| and rho (MF gain scaled by rho).

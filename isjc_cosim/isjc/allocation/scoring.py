@@ -4,7 +4,8 @@ With the TRUE E-UAV channel h_be (true position from MAVLink, eq. (12) evaluated
 truth, via ``channel.channel_vector``) the true rate (eq. 3) and the true leakage
 (eq. 4) of every scheduled user are evaluated.  For the separate-sensing baseline both
 are slot averages over the 1 - rho communication share (the same reading as its
-constraints, see baseline.py).
+constraints, see baseline.py); with ``allocation.baseline_leakage = "per_symbol"`` the
+leakage is the rate while it transmits (``Allocation.leakage_share`` = 1).
 
 ``n_secure_true`` counts scheduled users with true rate >= R_min and true leakage
 <= R_Leakage; ``secrecy_outage_rate_slot`` is the share of scheduled users whose true
@@ -47,7 +48,8 @@ def score(allocation: Allocation, problem: SlotProblem, h_be_true: np.ndarray,
     u[sched] = 1.0
     f = 1.0 - float(allocation.rho)
     rates = f * user_rate(H, allocation.w_users, allocation.w_e, problem.sigma_k2, u)[sched]
-    leak = f * leakage_rate(h_be_true, allocation.w_users, allocation.w_e, problem.m_e,
+    lf = f if allocation.leakage_share is None else float(allocation.leakage_share)
+    leak = lf * leakage_rate(h_be_true, allocation.w_users, allocation.w_e, problem.m_e,
                             problem.sigma_e2, u)[sched]
     # tiny relative tolerance: a constraint met with equality must not count as an outage
     tol = 1e-9
