@@ -307,4 +307,75 @@ def study_figures(study, runs: pd.DataFrame, slots: pd.DataFrame, out_dir) -> li
         written += fig4_figure(runs, slots, out_dir)
     if "maneuvers" in study.figures:
         written += maneuver_figure(runs, slots, out_dir)
+    if "regimes" in study.figures:
+        written += regime_figure(runs, slots, out_dir, axes=getattr(study, "axes", None))
     return written
+
+
+_VERDICT_COLOR = {"yes": "#4daf4a", "n.s.": "#ffd92f", "no": "#e41a1c", "–": "#dddddd"}
+
+
+def _cell_grid(df: pd.DataFrame, keys: list[str], value: str):
+    """(values of keys[0], values of keys[1] or [None], 2-D array of ``value``, rows)."""
+    xs = sorted(df[keys[0]].unique())
+    ys = sorted(df[keys[1]].unique()) if len(keys) > 1 else [None]
+    z = np.full((len(ys), len(xs)), np.nan)
+    rows = {}
+    for r in df.to_dict("records"):
+        i = ys.index(r[keys[1]]) if len(keys) > 1 else 0
+        j = xs.index(r[keys[0]])
+        z[i, j] = r[value]
+        rows[(i, j)] = r
+    return xs, ys, z, rows
+
+
+def regime_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str = "regimes",
+                  axes=None) -> list[Path]:
+    """The regime map: per regime cell (the first two grid keys other than MSE_max and
+    scheme), the interior-optimum verdict with its margin, the paired ISJC advantage
+    (mean over MSE_max) with its verdict, and the share of ISJC slots where C4 binds at
+    the middle MSE_max (:mod:`isjc_cosim.regimes`)."""
+    from . import regimes
+    keys = regimes.regime_keys(runs, [k.rsplit(".", 1)[-1] for k in (axes or [])])[:2]
+    if not keys or "mse_max" not in runs or runs["scheme"].nunique() < 1:
+        return []
+    opt = regimes.interior_optimum(runs, keys)
+    adv = regimes.paired_advantage(runs, keys)
+    adv = adv[adv["mse_max"].isna()] if len(adv) else adv
+    ms = sorted(runs["mse_max"].unique())
+    mid = ms[len(ms) // 2]
+    bind = regimes.c4_binding_share(slots, keys)
+    bind = bind[bind["mse_max"] == mid] if len(bind) else bind
+    panels = [("interior optimum of served users vs MSE_max\n(margin, users per slot)",
+               opt, "mean", "verdict"),
+              ("ISJC − separate, served users per slot\n(paired, mean over MSE_max)",
+               adv, "mean", "verdict"),
+              (f"share of ISJC slots where C4 binds\n(MSE_max = {mid:g})", bind,
+               "C4 binds", None)]
+    panels = [p for p in panels if len(p[1])]
+    fig, axs = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.8), squeeze=False)
+    for ax, (title, df, value, verdict) in zip(axs[0], panels):
+        xs, ys, z, rows = _cell_grid(df, keys, value)
+        if verdict:
+            for (i, j), r in rows.items():
+                ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1,
+                                           color=_VERDICT_COLOR.get(r[verdict], "#ddd")))
+                ax.text(j, i, f"{r[verdict]}\n{r[value]:+.2f}", ha="center", va="center",
+                        fontsize=7)
+        else:
+            im = ax.imshow(z, origin="lower", cmap="viridis", vmin=0, vmax=1, aspect="auto")
+            fig.colorbar(im, ax=ax, fraction=0.046)
+            for (i, j), r in rows.items():
+                ax.text(j, i, f"{r[value]:.2f}", ha="center", va="center", fontsize=7,
+                        color="w" if r[value] < 0.6 else "k")
+        ax.set_xlim(-0.5, len(xs) - 0.5)
+        ax.set_ylim(-0.5, len(ys) - 0.5)
+        ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], rotation=30, fontsize=7)
+        ax.set_yticks(range(len(ys)), [f"{y:g}" if y is not None else "" for y in ys],
+                      fontsize=7)
+        ax.set_xlabel(keys[0])
+        if len(keys) > 1:
+            ax.set_ylabel(keys[1])
+        ax.set_title(title, fontsize=8)
+    fig.tight_layout()
+    return save(fig, out_dir, name)

@@ -376,15 +376,21 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
     table = config_table(runs, slots, keys)
     cost = mismatch_cost(runs, keys)
     figs = []
-    study = _StudyFigures(definition.get("figures") or _figures_for(keys))
+    study = _StudyFigures(definition.get("figures") or _figures_for(keys),
+                          list(definition.get("axes", {})))
     for p in plots.study_figures(study, runs, slots, figures):
         if p.suffix == ".png":
             figs.append(p.stem)
     if len(cost):
         plots.mismatch_figure(cost, figures)
         figs.append("mismatch_cost")
-    blocks = [("h1", f"Study `{name}`: results"),
-              ("p", headline(runs, slots, cost, r_leak, iuav)),
+    regime = "regimes" in study.figures
+    text = regime_headline(runs, slots, keys, r_leak) if regime else \
+        headline(runs, slots, cost, r_leak, iuav)
+    blocks = [("h1", f"Study `{name}`: results"), ("p", text)]
+    if regime:
+        blocks += regime_blocks(runs, slots, keys)
+    blocks += [
               ("h2", "How this page was made"),
               ("code", f"isjc-cosim sweep {name} --out {study_dir} --workers "
                        f"{_workers(timing)}\nisjc-cosim report {study_dir} --out {page_dir}"),
@@ -406,20 +412,85 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
     captions = {"fig4": "The paper's Fig. 4: tracking MSE per slot and average scheduled "
                         "users against MSE_max",
                 "maneuvers": "Per plan: tracking error, NEES and securely served users per slot",
-                "mismatch_cost": "Mismatch cost per plan with 95 % intervals over paired runs"}
+                "mismatch_cost": "Mismatch cost per plan with 95 % intervals over paired runs",
+                "regimes": "Regime map: interior optimum, paired ISJC advantage, share of "
+                           "slots where C4 binds"}
     blocks += [("figure", f, captions.get(f, f)) for f in figs]
     return Page(blocks)
+
+
+REGIME_FORMATS = {"optimum": None, "peak": "{:g}", "margin": "{:+.3f}", "margin p": "{:.3f}",
+                  "advantage": "{:+.3f}", "adv lo": "{:+.3f}", "adv hi": "{:+.3f}",
+                  "adv p": "{:.3f}", "adv at every MSE_max": None,
+                  "turn log10 ratio": "{:+.2f}", "turn": None}
+ADVANTAGE_FORMATS = {"mse_max": "{:g}", "n": "{:d}", "mean": "{:+.3f}", "lo": "{:+.3f}",
+                     "hi": "{:+.3f}", "p": "{:.3f}", "verdict": None}
+
+
+def regime_headline(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
+                    r_leak: float) -> str:
+    """The regimes page's sentences: each claim's verdict, then the secrecy check."""
+    from .. import regimes
+    rk = regimes.regime_keys(runs, keys)
+    claims = regimes.claims_table(runs, slots, rk)
+    n = len(regimes.regime_table(runs, slots, rk))
+    parts = [f"Over {n} regimes ({' x '.join(f'`{k}`' for k in rk)}), "
+             f"{runs['replicate'].nunique()} replicates each:"]
+    parts += [f"*{c['claim']}*: {c['verdict']}." for c in claims.to_dict("records")]
+    s = " ".join(parts) + " " + _leak_sentence(runs, slots, r_leak)
+    ball = _ball_sentence(slots)
+    return s + (" " + ball if ball else "")
+
+
+def regime_blocks(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> list:
+    """The claims verdict table and the per-regime tables (:mod:`isjc_cosim.regimes`)."""
+    from .. import regimes
+    rk = regimes.regime_keys(runs, keys)
+    claims = regimes.claims_table(runs, slots, rk)
+    table = regimes.regime_table(runs, slots, rk)
+    adv = regimes.paired_advantage(runs, rk)
+    adv = adv[adv["mse_max"].notna()]
+    fmt = {k: "{:g}" for k in rk} | REGIME_FORMATS
+    fmt |= {c: "{:.3f}" for c in table.columns if c.startswith(("C4 binds", "AN power"))}
+    n_rep = runs["replicate"].nunique()
+    return [
+        ("h2", "The paper's four claims"),
+        ("p", f"Regimes: the cells of {', '.join(f'`{k}`' for k in rk) or 'the study'}. "
+              f"Every comparison is paired by replicate ({n_rep} per cell: the runs of a "
+              "replicate share flight and noise), with 95 % Student-t intervals over the "
+              "replicates and paired t-tests. A claim holds in a regime when its interval "
+              "lies above 0 (for the bound: when no serving slot predicts an MSE above "
+              "MSE_max)."),
+        ("table", claims, {"claim": None, "verdict": None, "numbers": None}),
+        ("h2", "Per regime"),
+        ("p", "optimum: does served users against MSE_max peak inside the range (margin: "
+              "the peak's served users minus the larger of both ends, mean over "
+              "replicates, p of its paired t-test)? advantage: ISJC minus separate served "
+              "users, mean over MSE_max per replicate, 95 % interval and p; 'adv at every "
+              "MSE_max': significant at each MSE_max. turn: log10 of the mean squared "
+              "error over turn slots over the other converged slots. C4 binds: share of "
+              "ISJC slots serving somebody where C4 needs more AN power than jamming "
+              "alone (`c4_binds`); AN power [W]: mean over ISJC slots."),
+        ("table", table, fmt),
+        ("h2", "Paired ISJC advantage per MSE_max"),
+        ("table", adv, {k: "{:g}" for k in rk} | ADVANTAGE_FORMATS),
+    ]
 
 
 @dataclass
 class _StudyFigures:
     figures: list
+    axes: list
 
 
 def _figures_for(keys: list[str]) -> list[str]:
     """The study figures a grid calls for (``study.json`` does not keep the list)."""
     out = ["maneuvers"] if "flightplan" in keys else []
-    return out + (["fig4"] if "mse_max" in keys else [])
+    out += ["fig4"] if "mse_max" in keys else []
+    others = [k for k in keys if k not in ("flightplan", "mse_max", "scheme")]
+    if "mse_max" in keys and "scheme" in keys and others:
+        out.append("regimes")
+    return out
 
 
 def _workers(timing: dict) -> str:

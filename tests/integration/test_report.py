@@ -135,3 +135,42 @@ def test_report_refuses_a_folder_that_is_not_a_study(tmp_path, capsys):
     assert "not a finished study folder" in err and err.count("\n") == 1
     assert (tmp_path / "notes.txt").read_text(encoding="utf-8") == "mine"
     assert not (tmp_path / "page").exists()
+
+
+REGIMES = """
+[study]
+name = "tiny_regimes"
+seed = 9
+seeds = 2
+[base]
+"eve.flightplan" = "paper_intercept"
+"system.n_slots" = 14
+[grid]
+"sensing.paper_scale" = [2e-6, 2e-4]
+"allocation.mse_max" = [5.0, 14.0, 26.0]
+"allocation.scheme" = ["isjc", "separate"]
+"""
+
+
+def test_regimes_page_reports_each_claim_from_the_paired_runs(tmp_path):
+    """A grid over paper_scale x MSE_max x scheme gets the claims table, the per-regime
+    table and the map; each regime's advantage equals the paired mean computed here."""
+    (tmp_path / "r.toml").write_text(REGIMES, encoding="utf-8")
+    study = tmp_path / "study"
+    assert main(["sweep", str(tmp_path / "r.toml"), "--out", str(study), "--no-progress",
+                 "--workers", "2"]) == 0
+    assert main(["report", str(study), "--out", str(tmp_path / "page")]) == 0
+    md = (tmp_path / "page" / "index.md").read_text(encoding="utf-8")
+    assert (tmp_path / "page" / "figures" / "regimes.png").is_file()
+    tables = _tables(md)
+    claims = tables[0].set_index("claim")
+    assert len(claims) == 4
+    assert all(v == "reproduced" or v == "not reproduced" or v.startswith("reproduced only in")
+               for v in claims["verdict"])
+    runs = pd.read_parquet(study / "runs.parquet")
+    per = tables[1].set_index("paper_scale")
+    for scale, g in runs.groupby("paper_scale"):
+        w = g.pivot_table(index=["replicate", "mse_max"], columns="scheme",
+                          values="avg_scheduled")
+        d = (w["isjc"] - w["separate"]).groupby(level="replicate").mean()
+        assert per.loc[f"{scale:g}", "advantage"] == f"{d.mean():+.3f}"

@@ -87,9 +87,10 @@ def test_unit_power_an_and_flat_spectrum():
 def test_matched_filter_attains_crb_above_10_db(snr_db):
     """var / CRB in [1/1.5, 1.5] and |bias| < 0.1 std for tau, nu, u_x, u_y.
 
-    At 10 dB the required tolerance is not met (the estimator is in its threshold region:
-    noise peaks at the edge of the mainlobe); the case is kept, slow and expected to
-    fail, so that the departure stays visible."""
+    At 10 dB the required tolerance is not met: four parameters estimated jointly at that
+    SNR are not yet at the asymptotic bound, and the exact gated ML departs as far
+    (``benchmarks/waveform.py --ml-check``); the case is kept, slow and expected to fail,
+    so that the departure stays visible."""
     wf = _waveform()
     snr = 10 ** (snr_db / 10)
     rng = np.random.default_rng(np.random.SeedSequence([16, int(snr_db)]))

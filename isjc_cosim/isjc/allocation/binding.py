@@ -11,7 +11,7 @@ allocation, both powers are measured along the AN beam the allocator chose, w_e 
   worst-case leakage SINR over the uncertainty ball (C3,
   ``verify.worst_case_leakage_sinr``) is at most 2^R_Leakage - 1, with the users'
   beams as allocated (0 when C3 holds without AN; the leakage SINR decreases in the AN
-  power, so the root is bracketed and bisected);
+  power, so each user's root is bracketed and found by Brent's method);
 * ``c4_binds`` = an_c4_w > an_jam_w.
 
 Defined for ISJC slots that serve somebody; the separate baseline meets C4 with its own
@@ -23,41 +23,58 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.optimize import brentq
 
 from ..sensing import required_snr
 from .problem import SlotProblem
-from .verify import worst_case_leakage_sinr
+from .verify import _span, _trs_max
 
-#: relative accuracy of the bisection on the jamming power
-JAM_RTOL = 1e-4
+#: relative accuracy of the root of each user's jamming power
+JAM_RTOL = 1e-6
 
 NONE = {"s_min": math.nan, "an_c4_w": math.nan, "an_jam_w": math.nan, "c4_binds": None}
 
 
-def _leak_ok(problem: SlotProblem, w_users, users, w_e) -> bool:
+def _c3_excess_on_beam(problem: SlotProblem, w_k, w_e):
+    """t -> C3's excess (``verify.c3_excess``) for user beam w_k and AN sqrt(t) w_e.
+
+    The trust-region maximum of h^H (w_k w_k^H - Gamma t w_e w_e^H) h over the ball is
+    attained in h_hat + span{h_hat, w_k, w_e} (a step outside it spends radius for
+    nothing), so each evaluation is a <= 3-dimensional problem."""
+    s = np.linalg.norm(problem.h_be_hat)
+    u = problem.h_be_hat / s
+    rho = math.sqrt(max(problem.sigma_h2, 0.0)) / s
+    f = s * math.sqrt(problem.m_e / problem.sigma_e2)
+    V = _span(u, w_k, w_e)
+    c, wk, we = V.conj().T @ u, V.conj().T @ (w_k * f), V.conj().T @ (w_e * f)
+    Pk, Pe = np.outer(wk, wk.conj()), np.outer(we, we.conj())
     g = problem.gamma_leak
-    return all(worst_case_leakage_sinr(problem, w_users[k], w_e)[0] <= g for k in users)
+    return lambda t: _trs_max(Pk - g * t * Pe, c, rho)[0] / g - 1.0
 
 
 def jamming_power(problem: SlotProblem, w_users, users, w_e) -> float:
-    """Smallest t ||w_e||^2 (t >= 0) with C3 met on the beam w_e for every user in ``users``."""
+    """Smallest t ||w_e||^2 (t >= 0) with C3 met on the beam w_e for every user in ``users``.
+
+    C3's excess for one user is a maximum of functions affine in t, decreasing: each
+    user's root t_k is bracketed by doubling and found by Brent's method; t = max_k t_k."""
     p = float(np.sum(np.abs(w_e) ** 2))
     if p <= 0.0:
         return math.inf
-    if _leak_ok(problem, w_users, users, np.zeros_like(w_e)):
-        return 0.0
-    lo, hi = 0.0, 1.0
-    while not _leak_ok(problem, w_users, users, math.sqrt(hi) * w_e):
-        lo, hi = hi, 2.0 * hi
-        if hi > 1e12:
-            return math.inf
-    while hi - lo > JAM_RTOL * hi:
-        mid = 0.5 * (lo + hi)
-        if _leak_ok(problem, w_users, users, math.sqrt(mid) * w_e):
-            hi = mid
-        else:
-            lo = mid
-    return hi * p
+    t = 0.0
+    for k in users:
+        excess = _c3_excess_on_beam(problem, w_users[k], w_e)
+        if excess(0.0) <= 0.0:
+            continue
+        hi = max(t, 1.0)
+        while excess(hi) > 0.0:
+            hi *= 2.0
+            if hi > 1e12:
+                return math.inf
+        if excess(t) <= 0.0:          # an earlier user's t already jams this one
+            continue
+        t = brentq(excess, t, hi, xtol=1e-300, rtol=JAM_RTOL)
+        t = t * (1.0 + JAM_RTOL)      # the root's upper side: C3 met
+    return t * p
 
 
 def c4_binding(problem: SlotProblem, allocation) -> dict:
