@@ -61,7 +61,9 @@ def _add_run(sub) -> None:
 
 def _add_sweep(sub) -> None:
     p = sub.add_parser("sweep", help="a grid of runs from a study TOML")
-    p.add_argument("study", help="study TOML, or a library study name (paper_fig4, maneuvers)")
+    from .resources import STUDIES_DIR
+    names = ", ".join(sorted(f.stem for f in STUDIES_DIR.glob("*.toml")))
+    p.add_argument("study", help=f"study TOML, or a library study name ({names})")
     p.add_argument("--out", default=None, help="output folder (default out/<study name>)")
     p.add_argument("--workers", type=int, default=None, help="local worker processes")
     p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler, tcp://HOST:PORT")

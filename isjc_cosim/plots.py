@@ -312,6 +312,12 @@ def study_figures(study, runs: pd.DataFrame, slots: pd.DataFrame, out_dir) -> li
     return written
 
 
+def _label(v) -> str:
+    if v is None:
+        return ""
+    return f"{v:g}" if isinstance(v, (int, float, np.floating, np.integer)) else str(v)
+
+
 _VERDICT_COLOR = {"yes": "#4daf4a", "n.s.": "#ffd92f", "no": "#e41a1c", "–": "#dddddd"}
 
 
@@ -360,8 +366,8 @@ def regime_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str = 
             for (i, j), r in rows.items():
                 ax.add_patch(plt.Rectangle((j - 0.5, i - 0.5), 1, 1,
                                            color=_VERDICT_COLOR.get(r[verdict], "#ddd")))
-                ax.text(j, i, f"{r[verdict]}\n{r[value]:+.2f}", ha="center", va="center",
-                        fontsize=7)
+                num = f"{r[value]:+.2f}" if np.isfinite(r[value]) else "–"
+                ax.text(j, i, f"{r[verdict]}\n{num}", ha="center", va="center", fontsize=7)
         else:
             im = ax.imshow(z, origin="lower", cmap="viridis", vmin=0, vmax=1, aspect="auto")
             fig.colorbar(im, ax=ax, fraction=0.046)
@@ -370,9 +376,8 @@ def regime_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str = 
                         color="w" if r[value] < 0.6 else "k")
         ax.set_xlim(-0.5, len(xs) - 0.5)
         ax.set_ylim(-0.5, len(ys) - 0.5)
-        ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs], rotation=30, fontsize=7)
-        ax.set_yticks(range(len(ys)), [f"{y:g}" if y is not None else "" for y in ys],
-                      fontsize=7)
+        ax.set_xticks(range(len(xs)), [_label(x) for x in xs], rotation=30, fontsize=7)
+        ax.set_yticks(range(len(ys)), [_label(y) for y in ys], fontsize=7)
         ax.set_xlabel(keys[0])
         if len(keys) > 1:
             ax.set_ylabel(keys[1])

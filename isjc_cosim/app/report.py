@@ -487,8 +487,7 @@ def _figures_for(keys: list[str]) -> list[str]:
     """The study figures a grid calls for (``study.json`` does not keep the list)."""
     out = ["maneuvers"] if "flightplan" in keys else []
     out += ["fig4"] if "mse_max" in keys else []
-    others = [k for k in keys if k not in ("flightplan", "mse_max", "scheme")]
-    if "mse_max" in keys and "scheme" in keys and others:
+    if "mse_max" in keys and "scheme" in keys:
         out.append("regimes")
     return out
 

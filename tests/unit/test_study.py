@@ -27,6 +27,30 @@ def test_library_studies_load_and_cover_the_issue():
     assert set(man.axes["eve.turbulence"]) == {"none", "moderate"}
 
 
+def test_regime_studies_span_what_the_claims_need():
+    """>= 5 paper_scale values over 4 decades around the default, >= 3 jamming levels,
+    an interior MSE_max between two ends, both schemes, >= 3 replicates; the readings
+    study crosses both uncertainty bounds with both baseline readings."""
+    import math
+    from isjc_cosim.scenario import Scenario
+    reg = load_study("regimes")
+    scales = reg.axes["sensing.paper_scale"]
+    default = Scenario().sensing.paper_scale
+    assert len(scales) >= 5 and math.log10(max(scales) / min(scales)) >= 4
+    assert min(scales) < default < max(scales)
+    leak = reg.axes["system.r_leakage"]
+    assert len(leak) >= 3 and min(leak) < Scenario().system.r_leakage < max(leak)
+    assert len(reg.axes["allocation.mse_max"]) >= 3
+    for st in (reg, load_study("regimes_readings"), load_study("regimes_crb")):
+        assert set(st.axes["allocation.scheme"]) == {"isjc", "separate"}
+        assert len(st.replicates) >= 3
+        assert st.base["eve"]["flightplan"] == "paper_intercept"
+    rd = load_study("regimes_readings")
+    assert set(rd.axes["tracker.uncertainty_bound"]) == {"mc", "gamma"}
+    assert set(rd.axes["allocation.baseline_leakage"]) == {"time_scaled", "per_symbol"}
+    assert load_study("regimes_crb").base["sensing"]["parameter_set"] == "crb"
+
+
 def test_grid_is_the_product_of_axes_and_replicates():
     st = study_from_dict(_study(**{"allocation.mse_max": [5, 14], "allocation.scheme":
                                    ["isjc", "separate"], "eve.turbulence": ["none", "light"]}))
