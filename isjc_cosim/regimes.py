@@ -38,41 +38,55 @@ PAIR_KEY = "replicate"
 X_KEY = "mse_max"
 
 
-def paired_stats(d) -> dict:
-    """Mean of paired differences, its 95 % Student-t interval and the two-sided p-value
-    of the paired t-test (H0: mean 0).  One pair: no interval, p NaN."""
+def paired_stats(d, alpha: float = ALPHA) -> dict:
+    """Mean of paired differences, its 1 - alpha Student-t interval and the two-sided
+    p-value of the paired t-test (H0: mean 0).  One pair: no interval, p NaN.  Identical
+    differences (zero spread, e.g. served users on the 1/92 grid of a slot count) have no
+    t statistic: the exact sign-flip p-value 2^(1-n) is used instead."""
     d = np.asarray(d, float)
     d = d[np.isfinite(d)]
     n = int(d.size)
+    out = {"n": n, "mean": math.nan, "lo": math.nan, "hi": math.nan, "p": math.nan,
+           "alpha": alpha}
     if n == 0:
-        return {"n": 0, "mean": math.nan, "lo": math.nan, "hi": math.nan, "p": math.nan}
+        return out
     mu = float(d.mean())
+    out["mean"] = mu
     if n == 1:
-        return {"n": 1, "mean": mu, "lo": math.nan, "hi": math.nan, "p": math.nan}
+        return out
     se = float(d.std(ddof=1)) / math.sqrt(n)
     if se == 0.0:
-        p = 1.0 if mu == 0.0 else 0.0
-        return {"n": n, "mean": mu, "lo": mu, "hi": mu, "p": p}
-    half = float(stats.t.ppf(1 - ALPHA / 2, n - 1)) * se
-    p = float(2 * stats.t.sf(abs(mu) / se, n - 1))
-    return {"n": n, "mean": mu, "lo": mu - half, "hi": mu + half, "p": p}
+        out.update(lo=mu, hi=mu, p=1.0 if mu == 0.0 else 2.0 ** (1 - n))
+        return out
+    half = float(stats.t.ppf(1 - alpha / 2, n - 1)) * se
+    out.update(lo=mu - half, hi=mu + half, p=float(2 * stats.t.sf(abs(mu) / se, n - 1)))
+    return out
 
 
 def _verdict(s: dict) -> str:
-    """"yes" (interval above 0), "no" (interval below 0 or mean <= 0 with no interval
-    above), "n.s." (positive mean, interval across 0)."""
-    if not math.isfinite(s["mean"]):
+    """"yes" (interval above 0 and p below alpha), "no" (mean <= 0), "n.s." (positive
+    mean, not significant), "–" (nothing to test: fewer than two pairs)."""
+    if not math.isfinite(s["mean"]) or s.get("n", 2) < 2:
         return "–"
-    if math.isfinite(s["lo"]) and s["lo"] > 0:
-        return "yes"
-    if s["mean"] <= 0 or (math.isfinite(s["hi"]) and s["hi"] < 0):
+    if s["mean"] <= 0:
         return "no"
+    if math.isfinite(s["lo"]) and s["lo"] > 0 and s["p"] < s.get("alpha", ALPHA):
+        return "yes"
     return "n.s."
 
 
 def regime_keys(runs: pd.DataFrame, axes: list[str]) -> list[str]:
     """The grid columns that define a regime (all but scheme, MSE_max, flight plan)."""
-    return [k for k in axes if k in runs.columns and k not in ("scheme", X_KEY, "flightplan")]
+    return [k for k in axes if k in runs.columns and k not in ("scheme", X_KEY)]
+
+
+def _wide(g: pd.DataFrame, index, columns, values: str) -> pd.DataFrame:
+    """``g`` pivoted; two runs in one cell (an axis the keys missed) are an error, not
+    averaged into one pair."""
+    if g.duplicated(subset=list(np.atleast_1d(index)) + [columns]).any():
+        raise ValueError(f"several runs per ({index}, {columns}) cell: a grid axis is "
+                         "missing from the regime keys")
+    return g.pivot(index=index, columns=columns, values=values)
 
 
 def _groups(df: pd.DataFrame, keys: list[str]):
@@ -90,7 +104,7 @@ def paired_advantage(runs: pd.DataFrame, keys: list[str], metric: str = "avg_sch
     of each replicate's differences (row ``mse_max`` NaN)."""
     rows = []
     for cell, g in _groups(runs, keys):
-        wide = g.pivot_table(index=[PAIR_KEY, X_KEY], columns="scheme", values=metric)
+        wide = _wide(g, [PAIR_KEY, X_KEY], "scheme", metric)
         if a not in wide or b not in wide:
             continue
         d = (wide[a] - wide[b]).dropna()
@@ -108,30 +122,31 @@ def interior_optimum(runs: pd.DataFrame, keys: list[str], metric: str = "avg_sch
                      scheme: str = "isjc") -> pd.DataFrame:
     """Per regime: does ``metric`` against MSE_max have an interior maximum?
 
-    The peak is the MSE_max of the largest mean over replicates.  If it is interior, each
-    replicate's margin d = y(peak) - max(y(first MSE_max), y(last MSE_max)) is tested
-    (:func:`paired_stats`): "yes" when its 95 % interval lies above 0.  A peak at an end
-    of the range is "no".  With more than one interior MSE_max the peak is picked on the
-    same data, which favours "yes"; with three it is the middle one, fixed in advance.
+    For every interior MSE_max x, each replicate's margin d_x = y(x) - max(y(first),
+    y(last)) is tested (:func:`paired_stats`) at alpha / (number of interior x)
+    (Bonferroni: the peak is not picked on the data).  "yes" when some d_x is
+    significantly positive; the row reports that x (or, if none, the one with the largest
+    mean margin, "no" when no margin is positive).  ``peak`` is the MSE_max of the largest
+    mean over replicates.  Fewer than three MSE_max values: "–" (not testable).
     """
     rows = []
     for cell, g in _groups(runs[runs["scheme"] == scheme], keys):
-        wide = g.pivot_table(index=PAIR_KEY, columns=X_KEY, values=metric).sort_index(axis=1)
+        wide = _wide(g, PAIR_KEY, X_KEY, metric).sort_index(axis=1)
         xs = [float(x) for x in wide.columns]
-        row = {**dict(zip(keys, cell)), "peak": math.nan, "n": int(len(wide)),
-               "mean": math.nan, "lo": math.nan, "hi": math.nan, "p": math.nan,
-               "verdict": "–"}
+        row = {**dict(zip(keys, cell)), "peak": math.nan, "at": math.nan,
+               "n": int(len(wide)), "mean": math.nan, "lo": math.nan, "hi": math.nan,
+               "p": math.nan, "verdict": "–"}
         if len(xs) >= 3:
-            means = wide.mean(axis=0)
-            peak = float(means.idxmax())
-            row["peak"] = peak
-            if xs[0] < peak < xs[-1]:
-                d = wide[peak] - np.maximum(wide[xs[0]], wide[xs[-1]])
-                row.update(paired_stats(d))
-                row["verdict"] = _verdict(row)
-            else:
-                row.update(paired_stats(wide[peak] - wide[peak]))
-                row["verdict"] = "no"
+            row["peak"] = float(wide.mean(axis=0).idxmax())
+            ends = np.maximum(wide[xs[0]], wide[xs[-1]])
+            alpha = ALPHA / (len(xs) - 2)
+            tests = [(x, paired_stats(wide[x] - ends, alpha)) for x in xs[1:-1]]
+            sig = [t for t in tests if _verdict(t[1]) == "yes"]
+            x, st = max(sig or tests, key=lambda t: (t[1]["lo"] if sig else t[1]["mean"]))
+            row.update(st)
+            row["at"] = x
+            row["verdict"] = _verdict(st)
+            row.pop("alpha", None)
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -170,17 +185,26 @@ def turn_peak(slots: pd.DataFrame, keys: list[str], scheme: str = "isjc") -> pd.
 
 def bound_held(slots: pd.DataFrame, keys: list[str], scheme: str = "isjc",
                rtol: float = 1e-6) -> pd.DataFrame:
-    """Per regime: the share of slots serving somebody whose predicted MSE exceeds
-    MSE_max (1 + rtol), and the share of those slots whose TRUE squared error does.
-    "yes" when no slot's prediction exceeds the bound."""
+    """Per regime: after each run's first converged slot (:func:`_converged`), the share of
+    ALL slots whose predicted MSE exceeds MSE_max (1 + rtol).  In a slot that serves
+    somebody C4 holds by construction; the claim can fail in the slots where C4 could not
+    be met and the allocation fell back to AN only.  "yes" when no such slot exceeds the
+    bound.  Beside it, ``true ratio``: per replicate the mean over those slots of the TRUE
+    squared error over MSE_max (mean over its runs), with its 95 % interval: the bound is
+    on the expected error, so one slot's error above it is no violation."""
     rows = []
-    for cell, g in _groups(slots[(slots["scheme"] == scheme) & (slots["n_scheduled"] > 0)], keys):
-        over = g["pred_mse"].to_numpy(float) > g["mse_max"].to_numpy(float) * (1 + rtol)
-        true_over = g["sq_err"].to_numpy(float) > g["mse_max"].to_numpy(float)
-        rows.append({**dict(zip(keys, cell)), "slots": int(len(g)),
-                     "pred over": float(over.mean()) if len(g) else math.nan,
-                     "true over": float(true_over.mean()) if len(g) else math.nan,
-                     "verdict": ("–" if not len(g) else "yes" if not over.any() else "no")})
+    for cell, g in _groups(slots[slots["scheme"] == scheme], keys):
+        conv = [_converged(r) for _, r in g.groupby("run_id")]
+        conv = pd.concat(conv) if conv else g.iloc[0:0]
+        pm = conv["pred_mse"].to_numpy(float)
+        over = ~(pm <= conv["mse_max"].to_numpy(float) * (1 + rtol))   # NaN counts as over
+        ratio = (conv["sq_err"] / conv["mse_max"]).groupby(conv["run_id"]).mean()
+        rep = conv.groupby("run_id")[PAIR_KEY].first()
+        st = paired_stats(ratio.groupby(rep).mean()) if len(conv) else paired_stats([])
+        rows.append({**dict(zip(keys, cell)), "slots": int(len(conv)),
+                     "pred over": float(over.mean()) if len(conv) else math.nan,
+                     "true ratio": st["mean"], "true lo": st["lo"], "true hi": st["hi"],
+                     "verdict": ("–" if not len(conv) else "yes" if not over.any() else "no")})
     return pd.DataFrame(rows)
 
 
@@ -195,7 +219,7 @@ def c4_binding_share(slots: pd.DataFrame, keys: list[str], scheme: str = "isjc")
                      "C4 binds": float(b.mean()) if len(b) else math.nan,
                      "AN power": float(g["p_an_w"].mean()),
                      "served": float(g["n_scheduled"].mean())})
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows, columns=keys + [X_KEY, "C4 binds", "AN power", "served"])
 
 
 def _name(keys: list[str], row: dict) -> str:
@@ -211,6 +235,16 @@ def _at(df: pd.DataFrame, keys: list[str], cell: tuple) -> pd.DataFrame:
     for k, v in zip(keys, cell):
         mask &= (df[k] == v).to_numpy()
     return df[mask]
+
+
+def _every(per_m: pd.DataFrame, grid: set) -> str:
+    """"yes" when the paired advantage is significant at every MSE_max of the regime's
+    grid (each with >= 2 pairs), "no" when it is <= 0 at one, "–" when one is untested."""
+    if set(per_m[X_KEY].astype(float)) != grid or (per_m["n"] < 2).any():
+        return "–"
+    if (per_m["verdict"] == "yes").all():
+        return "yes"
+    return "no" if (per_m["mean"] <= 0).any() else "n.s."
 
 
 def regime_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
@@ -232,14 +266,13 @@ def regime_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd
         b = _at(bind, keys, cell)
         per_m = _at(adv, keys, cell)
         per_m = per_m[per_m[X_KEY].notna()]
+        grid = set(_at(runs, keys, cell)[X_KEY].astype(float))
         rows.append({**{k: r[k] for k in keys},
-                     "optimum": o["verdict"], "peak": o["peak"], "margin": o["mean"],
-                     "margin p": o["p"],
+                     "optimum": o["verdict"], "peak": o["peak"], "margin at": o["at"],
+                     "margin": o["mean"], "margin p": o["p"],
                      "advantage": r["mean"], "adv lo": r["lo"], "adv hi": r["hi"],
                      "adv p": r["p"],
-                     "adv at every MSE_max": ("yes" if len(per_m) and
-                                              (per_m["verdict"] == "yes").all() else
-                                              "no" if (per_m["mean"] <= 0).any() else "n.s."),
+                     "adv at every MSE_max": _every(per_m, grid),
                      "turn log10 ratio": float(t["mean"].iloc[0]) if len(t) else math.nan,
                      "turn": t["verdict"].iloc[0] if len(t) else "–",
                      f"C4 binds @{mid:g}": float(b["C4 binds"].iloc[0]) if len(b) else math.nan,
@@ -253,49 +286,49 @@ def claims_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd
     reg = regime_table(runs, slots, keys)
     bound = bound_held(slots, keys)
 
-    def verdict(yes: list[str], n: int) -> str:
-        if n and len(yes) == n:
-            return "reproduced"
+    def verdict(col_verdicts, names) -> tuple[str, str]:
+        testable = [(nm, v) for nm, v in zip(names, col_verdicts) if v != "–"]
+        yes = [nm for nm, v in testable if v == "yes"]
+        count = f"{len(yes)} of {len(testable)} testable regimes"
+        if not testable:
+            return "not testable", count
+        if len(yes) == len(testable):
+            return "reproduced", count
         if yes:
-            return "reproduced only in " + "; ".join(yes)
-        return "not reproduced"
+            return "reproduced only in " + "; ".join(yes), count
+        return "not reproduced", count
 
     names = [_name(keys, r) for r in reg.to_dict("records")]
-    n = len(reg)
-    adv_yes = [nm for nm, r in zip(names, reg.to_dict("records"))
-               if r["adv at every MSE_max"] == "yes"]
-    opt_yes = [nm for nm, r in zip(names, reg.to_dict("records")) if r["optimum"] == "yes"]
-    turn_yes = [nm for nm, r in zip(names, reg.to_dict("records")) if r["turn"] == "yes"]
-    b_names = [_name(keys, r) for r in bound.to_dict("records")]
-    bound_yes = [nm for nm, r in zip(b_names, bound.to_dict("records")) if r["verdict"] == "yes"]
 
-    def rng(col):
-        v = reg[col].to_numpy(float)
+    def rng(df, col, fmt="{:+.2f}"):
+        v = df[col].to_numpy(float) if len(df) else np.array([])
         v = v[np.isfinite(v)]
-        return f"{v.min():+.2f} to {v.max():+.2f}" if v.size else "–"
+        return (fmt.format(v.min()) + " to " + fmt.format(v.max())) if v.size else "–"
 
+    adv_v, adv_n = verdict(reg["adv at every MSE_max"], names)
+    opt_v, opt_n = verdict(reg["optimum"], names)
+    turn_v, turn_n = verdict(reg["turn"], names)
+    b_v, b_n = verdict(bound["verdict"], [_name(keys, r) for r in bound.to_dict("records")])
     n_ns = int((reg["adv at every MSE_max"] == "n.s.").sum())
     opt_ns = int((reg["optimum"] == "n.s.").sum())
     rows = [
         {"claim": "ISJC serves more users than separate sensing at every MSE_max",
-         "verdict": verdict(adv_yes, n),
-         "numbers": f"paired advantage (mean over MSE_max) {rng('advantage')} users per "
-                    f"slot; significant at every MSE_max in {len(adv_yes)} of {n} regimes, "
-                    f"positive but not significant at some MSE_max in {n_ns}"},
+         "verdict": adv_v,
+         "numbers": f"paired advantage (mean over MSE_max) {rng(reg, 'advantage')} users "
+                    f"per slot; significant at every MSE_max in {adv_n}; positive but not "
+                    f"significant at some MSE_max in {n_ns}"},
         {"claim": "served users vs MSE_max has an interior optimum",
-         "verdict": verdict(opt_yes, n),
-         "numbers": f"margin of the peak over both ends {rng('margin')} users per slot; "
-                    f"interior and significant in {len(opt_yes)} of {n} regimes, interior "
-                    f"but not significant in {opt_ns}"},
+         "verdict": opt_v,
+         "numbers": f"best interior margin over both ends {rng(reg, 'margin')} users per "
+                    f"slot; significant in {opt_n}; positive but not significant in {opt_ns}"},
         {"claim": "the tracking MSE peaks where the E-UAV turns",
-         "verdict": verdict(turn_yes, n),
-         "numbers": f"log10 of turn-slot over other-slot MSE {rng('turn log10 ratio')}; "
-                    f"significant in {len(turn_yes)} of {n} regimes"},
+         "verdict": turn_v,
+         "numbers": f"log10 of turn-slot over other-slot MSE {rng(reg, 'turn log10 ratio')}; "
+                    f"significant in {turn_n}"},
         {"claim": "the predicted MSE stays below MSE_max",
-         "verdict": verdict(bound_yes, len(bound)),
-         "numbers": "share of serving slots with predicted MSE above MSE_max "
-                    + (f"{bound['pred over'].min():.3f} to {bound['pred over'].max():.3f}; "
-                       f"TRUE squared error above MSE_max in {bound['true over'].min():.2f} "
-                       f"to {bound['true over'].max():.2f}" if len(bound) else "–")},
+         "verdict": b_v,
+         "numbers": f"share of converged slots predicting more than MSE_max "
+                    f"{rng(bound, 'pred over', '{:.3f}')} (held in {b_n}); TRUE mean "
+                    f"squared error over MSE_max {rng(bound, 'true ratio', '{:.2f}')}"},
     ]
     return pd.DataFrame(rows)

@@ -419,7 +419,8 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
     return Page(blocks)
 
 
-REGIME_FORMATS = {"optimum": None, "peak": "{:g}", "margin": "{:+.3f}", "margin p": "{:.3f}",
+REGIME_FORMATS = {"optimum": None, "peak": "{:g}", "margin at": "{:g}", "margin": "{:+.3f}",
+                  "margin p": "{:.3f}",
                   "advantage": "{:+.3f}", "adv lo": "{:+.3f}", "adv hi": "{:+.3f}",
                   "adv p": "{:.3f}", "adv at every MSE_max": None,
                   "turn log10 ratio": "{:+.2f}", "turn": None}
@@ -434,8 +435,9 @@ def regime_headline(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
     rk = regimes.regime_keys(runs, keys)
     claims = regimes.claims_table(runs, slots, rk)
     n = len(regimes.regime_table(runs, slots, rk))
-    parts = [f"Over {n} regimes ({' x '.join(f'`{k}`' for k in rk)}), "
-             f"{runs['replicate'].nunique()} replicates each:"]
+    reps = runs["replicate"].nunique()
+    parts = [f"Over {n} regimes ({' x '.join(f'`{k}`' for k in rk)}), {reps} replicates "
+             "each:" if rk else f"Over the study's {reps} replicates:"]
     parts += [f"*{c['claim']}*: {c['verdict']}." for c in claims.to_dict("records")]
     s = " ".join(parts) + " " + _leak_sentence(runs, slots, r_leak)
     ball = _ball_sentence(slots)
@@ -453,19 +455,27 @@ def regime_blocks(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> l
     fmt = {k: "{:g}" for k in rk} | REGIME_FORMATS
     fmt |= {c: "{:.3f}" for c in table.columns if c.startswith(("C4 binds", "AN power"))}
     n_rep = runs["replicate"].nunique()
+    n_cells = len(table)
     return [
         ("h2", "The paper's four claims"),
         ("p", f"Regimes: the cells of {', '.join(f'`{k}`' for k in rk) or 'the study'}. "
               f"Every comparison is paired by replicate ({n_rep} per cell: the runs of a "
               "replicate share flight and noise), with 95 % Student-t intervals over the "
               "replicates and paired t-tests. A claim holds in a regime when its interval "
-              "lies above 0 (for the bound: when no serving slot predicts an MSE above "
-              "MSE_max)."),
+              "lies above 0 (for the bound: when no slot after the tracker's convergence "
+              "predicts an MSE above MSE_max); regimes where a claim cannot be tested "
+              "(fewer than two pairs, or fewer than three MSE_max values for the optimum) "
+              "are left out of its count."
+              + (f" Each regime is tested at 5 %: over {n_cells} regimes about "
+                 f"{0.025 * n_cells:.1f} false 'yes' (one-sided) are expected for a claim "
+                 "that holds in none." if n_cells > 1 else "")),
         ("table", claims, {"claim": None, "verdict": None, "numbers": None}),
         ("h2", "Per regime"),
-        ("p", "optimum: does served users against MSE_max peak inside the range (margin: "
-              "the peak's served users minus the larger of both ends, mean over "
-              "replicates, p of its paired t-test)? advantage: ISJC minus separate served "
+        ("p", "optimum: does served users against MSE_max peak inside the range? peak: the "
+              "MSE_max of the largest mean; margin: at the interior MSE_max 'margin at', "
+              "its served users minus the larger of both ends, mean over replicates, with "
+              "the p of its paired t-test (each interior MSE_max tested at 5 % / their "
+              "number). advantage: ISJC minus separate served "
               "users, mean over MSE_max per replicate, 95 % interval and p; 'adv at every "
               "MSE_max': significant at each MSE_max. turn: log10 of the mean squared "
               "error over turn slots over the other converged slots. C4 binds: share of "

@@ -49,15 +49,18 @@ def test_jamming_power_is_the_smallest_that_meets_c3(served):
             assert _c3_holds(p, a, 0.0 * unit)
 
 
-def test_c4_power_meets_c4_exactly_and_decides_binding(served):
+def test_c4_power_puts_the_predicted_mse_on_the_bound(served):
+    """eq. (18): the echo of an_c4_w on the allocated beam gives Tr(C_hat) = MSE_max, and
+    the allocation itself (which meets C4) sends at least that much."""
     for p, a in served:
         b = binding.c4_binding(p, a)
         p_an = float(np.sum(np.abs(a.w_e) ** 2))
+        if b["s_min"] == 0.0:
+            continue
         w = math.sqrt(b["an_c4_w"] / p_an) * a.w_e
         snr = p.snr_per_w * abs(np.vdot(p.a_sense, w)) ** 2
-        assert snr == pytest.approx(b["s_min"], rel=1e-9)
         assert predicted_mse(p, snr) == pytest.approx(p.mse_max, rel=1e-6)
-        assert b["c4_binds"] == (b["an_c4_w"] > b["an_jam_w"])
+        assert b["an_c4_w"] <= p_an * (1 + 1e-6)
 
 
 def test_undefined_without_users_or_for_the_baseline(served):

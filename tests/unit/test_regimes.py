@@ -48,10 +48,41 @@ def test_interior_optimum_within_noise_is_not_significant():
     """A 0.05-user bump under 0.3-user replicate-independent noise: interior, not "yes"."""
     runs = _runs({2e-6: (5.0, 5.05, 5.0)}, noise=0.3, seeds=3, rng_seed=3)
     out = regimes.interior_optimum(runs, ["paper_scale"]).iloc[0]
-    if out["peak"] == 14.0:
-        assert out["verdict"] == "n.s." and out["lo"] < 0 < out["hi"]
-    else:
-        assert out["verdict"] == "no"
+    assert out["peak"] == 14.0 and out["mean"] > 0
+    assert out["verdict"] == "n.s." and out["lo"] < 0 < out["hi"]
+
+
+def test_interior_optimum_tests_every_interior_point_with_bonferroni():
+    """Five MSE_max values, a peak at the second: found at its own x, tested at alpha / 3;
+    a curve falling from the first value is "no" with a negative margin."""
+    rng = np.random.default_rng(4)
+    rows = []
+    xs = (5.0, 10.0, 14.0, 20.0, 26.0)
+    for cell, curve in ((1, (5.0, 6.0, 5.5, 5.2, 5.0)), (2, (6.0, 5.8, 5.5, 5.2, 5.0))):
+        for rep in range(4):
+            off = rng.normal(0, 0.3)
+            rows += [{"cell": cell, "mse_max": x, "scheme": "isjc", "replicate": rep,
+                      "avg_scheduled": y + off + rng.normal(0, 0.05)} for x, y in zip(xs, curve)]
+    out = regimes.interior_optimum(pd.DataFrame(rows), ["cell"]).set_index("cell")
+    assert out.loc[1, "verdict"] == "yes" and out.loc[1, "at"] == 10.0
+    assert out.loc[2, "verdict"] == "no" and out.loc[2, "mean"] < 0 and out.loc[2, "peak"] == 5.0
+
+
+def test_identical_differences_are_not_significant_with_three_pairs():
+    """Zero spread has no t statistic: the exact sign-flip p = 2^(1-n) = 0.25 at n = 3."""
+    s = regimes.paired_stats([1 / 92] * 3)
+    assert s["p"] == pytest.approx(0.25) and regimes._verdict(s) == "n.s."
+    assert regimes._verdict(regimes.paired_stats([0.5])) == "–"
+
+
+def test_untestable_claims_and_duplicate_runs_are_reported_not_guessed():
+    """Two MSE_max values cannot show an interior optimum; two runs in one cell (an axis
+    the regime keys miss) raise instead of being averaged into one pair."""
+    runs = _runs({2e-6: (5.0, 6.0, 5.0)})
+    two = runs[runs["mse_max"] != 14.0]
+    assert regimes.interior_optimum(two, ["paper_scale"]).iloc[0]["verdict"] == "–"
+    with pytest.raises(ValueError, match="several runs"):
+        regimes.paired_advantage(pd.concat([runs, runs]), ["paper_scale"])
 
 
 def test_paired_statistics_equal_scipys_paired_t_test():
@@ -81,18 +112,48 @@ def test_paired_advantage_uses_the_pairs():
     assert welch.pvalue > per_m[per_m["mse_max"] == 14.0]["p"].iloc[0]
 
 
+def _slots(scale, err_turn, err_straight, pred_over_slot=None, reps=3):
+    """A slot table: per replicate one 30-slot ISJC run at MSE_max = 14 with a 90-degree
+    turn in slots 11-20 (about 3 m/s^2), ``err_*`` the squared errors, everyone served except
+    ``pred_over_slot``, which is AN only with its prediction above MSE_max."""
+    rows = []
+    for rep in range(reps):
+        for n in range(1, 31):
+            turn = 11 <= n <= 20
+            phi = (n - 10) * math.pi / 20 if turn else (0.0 if n < 11 else math.pi / 2)
+            v = 20.0 * np.array([math.cos(phi), math.sin(phi)])
+            over = n == pred_over_slot
+            rows.append({"paper_scale": scale, "scheme": "isjc", "mse_max": 14.0,
+                         "run_id": f"{scale}-{rep}", "replicate": rep, "slot": n,
+                         "t_s": float(n), "true_vx": v[0], "true_vy": v[1],
+                         "true_x": 0.0, "true_y": 0.0,
+                         "sq_err": (err_turn if turn else err_straight) * (1 + 0.1 * rep),
+                         "post_mse": 1.0 if n > 1 else 100.0,
+                         "pred_mse": 20.0 if over else 10.0, "n_scheduled": 0 if over else 5,
+                         "p_an_w": 0.5, "c4_binds": pd.NA if over else True})
+    return pd.DataFrame(rows)
+
+
+def test_turn_peak_and_bound_on_constructed_slots():
+    """Errors 10x larger in the turn: log10 ratio 1, "yes"; equal errors: "no".  One AN-only
+    slot predicting 20 > 14 breaks the bound claim in its regime only."""
+    slots = pd.concat([_slots(2e-6, 10.0, 1.0), _slots(2e-5, 1.0, 1.0, pred_over_slot=25)])
+    tp = regimes.turn_peak(slots, ["paper_scale"]).set_index("paper_scale")
+    assert tp.loc[2e-6, "verdict"] == "yes"
+    assert tp.loc[2e-6, "mean"] == pytest.approx(1.0, abs=0.1)
+    assert tp.loc[2e-5, "verdict"] == "no"
+    b = regimes.bound_held(slots, ["paper_scale"]).set_index("paper_scale")
+    assert b.loc[2e-6, "verdict"] == "yes" and b.loc[2e-5, "verdict"] == "no"
+    assert b.loc[2e-5, "pred over"] == pytest.approx(1 / 29)
+
+
 def test_claims_table_names_the_regimes_where_a_claim_holds():
-    """Two cells, the optimum in one only: "reproduced only in paper_scale = 2e-06"."""
+    """Two cells, the optimum and the turn peak in one only."""
     runs = _runs({2e-6: (5.0, 6.0, 5.0), 2e-5: (5.0, 6.0, 7.0)})
-    slots = pd.DataFrame({
-        "paper_scale": [2e-6, 2e-5], "scheme": "isjc", "n_scheduled": 1, "mse_max": 14.0,
-        "pred_mse": [10.0, 20.0], "sq_err": 1.0, "run_id": [0, 1], "replicate": 0,
-        "slot": 2, "post_mse": 1.0, "p_an_w": 0.5, "c4_binds": pd.array([True, False]),
-        "true_x": 0.0, "true_y": 0.0, "true_vx": 0.0, "true_vy": 0.0, "t_s": 1.0})
+    slots = pd.concat([_slots(2e-6, 10.0, 1.0), _slots(2e-5, 1.0, 1.0, pred_over_slot=25)])
     claims = regimes.claims_table(runs, slots, ["paper_scale"]).set_index("claim")
     v = claims["verdict"]
     assert v.filter(like="interior").iloc[0] == "reproduced only in paper_scale = 2e-06"
     assert v.filter(like="every MSE_max").iloc[0] == "reproduced"
-    # a prediction above MSE_max (20 > 14) in one cell
+    assert v.filter(like="turns").iloc[0] == "reproduced only in paper_scale = 2e-06"
     assert v.filter(like="predicted MSE").iloc[0] == "reproduced only in paper_scale = 2e-06"
-    assert math.isnan(regimes.paired_stats([]).get("mean"))

@@ -15,7 +15,10 @@ allocation, both powers are measured along the AN beam the allocator chose, w_e 
 * ``c4_binds`` = an_c4_w > an_jam_w.
 
 Defined for ISJC slots that serve somebody; the separate baseline meets C4 with its own
-probing sub-slot, and an AN-only slot jams nobody, so both report NaN / None.
+probing sub-slot, and an AN-only slot jams nobody, so both report NaN / None.  When the
+allocated AN is below ``P_AN_FLOOR`` p_max its direction means nothing, and when no AN
+power on that direction meets C3 (``an_jam_w`` = inf) there is nothing to compare:
+``c4_binds`` is then None too.
 """
 
 from __future__ import annotations
@@ -32,6 +35,9 @@ from .verify import _span, _trs_max
 #: relative accuracy of the root of each user's jamming power
 JAM_RTOL = 1e-6
 
+#: AN power below this share of p_max has no meaningful direction
+P_AN_FLOOR = 1e-9
+
 NONE = {"s_min": math.nan, "an_c4_w": math.nan, "an_jam_w": math.nan, "c4_binds": None}
 
 
@@ -45,7 +51,8 @@ def _c3_excess_on_beam(problem: SlotProblem, w_k, w_e):
     u = problem.h_be_hat / s
     rho = math.sqrt(max(problem.sigma_h2, 0.0)) / s
     f = s * math.sqrt(problem.m_e / problem.sigma_e2)
-    V = _span(u, w_k, w_e)
+    # unit vectors: the span's rank cut is relative to the largest singular value
+    V = _span(u, *(w / np.linalg.norm(w) for w in (w_k, w_e) if np.linalg.norm(w) > 0))
     c, wk, we = V.conj().T @ u, V.conj().T @ (w_k * f), V.conj().T @ (w_e * f)
     Pk, Pe = np.outer(wk, wk.conj()), np.outer(we, we.conj())
     g = problem.gamma_leak
@@ -63,15 +70,13 @@ def jamming_power(problem: SlotProblem, w_users, users, w_e) -> float:
     t = 0.0
     for k in users:
         excess = _c3_excess_on_beam(problem, w_users[k], w_e)
-        if excess(0.0) <= 0.0:
+        if excess(t) <= 0.0:          # no AN, or an earlier user's t, already jams this one
             continue
-        hi = max(t, 1.0)
+        hi = max(2.0 * t, 1.0)
         while excess(hi) > 0.0:
             hi *= 2.0
             if hi > 1e12:
                 return math.inf
-        if excess(t) <= 0.0:          # an earlier user's t already jams this one
-            continue
         t = brentq(excess, t, hi, xtol=1e-300, rtol=JAM_RTOL)
         t = t * (1.0 + JAM_RTOL)      # the root's upper side: C3 met
     return t * p
@@ -94,5 +99,6 @@ def c4_binding(problem: SlotProblem, allocation) -> dict:
         an_c4 = math.inf
     an_jam = jamming_power(problem, np.asarray(allocation.w_users),
                            [int(k) for k in allocation.scheduled], w_e)
+    decided = math.isfinite(an_jam) and p_an >= P_AN_FLOOR * problem.p_max
     return {"s_min": s_min, "an_c4_w": float(an_c4), "an_jam_w": float(an_jam),
-            "c4_binds": bool(an_c4 > an_jam)}
+            "c4_binds": bool(an_c4 > an_jam) if decided else None}
