@@ -281,8 +281,9 @@ def regime_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd
 
 
 def claims_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
-    """The verdict on each of the paper's four claims across the study's regimes:
-    reproduced (every regime), reproduced only in the regimes named, or not reproduced."""
+    """The verdict on each of the paper's four claims across the study's testable regimes:
+    reproduced (every one), reproduced except in / only in the regimes named (whichever
+    list is shorter), not reproduced, or not testable."""
     reg = regime_table(runs, slots, keys)
     bound = bound_held(slots, keys)
 
@@ -294,6 +295,9 @@ def claims_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd
             return "not testable", count
         if len(yes) == len(testable):
             return "reproduced", count
+        if 2 * len(yes) > len(testable):
+            return ("reproduced except in "
+                    + "; ".join(nm for nm, v in testable if v != "yes")), count
         if yes:
             return "reproduced only in " + "; ".join(yes), count
         return "not reproduced", count

@@ -286,21 +286,25 @@ def _cost_sentence(cost: pd.DataFrame, slots: pd.DataFrame, iuav) -> str:
 
 def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float) -> str:
     """Whether any scheduled user's true leakage exceeded R_Leakage, per scheme, with the
-    plan of the highest true secrecy outage rate."""
+    plan of the highest true secrecy outage rate.  A grid over ``system.r_leakage``
+    compares each slot with its own run's bound."""
     parts, broke = [], False
+    varying = "r_leakage" in slots and slots["r_leakage"].nunique() > 1
     by = next((c for c in ("scheme", "model") if c in slots and slots[c].nunique() > 1),
               "scheme" if "scheme" in slots else None)
     groups = slots.groupby(by) if by else [("all", slots)]
     for name, g in groups:
         leak = g["max_true_leakage"].to_numpy(float)
+        bound = g["r_leakage"].to_numpy(float) if varying else np.full(len(g), r_leak)
         ok = np.isfinite(leak)
         if not ok.any():
             parts.append(f"`{name}` scheduled nobody")
             continue
-        over = g[ok & (leak > r_leak)]
+        over = g[ok & (leak > bound)]
         if over.empty:
+            margin = float(np.min(bound[ok] - leak[ok]))
             parts.append(f"`{name}`: never (largest {leak[ok].max():.4f}, a margin of "
-                         f"{r_leak - leak[ok].max():.4f})")
+                         f"{margin:.4f})")
             continue
         broke = True
         text = (f"`{name}`: in {len(over)} slots of {over['run_id'].nunique()} runs "
@@ -312,7 +316,8 @@ def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float) -> st
                      f"`{out.idxmax()}`")
         parts.append(text + ")")
     head = ("The secrecy guarantee broke: a" if broke else "The secrecy guarantee held: no")
-    return (f"{head} scheduled user's true leakage exceeded R_Leakage = {r_leak:g} bit/s/Hz"
+    what = "its run's R_Leakage" if varying else f"R_Leakage = {r_leak:g} bit/s/Hz"
+    return (f"{head} scheduled user's true leakage exceeded {what}"
             f"{' in some slots' if broke else ''} -- " + "; ".join(parts) + ".")
 
 
@@ -451,7 +456,7 @@ def regime_blocks(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> l
     claims = regimes.claims_table(runs, slots, rk)
     table = regimes.regime_table(runs, slots, rk)
     adv = regimes.paired_advantage(runs, rk)
-    adv = adv[adv["mse_max"].notna()]
+    adv = adv[adv["mse_max"].notna()].drop(columns=["alpha"], errors="ignore")
     fmt = {k: "{:g}" for k in rk} | REGIME_FORMATS
     fmt |= {c: "{:.3f}" for c in table.columns if c.startswith(("C4 binds", "AN power"))}
     n_rep = runs["replicate"].nunique()

@@ -165,7 +165,8 @@ def test_regimes_page_reports_each_claim_from_the_paired_runs(tmp_path):
     tables = _tables(md)
     claims = tables[0].set_index("claim")
     assert len(claims) == 4
-    assert all(v == "reproduced" or v == "not reproduced" or v.startswith("reproduced only in")
+    assert all(v in ("reproduced", "not reproduced", "not testable")
+               or v.startswith(("reproduced only in", "reproduced except in"))
                for v in claims["verdict"])
     runs = pd.read_parquet(study / "runs.parquet")
     per = tables[1].set_index("paper_scale")
