@@ -358,7 +358,8 @@ def regime_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str = 
                adv, "mean", "verdict"),
               (f"share of ISJC slots where C4 binds\n(MSE_max = {mid:g})", bind,
                "C4 binds", None)]
-    panels = [p for p in panels if len(p[1])]
+    # a study run before the C4 columns existed has no binding shares: no empty panel
+    panels = [p for p in panels if len(p[1]) and p[1][p[2]].notna().any()]
     fig, axs = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.8), squeeze=False)
     for ax, (title, df, value, verdict) in zip(axs[0], panels):
         xs, ys, z, rows = _cell_grid(df, keys, value)

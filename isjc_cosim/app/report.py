@@ -390,7 +390,8 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
         plots.mismatch_figure(cost, figures)
         figs.append("mismatch_cost")
     regime = "regimes" in study.figures
-    text = regime_headline(runs, slots, keys, r_leak) if regime else \
+    # a study of flight plans keeps its mismatch-cost headline; the claims follow it
+    text = regime_headline(runs, slots, keys, r_leak) if regime and not len(cost) else \
         headline(runs, slots, cost, r_leak, iuav)
     blocks = [("h1", f"Study `{name}`: results"), ("p", text)]
     if regime:
@@ -457,7 +458,8 @@ def regime_blocks(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> l
     table = regimes.regime_table(runs, slots, rk)
     adv = regimes.paired_advantage(runs, rk)
     adv = adv[adv["mse_max"].notna()].drop(columns=["alpha"], errors="ignore")
-    fmt = {k: "{:g}" for k in rk} | REGIME_FORMATS
+    keyfmt = {k: "{:g}" if pd.api.types.is_numeric_dtype(runs[k]) else None for k in rk}
+    fmt = keyfmt | REGIME_FORMATS
     fmt |= {c: "{:.3f}" for c in table.columns if c.startswith(("C4 binds", "AN power"))}
     n_rep = runs["replicate"].nunique()
     n_cells = len(table)
@@ -474,6 +476,12 @@ def regime_blocks(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> l
               + (f" Each regime is tested at 5 %: over {n_cells} regimes about "
                  f"{0.025 * n_cells:.1f} false 'yes' (one-sided) are expected for a claim "
                  "that holds in none." if n_cells > 1 else "")),
+        *([("p", "sigma_b^2 is no separate axis: the measurement variance is c_i / SNR "
+                 "with c_i = paper_scale x the crb constants, and the SNR is inversely "
+                 "proportional to sigma_b^2, so sensing depends on paper_scale x sigma_b^2 "
+                 "only; +10 dB of sigma_b^2 with paper_scale / 10 gives the same run with "
+                 "every SNR 10 dB lower (tests/integration/test_regime_axes.py).")]
+          if "paper_scale" in rk else []),
         ("table", claims, {"claim": None, "verdict": None, "numbers": None}),
         ("h2", "Per regime"),
         ("p", "optimum: does served users against MSE_max peak inside the range? peak: the "
@@ -488,7 +496,7 @@ def regime_blocks(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> l
               "alone (`c4_binds`); AN power [W]: mean over ISJC slots."),
         ("table", table, fmt),
         ("h2", "Paired ISJC advantage per MSE_max"),
-        ("table", adv, {k: "{:g}" for k in rk} | ADVANTAGE_FORMATS),
+        ("table", adv, keyfmt | ADVANTAGE_FORMATS),
     ]
 
 
