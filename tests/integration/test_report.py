@@ -157,8 +157,9 @@ def test_regimes_page_reports_each_claim_from_the_paired_runs(tmp_path):
     table and the map; each regime's advantage equals the paired mean computed here."""
     (tmp_path / "r.toml").write_text(REGIMES, encoding="utf-8")
     study = tmp_path / "study"
-    assert main(["sweep", str(tmp_path / "r.toml"), "--out", str(study),
-                 "--no-progress"]) == 0
+    # in this process: a process pool forked late in the suite can inherit a held lock
+    assert main(["sweep", str(tmp_path / "r.toml"), "--out", str(study), "--no-progress",
+                 "--workers", "1"]) == 0
     assert main(["report", str(study), "--out", str(tmp_path / "page")]) == 0
     md = (tmp_path / "page" / "index.md").read_text(encoding="utf-8")
     assert (tmp_path / "page" / "figures" / "regimes.png").is_file()
