@@ -280,11 +280,13 @@ def regime_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd
     return pd.DataFrame(rows)
 
 
-def claims_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+def claims_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
+                 reg: pd.DataFrame | None = None) -> pd.DataFrame:
     """The verdict on each of the paper's four claims across the study's testable regimes:
     reproduced (every one), reproduced except in / only in the regimes named (whichever
-    list is shorter), not reproduced, or not testable."""
-    reg = regime_table(runs, slots, keys)
+    list is shorter), not reproduced, or not testable.  ``reg``: the
+    :func:`regime_table` when the caller has it already."""
+    reg = regime_table(runs, slots, keys) if reg is None else reg
     bound = bound_held(slots, keys)
 
     def verdict(col_verdicts, names) -> tuple[str, str]:

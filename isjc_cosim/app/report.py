@@ -389,13 +389,13 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
     if len(cost):
         plots.mismatch_figure(cost, figures)
         figs.append("mismatch_cost")
-    regime = "regimes" in study.figures
+    tested = claims_of(runs, slots, keys) if "regimes" in study.figures else None
     # a study of flight plans keeps its mismatch-cost headline; the claims follow it
-    text = regime_headline(runs, slots, keys, r_leak) if regime and not len(cost) else \
+    text = regime_headline(runs, slots, tested, r_leak) if tested and not len(cost) else \
         headline(runs, slots, cost, r_leak, iuav)
     blocks = [("h1", f"Study `{name}`: results"), ("p", text)]
-    if regime:
-        blocks += regime_blocks(runs, slots, keys)
+    if tested:
+        blocks += regime_blocks(runs, tested)
     blocks += [
               ("h2", "How this page was made"),
               ("code", f"isjc-cosim sweep {name} --out {study_dir} --workers "
@@ -434,30 +434,34 @@ ADVANTAGE_FORMATS = {"mse_max": "{:g}", "n": "{:d}", "mean": "{:+.3f}", "lo": "{
                      "hi": "{:+.3f}", "p": "{:.3f}", "verdict": None}
 
 
-def regime_headline(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
-                    r_leak: float) -> str:
-    """The regimes page's sentences: each claim's verdict, then the secrecy check."""
+def claims_of(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> dict:
+    """The regime analysis of a study, computed once: its regime keys, the per-regime
+    table, the claims and the per-MSE_max paired advantage (:mod:`isjc_cosim.regimes`)."""
     from .. import regimes
     rk = regimes.regime_keys(runs, keys)
-    claims = regimes.claims_table(runs, slots, rk)
-    n = len(regimes.regime_table(runs, slots, rk))
+    table = regimes.regime_table(runs, slots, rk)
+    adv = regimes.paired_advantage(runs, rk)
+    return {"keys": rk, "table": table,
+            "claims": regimes.claims_table(runs, slots, rk, reg=table),
+            "advantage": adv[adv["mse_max"].notna()].drop(columns=["alpha"], errors="ignore")}
+
+
+def regime_headline(runs: pd.DataFrame, slots: pd.DataFrame, tested: dict,
+                    r_leak: float) -> str:
+    """The regimes page's sentences: each claim's verdict, then the secrecy check."""
+    rk = tested["keys"]
     reps = runs["replicate"].nunique()
-    parts = [f"Over {n} regimes ({' x '.join(f'`{k}`' for k in rk)}), {reps} replicates "
-             "each:" if rk else f"Over the study's {reps} replicates:"]
-    parts += [f"*{c['claim']}*: {c['verdict']}." for c in claims.to_dict("records")]
+    parts = [f"Over {len(tested['table'])} regimes ({' x '.join(f'`{k}`' for k in rk)}), "
+             f"{reps} replicates each:" if rk else f"Over the study's {reps} replicates:"]
+    parts += [f"*{c['claim']}*: {c['verdict']}." for c in tested["claims"].to_dict("records")]
     s = " ".join(parts) + " " + _leak_sentence(runs, slots, r_leak)
     ball = _ball_sentence(slots)
     return s + (" " + ball if ball else "")
 
 
-def regime_blocks(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> list:
-    """The claims verdict table and the per-regime tables (:mod:`isjc_cosim.regimes`)."""
-    from .. import regimes
-    rk = regimes.regime_keys(runs, keys)
-    claims = regimes.claims_table(runs, slots, rk)
-    table = regimes.regime_table(runs, slots, rk)
-    adv = regimes.paired_advantage(runs, rk)
-    adv = adv[adv["mse_max"].notna()].drop(columns=["alpha"], errors="ignore")
+def regime_blocks(runs: pd.DataFrame, tested: dict) -> list:
+    """The claims verdict table and the per-regime tables."""
+    rk, claims, table, adv = (tested[k] for k in ("keys", "claims", "table", "advantage"))
     keyfmt = {k: "{:g}" if pd.api.types.is_numeric_dtype(runs[k]) else None for k in rk}
     fmt = keyfmt | REGIME_FORMATS
     fmt |= {c: "{:.3f}" for c in table.columns if c.startswith(("C4 binds", "AN power"))}
