@@ -118,6 +118,7 @@ def cost(n_slots: int, cache: str):
     echoes = [sensor.measure(ts, w, rng) for ts in truths]
     cases = [("cv", "ekf")] + [(m, "ukf") for m in ("cv", "ct", "ca", "imm")] + \
             [("imm", "ekf")]
+    cases += [(m, "sukf") for m in ("cv", "imm")]
     cases = [(m, f, {}) for m, f in cases] + [("imm", "ukf", {"tracker.imm_models": "cv,ct,ca"})]
     times = {}
     for model, filt, extra in cases:

@@ -23,6 +23,7 @@ import numpy as np
 
 
 from isjc_cosim import cosim  # noqa: E402
+from isjc_cosim.app import flights, sources  # noqa: E402
 from isjc_cosim.isjc.trackers import build_tracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 from tracker_consistency import BANDS, _value  # noqa: E402
@@ -49,8 +50,8 @@ class _Recording:
 
 
 def _flight(sc, n_slots, cache):
-    duration = cosim.flight_duration(sc, n_slots)
-    return cosim.read_source(cosim.cached_flight(sc, cache, duration_s=duration), sc)
+    duration = flights.flight_duration(sc, n_slots)
+    return sources.read_source(flights.cached_flight(sc, cache, duration_s=duration), sc)
 
 
 def los_frame(q_b, q):

@@ -177,8 +177,9 @@ class TrackerParams:
     model: str = _f("cv", choices=("cv", "ct", "ca", "imm"),
                     doc="motion model: 'cv' (eq. 10), 'ct' coordinated turn, 'ca' constant "
                         "acceleration, 'imm' interacting multiple model of imm_models")
-    filter: str = _f("ukf", choices=("ekf", "iekf", "ukf"),
-                     doc="'ekf' the paper's EKF, 'iekf' iterated EKF, 'ukf' unscented (default)")
+    filter: str = _f("ukf", choices=("ekf", "iekf", "ukf", "sukf"),
+                     doc="'ekf' the paper's EKF, 'iekf' iterated EKF, 'ukf' unscented (default), "
+                         "'sukf' unscented with the position as range, azimuth, elevation")
     accel_psd: float = _f(2.0, lo=0.0, lo_open=True, hi=1e4, unit="m^2/s^3",
                           doc="q, white-acceleration PSD of Q_alpha [m^2/s^3]")
     init_pos_std_m: float = _f(10.0, lo=0.0, lo_open=True, hi=1e4, unit="m", doc="initial position std [m]")

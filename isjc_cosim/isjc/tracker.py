@@ -14,6 +14,14 @@ State alpha_e = [q; qdot] (ENU m, m/s) plus the motion model's extra states
           linearised update ignores (it reports ~2 m along the line of sight and is biased
           outward).  The sigma points carry that curvature into the innovation covariance
           (docs/calibration.md, tracker section).
+``sukf``  the unscented filter on the echo's own coordinates: the position as range,
+          azimuth and elevation about the I-UAV and the velocity in the line-of-sight
+          frame (:func:`to_spherical`), so the range shell is a plane of the state and
+          the Doppler is linear in it; f runs in ENU between :func:`from_spherical` and
+          back, Q_alpha enters through the Jacobian of the map, and the covariance
+          weights are those of the scaled unscented transform with alpha = 1, beta = 2.
+          The allocator and the metrics see the ENU moments of its Gaussian (the curved
+          shell's mean and covariance), taken by the unscented transform.
 
 Measurement update in the 4-dimensional range of Q_beta (see
 :mod:`isjc_cosim.isjc.sensing`): z = T^T S beta with S = ``MEASUREMENT_SCALE`` and
@@ -47,6 +55,12 @@ from .sensing import (MEASUREMENT_SCALE, SPEED_OF_LIGHT, SensingConstants,
 
 #: the 4 reduced measurement components (dof of the NIS)
 DIM_Z = 4
+
+#: ``tracker.filter``
+FILTERS = ("ekf", "iekf", "ukf", "sukf")
+
+#: beta of the sukf's covariance weights (the scaled unscented transform with alpha = 1)
+SUKF_BETA = 2.0
 
 
 def range_projection(alpha, q_b) -> np.ndarray:
@@ -82,6 +96,14 @@ def sigma_points(x, P, lam: float):
     return X, w
 
 
+def sample_moments(wm, wc, Y):
+    """Mean (weights ``wm``) and covariance (weights ``wc``) of sigma points ``Y``."""
+    m = wm @ Y
+    d = Y - m
+    P = (wc[:, None] * d).T @ d
+    return m, 0.5 * (P + P.T)
+
+
 def moment_match(weights, means, covs):
     """Mean and covariance of a Gaussian mixture (the IMM's combination)."""
     w = np.asarray(weights, float)
@@ -90,6 +112,61 @@ def moment_match(weights, means, covs):
     d = m - x
     P = np.einsum("i,ijk->jk", w, np.asarray(covs, float)) + (w[:, None] * d).T @ d
     return x, 0.5 * (P + P.T)
+
+
+def _los_frame(theta, phi):
+    """(..., 3, 3): columns u (line of sight), e_theta, e_phi at azimuth theta (from
+    north, atan2(E, N)) and elevation phi; an orthonormal frame."""
+    st, ct, sp, cp = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
+    u = np.stack([cp * st, cp * ct, sp], axis=-1)
+    et = np.stack([ct, -st, np.zeros_like(st)], axis=-1)
+    ep = np.stack([-sp * st, -sp * ct, cp], axis=-1)
+    return np.stack([u, et, ep], axis=-1)
+
+
+def to_spherical(X, q_b):
+    """[q; qdot; rest] -> [d, theta, phi; v_r, v_theta, v_phi; rest]: the position as range,
+    azimuth and elevation about ``q_b``, the velocity in the line-of-sight frame
+    (:func:`_los_frame`; v_r is what the Doppler measures).  Inverse of
+    :func:`from_spherical`."""
+    X = np.asarray(X, float)
+    r = X[..., :3] - q_b
+    d = np.linalg.norm(r, axis=-1)
+    out = X.copy()
+    out[..., 0] = d
+    out[..., 1] = th = np.arctan2(r[..., 0], r[..., 1])
+    out[..., 2] = ph = np.arcsin(np.clip(r[..., 2] / d, -1.0, 1.0))
+    out[..., 3:6] = np.einsum("...ji,...j->...i", _los_frame(th, ph), X[..., 3:6])
+    return out
+
+
+def from_spherical(Y, q_b):
+    """[d, theta, phi; v_r, v_theta, v_phi; rest] -> [q; qdot; rest] with
+    q = q_b + d u(theta, phi) (the line of sight of :func:`_inverse_g`)."""
+    Y = np.asarray(Y, float)
+    F = _los_frame(Y[..., 1], Y[..., 2])
+    out = Y.copy()
+    out[..., :3] = q_b + Y[..., :1] * F[..., :, 0]
+    out[..., 3:6] = np.einsum("...ij,...j->...i", F, Y[..., 3:6])
+    return out
+
+
+def spherical_jacobian(x, q_b, eps: float = 1e-6) -> np.ndarray:
+    """d to_spherical / d x at ``x`` (central differences, steps relative to the range)."""
+    x = np.asarray(x, float)
+    n = len(x)
+    h = eps * max(float(np.linalg.norm(x[:3] - q_b)), 1.0)
+    E = np.eye(n) * h
+    Yp, Ym = to_spherical(x + E, q_b), to_spherical(x - E, q_b)
+    Yp[:, 1] = Ym[:, 1] + (Yp[:, 1] - Ym[:, 1] + math.pi) % (2.0 * math.pi) - math.pi
+    return ((Yp - Ym) / (2.0 * h)).T
+
+
+def _wrap_azimuth(Y, ref: float):
+    """Azimuths of sigma points unwrapped next to ``ref`` (so their mean is meaningful)."""
+    Y = np.array(Y, float)
+    Y[..., 1] = ref + (Y[..., 1] - ref + math.pi) % (2.0 * math.pi) - math.pi
+    return Y
 
 
 class _SlotSide:
@@ -217,13 +294,16 @@ class EUAVTracker(_SlotSide):
         self.motion = make_model(model or tp.model, self.delta, tp)
         self.model = self.motion.name
         self.filter = filter or tp.filter
-        if self.filter not in ("ekf", "iekf", "ukf"):
+        if self.filter not in FILTERS:
             raise ValueError(f"unknown filter {self.filter!r}")
         self.lam = float(tp.ukf_kappa)
         self.dim = self.motion.dim
         self.xs = np.zeros(self.dim)            # full state (posterior or prediction)
         self.Ps = np.eye(self.dim)
         self.xs_pred, self.Ps_pred = self.xs.copy(), self.Ps.copy()
+        # sukf: the filter's own Gaussian, position as (range, azimuth, elevation)
+        self.ys, self.Pys = self.xs.copy(), self.Ps.copy()
+        self.ys_pred, self.Pys_pred = self.ys.copy(), self.Pys.copy()
         self._nis_hist = deque(maxlen=int(tp.adaptive_window))
         self.fading = 1.0
         self.initialised = False
@@ -241,6 +321,37 @@ class EUAVTracker(_SlotSide):
 
     def set_state(self, x, P) -> None:
         self.xs, self.Ps = np.array(x, float), np.array(P, float)
+        if self.filter == "sukf":
+            self.ys, self.Pys = self._to_sph(self.xs, self.Ps)
+
+    # ------------------------------------------------------------------ sukf frames
+    def _to_sph(self, x, P):
+        """Unscented transform of N(x, P) (ENU) into the spherical state."""
+        X, w = sigma_points(x, P, self.lam)
+        Y = to_spherical(X, self.q_b)
+        return sample_moments(w, self._wc(w), _wrap_azimuth(Y, Y[0, 1]))
+
+    def _to_enu(self, y, Py):
+        """Unscented transform of the spherical N(y, Py) into ENU: the moment-matched
+        Gaussian of the curved range shell (what the allocator and the metrics see)."""
+        Y, w = sigma_points(y, Py, self.lam)
+        return sample_moments(w, self._wc(w), from_spherical(Y, self.q_b))
+
+    def _wc(self, w):
+        """Covariance weights: ``ukf`` the mean's; ``sukf`` the scaled unscented
+        transform's with alpha = 1, beta = 2 (the centre's weight + beta: the value that
+        is exact in the fourth moment for a Gaussian prior, Wan & van der Merwe)."""
+        if self.filter != "sukf":
+            return w
+        wc = w.copy()
+        wc[0] += SUKF_BETA
+        return wc
+
+    def _mirror(self, pred: bool = False) -> None:
+        self.xs, self.Ps = self._to_enu(self.ys, self.Pys)
+        if pred:
+            self.ys_pred, self.Pys_pred = self.ys.copy(), self.Pys.copy()
+            self.xs_pred, self.Ps_pred = self.xs.copy(), self.Ps.copy()
 
     def posterior(self, extras: dict | None = None) -> Posterior:
         n = nis(self.y, self.S) if self.y is not None else float("nan")
@@ -267,15 +378,19 @@ class EUAVTracker(_SlotSide):
         if snr is None:
             P[:3, :3] = self.params.init_pos_std_m ** 2 * np.eye(3)
             P[3:, 3:] = sv2 * np.eye(3)
-        elif self.filter == "ukf":
+        elif self.filter in ("ukf", "sukf"):
             var = np.array([(SPEED_OF_LIGHT / 2) ** 2 * c.c_tau, c.c_theta / math.cos(phi) ** 2,
                             c.c_phi, (SPEED_OF_LIGHT / (2 * self.fc)) ** 2 * c.c_nu]) / snr
             W, wts = sigma_points(np.array([d, theta, phi, vr]), np.diag(var), self.lam)
             cp, sp = np.cos(W[:, 2]), np.sin(W[:, 2])
             U = np.stack([cp * np.sin(W[:, 1]), cp * np.cos(W[:, 1]), sp], axis=1)
-            Xs = np.hstack([self.q_b + W[:, :1] * U, W[:, 3:4] * U])
-            x, P = moment_match(wts, Xs, np.zeros((len(wts), 6, 6)))
-            P[3:, 3:] += sv2 * (np.eye(3) - np.outer(u, u))
+            if self.filter == "sukf":    # its own frame: the echo's quantities as measured
+                x = np.array([d, theta, phi, vr, 0.0, 0.0])
+                P = np.diag(np.r_[var, sv2, sv2])
+            else:
+                x, P = moment_match(wts, np.hstack([self.q_b + W[:, :1] * U, W[:, 3:4] * U]),
+                                    np.zeros((len(wts), 6, 6)))
+                P[3:, 3:] += sv2 * (np.eye(3) - np.outer(u, u))
         else:
             dq = np.column_stack([
                 u,
@@ -290,8 +405,15 @@ class EUAVTracker(_SlotSide):
         Ps = np.zeros((self.dim, self.dim))
         Ps[:6, :6] = P
         Ps[6:, 6:] = np.diag(self.motion.extra_var)
-        self.xs, self.Ps = xs, Ps
-        self.xs_pred, self.Ps_pred = xs.copy(), Ps.copy()
+        if self.filter == "sukf":
+            if snr is None:       # an isotropic ENU prior: into the filter's frame
+                self.ys, self.Pys = self._to_sph(xs, Ps)
+            else:
+                self.ys, self.Pys = xs, Ps
+            self._mirror(pred=True)
+        else:
+            self.xs, self.Ps = xs, Ps
+            self.xs_pred, self.Ps_pred = xs.copy(), Ps.copy()
         self.y = self.S = None
         self.initialised = True
         return self.posterior()
@@ -300,6 +422,9 @@ class EUAVTracker(_SlotSide):
     def predict_state(self) -> None:
         """alpha_hat[n|n-1] = f(alpha_hat[n-1]); C[n|n-1] = lambda F C F^T + Q (eq. 11)."""
         m = self.motion
+        if self.filter == "sukf":
+            self._predict_spherical()
+            return
         if self.filter == "ukf":
             X, w = sigma_points(self.xs, self.Ps, self.lam)
             xp, Pf = moment_match(w, m.f(X), np.zeros((len(w), self.dim, self.dim)))
@@ -312,6 +437,23 @@ class EUAVTracker(_SlotSide):
         Pp = self.fading * Pf + m.Q
         self.xs, self.Ps = xp, 0.5 * (Pp + Pp.T)
         self.xs_pred, self.Ps_pred = self.xs.copy(), self.Ps.copy()
+
+    def _predict_spherical(self) -> None:
+        """sukf prediction: sigma points of the spherical state through ENU, f and back;
+        Q_alpha enters through the Jacobian of the spherical map at the predicted mean
+        (its position spread, ~1 m per slot at q = 2, is straight on the scale of the
+        shell's curvature)."""
+        m = self.motion
+        Y, w = sigma_points(self.ys, self.Pys, self.lam)
+        Yp = to_spherical(m.f(from_spherical(Y, self.q_b)), self.q_b)
+        yp, Pf = sample_moments(w, self._wc(w), _wrap_azimuth(Yp, Yp[0, 1]))
+        if self.params.adaptive and self._nis_hist:
+            self.fading = float(np.clip(np.mean(self._nis_hist) / DIM_Z, 1.0,
+                                        self.params.adaptive_max))
+        J = spherical_jacobian(from_spherical(yp, self.q_b), self.q_b)
+        Pp = self.fading * Pf + J @ m.Q @ J.T
+        self.ys, self.Pys = yp, 0.5 * (Pp + Pp.T)
+        self._mirror(pred=True)
 
     def predict(self) -> Prediction:
         """Predict and return what the allocator needs (:class:`Prediction`)."""
@@ -338,13 +480,16 @@ class EUAVTracker(_SlotSide):
             A, R = self.reduced_measurement(self.xs_pred[:6], snr)
         z = A @ beta
         xp, Pp = self.xs_pred, self.Ps_pred
-        if self.filter == "ukf":
+        if self.filter == "sukf":
+            xp, Pp = self.ys_pred, self.Pys_pred
+        if self.filter in ("ukf", "sukf"):
             X, w = sigma_points(xp, Pp, self.lam)
-            Z = self._h(X, A)
+            Z = self._h(from_spherical(X, self.q_b) if self.filter == "sukf" else X, A)
+            wc = self._wc(w)
             zm = w @ Z
             dZ, dX = Z - zm, X - xp
-            S = (w[:, None] * dZ).T @ dZ + R
-            C = (w[:, None] * dX).T @ dZ
+            S = (wc[:, None] * dZ).T @ dZ + R
+            C = (wc[:, None] * dX).T @ dZ
             K = np.linalg.solve(S, C.T).T
             y = z - zm
             x = xp + K @ y
@@ -366,7 +511,11 @@ class EUAVTracker(_SlotSide):
             IKG = np.eye(self.dim) - K @ G
             P = IKG @ Pp
             y = z - A @ measurement_function(xp[:6], self.q_b, self.fc) if n_it > 1 else y
-        self.xs, self.Ps = x, 0.5 * (P + P.T)
+        if self.filter == "sukf":
+            self.ys, self.Pys = x, 0.5 * (P + P.T)
+            self._mirror()
+        else:
+            self.xs, self.Ps = x, 0.5 * (P + P.T)
         self.y, self.S = y, S
         q = nis(y, S)
         self.loglik = float(-0.5 * (q + np.linalg.slogdet(2 * math.pi * S)[1]))

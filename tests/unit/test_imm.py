@@ -106,7 +106,7 @@ def test_imm_matches_hand_written_two_model_reference():
 
 
 @pytest.mark.parametrize("model", ["cv", "ct", "ca", "imm"])
-@pytest.mark.parametrize("filt", ["ekf", "iekf", "ukf"])
+@pytest.mark.parametrize("filt", ["ekf", "iekf", "ukf", "sukf"])
 def test_every_tracker_implements_the_protocol(model, filt):
     sc = SC.replace(**{"tracker.model": model, "tracker.filter": filt})
     trk = build_tracker(sc)

@@ -121,16 +121,19 @@ def test_default_gamma_is_regenerable_and_covers_95_percent():
     assert stats["coverage"] >= 0.94
 
 
-def test_anees_on_constant_velocity_truth_inside_chi2_band():
-    """Straight CV truth with the filter's own Q_alpha: the run-averaged NEES is consistent."""
+@pytest.mark.parametrize("filt", ["ukf", "sukf"])
+def test_anees_on_constant_velocity_truth_inside_chi2_band(filt):
+    """Straight CV truth with the filter's own Q_alpha: the run-averaged NEES is consistent
+    (the default ``ukf`` and the ``sukf`` on the echo's coordinates)."""
+    sc = SC.replace(**{"tracker.filter": filt})
     n_runs, n_slots = 60, 25
     nees, nis = [], []
     for seed in range(n_runs):
         rng = np.random.default_rng(1000 + seed)
         # an eastbound pass 110 m south of the I-UAV, 110-370 m range, 22 m/s
         truths = cv_trajectory([-250.0, -110.0, 110.0, 22.0, 0.0, 0.0], n_slots, 1.0,
-                               SC.tracker.accel_psd, rng)
-        out = track_fixed_beam(SC, truths, rng, p_an_w=0.5)
+                               sc.tracker.accel_psd, rng)
+        out = track_fixed_beam(sc, truths, rng, p_an_w=0.5)
         nees.append(out["nees"])
         nis.append(out["nis"][1:])
     anees = np.mean(nees, axis=0)
@@ -183,3 +186,62 @@ def test_adaptive_fading_factor_rule_and_effect_in_turns():
         nees[adaptive] = np.mean([track_fixed_beam(s2, truths, np.random.default_rng(s))["nees"]
                                   for s in range(4)], axis=0)[turning].mean()
     assert nees[True] < nees[False], nees
+
+
+# ---------------------------------------------------------------- the spherical filter
+
+def test_spherical_frame_round_trip_and_line_of_sight_velocity():
+    """to_spherical / from_spherical invert each other; a point due north at the I-UAV's
+    height has azimuth 0 and elevation 0; a velocity along the line of sight is all v_r
+    (what the Doppler of eq. (8) measures), one along east at azimuth 0 is all v_theta."""
+    from isjc_cosim.isjc.tracker import from_spherical, to_spherical
+    rng = np.random.default_rng(4)
+    X = np.column_stack([QB + rng.uniform(-900, 900, (50, 3)) * [1, 1, 0.1],
+                         rng.normal(0, 20, (50, 3)), rng.normal(0, 0.1, 50)])
+    np.testing.assert_allclose(from_spherical(to_spherical(X, QB), QB), X, atol=1e-9)
+    north = np.r_[QB + [0.0, 500.0, 0.0], 0.0, 22.0, 0.0]
+    y = to_spherical(north, QB)
+    np.testing.assert_allclose(y[:6], [500.0, 0.0, 0.0, 22.0, 0.0, 0.0], atol=1e-12)
+    east = north.copy()
+    east[3:] = [22.0, 0.0, 0.0]
+    np.testing.assert_allclose(to_spherical(east, QB)[3:6], [0.0, 22.0, 0.0], atol=1e-12)
+    # the Doppler of eq. (8) is 2 f_c v_r / c in the spherical state
+    for x, yy in zip(X[:, :6], to_spherical(X, QB)):
+        nu = measurement_function(x, QB, FC)[1]
+        assert nu == pytest.approx(2 * FC * yy[3] / 299792458.0, rel=1e-10)
+
+
+def test_spherical_jacobian_matches_the_analytic_derivatives():
+    """d(range, azimuth, elevation)/dq: r/d, (r_y, -r_x, 0)/rho^2 and (e_z - r_z r/d^2)/rho;
+    d(v_r, v_theta, v_phi)/dqdot: the transposed line-of-sight frame."""
+    from isjc_cosim.isjc.tracker import _los_frame, spherical_jacobian, to_spherical
+    x = np.r_[QB + [310.0, -640.0, 55.0], 18.0, 9.0, -1.5]
+    J = spherical_jacobian(x, QB)
+    r = x[:3] - QB
+    d, rho = np.linalg.norm(r), np.hypot(r[0], r[1])
+    np.testing.assert_allclose(J[0, :3], r / d, rtol=1e-6)
+    np.testing.assert_allclose(J[1, :3], [r[1] / rho ** 2, -r[0] / rho ** 2, 0.0], atol=1e-9)
+    np.testing.assert_allclose(J[2, :3], (np.array([0, 0, 1.0]) - r[2] * r / d ** 2) / rho,
+                               atol=1e-9)
+    y = to_spherical(x, QB)
+    np.testing.assert_allclose(J[3:6, 3:6], _los_frame(y[1], y[2]).T, atol=1e-9)
+
+
+def test_spherical_filter_not_overconfident_on_far_range_shell():
+    """A CV truth 480-860 m out with the filter's own small process noise (q = 1e-4): the
+    echo fixes the range to metres and the angle to ~0.1 rad, so the posterior is a curved
+    shell.  The sukf's run-averaged NEES never rises above the 95 % band (the ENU ukf's
+    climbs to 10.8 on this pass: the single Gaussian of a curved shell) and lies inside it
+    in most slots after the burn-in."""
+    q = 1e-4
+    sc = SC.replace(**{"tracker.filter": "sukf", "tracker.accel_psd": q})
+    n_runs = 40
+    nees = []
+    for seed in range(n_runs):
+        rng = np.random.default_rng(500 + seed)
+        truths = cv_trajectory([-500.0, 700.0, 150.0, 20.0, -8.0, 0.0], 30, 1.0, q, rng)
+        nees.append(track_fixed_beam(sc, truths, rng, p_an_w=1.0)["nees"])
+    anees = np.mean(nees, axis=0)[5:]
+    lo, hi = chi2_band(6, n_runs)
+    assert anees.max() < hi, (anees.max(), hi)
+    assert np.mean((anees > lo) & (anees < hi)) >= 0.75

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .problem import FeasibilityResult, SlotProblem
+from .solvers import SOLVER_THREADS
 from .verify import MODEL_MARGIN
 
 SOLVERS = ("clarabel", "scs")
@@ -91,8 +92,9 @@ def scale_slot(problem: SlotProblem) -> ScaledSlot:
 #: Clarabel settings: a larger static regularisation than the default (1e-8) avoids the
 #: NumericalError / InsufficientProgress Clarabel otherwise ends with on most infeasible
 #: and many feasible slots (measured on synthetic.slot_problems problems: with the
-#: default 11/20 solver errors; 1e-7: 3/8 optimal_inaccurate; 1e-6: 0/8).
-CLARABEL_SETTINGS = {"static_regularization_constant": 1e-6}
+#: default 11/20 solver errors; 1e-7: 3/8 optimal_inaccurate; 1e-6: 0/8).  The thread
+#: count is pinned as on the fast path (:data:`.solvers.SOLVER_THREADS`).
+CLARABEL_SETTINGS = {"static_regularization_constant": 1e-6, "max_threads": SOLVER_THREADS}
 SCS_SETTINGS = {"eps_abs": 1e-8, "eps_rel": 1e-8, "max_iters": 100000}
 
 

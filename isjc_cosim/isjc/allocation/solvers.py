@@ -57,14 +57,23 @@ def _early_stop(info) -> bool:
             and info.res_dual < 0.5 * info.cost_dual)
 
 
+#: Clarabel's thread count, pinned: its default (0) takes as many threads as the process may
+#: use cores, and faer's parallel factorisation sums in an order that depends on the thread
+#: count -- a robust K = 10 solve moved by 2e-5 between one core and two -- so a seeded run
+#: would depend on the machine (a laptop, a container's CPU limit, a Dask worker).  Two is
+#: the count the published studies ran with on their two-core machine.
+SOLVER_THREADS = 2
+
 #: Clarabel settings of the fast path (overridden key by key by ``settings=``): duality gap
 #: and feasibility 1e-6 instead of 1e-8, no iterative refinement of the KKT solves --
 #: measured together 25-30 % less slot time, the same scheduled sets and numpy residuals
 #: <= 1e-7 on the recorded slots (the model is tightened by MODEL_MARGIN = 1e-5, so the
 #: looser stop cannot push a verified beamformer past VERIFY_TOL, and every beamformer is
 #: verified in numpy anyway); faer (Clarabel's default) is 2x faster than qdldl here.
+#:
+#: ``max_threads`` is :data:`SOLVER_THREADS`.
 CLARABEL_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6,
-                     "iterative_refinement_enable": False}
+                     "iterative_refinement_enable": False, "max_threads": SOLVER_THREADS}
 
 #: iteration cap of the pure-feasibility solve of the "auto" pipeline; measured 8-18
 #: iterations on feasible recorded sets, so a solve still running at the cap is handed to
