@@ -1,11 +1,14 @@
 """Tracker consistency in the real slot loop: NEES over seeds on a library plan.
 
     python3 benchmarks/tracker_consistency.py --plan straight --seeds 50 \
-        [--set tracker.filter=ekf] [--slots 92] [--out nees.parquet]
+        [--set tracker.filter=ekf] [--slots 92] [--out nees.parquet] [--cov-beta B]
 
 Each seed is the default scenario with ``seed`` = that seed (the flight flown by JSBSim
 and cached under --cache, as ``isjc-cosim run --flightplan PLAN --seed S`` flies it),
-run through :func:`isjc_cosim.cosim.simulate` with the allocator.  Prints
+run through :func:`isjc_cosim.cosim.simulate` with the allocator.  ``--cov-beta`` gives a
+single-model sigma-point tracker other covariance weights (``EUAVTracker(cov_beta=)``, the
+centre's weight + B; not a scenario key), for A/B of the weights apart from the filter's
+coordinates.  Prints
 
 * the share of slots after a 5-slot burn-in whose NEES averaged over the seeds lies in
   the two-sided 95 % band of chi2(6 n)/n (n seeds);
@@ -27,6 +30,7 @@ import pandas as pd
 from isjc_cosim import cosim  # noqa: E402
 from isjc_cosim.app import flights, sources  # noqa: E402
 from isjc_cosim.isjc.consistency import chi2_band  # noqa: E402
+from isjc_cosim.isjc.tracker import EUAVTracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 
 BANDS = ((900, 1100), (700, 900), (500, 700), (300, 500), (0, 300))
@@ -41,13 +45,18 @@ def _value(text: str):
     return {"true": True, "false": False}.get(text, text)
 
 
-def run(plan: str, seeds, n_slots: int | None, overrides: dict, cache: str) -> pd.DataFrame:
+def run(plan: str, seeds, n_slots: int | None, overrides: dict, cache: str,
+        cov_beta: float | None = None) -> pd.DataFrame:
     frames = []
     for s in seeds:
         sc = Scenario().replace(**{"eve.flightplan": plan, "seed": int(s), **overrides})
         n = n_slots or sc.system.n_slots
         track = sources.read_source(flights.cached_flight(sc, cache, duration_s=flights.flight_duration(sc, n)), sc)
-        slots, _ = cosim.simulate(sc, track, n_slots=n, flightplan=plan)
+        kw = {}
+        if cov_beta is not None:      # the slot loop's own tracker, its weights changed
+            kw["tracker"] = EUAVTracker(sc, rng=cosim._rng(sc.seed, cosim._STREAM_TRACKER),
+                                        cov_beta=cov_beta)
+        slots, _ = cosim.simulate(sc, track, n_slots=n, flightplan=plan, **kw)
         frames.append(slots)
         print(f"seed {s}: ANEES {slots['nees'].mean() / 6:.2f}", file=sys.stderr, flush=True)
     return pd.concat(frames, ignore_index=True)
@@ -91,16 +100,19 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", default="/tmp/isjc-flight-cache")
     ap.add_argument("--out", default=None, help="write the per-seed slots here (parquet)")
     ap.add_argument("--read", default=None, help="report on a parquet written by --out")
+    ap.add_argument("--cov-beta", type=float, default=None,
+                    help="covariance-weight beta of a single-model sigma-point tracker")
     a = ap.parse_args(argv)
     over = dict((k, _value(v)) for k, v in (s.split("=", 1) for s in a.set))
     t = time.perf_counter()
     if a.read:
         df = pd.read_parquet(a.read)
     else:
-        df = run(a.plan, range(a.seeds), a.slots, over, a.cache)
+        df = run(a.plan, range(a.seeds), a.slots, over, a.cache, a.cov_beta)
         if a.out:
             df.to_parquet(a.out)
-    print(f"plan {a.plan}, overrides {over or 'none (defaults)'}")
+    beta = "" if a.cov_beta is None else f", cov_beta {a.cov_beta:g}"
+    print(f"plan {a.plan}, overrides {over or 'none (defaults)'}{beta}")
     report(df, np.asarray(Scenario().geometry.iuav_enu, float))
     print(f"({time.perf_counter() - t:.0f} s)")
     return 0

@@ -19,7 +19,9 @@ State alpha_e = [q; qdot] (ENU m, m/s) plus the motion model's extra states
           frame (:func:`to_spherical`), so the range shell is a plane of the state and
           the Doppler is linear in it; f runs in ENU between :func:`from_spherical` and
           back, Q_alpha enters through the Jacobian of the map, and the covariance
-          weights are those of the scaled unscented transform with alpha = 1, beta = 2.
+          weights are those of the scaled unscented transform with alpha = 1, beta = 2
+          (:data:`COV_BETA`; ``ukf`` keeps beta = 0).  Singular within metres of the
+          I-UAV's vertical, where the azimuth is undefined.
           The allocator and the metrics see the ENU moments of its Gaussian (the curved
           shell's mean and covariance), taken by the unscented transform.
 
@@ -59,8 +61,9 @@ DIM_Z = 4
 #: ``tracker.filter``
 FILTERS = ("ekf", "iekf", "ukf", "sukf")
 
-#: beta of the sukf's covariance weights (the scaled unscented transform with alpha = 1)
-SUKF_BETA = 2.0
+#: beta of the covariance weights (the scaled unscented transform with alpha = 1: the
+#: centre sigma point's covariance weight + beta) per filter; the EKFs have none
+COV_BETA = {"ukf": 0.0, "sukf": 2.0}
 
 
 def range_projection(alpha, q_b) -> np.ndarray:
@@ -116,7 +119,8 @@ def moment_match(weights, means, covs):
 
 def _los_frame(theta, phi):
     """(..., 3, 3): columns u (line of sight), e_theta, e_phi at azimuth theta (from
-    north, atan2(E, N)) and elevation phi; an orthonormal frame."""
+    north, atan2(E, N)) and elevation phi; orthonormal (left-handed: the two maps use it
+    and its transpose only)."""
     st, ct, sp, cp = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
     u = np.stack([cp * st, cp * ct, sp], axis=-1)
     et = np.stack([ct, -st, np.zeros_like(st)], axis=-1)
@@ -280,6 +284,8 @@ class EUAVTracker(_SlotSide):
     rng : numpy Generator for the Monte-Carlo uncertainty bound's draws (fixed once:
         common random numbers across slots); default seeded from ``scenario.seed``.
     model, filter : override ``tracker.model`` / ``tracker.filter``.
+    cov_beta : override the filter's :data:`COV_BETA` (sigma-point filters; an argument for
+        A/B studies, not a scenario key).
 
     Slot order (paper Fig. 2): ``predict()`` -> allocation uses the :class:`Prediction`
     (``x_pred``, ``c_pred``, ``predicted_channel()``, ``channel_uncertainty()``,
@@ -288,7 +294,7 @@ class EUAVTracker(_SlotSide):
 
     def __init__(self, scenario, consts: SensingConstants | None = None,
                  rng: np.random.Generator | None = None, *, model: str | None = None,
-                 filter: str | None = None):
+                 filter: str | None = None, cov_beta: float | None = None):
         self._setup(scenario, consts, rng)
         tp = self.params
         self.motion = make_model(model or tp.model, self.delta, tp)
@@ -297,6 +303,7 @@ class EUAVTracker(_SlotSide):
         if self.filter not in FILTERS:
             raise ValueError(f"unknown filter {self.filter!r}")
         self.lam = float(tp.ukf_kappa)
+        self.cov_beta = float(COV_BETA.get(self.filter, 0.0) if cov_beta is None else cov_beta)
         self.dim = self.motion.dim
         self.xs = np.zeros(self.dim)            # full state (posterior or prediction)
         self.Ps = np.eye(self.dim)
@@ -320,6 +327,9 @@ class EUAVTracker(_SlotSide):
     c_pred = property(lambda self: self.Ps_pred[:6, :6].copy(), doc="C_e[n|n-1], eq. (11)")
 
     def set_state(self, x, P) -> None:
+        """Start from the ENU Gaussian (x, P) (the IMM's mixing); ``sukf`` keeps its
+        unscented image in its own frame, and ``xs``/``Ps`` stay as given until the next
+        prediction."""
         self.xs, self.Ps = np.array(x, float), np.array(P, float)
         if self.filter == "sukf":
             self.ys, self.Pys = self._to_sph(self.xs, self.Ps)
@@ -338,13 +348,13 @@ class EUAVTracker(_SlotSide):
         return sample_moments(w, self._wc(w), from_spherical(Y, self.q_b))
 
     def _wc(self, w):
-        """Covariance weights: ``ukf`` the mean's; ``sukf`` the scaled unscented
-        transform's with alpha = 1, beta = 2 (the centre's weight + beta: the value that
-        is exact in the fourth moment for a Gaussian prior, Wan & van der Merwe)."""
-        if self.filter != "sukf":
+        """Covariance weights: the mean's, the centre's + ``cov_beta`` (alpha = 1).  With
+        alpha = 1 the beta term adds beta times the centre point's deviation from the
+        propagated mean, i.e. it widens every sigma-point covariance where f or g bends."""
+        if not self.cov_beta:
             return w
         wc = w.copy()
-        wc[0] += SUKF_BETA
+        wc[0] += self.cov_beta
         return wc
 
     def _mirror(self, pred: bool = False) -> None:
@@ -427,7 +437,7 @@ class EUAVTracker(_SlotSide):
             return
         if self.filter == "ukf":
             X, w = sigma_points(self.xs, self.Ps, self.lam)
-            xp, Pf = moment_match(w, m.f(X), np.zeros((len(w), self.dim, self.dim)))
+            xp, Pf = sample_moments(w, self._wc(w), m.f(X))
         else:
             F = m.jacobian(self.xs)
             xp, Pf = m.f(self.xs), F @ self.Ps @ F.T
