@@ -161,13 +161,14 @@ def spherical_jacobian(x, q_b, eps: float = 1e-6) -> np.ndarray:
     n = len(x)
     h = eps * max(float(np.linalg.norm(x[:3] - q_b)), 1.0)
     E = np.eye(n) * h
-    Yp, Ym = to_spherical(x + E, q_b), to_spherical(x - E, q_b)
-    Yp[:, 1] = Ym[:, 1] + (Yp[:, 1] - Ym[:, 1] + math.pi) % (2.0 * math.pi) - math.pi
+    Ym = to_spherical(x - E, q_b)
+    Yp = _wrap_azimuth(to_spherical(x + E, q_b), Ym[:, 1])
     return ((Yp - Ym) / (2.0 * h)).T
 
 
-def _wrap_azimuth(Y, ref: float):
-    """Azimuths of sigma points unwrapped next to ``ref`` (so their mean is meaningful)."""
+def _wrap_azimuth(Y, ref):
+    """Azimuths of sigma points unwrapped next to ``ref`` (a value, or one per point), so
+    their mean and differences are meaningful."""
     Y = np.array(Y, float)
     Y[..., 1] = ref + (Y[..., 1] - ref + math.pi) % (2.0 * math.pi) - math.pi
     return Y
@@ -391,13 +392,13 @@ class EUAVTracker(_SlotSide):
         elif self.filter in ("ukf", "sukf"):
             var = np.array([(SPEED_OF_LIGHT / 2) ** 2 * c.c_tau, c.c_theta / math.cos(phi) ** 2,
                             c.c_phi, (SPEED_OF_LIGHT / (2 * self.fc)) ** 2 * c.c_nu]) / snr
-            W, wts = sigma_points(np.array([d, theta, phi, vr]), np.diag(var), self.lam)
-            cp, sp = np.cos(W[:, 2]), np.sin(W[:, 2])
-            U = np.stack([cp * np.sin(W[:, 1]), cp * np.cos(W[:, 1]), sp], axis=1)
             if self.filter == "sukf":    # its own frame: the echo's quantities as measured
                 x = np.array([d, theta, phi, vr, 0.0, 0.0])
                 P = np.diag(np.r_[var, sv2, sv2])
             else:
+                W, wts = sigma_points(np.array([d, theta, phi, vr]), np.diag(var), self.lam)
+                cp, sp = np.cos(W[:, 2]), np.sin(W[:, 2])
+                U = np.stack([cp * np.sin(W[:, 1]), cp * np.cos(W[:, 1]), sp], axis=1)
                 x, P = moment_match(wts, np.hstack([self.q_b + W[:, :1] * U, W[:, 3:4] * U]),
                                     np.zeros((len(wts), 6, 6)))
                 P[3:, 3:] += sv2 * (np.eye(3) - np.outer(u, u))
