@@ -11,7 +11,8 @@ cross-range, third axis ~ vertical) the mean squared error over the mean varianc
 the mean variance (the deterministic part of the error, shared by every seed; noise alone
 leaves 1 / n_seeds of the mean squared error there), and the mean radial position error
 (negative: nearer the I-UAV than the truth).  Also the true flight's velocity changes per
-slot, the white-acceleration PSD they correspond to, and the per-slot mean NEES.
+slot, the white-acceleration PSD they correspond to, its speed across the line of sight
+in the first slots, and the per-slot mean NEES.
 """
 
 from __future__ import annotations
@@ -90,6 +91,11 @@ def flight_acceleration(plan, n_slots, cache="/tmp/isjc-flight-cache"):
     dt = sc.system.slot_s
     X = np.array([track.at(float(t)).state for t in cosim.slot_times(track, dt, n_slots)])
     dv2 = (np.diff(X[:, 3:], axis=0) ** 2).mean(axis=0)
+    q_b = np.asarray(sc.geometry.iuav_enu, float)
+    u = (X[:, :3] - q_b) / np.linalg.norm(X[:, :3] - q_b, axis=1, keepdims=True)
+    cross = np.linalg.norm(X[:, 3:] - np.einsum("ij,ij->i", X[:, 3:], u)[:, None] * u, axis=1)
+    print("true flight: speed across the line of sight, slots 1-16 "
+          + " ".join(f"{v:.1f}" for v in cross[:16]) + " m/s")
     print("true flight: rms velocity change per slot (E, N, U) "
           + " ".join(f"{v:.2e}" for v in np.sqrt(dv2)) + " m/s; q_hat = mean dv^2 / delta "
           + " ".join(f"{v:.1e}" for v in dv2 / dt) + " m^2/s^3")

@@ -8,7 +8,9 @@ their own state; a Markov chain with switch probability p = ``tracker.imm_switch
    from the moment-matched mixture of the modes' posteriors expressed in its state.
    The common states are alpha_e = [q; qdot]; a mode's extra states (turn rate,
    acceleration) come from modes of the same model, and from that model's prior
-   (``extra_mean``, ``extra_var``) for modes that lack them;
+   (``extra_mean``, ``extra_var``) for modes that lack them.  The mixture is taken in
+   the filter's own coordinates (``sukf``: range, azimuth, elevation and the
+   line-of-sight velocity), so a mode's range shell survives the mixing;
 2. each mode predicts; the allocator sees the moment-matched mixture of the predicted
    alpha_e under the predicted mode probabilities c_j: its mean is alpha_hat[n|n-1],
    its covariance C_e[n|n-1] (spread of the means included), and from that Gaussian
@@ -24,7 +26,7 @@ import numpy as np
 
 from .consistency import nis
 from .interfaces import Posterior, Prediction
-from .tracker import EUAVTracker, _SlotSide, moment_match
+from .tracker import EUAVTracker, _SlotSide, _wrap_azimuth, moment_match
 
 
 def mixing_weights(mu, Pi):
@@ -93,11 +95,15 @@ class IMMTracker(_SlotSide):
         """Mixing, mode predictions and the predicted mixture (steps 1-2)."""
         self.c, mix = mixing_weights(self.mu, self.Pi)
         starts = []
+        own = [mi.own_state() for mi in self.modes]
+        if self.modes[0].filter == "sukf":     # azimuths next to the first mode's
+            own = [(_wrap_azimuth(y, own[0][0][1]), P) for y, P in own]
         for j, mj in enumerate(self.modes):
-            conv = [convert_state(mi.xs, mi.Ps, mi.motion, mj.motion) for mi in self.modes]
+            conv = [convert_state(y, P, mi.motion, mj.motion)
+                    for (y, P), mi in zip(own, self.modes)]
             starts.append(moment_match(mix[:, j], [a for a, _ in conv], [b for _, b in conv]))
         for mj, (x0, P0) in zip(self.modes, starts):
-            mj.set_state(x0, P0)
+            mj.set_own_state(x0, P0)
             mj.predict_state()
         self._xp, self._cp = self._mix6(self.c, True)
         return self.prediction(self._probs(self.c))

@@ -23,7 +23,8 @@ State alpha_e = [q; qdot] (ENU m, m/s) plus the motion model's extra states
           (:data:`COV_BETA`; ``ukf`` keeps beta = 0).  Singular within metres of the
           I-UAV's vertical, where the azimuth is undefined.
           The allocator and the metrics see the ENU moments of its Gaussian (the curved
-          shell's mean and covariance), taken by the unscented transform.
+          shell's mean and covariance), by quadrature over the two angles
+          (:func:`spherical_moments`); an IMM mixes its modes in this frame.
 
 Measurement update in the 4-dimensional range of Q_beta (see
 :mod:`isjc_cosim.isjc.sensing`): z = T^T S beta with S = ``MEASUREMENT_SCALE`` and
@@ -42,6 +43,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from functools import lru_cache
 
 import numpy as np
 
@@ -86,13 +88,18 @@ def channel_error_samples(x, c, q_b, beta0, tx_array, z) -> np.ndarray:
     return np.sum(np.abs(dh) ** 2, axis=-1)
 
 
+def _factor(C):
+    """L L^T = C: Cholesky, or the eigendecomposition's factor where C is singular."""
+    try:
+        return np.linalg.cholesky(C)
+    except np.linalg.LinAlgError:
+        return covariance_factor(C)
+
+
 def sigma_points(x, P, lam: float):
     """Symmetric sigma points x, x +/- columns of sqrt((n + lam) P), and their weights."""
     n = len(x)
-    try:
-        L = np.linalg.cholesky((n + lam) * 0.5 * (P + P.T))
-    except np.linalg.LinAlgError:
-        L = covariance_factor((n + lam) * P)
+    L = _factor((n + lam) * 0.5 * (P + P.T))
     X = np.vstack([x, x + L.T, x - L.T])
     w = np.full(2 * n + 1, 0.5 / (n + lam))
     w[0] = lam / (n + lam)
@@ -153,6 +160,56 @@ def from_spherical(Y, q_b):
     out[..., :3] = q_b + Y[..., :1] * F[..., :, 0]
     out[..., 3:6] = np.einsum("...ij,...j->...i", F, Y[..., 3:6])
     return out
+
+
+#: Gauss-Hermite nodes per angle of :func:`spherical_moments` (exact for polynomials of
+#: degree 13 in each angle)
+SPHERICAL_NODES = 7
+
+
+@lru_cache(maxsize=4)
+def _hermite_grid(nodes: int):
+    """Nodes (k, 2) and weights (k,) of the tensor Gauss-Hermite rule for N(0, I_2)."""
+    xi, wi = np.polynomial.hermite_e.hermegauss(nodes)
+    wi = wi / wi.sum()
+    Z = np.stack(np.meshgrid(xi, xi, indexing="ij"), -1).reshape(-1, 2)
+    return Z, np.outer(wi, wi).ravel()
+
+
+def spherical_moments(y, Py, q_b, nodes: int = SPHERICAL_NODES):
+    """ENU mean and covariance of the spherical Gaussian N(y, Py) mapped by
+    :func:`from_spherical`, the angles integrated by Gauss-Hermite quadrature.
+
+    Given the angles a = (theta, phi) the map is linear in the rest b (range,
+    line-of-sight velocity, extra states), X = c + M(a) b, and b | a is Gaussian with
+    mean mu_b + P_ba P_aa^-1 (a - mu_a) and covariance P_bb - P_ba P_aa^-1 P_ab, so
+    E[X] = E_a[c + M(a) mu(a)] and Cov X = E_a[M Sigma M^T + (E[X|a] - E[X])(...)^T]
+    with only a two-dimensional integral left.  Unlike sigma points at sqrt(n + lam)
+    standard deviations, this gets the curved range shell's fourth moments right at the
+    angular spreads of a far, faint echo (0.1-0.5 rad).
+    """
+    y, Py = np.asarray(y, float), np.asarray(Py, float)
+    n = len(y)
+    ia, ib = [1, 2], [0] + list(range(3, n))
+    Paa, Pab, Pbb = Py[np.ix_(ia, ia)], Py[np.ix_(ia, ib)], Py[np.ix_(ib, ib)]
+    G = np.linalg.solve(Paa, Pab).T                    # P_ba P_aa^-1
+    Sc = Pbb - G @ Pab
+    Z, W = _hermite_grid(int(nodes))
+    A = y[ia] + Z @ _factor(Paa).T                     # angle nodes
+    Mb = y[ib] + (A - y[ia]) @ G.T                     # conditional means of b
+    F = _los_frame(A[:, 0], A[:, 1])                   # (k, 3, 3)
+    M = np.zeros((len(A), n, n - 2))
+    M[:, :3, 0] = F[:, :, 0]
+    M[:, 3:6, 1:4] = F
+    M[:, 6:, 4:] = np.eye(n - 6)
+    Xc = np.einsum("kij,kj->ki", M, Mb)
+    Xc[:, :3] += q_b
+    m = W @ Xc
+    d = Xc - m
+    B = np.sqrt(W)[:, None, None] * (M @ _factor(Sc))  # sum_k B_k B_k^T
+    B = B.transpose(1, 0, 2).reshape(n, -1)
+    P = B @ B.T + (W[:, None] * d).T @ d
+    return m, 0.5 * (P + P.T)
 
 
 def spherical_jacobian(x, q_b, eps: float = 1e-6) -> np.ndarray:
@@ -335,6 +392,21 @@ class EUAVTracker(_SlotSide):
         if self.filter == "sukf":
             self.ys, self.Pys = self._to_sph(self.xs, self.Ps)
 
+    def own_state(self):
+        """(mean, covariance) in the filter's own coordinates: the spherical state for
+        ``sukf``, ENU otherwise (what an IMM mixes, so no mode leaves its frame)."""
+        if self.filter == "sukf":
+            return self.ys.copy(), self.Pys.copy()
+        return self.xs.copy(), self.Ps.copy()
+
+    def set_own_state(self, y, P) -> None:
+        """Start from a Gaussian given in the filter's own coordinates (:meth:`own_state`)."""
+        if self.filter == "sukf":
+            self.ys, self.Pys = np.array(y, float), np.array(P, float)
+            self.xs, self.Ps = self._to_enu(self.ys, self.Pys)
+        else:
+            self.set_state(y, P)
+
     # ------------------------------------------------------------------ sukf frames
     def _to_sph(self, x, P):
         """Unscented transform of N(x, P) (ENU) into the spherical state."""
@@ -343,10 +415,9 @@ class EUAVTracker(_SlotSide):
         return sample_moments(w, self._wc(w), _wrap_azimuth(Y, Y[0, 1]))
 
     def _to_enu(self, y, Py):
-        """Unscented transform of the spherical N(y, Py) into ENU: the moment-matched
-        Gaussian of the curved range shell (what the allocator and the metrics see)."""
-        Y, w = sigma_points(y, Py, self.lam)
-        return sample_moments(w, self._wc(w), from_spherical(Y, self.q_b))
+        """The spherical N(y, Py) in ENU: the moment-matched Gaussian of the curved range
+        shell (what the allocator and the metrics see), :func:`spherical_moments`."""
+        return spherical_moments(y, Py, self.q_b)
 
     def _wc(self, w):
         """Covariance weights: the mean's, the centre's + ``cov_beta`` (alpha = 1).  With

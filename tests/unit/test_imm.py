@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from isjc_cosim.errors import InputError
+from isjc_cosim.isjc.array import angles, upa_steering
 from isjc_cosim.isjc.imm import IMMTracker
 from isjc_cosim.isjc.interfaces import Posterior, Prediction, Tracker
 from isjc_cosim.isjc.motion import make_model
@@ -103,6 +104,29 @@ def test_imm_matches_hand_written_two_model_reference():
         assert np.allclose(got.x, x, rtol=0, atol=1e-9)
         assert np.allclose(got.cov, P, rtol=1e-9, atol=1e-9)
     assert mu[1] > 0.5            # in a sustained 20 deg/s turn the CT mode is the likelier
+
+
+@pytest.mark.parametrize("filt", ["ukf", "sukf"])
+def test_imm_of_one_model_twice_is_that_model(filt):
+    """Mixing two modes that hold the same Gaussian must return that Gaussian: an IMM of
+    CV and CV is the CV filter, slot by slot, to 1e-7.  With the sukf this holds only
+    if the mixture stays in the filter's own coordinates: a round trip through the ENU
+    moments widens the range std of a far, faint echo several times."""
+    from isjc_cosim.isjc.tracker import EUAVTracker
+    sc = SC.replace(**{"tracker.filter": filt, "tracker.accel_psd": 1e-4})
+    imm, one = IMMTracker(sc, models=["cv", "cv"]), EUAVTracker(sc)
+    truths, _ = turn_trajectory([-700.0, 650.0, 150.0], 130.0, 22.0, [(8, 0)], 1.0)
+    sen, rng = RadarSensor(SC), np.random.default_rng(11)
+    th, ph, _ = angles(QB, truths[0].state[:3])
+    w = upa_steering(th, ph, *SC.system.tx_array) / 4.0    # 1 W at ~950 m: angles to ~0.1 rad
+    meas = [sen.measure(ts, w, rng) for ts in truths]
+    a, b = imm.initialise(*meas[0]), one.initialise(*meas[0])
+    for beta, snr in meas[1:]:
+        pa, pb = imm.predict(), one.predict()
+        np.testing.assert_allclose(pa.c_pred, pb.c_pred, rtol=1e-7, atol=1e-7)
+        a, b = imm.update(beta, snr), one.update(beta, snr)
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(a.cov, b.cov, rtol=1e-7, atol=1e-7)
 
 
 @pytest.mark.parametrize("model", ["cv", "ct", "ca", "imm"])

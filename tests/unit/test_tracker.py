@@ -245,3 +245,57 @@ def test_spherical_filter_not_overconfident_on_far_range_shell():
     lo, hi = chi2_band(6, n_runs)
     assert anees.max() < hi, (anees.max(), hi)
     assert np.mean((anees > lo) & (anees < hi)) >= 0.75
+
+
+def test_spherical_moments_match_closed_form_of_independent_angles():
+    """With range and angles independent, E[d u] and E[(d u)(d u)^T] have closed forms
+    (E[cos a] = exp(-s^2/2) cos m, E[cos^2 a] = (1 + exp(-2 s^2) cos 2m) / 2, ...).  The
+    quadrature mirror meets them to 1e-9 at the angular spread of a faint far echo; the
+    sigma points at sqrt(n + lam) standard deviations miss the radial spread by ~2x."""
+    from isjc_cosim.isjc.tracker import spherical_moments
+    md, sd, mt, st, mp, sp = 1066.0, 12.0, 0.5, 0.3, -0.1, 0.25
+    y = np.array([md, mt, mp, -22.0, 0.0, 0.0])
+    P = np.diag([sd ** 2, st ** 2, sp ** 2, 15.0 ** 2, 30.0 ** 2, 30.0 ** 2])
+    m, C = spherical_moments(y, P, QB)
+
+    def e1(mu, s, f):         # E[cos a], E[sin a]
+        return math.exp(-s * s / 2) * f(mu)
+
+    def e2(mu, s, sign):      # E[cos^2 a] (sign +1), E[sin^2 a] (-1)
+        return 0.5 * (1 + sign * math.exp(-2 * s * s) * math.cos(2 * mu))
+
+    ecp, esp = e1(mp, sp, math.cos), e1(mp, sp, math.sin)
+    est, ect = e1(mt, st, math.sin), e1(mt, st, math.cos)
+    mean = md * np.array([ecp * est, ecp * ect, esp])
+    ed2 = md ** 2 + sd ** 2
+    ec2p, es2p = e2(mp, sp, 1), e2(mp, sp, -1)
+    es2t, ec2t = e2(mt, st, -1), e2(mt, st, 1)
+    escp = 0.5 * math.exp(-2 * sp * sp) * math.sin(2 * mp)      # E[sin a cos a]
+    esct = 0.5 * math.exp(-2 * st * st) * math.sin(2 * mt)
+    second = ed2 * np.array([[ec2p * es2t, ec2p * esct, escp * est],
+                             [ec2p * esct, ec2p * ec2t, escp * ect],
+                             [escp * est, escp * ect, es2p]])
+    np.testing.assert_allclose(m[:3] - QB, mean, rtol=1e-9)
+    cov = second - np.outer(mean, mean)
+    np.testing.assert_allclose(C[:3, :3], cov, atol=1e-9 * np.abs(cov).max())
+
+
+def test_spherical_moments_agree_with_monte_carlo_for_a_correlated_state():
+    """Correlated range, angles, line-of-sight velocity and an extra state: the mirror's
+    mean and covariance agree with 400 000 draws through from_spherical within four
+    standard errors of the draws."""
+    from isjc_cosim.isjc.tracker import from_spherical, spherical_moments
+    rng = np.random.default_rng(7)
+    y = np.array([820.0, -2.6, 0.15, 12.0, -3.0, 1.0, 0.04])
+    sd = np.array([9.0, 0.2, 0.15, 6.0, 20.0, 20.0, 0.05])
+    R = np.corrcoef(rng.standard_normal((7, 30)))
+    P = R * np.outer(sd, sd)
+    m, C = spherical_moments(y, P, QB)
+    X = from_spherical(rng.multivariate_normal(y, P, 400_000), QB)
+    n = len(X)
+    se_m = X.std(0) / math.sqrt(n)
+    np.testing.assert_array_less(np.abs(m - X.mean(0)), 4 * se_m)
+    d = X - X.mean(0)
+    Cm = d.T @ d / n
+    se_c = np.sqrt(np.einsum("ki,kj->ij", d ** 2, d ** 2) / n - Cm ** 2) / math.sqrt(n)
+    np.testing.assert_array_less(np.abs(C - Cm), 4 * se_c + 1e-9)
