@@ -186,13 +186,15 @@ def spherical_moments(y, Py, q_b, nodes: int = SPHERICAL_NODES):
     E[X] = E_a[c + M(a) mu(a)] and Cov X = E_a[M Sigma M^T + (E[X|a] - E[X])(...)^T]
     with only a two-dimensional integral left.  Unlike sigma points at sqrt(n + lam)
     standard deviations, this gets the curved range shell's fourth moments right at the
-    angular spreads of a far, faint echo (0.1-0.5 rad).
+    angular spreads of a far, faint echo (0.1-0.5 rad, the detection limit
+    ``sensing.max_angle_std_rad``): covariance to ~1e-5 of its scale there; at 1 rad the
+    7-node rule is off by ~1e-2, at 2 rad by ~20 %.
     """
     y, Py = np.asarray(y, float), np.asarray(Py, float)
     n = len(y)
     ia, ib = [1, 2], [0] + list(range(3, n))
     Paa, Pab, Pbb = Py[np.ix_(ia, ia)], Py[np.ix_(ia, ib)], Py[np.ix_(ib, ib)]
-    G = np.linalg.solve(Paa, Pab).T                    # P_ba P_aa^-1
+    G = Pab.T @ np.linalg.pinv(Paa, hermitian=True)    # P_ba P_aa^+ (an angle may be known)
     Sc = Pbb - G @ Pab
     Z, W = _hermite_grid(int(nodes))
     A = y[ia] + Z @ _factor(Paa).T                     # angle nodes
@@ -385,9 +387,9 @@ class EUAVTracker(_SlotSide):
     c_pred = property(lambda self: self.Ps_pred[:6, :6].copy(), doc="C_e[n|n-1], eq. (11)")
 
     def set_state(self, x, P) -> None:
-        """Start from the ENU Gaussian (x, P) (the IMM's mixing); ``sukf`` keeps its
-        unscented image in its own frame, and ``xs``/``Ps`` stay as given until the next
-        prediction."""
+        """Start from the ENU Gaussian (x, P); ``sukf`` keeps its unscented image in its
+        own frame, and ``xs``/``Ps`` stay as given until the next prediction.  (The IMM
+        mixes in the filter's own frame: :meth:`set_own_state`.)"""
         self.xs, self.Ps = np.array(x, float), np.array(P, float)
         if self.filter == "sukf":
             self.ys, self.Pys = self._to_sph(self.xs, self.Ps)

@@ -129,6 +129,26 @@ def test_imm_of_one_model_twice_is_that_model(filt):
         np.testing.assert_allclose(a.cov, b.cov, rtol=1e-7, atol=1e-7)
 
 
+def test_spherical_imm_mixes_azimuths_across_the_cut_at_pi():
+    """Two sukf modes just either side of azimuth +/-pi (pi - 0.01 and -pi + 0.01, due
+    south of the I-UAV) describe nearly the same point; their mixture must equal the one
+    with the second written as pi + 0.01, not an average of +3.13 and -3.13 rad."""
+    sc = SC.replace(**{"tracker.filter": "sukf", "tracker.model": "imm",
+                       "tracker.imm_models": "cv,ct"})
+    preds = []
+    for th1 in (-math.pi + 0.01, math.pi + 0.01):
+        imm = IMMTracker(sc)
+        imm.initialise(*_measurements(1)[0])
+        for m, th in zip(imm.modes, (math.pi - 0.01, th1)):
+            y, P = m.own_state()
+            y[0], y[1] = 600.0, th
+            m.set_own_state(y, P)
+        preds.append(imm.predict())
+    assert preds[0].x[1] < QB[1] - 500.0          # due south, as both modes say
+    np.testing.assert_allclose(preds[0].x, preds[1].x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(preds[0].c_pred, preds[1].c_pred, rtol=1e-9, atol=1e-9)
+
+
 @pytest.mark.parametrize("model", ["cv", "ct", "ca", "imm"])
 @pytest.mark.parametrize("filt", ["ekf", "iekf", "ukf", "sukf"])
 def test_every_tracker_implements_the_protocol(model, filt):

@@ -247,17 +247,9 @@ def test_spherical_filter_not_overconfident_on_far_range_shell():
     assert np.mean((anees > lo) & (anees < hi)) >= 0.75
 
 
-def test_spherical_moments_match_closed_form_of_independent_angles():
-    """With range and angles independent, E[d u] and E[(d u)(d u)^T] have closed forms
-    (E[cos a] = exp(-s^2/2) cos m, E[cos^2 a] = (1 + exp(-2 s^2) cos 2m) / 2, ...).  The
-    quadrature mirror meets them to 1e-9 at the angular spread of a faint far echo; the
-    sigma points at sqrt(n + lam) standard deviations miss the radial spread by ~2x."""
-    from isjc_cosim.isjc.tracker import spherical_moments
-    md, sd, mt, st, mp, sp = 1066.0, 12.0, 0.5, 0.3, -0.1, 0.25
-    y = np.array([md, mt, mp, -22.0, 0.0, 0.0])
-    P = np.diag([sd ** 2, st ** 2, sp ** 2, 15.0 ** 2, 30.0 ** 2, 30.0 ** 2])
-    m, C = spherical_moments(y, P, QB)
-
+def _shell_closed_form(md, sd, mt, st, mp, sp):
+    """Mean and covariance of d u(theta, phi) - q_b for independent Gaussian d, theta, phi:
+    E[cos a] = exp(-s^2/2) cos m, E[cos^2 a] = (1 + exp(-2 s^2) cos 2m) / 2, ..."""
     def e1(mu, s, f):         # E[cos a], E[sin a]
         return math.exp(-s * s / 2) * f(mu)
 
@@ -275,9 +267,43 @@ def test_spherical_moments_match_closed_form_of_independent_angles():
     second = ed2 * np.array([[ec2p * es2t, ec2p * esct, escp * est],
                              [ec2p * esct, ec2p * ec2t, escp * ect],
                              [escp * est, escp * ect, es2p]])
+    return mean, second - np.outer(mean, mean)
+
+
+def test_spherical_moments_match_closed_form_of_independent_angles():
+    """With range and angles independent, E[d u] and E[(d u)(d u)^T] have closed forms.
+    The quadrature mirror meets them to 1e-9 at the angular spread of a faint far echo;
+    the sigma points at sqrt(n + lam) standard deviations miss the radial spread by ~2x."""
+    from isjc_cosim.isjc.tracker import spherical_moments
+    md, sd, mt, st, mp, sp = 1066.0, 12.0, 0.5, 0.3, -0.1, 0.25
+    y = np.array([md, mt, mp, -22.0, 0.0, 0.0])
+    P = np.diag([sd ** 2, st ** 2, sp ** 2, 15.0 ** 2, 30.0 ** 2, 30.0 ** 2])
+    m, C = spherical_moments(y, P, QB)
+    mean, cov = _shell_closed_form(md, sd, mt, st, mp, sp)
     np.testing.assert_allclose(m[:3] - QB, mean, rtol=1e-9)
-    cov = second - np.outer(mean, mean)
     np.testing.assert_allclose(C[:3, :3], cov, atol=1e-9 * np.abs(cov).max())
+    # an angle known exactly (a singular angle block) is a limit, not an error
+    P[2, 2] = 0.0
+    m0, C0 = spherical_moments(y, P, QB)
+    mean0, cov0 = _shell_closed_form(md, sd, mt, st, mp, 0.0)
+    np.testing.assert_allclose(C0[:3, :3], cov0, atol=1e-9 * np.abs(cov0).max())
+
+
+def test_spherical_filter_hands_out_the_shells_exact_moments():
+    """The sukf initialised from one echo that leaves the elevation to 0.3 rad holds
+    independent range, azimuth and elevation; the ENU posterior it gives the allocator
+    and the metrics is that shell's closed-form mean and covariance (the sigma points
+    it used before miss the mean by 0.7 m)."""
+    sc = SC.replace(**{"tracker.filter": "sukf"})
+    trk = EUAVTracker(sc)
+    truth = np.r_[QB + [-1000.0, 300.0, 20.0], 20.0, 0.0, 0.0]
+    snr = trk.consts.c_phi / 0.3 ** 2          # elevation std 0.3 rad: a curved shell
+    post = trk.initialise(measurement_function(truth, QB, FC), snr)
+    sd = np.sqrt(np.diag(trk.Pys))
+    assert np.all(np.isfinite(post.cov)) and sd[2] == pytest.approx(0.3)
+    mean, cov = _shell_closed_form(trk.ys[0], sd[0], trk.ys[1], sd[1], trk.ys[2], sd[2])
+    np.testing.assert_allclose(post.x[:3] - QB, mean, rtol=1e-9)
+    np.testing.assert_allclose(post.cov[:3, :3], cov, atol=1e-8 * np.abs(cov).max())
 
 
 def test_spherical_moments_agree_with_monte_carlo_for_a_correlated_state():
