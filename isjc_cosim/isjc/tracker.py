@@ -402,10 +402,11 @@ class EUAVTracker(_SlotSide):
         return self.xs.copy(), self.Ps.copy()
 
     def set_own_state(self, y, P) -> None:
-        """Start from a Gaussian given in the filter's own coordinates (:meth:`own_state`)."""
+        """Start from a Gaussian given in the filter's own coordinates (:meth:`own_state`),
+        to be predicted next (the IMM's mixed start): for ``sukf`` the ENU moments
+        ``xs``/``Ps`` follow at that prediction, not computed twice."""
         if self.filter == "sukf":
             self.ys, self.Pys = np.array(y, float), np.array(P, float)
-            self.xs, self.Ps = self._to_enu(self.ys, self.Pys)
         else:
             self.set_state(y, P)
 
