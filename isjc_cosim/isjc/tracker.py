@@ -193,8 +193,12 @@ def spherical_moments(y, Py, q_b, nodes: int = SPHERICAL_NODES):
     y, Py = np.asarray(y, float), np.asarray(Py, float)
     n = len(y)
     ia, ib = [1, 2], [0] + list(range(3, n))
-    Paa, Pab, Pbb = Py[np.ix_(ia, ia)], Py[np.ix_(ia, ib)], Py[np.ix_(ib, ib)]
-    G = Pab.T @ np.linalg.pinv(Paa, hermitian=True)    # P_ba P_aa^+ (an angle may be known)
+    Pr = Py[ia + ib][:, ia + ib]                       # angles first
+    Paa, Pab, Pbb = Pr[:2, :2], Pr[:2, 2:], Pr[2:, 2:]
+    try:
+        G = np.linalg.solve(Paa, Pab).T                # P_ba P_aa^-1
+    except np.linalg.LinAlgError:                      # an angle known exactly
+        G = Pab.T @ np.linalg.pinv(Paa, hermitian=True)
     Sc = Pbb - G @ Pab
     Z, W = _hermite_grid(int(nodes))
     A = y[ia] + Z @ _factor(Paa).T                     # angle nodes
