@@ -59,7 +59,8 @@ def test_cut_screen_and_its_witnesses_keep_the_verdict_on_recorded_boundary_sets
         def allocate(self, problem, rng):
             problems.append(problem)
             return inner.allocate(problem, rng)
-    cosim.simulate(sc, track, flightplan="paper_intercept", allocator=Capture())
+    cosim.simulate(sc, track, n_slots=sc.system.n_slots, flightplan="paper_intercept",
+                   allocator=Capture())
     cut_infeasible, relaxed_witness = [], []
     for p in problems:
         order = [int(k) for k in correlation_order(p)]
