@@ -520,12 +520,17 @@ class EUAVTracker(_SlotSide):
         else:
             F = m.jacobian(self.xs)
             xp, Pf = m.f(self.xs), F @ self.Ps @ F.T
-        if self.params.adaptive and self._nis_hist:
-            self.fading = float(np.clip(np.mean(self._nis_hist) / DIM_Z, 1.0,
-                                        self.params.adaptive_max))
+        self._update_fading()
         Pp = self.fading * Pf + m.Q
         self.xs, self.Ps = xp, 0.5 * (Pp + Pp.T)
         self.xs_pred, self.Ps_pred = self.xs.copy(), self.Ps.copy()
+
+    def _update_fading(self) -> None:
+        """lambda = clip(mean NIS of the last ``adaptive_window`` updates / 4, 1,
+        ``adaptive_max``) when ``tracker.adaptive`` (module docstring)."""
+        if self.params.adaptive and self._nis_hist:
+            self.fading = float(np.clip(np.mean(self._nis_hist) / DIM_Z, 1.0,
+                                        self.params.adaptive_max))
 
     def _predict_spherical(self) -> None:
         """sukf prediction: sigma points of the spherical state through ENU, f and back;
@@ -536,9 +541,7 @@ class EUAVTracker(_SlotSide):
         Y, w = sigma_points(self.ys, self.Pys, self.lam)
         Yp = to_spherical(m.f(from_spherical(Y, self.q_b)), self.q_b)
         yp, Pf = sample_moments(w, self._wc(w), _wrap_azimuth(Yp, Yp[0, 1]))
-        if self.params.adaptive and self._nis_hist:
-            self.fading = float(np.clip(np.mean(self._nis_hist) / DIM_Z, 1.0,
-                                        self.params.adaptive_max))
+        self._update_fading()
         J = spherical_jacobian(from_spherical(yp, self.q_b), self.q_b)
         Pp = self.fading * Pf + J @ m.Q @ J.T
         self.ys, self.Pys = yp, 0.5 * (Pp + Pp.T)
