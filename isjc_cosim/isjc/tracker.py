@@ -129,10 +129,11 @@ def _los_frame(theta, phi):
     north, atan2(E, N)) and elevation phi; orthonormal (left-handed: the two maps use it
     and its transpose only)."""
     st, ct, sp, cp = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
-    u = np.stack([cp * st, cp * ct, sp], axis=-1)
-    et = np.stack([ct, -st, np.zeros_like(st)], axis=-1)
-    ep = np.stack([-sp * st, -sp * ct, cp], axis=-1)
-    return np.stack([u, et, ep], axis=-1)
+    F = np.zeros(np.shape(st) + (3, 3))     # filled in place: the stacks cost more
+    F[..., 0, 0], F[..., 1, 0], F[..., 2, 0] = cp * st, cp * ct, sp
+    F[..., 0, 1], F[..., 1, 1] = ct, -st
+    F[..., 0, 2], F[..., 1, 2], F[..., 2, 2] = -sp * st, -sp * ct, cp
+    return F
 
 
 def to_spherical(X, q_b):
