@@ -45,17 +45,21 @@ MAX_TOML_BYTES = 4 << 20
 MAX_SEED = 2**63 - 1
 
 
-def _f(default, *, lo=None, hi=None, lo_open=False, choices=None, unit=None, doc=""):
+def _f(default, *, lo=None, hi=None, lo_open=False, choices=None, unit=None, doc="",
+       seeded=True):
     """A dataclass field with validation metadata.
 
     ``lo``/``hi`` bound every number of the value (each entry of a list); a tuple gives
     one bound per column (per entry of a vector, per column of a list of rows).
     ``unit`` ("" for a dimensionless number) is shown in errors and in the bound text
-    appended to ``doc``.
+    appended to ``doc``.  ``seeded=False`` marks a key added after the studies' run
+    seeds were fixed: it enters a run's seed only when set away from its default
+    (:func:`unseeded_defaults`), so adding it re-seeds no published run.
     """
     if unit is not None and (lo is not None or hi is not None):
         doc = f"{doc}; {_bounds_text(lo, hi, lo_open, unit)}" if doc else _bounds_text(lo, hi, lo_open, unit)
-    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "unit": unit, "doc": doc}
+    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "unit": unit, "doc": doc,
+            "seeded": seeded}
     if isinstance(default, (list, tuple, dict)):
         return field(default_factory=lambda d=default: typing.cast(Any, type(d))(d), metadata=meta)
     return field(default=default, metadata=meta)
@@ -188,6 +192,9 @@ class TrackerParams:
     iterations: int = _f(3, lo=1, hi=50, unit="", doc="Gauss-Newton steps of the 'iekf' update")
     ukf_kappa: float = _f(1.0, lo=0.0, hi=100.0, unit="",
                           doc="lambda of the unscented sigma points (weight of the centre)")
+    ct_accel_psd: float = _f(2.0, lo=0.0, lo_open=True, hi=1e4, unit="m^2/s^3", seeded=False,
+                             doc="'ct': white-acceleration PSD beside the turn rate [m^2/s^3] "
+                                 "(an IMM's cv mode keeps accel_psd)")
     turn_rate_psd: float = _f(1e-3, lo=0.0, lo_open=True, hi=10.0, unit="rad^2/s^3",
                               doc="'ct': turn-rate random-walk PSD [rad^2/s^3]")
     init_turn_rate_std_dps: float = _f(15.0, lo=0.0, lo_open=True, hi=180.0, unit="deg/s",
@@ -267,6 +274,22 @@ class Scenario:
         for key, value in dotted.items():
             set_dotted(d, key, value)
         return scenario_from_dict(d, source="<override>")
+
+
+def unseeded_defaults() -> dict:
+    """Dotted key -> default of every field marked ``seeded=False`` (:func:`_f`): keys that
+    a study's run seed (:func:`isjc_cosim.study.run_seed`) leaves out at their default."""
+    out = {}
+
+    def walk(obj, prefix):
+        for f in dataclasses.fields(obj):
+            value = getattr(obj, f.name)
+            if dataclasses.is_dataclass(value):          # a section
+                walk(value, f"{prefix}{f.name}.")
+            elif not f.metadata.get("seeded", True):
+                out[prefix + f.name] = value
+    walk(Scenario(), "")
+    return out
 
 
 # --------------------------------------------------------------------------- validation

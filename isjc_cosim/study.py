@@ -46,7 +46,7 @@ from typing import Any
 from .errors import InputError
 from .resources import resolve_study
 from .scenario import (MAX_SEED, Scenario, check_key, set_dotted, load_scenario, read_toml, scenario_from_dict,
-                       short_repr)
+                       short_repr, unseeded_defaults)
 
 _STUDY_KEYS = ("name", "description", "scenario", "seed", "seeds", "slots", "figures")
 _TABLES = ("study", "base", "grid")
@@ -150,12 +150,28 @@ def run_seed(master_seed: int, replicate: int, scenario: dict) -> int:
 
     The ``allocation`` section and the seed itself are left out, so runs that differ
     only in MSE_max, scheme or solver share flights and noise (common random numbers).
+    So is every key added after the seeds were fixed while it holds its default
+    (:func:`~isjc_cosim.scenario.unseeded_defaults`): a new key re-seeds no published run.
     Returns a non-negative 31-bit integer (valid for every seeded library in the tree).
     """
     d = {k: v for k, v in scenario.items() if k not in ("allocation", "seed")}
+    d = _without_unseeded_defaults(d)
     h = hashlib.sha256(_canonical({"master": master_seed, "replicate": replicate,
                                    "scenario": d}).encode())
     return int.from_bytes(h.digest()[:4], "big") >> 1
+
+
+def _without_unseeded_defaults(d: dict) -> dict:
+    """A copy of ``d`` without the ``seeded=False`` keys that hold their default."""
+    d = json.loads(json.dumps(d))
+    for key, default in unseeded_defaults().items():
+        *path, leaf = key.split(".")
+        node = d
+        for p in path:
+            node = node.get(p) if isinstance(node, dict) else None
+        if isinstance(node, dict) and leaf in node and node[leaf] == default:
+            del node[leaf]
+    return d
 
 
 def _has_dotted(d: dict, key: str) -> bool:

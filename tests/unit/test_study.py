@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 
 import pytest
 
@@ -145,3 +146,39 @@ def test_bad_study_file(tmp_path):
     base.write_text("[allocation]\nmse_max = 9.0\n")
     p.write_text('[study]\nscenario = "base.toml"\n[grid]\n"allocation.scheme" = ["isjc"]\n')
     assert load_study(p).runs()[0].build_scenario().allocation.mse_max == 9.0
+
+
+def test_a_key_added_later_reseeds_no_run_at_its_default():
+    """A key marked seeded=False leaves every run seed as it was before the key existed
+    (the published studies keep their seeds), and changes it once set away from its
+    default; every key added since the seeds were fixed carries the mark."""
+    from pathlib import Path
+
+    from isjc_cosim.scenario import Scenario, unseeded_defaults
+    from isjc_cosim.study import _flatten, _has_dotted
+
+    frozen = {line.strip() for line in
+              (Path(__file__).parents[1] / "data" / "seeded_keys.txt").read_text().splitlines()
+              if line.strip() and not line.startswith("#")}
+    keys = set(_flatten(Scenario().to_dict()))
+    late = unseeded_defaults()
+    assert late, "no key marked seeded=False: nothing to check"
+    assert keys - frozen == set(late), "a new scenario key must be marked seeded=False"
+    assert not frozen - keys, "a key that entered the published seeds is gone"
+    d = Scenario().to_dict()
+    before = json_copy(d)
+    for key in late:                        # the scenario as it was before these keys
+        section, leaf = key.rsplit(".", 1)
+        del before[section][leaf]
+        assert _has_dotted(d, key)
+    for rep in (0, 3):
+        assert run_seed(11, rep, d) == run_seed(11, rep, before)
+    for key, default in late.items():
+        section, leaf = key.rsplit(".", 1)
+        e = json_copy(d)
+        e[section][leaf] = default * 2.5 if isinstance(default, float) else None
+        assert run_seed(11, 0, e) != run_seed(11, 0, d)
+
+
+def json_copy(d):
+    return json.loads(json.dumps(d))
