@@ -51,3 +51,11 @@ def test_a_zip_import_gets_a_real_data_folder_removed_at_exit(tmp_path):
     assert module.startswith(str(archive))
     assert Path(aircraft) == Path(data) / "aircraft" and first == "QGC WPL 110"
     assert not Path(data).exists()                     # extracted copy gone with the process
+
+
+@pytest.mark.parametrize("path", sorted((PKG.parent / "scenarios").glob("*.toml")),
+                         ids=lambda p: p.name)
+def test_shipped_scenario_files_load_and_change_something(path):
+    """Every scenario the docs run from scenarios/ is valid and differs from the default."""
+    from isjc_cosim.scenario import Scenario, load_scenario
+    assert load_scenario(path).to_dict() != Scenario().to_dict()
