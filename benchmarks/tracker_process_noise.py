@@ -9,11 +9,6 @@ plan's recorded geometry, default tracker.  ANEES (mean NEES / 6) per segment of
 * a synthetic CV truth from the flight's first state carrying the filter's own Q_alpha
   (``cv_trajectory`` with q = ``tracker.accel_psd``), and the same line without noise;
 * the recorded JSBSim flight at the default q and at smaller q.
-
-First it prints each recorded flight's own white-acceleration level: under eq. (10)'s
-model the velocity increment over one slot has variance q delta per axis, so
-mean((v[n+1] - v[n])^2) / delta is the q that the paper's "Q known from long-term
-measurements" would give.
 """
 
 from __future__ import annotations
@@ -27,8 +22,6 @@ import numpy as np
 from isjc_cosim.synthetic.trajectories import cv_trajectory  # noqa: E402
 from isjc_cosim.isjc.calibration import track_fixed_beam  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
-from isjc_cosim.mavlink import read_truth  # noqa: E402
-from isjc_cosim.resources import RECORDED_DIR  # noqa: E402
 from tracker_suspects import recorded_straight, seeds_arg  # noqa: E402
 
 SEGMENTS = ((5, 20), (20, 35), (35, 55), (55, 75), (75, 90))
@@ -44,21 +37,10 @@ def _segments(sc, make_truths, seeds):
     return [n[a:b].mean() / 6 for a, b in SEGMENTS]
 
 
-def flight_q(truths, delta: float) -> np.ndarray:
-    """Per axis (E, N, U): mean((v[n+1] - v[n])^2) / delta over slot-rate truth states."""
-    v = np.array([t.vel_enu for t in truths])
-    return np.mean(np.diff(v, axis=0) ** 2, axis=0) / delta
-
-
 def main(argv=None):
     n_seeds = seeds_arg(argv)
     sc = Scenario()
     rec = recorded_straight(sc, 90)
-    for name in ("straight", "paper_intercept"):
-        tr = read_truth(RECORDED_DIR / f"{name}.tlog", sc.geometry.frame())
-        states = [tr.at(float(t)) for t in tr.t0 + np.arange(int(tr.duration))]
-        print(f"{name}.tlog: the flight's own q per axis (E, N, U) [m^2/s^3] "
-              + " ".join(f"{x:.2g}" for x in flight_q(states, sc.system.slot_s)))
     x0 = rec[0].state
     q = sc.tracker.accel_psd
     seeds = range(n_seeds)

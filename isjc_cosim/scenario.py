@@ -13,6 +13,7 @@ naming the file and the dotted key.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import stat
 import tomllib
@@ -192,9 +193,9 @@ class TrackerParams:
     iterations: int = _f(3, lo=1, hi=50, unit="", doc="Gauss-Newton steps of the 'iekf' update")
     ukf_kappa: float = _f(1.0, lo=0.0, hi=100.0, unit="",
                           doc="lambda of the unscented sigma points (weight of the centre)")
-    ct_accel_psd: float = _f(2.0, lo=0.0, lo_open=True, hi=1e4, unit="m^2/s^3", seeded=False,
-                             doc="'ct': white-acceleration PSD beside the turn rate [m^2/s^3] "
-                                 "(an IMM's cv mode keeps accel_psd)")
+    ct_accel_psd: float = _f(0.0, lo=0.0, hi=1e4, unit="m^2/s^3", seeded=False,
+                             doc="'ct': white-acceleration PSD beside the turn rate [m^2/s^3]; "
+                                 "0: accel_psd (set it to give an IMM's ct mode its own)")
     turn_rate_psd: float = _f(1e-3, lo=0.0, lo_open=True, hi=10.0, unit="rad^2/s^3",
                               doc="'ct': turn-rate random-walk PSD [rad^2/s^3]")
     init_turn_rate_std_dps: float = _f(15.0, lo=0.0, lo_open=True, hi=180.0, unit="deg/s",
@@ -279,6 +280,11 @@ class Scenario:
 def unseeded_defaults() -> dict:
     """Dotted key -> default of every field marked ``seeded=False`` (:func:`_f`): keys that
     a study's run seed (:func:`isjc_cosim.study.run_seed`) leaves out at their default."""
+    return dict(_unseeded_defaults())
+
+
+@functools.lru_cache(maxsize=1)
+def _unseeded_defaults() -> tuple:
     out = {}
 
     def walk(obj, prefix):
@@ -289,7 +295,7 @@ def unseeded_defaults() -> dict:
             elif not f.metadata.get("seeded", True):
                 out[prefix + f.name] = value
     walk(Scenario(), "")
-    return out
+    return tuple(out.items())
 
 
 # --------------------------------------------------------------------------- validation

@@ -135,6 +135,18 @@ class Study:
                        seed=seed, scenario=sc.to_dict(), cache_dir=cache_dir)
 
 
+def same_definition(a: dict, b: dict) -> bool:
+    """Whether two ``study.json`` definitions give the same runs: equal once the keys
+    added since (``seeded=False``) are dropped where they hold their default, so a
+    folder written before such a key existed still resumes."""
+    def norm(d):
+        d = json.loads(_canonical(d))
+        if isinstance(d, dict) and isinstance(d.get("base"), dict):
+            d["base"] = _without_unseeded_defaults(d["base"])
+        return d
+    return norm(a) == norm(b)
+
+
 def _canonical(x: Any) -> str:
     return json.dumps(x, sort_keys=True, separators=(",", ":"), default=str)
 
@@ -163,7 +175,7 @@ def run_seed(master_seed: int, replicate: int, scenario: dict) -> int:
 
 def _without_unseeded_defaults(d: dict) -> dict:
     """A copy of ``d`` without the ``seeded=False`` keys that hold their default."""
-    d = json.loads(json.dumps(d))
+    d = json.loads(_canonical(d))
     for key, default in unseeded_defaults().items():
         *path, leaf = key.split(".")
         node = d

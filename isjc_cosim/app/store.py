@@ -20,7 +20,7 @@ import pandas as pd
 
 from .. import results
 from ..errors import InputError
-from ..study import RUN_ID_COLUMNS, RunSpec, Study, _canonical
+from ..study import RUN_ID_COLUMNS, RunSpec, Study, _canonical, same_definition
 from . import staging
 
 
@@ -48,7 +48,7 @@ class Store:
                 old = json.loads((self.root / "study.json").read_text(encoding="utf-8"))
             except (OSError, UnicodeError, json.JSONDecodeError):
                 old = None
-            if old != json.loads(_canonical(study.definition())):
+            if not isinstance(old, dict) or not same_definition(old, study.definition()):
                 raise InputError("holds the results of a different study definition; "
                                  "choose another --out", source=str(self.root))
             if not resume and any(self.runs_dir.glob("*.parquet")):

@@ -6,9 +6,9 @@ states follow and stay inside the tracker:
 ``cv``  [q; qdot] (6): eq. (10), white acceleration of PSD q = ``tracker.accel_psd``.
 ``ct``  [q; qdot; omega] (7): horizontal coordinated turn at rate omega [rad/s]
         (positive counter-clockwise seen from above, ENU), vertical CV; Q: white
-        acceleration of its own PSD ``tracker.ct_accel_psd`` plus a turn-rate random walk
-        of PSD ``tracker.turn_rate_psd`` (an IMM's quiet cv mode and its maneuver mode
-        can so differ).
+        acceleration of PSD ``tracker.ct_accel_psd`` (0: ``tracker.accel_psd``, so an
+        IMM's quiet cv mode and its maneuvering ct mode can differ) plus a turn-rate
+        random walk of PSD ``tracker.turn_rate_psd``.
 ``ca``  [q; qdot; a] (9): constant acceleration, white jerk of PSD ``tracker.jerk_psd``
         (filterpy's ``Q_discrete_white_noise(dim=3, order_by_dim=False)``: order
         [q; qdot; a], not [x, xdot, xddot, ...]).
@@ -89,7 +89,7 @@ class CoordinatedTurn(MotionModel):
 
     def _q(self, params):
         Q = np.zeros((7, 7))
-        Q[:6, :6] = process_covariance(self.delta, params.ct_accel_psd)
+        Q[:6, :6] = process_covariance(self.delta, params.ct_accel_psd or params.accel_psd)
         Q[6, 6] = params.turn_rate_psd * self.delta
         return Q
 

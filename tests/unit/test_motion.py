@@ -70,13 +70,16 @@ def test_process_noise_is_psd_and_cv_block_is_eq10(name):
     assert np.all(np.linalg.eigvalsh(m.Q) > -1e-12)
     assert m.Q.shape == (m.dim, m.dim)
     if name != "ca":
-        q = P.ct_accel_psd if name == "ct" else P.accel_psd
-        assert np.allclose(m.Q[3:6, 3:6], q * np.eye(3))     # velocity variance q delta
+        assert np.allclose(m.Q[3:6, 3:6], P.accel_psd * np.eye(3))     # velocity variance q delta
 
 
-def test_ct_has_its_own_white_acceleration():
-    """An IMM's quiet cv mode and its maneuvering ct mode take their own q."""
-    sc = Scenario().replace(**{"tracker.accel_psd": 1e-5, "tracker.ct_accel_psd": 3.0})
+def test_ct_follows_accel_psd_unless_given_its_own():
+    """ct_accel_psd = 0 (default): the CT model's white acceleration is accel_psd; set, an
+    IMM's quiet cv mode and its maneuvering ct mode take their own q."""
+    sc = Scenario().replace(**{"tracker.accel_psd": 1e-5})
+    assert np.allclose(make_model("ct", 1.0, sc.tracker).Q[:6, :6],
+                       make_model("cv", 1.0, sc.tracker).Q)
+    sc = sc.replace(**{"tracker.ct_accel_psd": 3.0})
     cv, ct = (make_model(n, 1.0, sc.tracker) for n in ("cv", "ct"))
     assert np.allclose(cv.Q[3:6, 3:6], 1e-5 * np.eye(3))
     assert np.allclose(ct.Q[3:6, 3:6], 3.0 * np.eye(3))

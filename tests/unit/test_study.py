@@ -166,6 +166,7 @@ def test_a_key_added_later_reseeds_no_run_at_its_default():
     assert keys - frozen == set(late), "a new scenario key must be marked seeded=False"
     assert not frozen - keys, "a key that entered the published seeds is gone"
     d = Scenario().to_dict()
+    untouched = json_copy(d)
     before = json_copy(d)
     for key in late:                        # the scenario as it was before these keys
         section, leaf = key.rsplit(".", 1)
@@ -173,11 +174,50 @@ def test_a_key_added_later_reseeds_no_run_at_its_default():
         assert _has_dotted(d, key)
     for rep in (0, 3):
         assert run_seed(11, rep, d) == run_seed(11, rep, before)
+    assert d == untouched                   # the caller's scenario is not edited
     for key, default in late.items():
         section, leaf = key.rsplit(".", 1)
         e = json_copy(d)
-        e[section][leaf] = default * 2.5 if isinstance(default, float) else None
+        e[section][leaf] = default + 2.5 if isinstance(default, float) else None
         assert run_seed(11, 0, e) != run_seed(11, 0, d)
+
+
+def test_published_studies_keep_the_run_seeds_their_pages_were_made_with():
+    """The library studies' (run id, seed) pairs hash to what they were when the pages in
+    docs/results were generated (tests/data/published_seeds.json): a change that re-seeds
+    them, through the seed rule or a default, makes those pages unrepeatable."""
+    import hashlib
+    from pathlib import Path
+
+    from isjc_cosim.resources import resolve_study
+
+    want = json.loads((Path(__file__).parents[1] / "data" / "published_seeds.json").read_text())
+    for name, digest in want.items():
+        pairs = [[r.run_id, r.seed] for r in load_study(resolve_study(name)).runs()]
+        assert hashlib.sha256(json.dumps(pairs).encode()).hexdigest() == digest, name
+
+
+def test_a_study_folder_from_before_a_new_key_still_resumes(tmp_path):
+    """study.json written before a seeded=False key existed describes the same runs; any
+    other difference still refuses the folder."""
+    from isjc_cosim.app.store import Store
+    from isjc_cosim.scenario import unseeded_defaults
+    from isjc_cosim.study import same_definition
+
+    st = study_from_dict(_study(**{"allocation.mse_max": [5, 14]}))
+    Store(tmp_path / "s").open(st, resume=False)
+    meta = tmp_path / "s" / "study.json"
+    old = json.loads(meta.read_text())
+    for key in unseeded_defaults():
+        section, leaf = key.rsplit(".", 1)
+        del old["base"][section][leaf]
+    meta.write_text(json.dumps(old))
+    assert Store(tmp_path / "s").check(st, resume=True) == "study"
+    old["base"]["tracker"]["accel_psd"] = 3.0
+    assert not same_definition(old, st.definition())
+    meta.write_text(json.dumps(old))
+    with pytest.raises(InputError, match="different study definition"):
+        Store(tmp_path / "s").check(st, resume=True)
 
 
 def json_copy(d):
