@@ -181,8 +181,9 @@ def _without_unseeded_defaults(d: dict) -> dict:
         node = d
         for p in path:
             node = node.get(p) if isinstance(node, dict) else None
-        if isinstance(node, dict) and leaf in node and node[leaf] == default:
-            del node[leaf]
+        if (isinstance(node, dict) and leaf in node and node[leaf] == default
+                and isinstance(node[leaf], bool) == isinstance(default, bool)):
+            del node[leaf]            # (false == 0.0 in Python: a bool is not a number)
     return d
 
 

@@ -129,7 +129,7 @@ def _los_frame(theta, phi):
     north, atan2(E, N)) and elevation phi; orthonormal (left-handed: the two maps use it
     and its transpose only)."""
     st, ct, sp, cp = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
-    # filled in place: four np.stack calls cost a quarter of the sukf's time
+    # filled in place: four np.stack calls cost ~14 % of the CV sukf's time per slot
     F = np.zeros(np.broadcast(st, sp).shape + (3, 3), dtype=np.result_type(st, sp))
     F[..., 0, 0], F[..., 1, 0], F[..., 2, 0] = cp * st, cp * ct, sp
     F[..., 0, 1], F[..., 1, 1] = ct, -st

@@ -213,6 +213,10 @@ def test_a_study_folder_from_before_a_new_key_still_resumes(tmp_path):
         del old["base"][section][leaf]
     meta.write_text(json.dumps(old))
     assert Store(tmp_path / "s").check(st, resume=True) == "study"
+    for key in unseeded_defaults():          # false is not the number 0
+        section, leaf = key.rsplit(".", 1)
+        assert not same_definition({**old, "base": {**old["base"], section: {
+            **old["base"][section], leaf: False}}}, st.definition())
     old["base"]["tracker"]["accel_psd"] = 3.0
     assert not same_definition(old, st.definition())
     meta.write_text(json.dumps(old))
