@@ -114,21 +114,30 @@ class Study:
 
     def runs(self, cache_dir: str | None = None) -> list[RunSpec]:
         """Expand the grid: axis values in file order (last axis fastest), then replicates."""
-        keys = list(self.axes)
-        out = []
-        for values in itertools.product(*(self.axes[k] for k in keys)):
-            params = dict(zip(keys, values))
-            for rep in self.replicates:
-                out.append(self._spec(params, rep, cache_dir))
-        return out
+        return [self._spec(params, rep, cache_dir) for params, rep in self._grid()]
 
-    def _spec(self, params: dict, rep: int, cache_dir: str | None) -> RunSpec:
+    def seeds(self) -> list[tuple[str, int]]:
+        """(run id, seed) of every run, in :meth:`runs` order, without building them."""
+        return [(run_id(params, rep), self._seeded(params, rep)[1])
+                for params, rep in self._grid()]
+
+    def _grid(self):
+        keys = list(self.axes)
+        for values in itertools.product(*(self.axes[k] for k in keys)):
+            for rep in self.replicates:
+                yield dict(zip(keys, values)), rep
+
+    def _seeded(self, params: dict, rep: int) -> tuple[dict, int]:
+        """The run's scenario dict (base + params + slots) and its seed."""
         d = json.loads(json.dumps(self.base))
         for k, v in params.items():
             set_dotted(d, k, v)
         if self.slots is not None:
             d["system"]["n_slots"] = self.slots
-        seed = run_seed(self.master_seed, rep, d)
+        return d, run_seed(self.master_seed, rep, d)
+
+    def _spec(self, params: dict, rep: int, cache_dir: str | None) -> RunSpec:
+        d, seed = self._seeded(params, rep)
         d["seed"] = seed
         sc = scenario_from_dict(d, source=f"{self.source} [grid]")
         return RunSpec(run_id=run_id(params, rep), params=dict(params), replicate=rep,

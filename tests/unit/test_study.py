@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import itertools
 import json
 
@@ -15,12 +16,19 @@ def _study(**grid):
     return {"study": {"name": "t", "seeds": 2, "slots": 5}, "grid": grid}
 
 
+@functools.lru_cache(maxsize=None)
+def _library(name: str):
+    """A library study, loaded once for the tests that only read it (a load expands and
+    validates every run)."""
+    return load_study(name)
+
+
 def test_library_studies_load_and_cover_the_issue():
-    fig4 = load_study("paper_fig4")
+    fig4 = _library("paper_fig4")
     assert fig4.axes["allocation.mse_max"][0] == 5 and fig4.axes["allocation.mse_max"][-1] == 26
     assert set(fig4.axes["allocation.scheme"]) == {"isjc", "separate"}
     assert fig4.base["eve"]["flightplan"] == "paper_intercept" and len(fig4.replicates) > 1
-    man = load_study("maneuvers")
+    man = _library("maneuvers")
     from isjc_cosim.resources import FLIGHTPLAN_DIR
     plans = {p.stem for p in FLIGHTPLAN_DIR.glob("*.waypoints")}
     assert plans and set(man.axes["eve.flightplan"]) == plans
@@ -34,7 +42,7 @@ def test_regime_studies_span_what_the_claims_need():
     study crosses both uncertainty bounds with both baseline readings."""
     import math
     from isjc_cosim.scenario import Scenario
-    reg = load_study("regimes")
+    reg = _library("regimes")
     scales = reg.axes["sensing.paper_scale"]
     default = Scenario().sensing.paper_scale
     assert len(scales) >= 5 and math.log10(max(scales) / min(scales)) >= 4
@@ -42,14 +50,14 @@ def test_regime_studies_span_what_the_claims_need():
     leak = reg.axes["system.r_leakage"]
     assert len(leak) >= 3 and min(leak) < Scenario().system.r_leakage < max(leak)
     assert len(reg.axes["allocation.mse_max"]) >= 3
-    for st in (reg, load_study("regimes_readings"), load_study("regimes_crb")):
+    for st in (reg, _library("regimes_readings"), _library("regimes_crb")):
         assert set(st.axes["allocation.scheme"]) == {"isjc", "separate"}
         assert len(st.replicates) >= 3
         assert st.base["eve"]["flightplan"] == "paper_intercept"
-    rd = load_study("regimes_readings")
+    rd = _library("regimes_readings")
     assert set(rd.axes["tracker.uncertainty_bound"]) == {"mc", "gamma"}
     assert set(rd.axes["allocation.baseline_leakage"]) == {"time_scaled", "per_symbol"}
-    assert load_study("regimes_crb").base["sensing"]["parameter_set"] == "crb"
+    assert _library("regimes_crb").base["sensing"]["parameter_set"] == "crb"
 
 
 def test_grid_is_the_product_of_axes_and_replicates():
@@ -189,12 +197,12 @@ def test_published_studies_keep_the_run_seeds_their_pages_were_made_with():
     import hashlib
     from pathlib import Path
 
-    from isjc_cosim.resources import resolve_study
-
     want = json.loads((Path(__file__).parents[1] / "data" / "published_seeds.json").read_text())
     for name, digest in want.items():
-        pairs = [[r.run_id, r.seed] for r in load_study(resolve_study(name)).runs()]
+        st = _library(name)
+        pairs = [list(p) for p in st.seeds()]
         assert hashlib.sha256(json.dumps(pairs).encode()).hexdigest() == digest, name
+    assert st.seeds() == [(r.run_id, r.seed) for r in st.runs()]    # the runs' own seeds
 
 
 def test_a_study_folder_from_before_a_new_key_still_resumes(tmp_path):
