@@ -71,6 +71,7 @@ def test_process_noise_is_psd_and_cv_block_is_eq10(name):
     assert m.Q.shape == (m.dim, m.dim)
     if name != "ca":
         assert np.allclose(m.Q[3:6, 3:6], P.accel_psd * np.eye(3))     # velocity variance q delta
+    assert np.allclose(make_model("cv", 2.0, P).F, transition_matrix(2.0))
 
 
 def test_ct_follows_accel_psd_unless_given_its_own():
@@ -84,4 +85,3 @@ def test_ct_follows_accel_psd_unless_given_its_own():
     assert np.allclose(cv.Q[3:6, 3:6], 1e-5 * np.eye(3))
     assert np.allclose(ct.Q[3:6, 3:6], 3.0 * np.eye(3))
     assert np.allclose(ct.Q[:6, :6] / 3.0, cv.Q / 1e-5)      # the same white-noise shape
-    assert np.allclose(make_model("cv", 2.0, P).F, transition_matrix(2.0))
