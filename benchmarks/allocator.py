@@ -302,7 +302,9 @@ def main(argv=None) -> int:
             "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8,
             "iterative_refinement_enable": True}},
         "no early infeasibility stops": {"early_stop": False},
-        "clarabel qdldl (default: faer)": {"settings": {"direct_solve_method": "qdldl"}},
+        # Clarabel's "auto" takes qdldl for the screen's small models, faer for the robust ones
+        "clarabel qdldl on every model": {"settings": {"direct_solve_method": "qdldl"}},
+        "clarabel max_threads=1 (pinned: 2)": {"settings": {"max_threads": 1}},
     }
     for name, kw in variants.items():
         ts, its, same = [], [], 0

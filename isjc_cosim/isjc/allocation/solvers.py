@@ -61,7 +61,9 @@ def _early_stop(info) -> bool:
 #: use cores, and faer's parallel factorisation sums in an order that depends on the thread
 #: count -- a robust K = 10 solve moved by 2e-5 between one core and two -- so a seeded run
 #: would depend on the machine (a laptop, a container's CPU limit, a Dask worker).  Two is
-#: the count the published studies ran with on their two-core machine.
+#: the count the published studies ran with on their two-core machine; one is faster per
+#: robust iteration on that machine (docs/calibration.md, "Speed levers") but would move
+#: every robust solution, and with it the published runs, at that 1e-5 level.
 SOLVER_THREADS = 2
 
 #: Clarabel settings of the fast path (overridden key by key by ``settings=``): duality gap
@@ -69,7 +71,9 @@ SOLVER_THREADS = 2
 #: measured together 25-30 % less slot time, the same scheduled sets and numpy residuals
 #: <= 1e-7 on the recorded slots (the model is tightened by MODEL_MARGIN = 1e-5, so the
 #: looser stop cannot push a verified beamformer past VERIFY_TOL, and every beamformer is
-#: verified in numpy anyway); faer (Clarabel's default) is 2x faster than qdldl here.
+#: verified in numpy anyway).  Clarabel's default linear algebra ("auto") factors the
+#: nominal screen's models with qdldl and the robust ones with faer (its verbose header
+#: names the one it took); qdldl on the robust models is 2x slower.
 #:
 #: ``max_threads`` is :data:`SOLVER_THREADS`.
 CLARABEL_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6,
