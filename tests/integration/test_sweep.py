@@ -151,8 +151,9 @@ def _tree(root: Path) -> dict:
 
 
 def test_kills_at_random_moments_resume_to_the_uninterrupted_rows(tmp_path):
-    """4 runs on 2 cached flights; the sweep is killed (with its pool) at seeded random
-    moments, once while a flight is being cached, and resumed each time."""
+    """4 runs on 2 cached flights; the sweep is killed (with its pool) while a flight is
+    being cached, once a resumed child has cached one, then at seeded random moments, and
+    resumed each time."""
     data = {"study": {"name": "tiny", "seeds": 2, "slots": 4, "figures": []},
             "grid": {"allocation.mse_max": [8, 14]}}
     ref = tmp_path / "ref"
@@ -167,6 +168,15 @@ def test_kills_at_random_moments_resume_to_the_uninterrupted_rows(tmp_path):
             if cycle == 0:                                   # during flight caching
                 deadline = time.monotonic() + 60
                 while not list(out.glob("flights/.*.part")) and proc.poll() is None \
+                        and time.monotonic() < deadline:
+                    time.sleep(0.005)
+            elif cycle == 1:
+                # as soon as this child has cached a flight of its own.  A drawn moment
+                # could come after it had finished (with two workers it can live less
+                # than t_ref), leaving one kill only
+                cached = set(out.glob("flights/*.tlog"))
+                deadline = time.monotonic() + 60
+                while not set(out.glob("flights/*.tlog")) - cached and proc.poll() is None \
                         and time.monotonic() < deadline:
                     time.sleep(0.005)
             else:
