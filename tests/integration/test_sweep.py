@@ -150,6 +150,13 @@ def _tree(root: Path) -> dict:
             for p in sorted(root.rglob("*")) if p.is_file()}
 
 
+def _wait_for(proc, seen, timeout=60.0):
+    """Poll until ``seen()`` is true, the child has exited or ``timeout`` seconds passed."""
+    deadline = time.monotonic() + timeout
+    while not seen() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+
+
 def test_kills_at_random_moments_resume_to_the_uninterrupted_rows(tmp_path):
     """4 runs on 2 cached flights; the sweep is killed (with its pool) while a flight is
     being cached, once a resumed child has cached one, then at seeded random moments, and
@@ -166,19 +173,13 @@ def test_kills_at_random_moments_resume_to_the_uninterrupted_rows(tmp_path):
         proc = _child(data, out, "caching_run", workers=1 + cycle % 2, resume=True)
         try:
             if cycle == 0:                                   # during flight caching
-                deadline = time.monotonic() + 60
-                while not list(out.glob("flights/.*.part")) and proc.poll() is None \
-                        and time.monotonic() < deadline:
-                    time.sleep(0.005)
+                _wait_for(proc, lambda: list(out.glob("flights/.*.part")))
             elif cycle == 1:
                 # as soon as this child has cached a flight of its own.  A drawn moment
                 # could come after it had finished (with two workers it can live less
                 # than t_ref), leaving one kill only
                 cached = set(out.glob("flights/*.tlog"))
-                deadline = time.monotonic() + 60
-                while not set(out.glob("flights/*.tlog")) - cached and proc.poll() is None \
-                        and time.monotonic() < deadline:
-                    time.sleep(0.005)
+                _wait_for(proc, lambda: set(out.glob("flights/*.tlog")) - cached)
             else:
                 time.sleep(rng.uniform(0.3, 1.0) * t_ref)
         finally:
