@@ -1,10 +1,11 @@
 """The built wheel is the whole product: installed without the checkout, it flies and runs.
 
 The wheel is built from a copy of the package (not in the checkout, which a build would
-litter) and installed into a fresh venv.  That venv sees the system site-packages for
-the dependencies (no network here); the checkout's own editable install lives there too,
-so the test first proves that ``isjc_cosim`` is imported from the venv.  The commands
-then run from an empty folder with no PYTHONPATH.
+litter) and installed into a fresh venv that inherits nothing: no system site packages,
+none of the running environment's.  Its dependencies come from the package index pip is
+configured with, pinned to the versions of the environment that runs this suite, so the
+venv holds what a user's ``pip install isjc_cosim-*.whl`` gives and no more (pytest joins
+it for the plugin test).  The commands then run from an empty folder with no PYTHONPATH.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import shutil
 import subprocess
 import sys
 import zipfile
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -31,7 +33,7 @@ def _sh(cmd, cwd, env, timeout=300):
 
 
 @pytest.fixture(scope="module")
-def venv(tmp_path_factory):
+def wheel(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("wheel")
     src = tmp / "src"
     src.mkdir()
@@ -43,20 +45,30 @@ def venv(tmp_path_factory):
     env["MPLBACKEND"] = "Agg"
     _sh([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
          "--no-index", "-q", "-w", tmp / "dist", src], cwd=tmp, env=env)
-    (wheel,) = (tmp / "dist").glob("isjc_cosim-*.whl")
-    _sh([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip",
-         tmp / "venv"], cwd=tmp, env=env)
+    (built,) = (tmp / "dist").glob("isjc_cosim-*.whl")
+    return {"wheel": built, "tmp": tmp, "env": env}
+
+
+@pytest.fixture(scope="module")
+def venv(wheel):
+    tmp, env = wheel["tmp"], wheel["env"]
+    # the running environment's versions, so that the index serves what this suite tests
+    pins = sorted({f"{d.metadata['Name']}=={d.version}" for d in metadata.distributions()
+                   if d.metadata["Name"] and d.metadata["Name"].lower() != "isjc-cosim"})
+    (tmp / "constraints.txt").write_text("\n".join(pins) + "\n")
+    _sh([sys.executable, "-m", "venv", "--without-pip", tmp / "venv"], cwd=tmp, env=env)
+    cfg = (tmp / "venv" / "pyvenv.cfg").read_text()
+    assert "include-system-site-packages = false" in cfg, cfg
     py = tmp / "venv" / "bin" / "python"
-    # --ignore-installed: the checkout's editable install of the same version stays put
-    _sh([py, "-m", "pip", "install", "--no-deps", "--no-index", "--ignore-installed", "-q",
-         wheel], cwd=tmp, env=env)
+    _sh([sys.executable, "-m", "pip", "--python", py, "install", "-q", "--no-compile",
+         "-c", tmp / "constraints.txt", wheel["wheel"], "pytest"], cwd=tmp, env=env, timeout=900)
     empty = tmp / "empty"
     empty.mkdir()
-    return {"wheel": wheel, "venv": tmp / "venv", "py": py, "env": env, "cwd": empty}
+    return {"venv": tmp / "venv", "py": py, "env": env, "cwd": empty}
 
 
-def test_wheel_holds_the_data_and_no_generator(venv):
-    names = set(zipfile.ZipFile(venv["wheel"]).namelist())
+def test_wheel_holds_the_data_and_no_generator(wheel):
+    names = set(zipfile.ZipFile(wheel["wheel"]).namelist())
     for folder, suffix in ((FLIGHTPLAN_DIR, ".waypoints"), (STUDIES_DIR, ".toml"),
                            (RECORDED_DIR, ".tlog")):
         want = {f"isjc_cosim/data/{folder.name}/{n}{suffix}" for n in library_names(folder, suffix)}
