@@ -135,8 +135,12 @@ def _record_session(out: Path, wall_s: float, args, n_runs: int) -> None:
     except (OSError, UnicodeError, ValueError):
         old = {}
     sessions = list(old.get("sessions") or [])
+    from .. import provenance
+    # the software and the arithmetic that made this session's runs: a page regenerated
+    # elsewhere names these, not the versions that drew it
     sessions.append({"wall_s": round(float(wall_s), 1), "workers": args.workers,
-                     "dask": args.dask, "runs_stored": int(n_runs)})
+                     "dask": args.dask, "runs_stored": int(n_runs),
+                     "software": provenance.software(), "machine": provenance.machine()})
     results.write_json(path, {"sessions": sessions})
 
 

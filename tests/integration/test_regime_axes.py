@@ -16,11 +16,14 @@ from isjc_cosim.cosim import simulate
 from isjc_cosim.resources import RECORDED_DIR
 from isjc_cosim.scenario import Scenario
 
-#: the allocation's conic and LP solves stop at 1e-8 relative tolerance; the two runs see
-#: the same problem scaled differently, so their beamformers agree to about that and the
-#: tracker's state, fed by the echo of those beams, to 1e-5 (measured); 1e-3 keeps any
-#: change of a formula or a draw, which moves these columns by O(1), visible
-RTOL = 1e-3
+from tolerances import AXES_POWER_RTOL, AXES_TRACK_RTOL
+
+#: the two runs see the same problem scaled differently: the tracker's columns and the
+#: allocation's powers agree to the measured spread of tests/tolerances.py, which keeps
+#: any change of a formula or a draw (it moves these columns by O(1)) visible
+TRACK = ("est_x", "est_y", "est_z", "est_vx", "est_vy", "est_vz", "pred_mse", "post_mse",
+         "sq_err", "nees", "sigma_h2")
+POWER = ("p_info_w", "p_an_w", "an_c4_w", "an_jam_w", "max_true_leakage")
 
 
 def test_sigma_b_and_paper_scale_are_one_axis():
@@ -34,12 +37,11 @@ def test_sigma_b_and_paper_scale_are_one_axis():
     assert a["n_scheduled"].max() > 0                      # the allocator decided slots
     for col in ("n_scheduled", "scheduled", "status", "inside_bound", "c4_binds"):
         assert a[col].equals(b[col]), col
-    for col in ("est_x", "est_y", "est_z", "est_vx", "est_vy", "est_vz", "pred_mse",
-                "post_mse", "sq_err", "nees", "p_info_w", "p_an_w", "sigma_h2",
-                "an_c4_w", "an_jam_w", "max_true_leakage"):
-        assert np.allclose(a[col], b[col], rtol=RTOL, atol=0.0, equal_nan=True), col
+    for cols, rtol in ((TRACK, AXES_TRACK_RTOL), (POWER, AXES_POWER_RTOL)):
+        for col in cols:
+            assert np.allclose(a[col], b[col], rtol=rtol, atol=0.0, equal_nan=True), col
     # SNRs 10 dB lower, C4's required SNR 10 times lower
     assert np.allclose(a["sensing_snr_db"] - b["sensing_snr_db"], 10.0, atol=1e-3)
     served = a["s_min"].notna().to_numpy()
     assert served.any() and np.array_equal(served, b["s_min"].notna().to_numpy())
-    assert np.allclose(a["s_min"][served] / b["s_min"][served], 10.0, rtol=RTOL)
+    assert np.allclose(a["s_min"][served] / b["s_min"][served], 10.0, rtol=AXES_TRACK_RTOL)
