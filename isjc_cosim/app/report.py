@@ -34,7 +34,6 @@ import base64
 import html
 import json
 import math
-import platform
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,8 +56,6 @@ TABLE_FORMATS = {
 }
 COST_FORMATS = {"pairs": "{:d}", "secure loss": "{:.3f}", "95 % half-width": "{:.3f}",
                 "served loss": "{:.3f}", "pos RMSE ratio": "{:.2f}"}
-VERSIONED = ("numpy", "scipy", "pandas", "cvxpy", "clarabel", "jsbsim", "pymavlink",
-             "filterpy", "matplotlib")
 
 
 # --------------------------------------------------------------------------- tables
@@ -119,6 +116,34 @@ def config_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd
                      "sensing SNR": _finite_mean(gs["sensing_snr_db"]),
                      "max leakage": float(leak.max()) if leak.size else float("nan")})
     return pd.DataFrame(rows)
+
+
+#: per-configuration columns that are means over the group's runs, with the run column
+#: each averages (their 95 % intervals set the digits the page prints)
+RUN_MEANS = {"served": "avg_scheduled", "secure": "avg_secure_true",
+             "outage": "secrecy_outage_rate", "ANEES": "anees"}
+
+
+def ci_decimals(half_width: float, default: int) -> int:
+    """Decimals that state a mean to two significant figures of its 95 % half-width, at
+    most ``default`` (a half-width of 0.043 gives 3 decimals, of 0.43 gives 2; none
+    known, or 0: ``default``)."""
+    if not math.isfinite(half_width) or half_width <= 0:
+        return default
+    return int(min(default, max(0, 1 - math.floor(math.log10(half_width)))))
+
+
+def ci_formats(runs: pd.DataFrame, keys: list[str], formats: dict) -> dict:
+    """``formats`` with each run-mean column printed to the precision its widest 95 %
+    interval over the table's rows supports (``RUN_MEANS``)."""
+    from ..plots import mean_ci
+    out = dict(formats)
+    for col, src in RUN_MEANS.items():
+        widest = max((mean_ci(g[src])[1] for _, g in runs.groupby(keys, sort=True)),
+                     default=float("nan"), key=lambda h: h if math.isfinite(h) else -1.0)
+        default = int(formats[col].split(".")[1].split("f")[0])
+        out[col] = f"{{:.{ci_decimals(widest, default)}f}}"
+    return out
 
 
 def mismatch_cost(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
@@ -225,16 +250,23 @@ def _inline_html(text: str) -> str:
     return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
 
 
-def versions() -> str:
-    from importlib import metadata
-    from .. import __version__
-    out = [f"isjc-cosim {__version__}", f"Python {platform.python_version()}"]
-    for name in VERSIONED:
-        try:
-            out.append(f"{name} {metadata.version(name)}")
-        except metadata.PackageNotFoundError:
-            out.append(f"{name} (not installed)")
-    return ", ".join(out)
+def software_text(timing: dict) -> str:
+    """The page's Software line: the versions the sweep recorded in ``timing.json`` (one
+    line per distinct set, if a resumed study ran under several), else this environment's,
+    said so."""
+    from .. import provenance
+    seen = []
+    for sess in timing.get("sessions") or []:
+        v = sess.get("software")
+        if isinstance(v, dict) and v and v not in seen:
+            seen.append(v)
+    if not seen:
+        return (f"Software: {provenance.software_line(provenance.software())} (the "
+                "environment that drew this page; the sweep recorded none).")
+    if len(seen) == 1:
+        return f"Software: {provenance.software_line(seen[0])}."
+    return "Software, per sweep session: " + "; ".join(
+        provenance.software_line(v) for v in seen) + "."
 
 
 def _scheme_sentence(runs: pd.DataFrame) -> str | None:
@@ -400,14 +432,17 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
               ("h2", "How this page was made"),
               ("code", f"isjc-cosim sweep {name} --out {study_dir} --workers "
                        f"{_workers(timing)}\nisjc-cosim report {study_dir} --out {page_dir}"),
-              ("p", f"Software: {versions()}."),
+              ("p", "The second command alone redraws this page from the study's tables "
+                    "(`runs.parquet`, `slots.parquet`, `study.json`, `timing.json`)."),
+              ("p", software_text(timing)),
               ("p", _timing_text(runs, timing)),
               ("h2", "Per configuration"),
               ("p", "Means over runs (served, secure, outage, ANEES) or over slots (the "
                     "rest); turn slots are those with true horizontal acceleration above "
                     f"{plots.MANEUVER_ACCEL_MPS2:g} m/s^2. Units: users per slot, m, m/s, "
-                    "W, dB, bit/s/Hz."),
-              ("table", table, TABLE_FORMATS)]
+                    "W, dB, bit/s/Hz. The means over runs carry the digits that the widest "
+                    "95 % interval over runs in their column supports."),
+              ("table", table, ci_formats(runs, keys, TABLE_FORMATS))]
     if len(cost):
         blocks += [("h2", f"Mismatch cost against `{REFERENCE_PLAN}`"),
                    ("p", "Loss in securely served users per slot (straight minus plan), "
