@@ -18,6 +18,7 @@ _EXPORTS = {
     "TruthTrack": "mavlink.track", "TruthState": "truth",
     "Tracker": "isjc.interfaces", "Allocator": "isjc.interfaces",
     "Prediction": "isjc.interfaces", "Posterior": "isjc.interfaces",
+    "ChannelSide": "isjc.prediction", "MeasurementModel": "isjc.sensing",
     "SlotProblem": "isjc.allocation.problem", "Allocation": "isjc.allocation.scheduling",
     "build_tracker": "isjc.trackers", "SlotAllocator": "isjc.allocation.allocator",
     "InputError": "errors",

@@ -62,6 +62,8 @@ from .isjc.allocation.scoring import score
 from .isjc.array import angles, upa_steering
 from .isjc.channel import channel_vector, mrt_beam
 from .isjc.consistency import nees, squared_error
+from .isjc.interfaces import check_allocation
+from .isjc.prediction import ChannelSide
 from .isjc.sensing import RadarSensor, SensingConstants, measurement_function
 from .isjc.trackers import build_tracker
 from .scenario import MAX_SLOTS, Scenario
@@ -127,6 +129,7 @@ class _Run:
     rng_cue: np.random.Generator
     rng_radar: np.random.Generator
     rng_alloc: np.random.Generator
+    side: ChannelSide             # completes a tracker's Prediction(x, c_pred)
 
 
 @dataclass
@@ -160,8 +163,11 @@ def _start(sc: Scenario, *, realtime: bool, allocator=None, tracker=None) -> _Ru
                                      (_STREAM_CUE, _STREAM_RADAR, _STREAM_ALLOC))
     if allocator is None:
         allocator = SlotAllocator.from_scenario(sc, realtime=realtime)
+    # the tracker stream again, fresh: a user's tracker that predicts the built-in's state
+    # and covariance gets the built-in's Monte-Carlo draws, hence the same bound
+    side = ChannelSide(sc, consts, rng=_rng(sc.seed, _STREAM_TRACKER))
     return _Run(sc, q_b, channel_vector(q_b, users, s.beta0, s.tx_array), sensor, tracker,
-                allocator, rng_cue, rng_radar, rng_alloc)
+                allocator, rng_cue, rng_radar, rng_alloc, side)
 
 
 def init_slot(run: _Run, truth) -> _Slot:
@@ -190,8 +196,9 @@ def init_slot(run: _Run, truth) -> _Slot:
 
 
 def predict(run: _Run):
-    """Step 1: alpha_hat[n|n-1], C_e[n|n-1] and what follows from them (eqs. 11-12, 14)."""
-    return run.tracker.predict()
+    """Step 1: alpha_hat[n|n-1], C_e[n|n-1] (eq. 11) from the tracker, and what follows
+    from them (eqs. 7, 12, 14, C3's bound) wherever the tracker left it to the loop."""
+    return run.side.complete(run.tracker.predict())
 
 
 def build_problem(run: _Run, pred, n: int) -> SlotProblem:
@@ -207,8 +214,11 @@ def build_problem(run: _Run, pred, n: int) -> SlotProblem:
 
 
 def allocate(run: _Run, problem: SlotProblem):
-    """Step 3: schedule users and design w_k, w_e (Sec. 4)."""
-    return run.allocator.allocate(problem, run.rng_alloc)
+    """Step 3: schedule users and design w_k, w_e (Sec. 4); the answer checked
+    (:func:`~isjc_cosim.isjc.interfaces.check_allocation`)."""
+    alloc = run.allocator.allocate(problem, run.rng_alloc)
+    check_allocation(alloc, problem)
+    return alloc
 
 
 def sense(run: _Run, truth, alloc, pred):

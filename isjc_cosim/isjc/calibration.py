@@ -25,7 +25,7 @@ from .channel import mf_snr_per_w, mrt_beam
 from .motion import process_covariance, transition_matrix
 from .sensing import (RadarSensor, SensingConstants, fisher_per_snr, posterior_covariance,
                       required_snr)
-from .tracker import channel_error_samples
+from .prediction import channel_error_samples
 from .trackers import build_tracker
 
 

@@ -263,6 +263,75 @@ def required_snr(c_pred, J, mse_max: float) -> float:
     return math.exp(x)
 
 
+#: beta's components in order, with their units (eq. 8)
+MEASUREMENT_LAYOUT = (("tau", "s"), ("nu", "Hz"), ("sin_theta", "1"), ("cos_theta", "1"),
+                      ("sin_phi", "1"))
+
+
+@dataclass(frozen=True)
+class EchoFix:
+    """One echo inverted (eq. 8): the position, the unit vector and range from the I-UAV,
+    the angles, and the radial speed (positive receding)."""
+
+    position: np.ndarray
+    unit: np.ndarray
+    range_m: float
+    theta: float
+    phi: float
+    radial_speed: float
+
+
+def invert_measurement(beta, q_b, fc: float) -> EchoFix:
+    """The position and radial speed one echo beta implies (g of eq. 8 inverted)."""
+    beta = np.asarray(beta, float)
+    d = SPEED_OF_LIGHT * beta[0] / 2.0
+    theta = math.atan2(beta[2], beta[3])
+    phi = math.asin(max(-1.0, min(1.0, beta[4])))
+    u = np.array([math.cos(phi) * math.sin(theta), math.cos(phi) * math.cos(theta),
+                  math.sin(phi)])
+    vr = SPEED_OF_LIGHT * beta[1] / (2.0 * fc)
+    return EchoFix(np.asarray(q_b, float) + d * u, u, float(d), theta, phi, float(vr))
+
+
+@dataclass(frozen=True)
+class MeasurementModel:
+    """The echo's measurement model, everything a tracker needs to write its update
+    (Sec. 3.1-3.2): beta = g(alpha) + noise, beta laid out as :data:`MEASUREMENT_LAYOUT`
+    ([tau (s), nu (Hz), sin theta, cos theta, sin phi]), noise N(0, Q_beta(alpha, SNR)).
+
+    The update's SNR is the one the slot loop hands ``Tracker.update(beta, snr)``.
+    Q_beta is rank 4 (the (sin, cos) block is rank one): use its pseudo-inverse, or
+    update in its range (:func:`isjc_cosim.isjc.tracker.range_projection`).
+    """
+
+    q_b: np.ndarray
+    fc: float
+    consts: SensingConstants
+
+    layout = MEASUREMENT_LAYOUT
+
+    @classmethod
+    def from_scenario(cls, scenario, consts: SensingConstants | None = None):
+        return cls(np.asarray(scenario.geometry.iuav_enu, float), scenario.sensing.fc_hz,
+                   consts or SensingConstants.from_scenario(scenario))
+
+    def h(self, alpha) -> np.ndarray:
+        """g(alpha), eq. (8), for one state (6,) or a stack (..., 6)."""
+        return measurement_function(alpha, self.q_b, self.fc)
+
+    def jacobian(self, alpha) -> np.ndarray:
+        """G = dg/dalpha (5, 6)."""
+        return measurement_jacobian(alpha, self.q_b, self.fc)
+
+    def R(self, alpha, snr: float) -> np.ndarray:
+        """Q_beta (5, 5) at ``alpha`` for the echo's SNR (Sec. 3.2)."""
+        return measurement_covariance(alpha, snr, self.consts, self.q_b)
+
+    def invert(self, beta) -> EchoFix:
+        """The position and radial speed one echo implies."""
+        return invert_measurement(beta, self.q_b, self.fc)
+
+
 class RadarSensor:
     """beta_e[n] from the TRUE state and the AN beamformer actually transmitted.
 

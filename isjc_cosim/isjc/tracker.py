@@ -47,13 +47,13 @@ from functools import lru_cache
 
 import numpy as np
 
-from .array import angles, upa_steering
-from .channel import channel_vector, mf_snr_per_w
 from .consistency import nees, nis, squared_error
 from .interfaces import Posterior, Prediction
+from .prediction import ChannelSide
 from .motion import make_model, process_covariance, transition_matrix  # noqa: F401 (re-export)
 from .sensing import (MEASUREMENT_SCALE, SPEED_OF_LIGHT, SensingConstants,
-                      covariance_factor, fisher_per_snr, measurement_covariance,
+                      covariance_factor, invert_measurement,
+                      measurement_covariance,
                       measurement_function, measurement_jacobian, posterior_covariance,
                       posterior_mse, required_snr)
 
@@ -77,15 +77,6 @@ def range_projection(alpha, q_b) -> np.ndarray:
     T[0, 0] = T[1, 1] = T[4, 3] = 1.0
     T[2, 2], T[3, 2] = c, -s
     return T
-
-
-def channel_error_samples(x, c, q_b, beta0, tx_array, z) -> np.ndarray:
-    """||h_be(alpha_i) - h_be(x)||^2 for alpha_i = x + L z_i, L L^T = C (positions only)."""
-    L = covariance_factor(c)
-    pos = x[:3] + z @ L[:3, :].T
-    h0 = channel_vector(q_b, x[:3], beta0, tx_array)
-    dh = channel_vector(q_b, pos, beta0, tx_array) - h0
-    return np.sum(np.abs(dh) ** 2, axis=-1)
 
 
 def _factor(C):
@@ -239,60 +230,33 @@ def _wrap_azimuth(Y, ref):
     return Y
 
 
-class _SlotSide:
-    """What every tracker shares: the geometry, eq. (7)/(12) at a predicted state, the
-    uncertainty bound sigma_h^2 and the metrics of a posterior."""
+class _SlotSide(ChannelSide):
+    """What every tracker shares: the geometry, eq. (7)/(12) at its own predicted state
+    (:class:`~isjc_cosim.isjc.prediction.ChannelSide`), the uncertainty bound sigma_h^2
+    and the metrics of a posterior."""
 
     def _setup(self, scenario, consts, rng):
-        self.scenario = scenario
-        self.consts = consts or SensingConstants.from_scenario(scenario)
-        sy, tp = scenario.system, scenario.tracker
-        self.params = tp
-        self.q_b = np.asarray(scenario.geometry.iuav_enu, float)
-        self.fc = scenario.sensing.fc_hz
-        self.delta = sy.slot_s
-        self.beta0 = sy.beta0
-        self.tx_array = tuple(sy.tx_array)
-        self.m_r = int(sy.rx_array[0] * sy.rx_array[1])
-        self._link = (sy.beta0, sy.rcs_m2, sy.g_mf, self.m_r, sy.sigma_b2_w)
-        rng = rng if rng is not None else np.random.default_rng(scenario.seed)
-        self._z_mc = rng.standard_normal((tp.mc_samples, 6))
-        self.gamma = np.asarray(tp.gamma, float)
+        self._setup_side(scenario, consts, rng)
 
     def predicted_channel(self) -> np.ndarray:
-        """h_be[n|n-1] = beta0 / d_hat A(theta_hat, phi_hat), eq. (12)."""
-        return channel_vector(self.q_b, self.x_pred[:3], self.beta0, self.tx_array)
+        """h_be[n|n-1] at the prediction, eq. (12)."""
+        return self.channel_at(self.x_pred)
 
     def predicted_steering(self) -> np.ndarray:
         """A_tx(theta_hat, phi_hat) at the prediction: the a in eq. (7)'s |a^H w_e|^2."""
-        theta, phi, _ = angles(self.q_b, self.x_pred[:3])
-        return upa_steering(theta, phi, *self.tx_array)
+        return self.steering_at(self.x_pred)
 
     def predicted_snr_per_w(self) -> float:
-        """kappa of eq. (7) at the predicted distance: SNR = kappa |a^H w_e|^2."""
-        _, _, d = angles(self.q_b, self.x_pred[:3])
-        return float(mf_snr_per_w(d, *self._link))
+        """kappa of eq. (7) at the predicted distance."""
+        return self.snr_per_w_at(self.x_pred)
 
     def channel_uncertainty(self, method: str | None = None) -> float:
-        """sigma_h^2 with ||Delta h_be[n|n-1]||^2 <= sigma_h^2 (Sec. 3.3).
-
-        ``gamma``: the paper's ||gamma^H C_e[n|n-1]||^2 with the fitted gamma.
-        ``mc``: the ``tracker.mc_quantile`` quantile of ||h_be(alpha) - h_be(x_pred)||^2
-        over ``mc_samples`` draws alpha ~ N(x_pred, C_pred) (fixed seeded draws).
-        Default: ``tracker.uncertainty_bound``.
-        """
-        method = method or self.params.uncertainty_bound
-        if method == "gamma":
-            return float(np.sum((self.gamma @ self.c_pred) ** 2))
-        if method == "mc":
-            e = channel_error_samples(self.x_pred, self.c_pred, self.q_b, self.beta0,
-                                      self.tx_array, self._z_mc)
-            return float(np.quantile(e, self.params.mc_quantile))
-        raise ValueError(f"unknown uncertainty bound {method!r}")
+        """sigma_h^2 of C3 at the prediction (:meth:`ChannelSide.uncertainty_at`)."""
+        return self.uncertainty_at(self.x_pred, self.c_pred, method)
 
     def fisher_per_snr(self) -> np.ndarray:
-        """J at the prediction: C_hat^-1 = C_pred^-1 + SNR J (eq. 18)."""
-        return fisher_per_snr(self.x_pred, self.q_b, self.consts, self.fc)
+        """J at the prediction: C_hat^-1 = C_pred^-1 + SNR J (eq. 14)."""
+        return self.fisher_at(self.x_pred)
 
     def predicted_posterior_covariance(self, snr: float) -> np.ndarray:
         """C_hat_e[n] of eq. (18) for a planned sensing SNR."""
@@ -308,12 +272,7 @@ class _SlotSide:
 
     def prediction(self, extras: dict | None = None) -> Prediction:
         """The :class:`Prediction` of this slot from alpha_hat[n|n-1], C_e[n|n-1] alone."""
-        return Prediction(x=self.x_pred.copy(), c_pred=self.c_pred.copy(),
-                          h_be_hat=self.predicted_channel(),
-                          sigma_h2=float(self.channel_uncertainty()),
-                          a_sense=self.predicted_steering(),
-                          snr_per_w=self.predicted_snr_per_w(),
-                          fisher_per_snr=self.fisher_per_snr(), extras=dict(extras or {}))
+        return self.prediction_at(self.x_pred, self.c_pred, extras)
 
     def reduced_measurement(self, alpha, snr):
         """A = T^T S (4, 5) at ``alpha`` and the reduced noise covariance R = A Q_beta A^T."""
@@ -331,13 +290,8 @@ class _SlotSide:
 
 def _inverse_g(beta, q_b, fc):
     """(q, u, d, theta, phi, v_r) from one echo by inverting g (eq. 8)."""
-    d = SPEED_OF_LIGHT * beta[0] / 2.0
-    theta = math.atan2(beta[2], beta[3])
-    phi = math.asin(max(-1.0, min(1.0, beta[4])))
-    u = np.array([math.cos(phi) * math.sin(theta), math.cos(phi) * math.cos(theta),
-                  math.sin(phi)])
-    vr = SPEED_OF_LIGHT * beta[1] / (2.0 * fc)
-    return q_b + d * u, u, d, theta, phi, vr
+    f = invert_measurement(beta, q_b, fc)
+    return f.position, f.unit, f.range_m, f.theta, f.phi, f.radial_speed
 
 
 class EUAVTracker(_SlotSide):

@@ -12,7 +12,8 @@ from isjc_cosim.isjc.calibration import default_gamma, track_fixed_beam
 from isjc_cosim.isjc.consistency import chi2_band
 from isjc_cosim.isjc.sensing import (MEASUREMENT_SCALE, RadarSensor, measurement_covariance,
                                      measurement_function, measurement_jacobian)
-from isjc_cosim.isjc.tracker import EUAVTracker, channel_error_samples
+from isjc_cosim.isjc.prediction import channel_error_samples
+from isjc_cosim.isjc.tracker import EUAVTracker
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic.trajectories import cv_trajectory, turn_trajectory
 
