@@ -1,8 +1,10 @@
 """``isjc-cosim inspect SOURCE``: read E-UAV truth from a ``.tlog`` or a live MAVLink
-connection and print a summary of the track.
+connection and print a summary of the track and the source's sorties, each with a
+ready-to-paste ``--eve-window``.
 
-Exit status 0: read clean; 1: read with warnings (one line each on stderr); 2: an error
-(one line, from the command's error boundary, no traceback).
+Exit status (also in ``--help``): 0 the source was read (its problems, if any, one line
+each on stderr as warnings); 2 it could not be (one line, from the command's error
+boundary, no traceback), or ``--strict`` and it has a problem.
 """
 
 from __future__ import annotations
@@ -10,10 +12,19 @@ from __future__ import annotations
 import sys
 import warnings
 
+import argparse
+
 from ..mavlink import read_truth
 from ..mavlink.placement import parse_anchor
 from ..scenario import load_scenario
 from .sources import eve_start_enu
+
+
+EXIT_CODES = """exit status:
+  0  the source was read; its problems (gaps, reboots, corrupt bytes, position jumps)
+     are warnings, one line each on stderr
+  2  it could not be read (no such file, no MAVLink, no position, silent link, a bad
+     option), or --strict and it has a problem: one line on stderr"""
 
 
 def add_parser(sub) -> None:
@@ -21,7 +32,10 @@ def add_parser(sub) -> None:
     ap = sub.add_parser("inspect", help="summarise the E-UAV track a .tlog or a MAVLink "
                                         "connection carries",
                         description="Read E-UAV truth from a .tlog or a MAVLink connection "
-                                    "and print a summary of the track.")
+                                    "and print a summary of the track and of the source's "
+                                    "sorties (takeoff, landing, height range, gaps and a "
+                                    "ready-to-paste --eve-window for each).",
+                        epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("source", help=".tlog file or pymavlink connection string (udpin:HOST:PORT, tcp:...)")
     ap.add_argument("--scenario", default=None, help="scenario TOML giving the origin (default: paper)")
     ap.add_argument("--eve-sysid", type=int, default=None, help="system id of the E-UAV")
@@ -41,7 +55,7 @@ def add_parser(sub) -> None:
 
 
 def inspect_command(args) -> int:
-    """Print the summary of ``args.source``; 1 when it was read with warnings."""
+    """Print the summary of ``args.source``; 0 once it was read (see :data:`EXIT_CODES`)."""
     def _show(message, category, filename, lineno, file=None, line=None):
         print(f"isjc-cosim: warning: {message}", file=sys.stderr)
 
@@ -65,6 +79,17 @@ def inspect_command(args) -> int:
     print(track.summary(), flush=True)
     for note in track.notes:
         print(f"note     {note}", flush=True)
+    print(sorties_text(track.sorties), flush=True)
     if args.save_npz:
         track.save_npz(args.save_npz)
-    return 1 if track.warnings else 0
+    return 0
+
+
+def sorties_text(sorties) -> str:
+    """The sorties block of the summary: one line each, with its ``--eve-window``."""
+    if not sorties:
+        return "sorties  none (the vehicle never leaves the ground)"
+    lines = [f"sorties  {len(sorties)} (source clock; height above the ground level it took "
+             "off from; --eve-window: its longest gap-free part)"]
+    lines += [f"  {s.line()}" for s in sorties]
+    return "\n".join(lines)

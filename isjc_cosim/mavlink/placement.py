@@ -51,13 +51,8 @@ import numpy as np
 
 from ..errors import InputError, SourceError
 from ..scenario import MAX_ALT_M, MAX_RANGE_M
+from .sorties import flying_mask, nearest_windows, usable_windows
 
-#: "flying" thresholds where the source has no landed state: height above home [m]
-AIRBORNE_HEIGHT_M = 2.0
-#: ... or horizontal ground speed [m/s] (GPS noise on the ground stays well below it)
-AIRBORNE_SPEED_MPS = 2.0
-#: MAV_LANDED_STATE values that count as flying (IN_AIR, TAKEOFF, LANDING)
-FLYING_LANDED_STATES = (2, 3, 4)
 #: MAV_MODE_FLAG_SAFETY_ARMED
 ARMED_FLAG = 128
 
@@ -204,69 +199,54 @@ def parse_window(value, key: str = "--eve-window"):
 
 
 # ------------------------------------------------------------------ the flying part
-def _state_at(events, t: np.ndarray, default):
-    """Piecewise-constant value of time-stamped ``events`` [(t, v)] at each of ``t``."""
-    if not events:
-        return np.full(len(t), default, dtype=object)
-    et = np.array([e[0] for e in events], dtype=float)
-    ev = [e[1] for e in events]
-    idx = np.searchsorted(et, t, side="right") - 1
-    return np.array([ev[max(i, 0)] for i in idx], dtype=object)
-
-
-def flying_flags(t, height_m, speed_h_mps, *, landed=(), armed=()) -> tuple[np.ndarray, str]:
-    """Per sample: does the vehicle fly?  And the signal that decided it.
-
-    ``landed``/``armed``: [(t, state)] from EXTENDED_SYS_STATE / HEARTBEAT, stamped with
-    the vehicle's clock as last seen before them.
-    """
-    t = np.asarray(t, dtype=float)
-    thresh = (np.asarray(height_m, float) > AIRBORNE_HEIGHT_M) | (
-        np.asarray(speed_h_mps, float) > AIRBORNE_SPEED_MPS)
-    landed = [e for e in landed if e[1] != 0]   # MAV_LANDED_STATE_UNDEFINED says nothing
-    if landed:
-        st = _state_at(sorted(landed, key=lambda e: e[0]), t, landed[0][1])
-        return np.array([s in FLYING_LANDED_STATES for s in st], dtype=bool), \
-            "EXTENDED_SYS_STATE landed state"
-    if armed and not all(a for _, a in armed):
-        st = _state_at(sorted(armed, key=lambda e: e[0]), t, armed[0][1])
-        return thresh & np.array([bool(s) for s in st], dtype=bool), \
-            (f"HEARTBEAT armed flag and height > {AIRBORNE_HEIGHT_M:g} m or speed > "
-             f"{AIRBORNE_SPEED_MPS:g} m/s")
-    return thresh, (f"height above home > {AIRBORNE_HEIGHT_M:g} m or ground speed > "
-                    f"{AIRBORNE_SPEED_MPS:g} m/s")
-
-
-def choose_window(t, flying, window, *, source: str) -> tuple[np.ndarray, str | None]:
+def choose_window(t, sorties, window, *, source: str,
+                  max_gap_s: float = math.inf) -> tuple[np.ndarray, str | None]:
     """Boolean mask of the samples to keep, and a one-line note of what was skipped (None
-    when the automatic window keeps everything)."""
+    when the automatic window keeps everything).
+
+    ``auto``: the longest gap-free airborne part of any sortie
+    (:func:`~.sorties.usable_windows`).  ``START:END``: those samples, refused when they
+    hold no flight or span a gap (naming the nearest usable windows).
+    """
     t = np.asarray(t, dtype=float)
     span = f"its positions cover {t[0]:.1f}..{t[-1]:.1f} s"
     if window == "all":
         return np.ones(len(t), dtype=bool), None
+    wins = usable_windows(sorties)
     if window == "auto":
-        idx = np.nonzero(flying)[0]
-        if len(idx) == 0:
+        if not wins:
             raise SourceError(f"the vehicle never flies ({span}, always on the ground); give "
                               "--eve-window START:END or --eve-window all", source=source)
-        a, b = int(idx[0]), int(idx[-1])
-        keep = np.zeros(len(t), dtype=bool)
-        keep[a:b + 1] = True
-        if a == 0 and b == len(t) - 1:
+        a, b, _, _, s = max(wins, key=lambda w: (w[1] - w[0], -w[0]))
+        keep = (t >= a) & (t <= b)
+        if keep.all():
             return keep, None                     # flying all through: nothing to say
-        return keep, (f"flight {t[a]:.1f}..{t[b]:.1f} s of the source's clock; skipped "
-                      f"{t[a] - t[0]:.1f} s on the ground before takeoff and {t[-1] - t[b]:.1f} s "
-                      "after landing")
+        i = np.nonzero(keep)[0]
+        part = ("" if (a, b) == (s.takeoff_s, s.landing_s) else
+                f", its longest gap-free part of {s.duration_s:.1f} s")
+        which = (f"sortie {s.index} of {len(sorties)} (the longest gap-free one{part})"
+                 if len(sorties) > 1 or part else "the flight")
+        return keep, (f"{which}: {t[i[0]]:.1f}..{t[i[-1]]:.1f} s of the source's clock; "
+                      f"skipped {t[i[0]] - t[0]:.1f} s before its takeoff and "
+                      f"{t[-1] - t[i[-1]]:.1f} s after its landing")
     start, end = window
     keep = (t >= start - 1e-9) & (t <= end + 1e-9)
     shown = f"{start:g}:{end:g}".replace("-inf", "").replace("inf", "")
+    near = f"; usable windows nearby: {nearest_windows(sorties, start, end)}"
     if keep.sum() < 2:
-        raise SourceError(f"window {shown} s holds {int(keep.sum())} position sample(s); {span}",
-                          source=source)
-    if not np.any(flying[keep]):
+        raise SourceError(f"window {shown} s holds {int(keep.sum())} position sample(s); {span}"
+                          + near, source=source)
+    if not np.any(flying_mask(t[keep], sorties)):
         raise SourceError(f"no flight in window {shown} s (the vehicle is on the ground there); "
-                          f"{span}", source=source)
+                          f"{span}" + near, source=source)
     i = np.nonzero(keep)[0]
+    tk = t[i]
+    long = np.nonzero(np.diff(tk) > max_gap_s)[0]
+    if len(long):
+        ga, gb = float(tk[long[0]]), float(tk[long[0] + 1])
+        more = f" and {len(long) - 1} more" if len(long) > 1 else ""
+        raise SourceError(f"window {shown} s spans a gap with no position from {ga:.1f} to "
+                          f"{gb:.1f} s ({gb - ga:.1f} s){more}{near}", source=source)
     return keep, (f"window {t[i[0]]:.1f}..{t[i[-1]]:.1f} s of the source's clock; skipped "
                   f"{t[i[0]] - t[0]:.1f} s before and {t[-1] - t[i[-1]]:.1f} s after")
 

@@ -43,10 +43,13 @@ from ..frames import LocalFrame
 from .encode import POSITION_MESSAGES, decode_position
 from .live import is_connection_string, iter_live, open_input
 from .placement import (ARMED_FLAG, MAX_REBOOTS, ORIGIN_AT_FIRST_FIX, REBOOT_BACKSTEP_S, Anchor,
-                        check_impossible, check_jumps, choose_window, flying_flags,
+                        check_impossible, check_jumps, choose_window,
                         great_circle_m, parse_alt, parse_anchor, parse_window)
 from .tlog import FrameStats, iter_tlog
+from .sorties import find_sorties, flying_mask
 from .track import TruthTrack, reconcile_positions
+from .velocity import (Firmware, firmware_from, parse_banner, position_rate,
+                       velocity_convention)
 
 log = logging.getLogger(__name__)
 
@@ -83,6 +86,9 @@ class _Collector:
         self.home = {}                        # sysid -> first HOME_POSITION msg
         self.armed = defaultdict(list)        # sysid -> [(seq, clock, armed)]
         self.landed = defaultdict(list)       # sysid -> [(seq, clock, landed_state)]
+        self.autopilot = {}                   # sysid -> (MAV_AUTOPILOT, MAV_TYPE)
+        self.banners = defaultdict(list)      # sysid -> STATUSTEXT lines naming firmware
+        self.sw_version = {}                  # sysid -> AUTOPILOT_VERSION.flight_sw_version
         self.clock = {}                       # sysid -> latest vehicle time seen [s]
         self.t_span = {}                      # sysid -> [t_min, t_max] of position stamps
         self.last_position_wall = None
@@ -103,6 +109,12 @@ class _Collector:
             if msg.type != MAV_TYPE_GCS:
                 self.armed[sysid].append((seq, self.clock.get(sysid, -math.inf),
                                           bool(msg.base_mode & ARMED_FLAG)))
+                self.autopilot.setdefault(sysid, (int(msg.autopilot), int(msg.type)))
+        elif kind == "STATUSTEXT":
+            if len(self.banners[sysid]) < 8 and parse_banner(msg.text) is not None:
+                self.banners[sysid].append(str(msg.text))
+        elif kind == "AUTOPILOT_VERSION":
+            self.sw_version[sysid] = int(msg.flight_sw_version)
         elif kind == "EXTENDED_SYS_STATE":
             self.landed[sysid].append((seq, self.clock.get(sysid, -math.inf), int(msg.landed_state)))
         elif kind == "GPS_GLOBAL_ORIGIN":
@@ -118,6 +130,12 @@ class _Collector:
             span = self.t_span.setdefault((sysid, kind), [t, t])
             span[0], span[1] = min(span[0], t), max(span[1], t)
             self.last_position_wall = wall
+
+    def firmware(self, sysid: int) -> Firmware:
+        """What the vehicle's HEARTBEAT, STATUSTEXT and AUTOPILOT_VERSION say of its firmware."""
+        autopilot, mav_type = self.autopilot.get(sysid, (None, None))
+        return firmware_from(autopilot, mav_type, self.banners.get(sysid, ()),
+                             self.sw_version.get(sysid))
 
     def is_gcs(self, sysid: int) -> bool:
         types = self.heartbeat.get(sysid, set())
@@ -356,28 +374,33 @@ def _position_stream(col: _Collector, sysid: int, anchor: Anchor, *, source: str
 
 
 def _flying_part(col: _Collector, sysid: int, msgs, kind, frame: LocalFrame, local_origin, *,
-                 window, source: str, problems: list, notes: list):
+                 window, source: str, problems: list, notes: list, max_gap_s: float):
     """Steps 2-3: one boot of the vehicle's clock, impossible values refused, the flying part.
 
-    Returns (msgs, geo, flying, keep_w, home_alt, home_from): the kept messages, their
-    (t, lat, lon, alt) rows and flying flags, the window mask over the boot's samples and
-    the home altitude with where it came from.
+    Returns (msgs, geo, flying, keep_w, home_alt, home_from, sorties): the kept messages,
+    their (t, lat, lon, alt) rows and flying flags, the window mask over the boot's
+    samples, the home altitude with where it came from, and the boot's sorties.
     """
     msgs = _one_clock(msgs, kind, problems, source, sysid)
     geo = _geodetic(msgs, kind, frame, local_origin)
     speeds = np.array([_speed_h(m) for m in msgs])
     vd = np.array([m.vz * (1.0 if kind == "LOCAL_POSITION_NED" else 1e-2) for m in msgs], float)
     check_impossible(geo[:, 0], geo[:, 3], np.hypot(speeds, vd), source=source, sysid=sysid)
+    if len(msgs) > 2 and not speeds.any():   # no velocity reported: the positions' rate
+        near = LocalFrame(float(geo[0, 1]), float(geo[0, 2]), float(geo[0, 3]))
+        enu = near.geodetic_to_enu(geo[:, 1], geo[:, 2], geo[:, 3])
+        speeds = np.linalg.norm(position_rate(geo[:, 0], np.asarray(enu))[:, :2], axis=1)
     home_alt, home_from = _home_alt(col, sysid, kind, local_origin, local_origin or frame, geo)
     lo, hi = msgs[0]._isjc_seq, msgs[-1]._isjc_seq
-    flying, signal = flying_flags(geo[:, 0], geo[:, 3] - home_alt, speeds,
-                                  landed=_events(col.landed[sysid], lo, hi),
-                                  armed=_events(col.armed[sysid], lo, hi))
-    keep_w, note = choose_window(geo[:, 0], flying, window, source=source)
+    sorties, signal = find_sorties(geo[:, 0], geo[:, 3], speeds, home_alt_m=home_alt,
+                                   landed=_events(col.landed[sysid], lo, hi),
+                                   armed=_events(col.armed[sysid], lo, hi), max_gap_s=max_gap_s)
+    keep_w, note = choose_window(geo[:, 0], sorties, window, source=source, max_gap_s=max_gap_s)
     if note:
-        notes.append(note + (f" (flying by {signal})" if window == "auto" else ""))
+        notes.append(note + (f" (sorties by {signal})" if window == "auto" else ""))
+    flying = flying_mask(geo[:, 0], sorties)
     msgs = [m for m, k in zip(msgs, keep_w) if k]
-    return msgs, geo[keep_w], flying[keep_w], keep_w, home_alt, home_from
+    return msgs, geo[keep_w], flying[keep_w], keep_w, home_alt, home_from, sorties
 
 
 def _decode(msgs, kind, dec: LocalFrame, frame: LocalFrame, local_origin, off, *,
@@ -400,20 +423,27 @@ def _decode(msgs, kind, dec: LocalFrame, frame: LocalFrame, local_origin, off, *
 
 
 def _velocities(t, pos, vel, kind, dec: LocalFrame, *, max_gap_s: float, source: str,
-                sysid: int, problems: list):
-    """Step 7: the reported velocities, unless the source reports none (all zero while
-    moving: finite differences instead); position jumps against them are reported, and
-    quantised geodetic positions are reconciled with them.  Returns (pos, vel)."""
-    fd = np.gradient(pos, t, axis=0)
-    zero_vel = np.all(vel == 0) and np.median(np.linalg.norm(fd, axis=1)) > 0.5
-    if not zero_vel:
+                sysid: int, problems: list, notes: list, firmware=None, local=None):
+    """Step 7: the reported velocities checked against the positions' rate of change
+    (and LOCAL_POSITION_NED) and put in the specification's convention
+    (:func:`~.velocity.velocity_convention`; a source reporting none gets the rate);
+    position jumps against them are reported, and quantised geodetic positions are
+    reconciled with them.  Returns (pos, vel)."""
+    reported = bool(np.any(vel != 0))
+    vel, note, bad, rate_axes = velocity_convention(t, pos, vel, kind.split("+")[0],
+                                                    max_gap_s=max_gap_s, firmware=firmware,
+                                                    local=local)
+    if note:
+        notes.append(note)
+    if bad:
+        problems.append(bad)
+    if reported:      # a source reporting no velocity cannot contradict its steps
         jumps = check_jumps(t, pos, vel, max_gap_s=max_gap_s, source=source, sysid=sysid)
         if jumps:
             problems.append(jumps)
-    if zero_vel:
-        problems.append(f"{kind} velocities are all zero while the position moves; "
-                        "using finite differences of the positions instead")
-        vel = fd
+    if rate_axes:
+        vel = vel.copy()
+        vel[:, rate_axes] = position_rate(t, pos)[:, rate_axes]
     elif "+" not in kind and kind != "LOCAL_POSITION_NED":
         # degE7 / mm positions: reconcile with the cm/s velocities (track.reconcile_positions)
         q_n = 1e-7 * math.pi / 180.0 * 6.371e6
@@ -421,6 +451,17 @@ def _velocities(t, pos, vel, kind, dec: LocalFrame, *, max_gap_s: float, source:
         pos = reconcile_positions(t, pos, vel, q / math.sqrt(12.0), 0.01 / math.sqrt(12.0),
                                   RECONCILE_JERK_MPS3)
     return pos, vel
+
+
+def _local_velocity(msgs):
+    """(t, ENU velocity) of a vehicle's LOCAL_POSITION_NED messages (a second opinion on
+    the vertical sign), or None."""
+    if not msgs:
+        return None
+    t = np.array([m.time_boot_ms * 1e-3 for m in msgs])
+    v = np.array([(m.vy, m.vx, -m.vz) for m in msgs], dtype=float)
+    order = np.argsort(t, kind="stable")
+    return t[order], v[order]
 
 
 def _gaps(t, max_gap_s: float, problems: list) -> list:
@@ -462,9 +503,9 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
     """The vehicle's track in ``frame``, step by step (each a function above)."""
     kind, compid, msgs, local_origin = _position_stream(col, sysid, anchor, source=source,
                                                         problems=problems)
-    msgs, geo, flying, keep_w, home_alt, home_from = _flying_part(
+    msgs, geo, flying, keep_w, home_alt, home_from, sorties = _flying_part(
         col, sysid, msgs, kind, frame, local_origin, window=window, source=source,
-        problems=problems, notes=notes)
+        problems=problems, notes=notes, max_gap_s=max_gap_s)
     # step 4: where the track goes
     i0 = int(np.argmax(flying)) if np.any(flying) else 0
     dec, off, out_frame = _placement(anchor, alt_mode, frame, start_enu, geo[i0, 1:], home_alt)
@@ -478,8 +519,11 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
     if kind != "LOCAL_POSITION_NED":             # step 6: float local positions if ours
         kind = _refine_with_local(col.pos.get((sysid, compid, "LOCAL_POSITION_NED"), []),
                                   t, pos, vel, kind, dec is not frame)
+    local = None if kind.startswith("LOCAL") else _local_velocity(
+        col.pos.get((sysid, compid, "LOCAL_POSITION_NED"), []))
     pos, vel = _velocities(t, pos, vel, kind, dec, max_gap_s=max_gap_s, source=source,
-                           sysid=sysid, problems=problems)
+                           sysid=sysid, problems=problems, notes=notes,
+                           firmware=col.firmware(sysid), local=local)
     if anchor.mode == "none" and dec is not frame:   # step 8: back into the scenario's axes
         pos, vel = _to_frame(pos, vel, dec, frame)
     gaps = _gaps(t, max_gap_s, problems)
@@ -488,7 +532,8 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
     return TruthTrack(t, pos, vel, out_frame, gaps=gaps, source=source, sysid=sysid, compid=compid,
                       message=kind, att=_stack(extras, "att", 3), rates=_stack(extras, "rates", 3),
                       accel=_stack(extras, "accel", 3), airspeed=_stack(extras, "airspeed", 1),
-                      notes=list(notes), placed=anchor.mode != "none" or not bool(np.all(keep_w)))
+                      notes=list(notes), placed=anchor.mode != "none" or not bool(np.all(keep_w)),
+                      sorties=sorties)
 
 
 def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None = None,

@@ -98,6 +98,9 @@ class TruthTrack:
         anchor that placed it), one line each
     placed : True when the samples are not the source's as they are (anchored, or cut
         to a window)
+    sorties : the :class:`~.sorties.Sortie` list of the source's boot (takeoff to
+        landing on the source's clock, whatever window was kept); empty when not read
+        from a source
     """
 
     t: np.ndarray
@@ -116,6 +119,7 @@ class TruthTrack:
     warnings: list = field(default_factory=list)
     notes: list = field(default_factory=list)
     placed: bool = False
+    sorties: list = field(default_factory=list)
 
     def __post_init__(self):
         self.t = np.asarray(self.t, dtype=float)

@@ -137,7 +137,14 @@ class VehicleLog:
     GPS_GLOBAL_ORIGIN + EXTENDED_SYS_STATE, HEARTBEAT always armed-looking as PX4's
     mode flags are).  ``heartbeat_v1``: the vehicle's HEARTBEAT as MAVLink 1 (mixed
     versions on one link).  ``reboot_at_s``: the vehicle's clock restarts there at
-    ``reboot_clock_s``.  ``offset_enu``: added to every position.
+    ``reboot_clock_s``.  ``offset_enu``: added to every position.  ``vz_up``: send
+    ``GLOBAL_POSITION_INT.vz`` positive up (ArduPilot before 2018) instead of the
+    specification's positive down.  ``velocity``: False sends every velocity field as 0
+    (a source that reports none).  ``local_ned``: also send LOCAL_POSITION_NED (None:
+    as the style does).  ``banner``: a STATUSTEXT naming the firmware
+    (``"ArduCopter V3.5.7 (b11c6af3)"``), sent every 10 s.  ``baro_drift_m``: a function
+    of t added to every altitude (a barometer drifting on the ground).  ``silent``:
+    (start, end) spans of t in which nothing of the vehicle arrives (a lost link).
     """
 
     sysid: int = 1
@@ -150,6 +157,16 @@ class VehicleLog:
     reboot_at_s: float | None = None
     reboot_clock_s: float = 4.0
     offset_enu: tuple = (0.0, 0.0, 0.0)
+    vz_up: bool = False
+    velocity: bool = True
+    local_ned: bool | None = None
+    banner: str | None = None
+    baro_drift_m: object = None
+    silent: tuple = ()
+
+    @property
+    def sends_local(self) -> bool:
+        return self.style == "px4" if self.local_ned is None else bool(self.local_ned)
 
     def clock(self, t: float) -> float:
         if self.reboot_at_s is not None and t >= self.reboot_at_s:
@@ -177,7 +194,10 @@ def write_vehicle_log(path, vehicles, *, rng: np.random.Generator, gcs: bool = T
             events.append((t + 0.02, 0, vl.sysid, "home", vl))
             if vl.style == "px4":
                 events.append((t + 0.03, 0, vl.sysid, "ess", vl))
+            if vl.sends_local:
                 events.append((t + 0.04, 0, vl.sysid, "origin", vl))
+            if vl.banner and int(t) % 10 == 0:
+                events.append((t + 0.05, 0, vl.sysid, "banner", vl))
         for t in np.arange(0.0, vl.flight.duration_s, 0.5):
             events.append((t + 0.11, 0, vl.sysid, "vfr_hud", vl))
     if gcs:
@@ -203,16 +223,21 @@ def write_vehicle_log(path, vehicles, *, rng: np.random.Generator, gcs: bool = T
                 p, v = fl.pos_vel(t)
                 p = p + np.asarray(vl.offset_enu, float)
                 if what == "pos":
-                    lat, lon, alt = frame.enu_to_geodetic(p)
+                    pm = p.copy()
+                    if vl.baro_drift_m is not None:
+                        pm[2] += float(vl.baro_drift_m(t))
+                    lat, lon, alt = frame.enu_to_geodetic(pm)
                     vn, ve, vd = enu_to_ned(v)
+                    gvz = -vd if vl.vz_up else vd
+                    vq = 100 if vl.velocity else 0
                     msgs = [apm.MAVLink_global_position_int_message(
                         boot_ms, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
                         int(round(float(alt) * 1e3)), int(round((float(alt) - vl.home[2]) * 1e3)),
-                        int(round(vn * 100)), int(round(ve * 100)), int(round(vd * 100)),
+                        int(round(vn * vq)), int(round(ve * vq)), int(round(gvz * vq)),
                         int(round(math.degrees(math.atan2(ve, vn)) % 360 * 100)) % 36000)]
-                    if vl.style == "px4":
+                    if vl.sends_local:
                         msgs.append(apm.MAVLink_local_position_ned_message(
-                            boot_ms, float(p[1]), float(p[0]), float(-p[2]),
+                            boot_ms, float(pm[1]), float(pm[0]), float(-pm[2]),
                             float(v[1]), float(v[0]), float(-v[2])))
                     truth[sysid].append((t, boot_ms * 1e-3, p.copy()))
                 elif what == "heartbeat":
@@ -230,6 +255,9 @@ def write_vehicle_log(path, vehicles, *, rng: np.random.Generator, gcs: bool = T
                     msgs = [apm.MAVLink_home_position_message(
                         int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1e3)),
                         0, 0, 0, [1.0, 0.0, 0.0, 0.0], 0, 0, 0)]
+                elif what == "banner":
+                    msgs = [apm.MAVLink_statustext_message(apm.MAV_SEVERITY_INFO,
+                                                           vl.banner.encode()[:50])]
                 elif what == "ess":
                     msgs = [apm.MAVLink_extended_sys_state_message(0, fl.landed_state(t))]
                 elif what == "origin":
@@ -240,6 +268,10 @@ def write_vehicle_log(path, vehicles, *, rng: np.random.Generator, gcs: bool = T
                     msgs = [apm.MAVLink_vfr_hud_message(float(np.linalg.norm(v[:2])),
                                                         float(np.linalg.norm(v[:2])), 0, 52,
                                                         float(p[2] + vl.home[2]), float(v[2]))]
+            if vl is not None and any(a <= t < b for a, b in vl.silent):
+                if what == "pos":
+                    truth[sysid].pop()
+                continue
             for msg in msgs:
                 last_stamp = _write_record(f, msg, mav, v1, wall_epoch_s + t, last_stamp, rng)
     return truth

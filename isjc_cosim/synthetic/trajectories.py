@@ -172,6 +172,55 @@ class CopterFlight:
         return p, v
 
 
+@dataclass
+class SortieFlights:
+    """Several :class:`CopterFlight` sorties one after another, as a log of a day's
+    flying holds them (each keeps its own ground time before and after; t = 0 at
+    power-on).  ``offsets_enu``: where each sortie takes off (ENU about home)."""
+
+    flights: tuple = ()
+    offsets_enu: tuple = ()
+
+    def _which(self, t: float):
+        start = 0.0
+        for k, f in enumerate(self.flights):
+            if t < start + f.duration_s or k == len(self.flights) - 1:
+                return k, f, t - start
+            start += f.duration_s
+        raise ValueError("no sortie")  # pragma: no cover - flights is never empty here
+
+    @property
+    def duration_s(self) -> float:
+        return float(sum(f.duration_s for f in self.flights))
+
+    def starts_s(self) -> list[float]:
+        """Power-on time at which each sortie's stretch (ground time included) begins."""
+        out, start = [], 0.0
+        for f in self.flights:
+            out.append(start)
+            start += f.duration_s
+        return out
+
+    def takeoffs_landings(self) -> list[tuple[float, float]]:
+        """(takeoff, touch-down) of each sortie [s after power-on]."""
+        return [(s + f.takeoff_s, s + f.landing_s) for s, f in zip(self.starts_s(), self.flights)]
+
+    def armed(self, t: float) -> bool:
+        _, f, tau = self._which(t)
+        return f.armed(tau)
+
+    def landed_state(self, t: float) -> int:
+        _, f, tau = self._which(t)
+        return f.landed_state(tau)
+
+    def pos_vel(self, t: float):
+        k, f, tau = self._which(t)
+        p, v = f.pos_vel(tau)
+        if self.offsets_enu:
+            p = p + np.asarray(self.offsets_enu[k], dtype=float)
+        return p, v
+
+
 def cv_trajectory(x0, n: int, delta: float, accel_var: float, rng: np.random.Generator,
                   t0: float = 0.0):
     """A constant-velocity truth with the EKF's own process noise (eq. 10), as TruthStates.

@@ -12,8 +12,8 @@ from pymavlink.dialects.v20 import ardupilotmega as apm
 from isjc_cosim.errors import SourceError
 from isjc_cosim.frames import LocalFrame
 from isjc_cosim.mavlink import TelemetryWarning, read_truth
-from isjc_cosim.mavlink.placement import (AIRBORNE_HEIGHT_M, great_circle_m, parse_anchor,
-                                          parse_window)
+from isjc_cosim.mavlink.placement import great_circle_m, parse_anchor, parse_window
+from isjc_cosim.mavlink.sorties import LIFTOFF_HEIGHT_M
 from isjc_cosim.synthetic import telemetry as syn
 from isjc_cosim.synthetic import trajectories
 
@@ -114,15 +114,16 @@ def test_ground_phase_is_skipped_by_the_armed_flag(far, scenario_frame):
     fl = trajectories.CopterFlight()
     every = _read(far, scenario_frame, anchor="first-fix:0,0", window="all")
     h = np.array([fl.pos_vel(t - BOOT)[0][2] for t in every.t])
-    v = np.array([np.hypot(*fl.pos_vel(t - BOOT)[1][:2]) for t in every.t])
-    flying = np.nonzero((h > AIRBORNE_HEIGHT_M) | (v > 2.0))[0]
+    # the window runs from the first to the last sample more than the liftoff height up
+    flying = np.nonzero(h > LIFTOFF_HEIGHT_M)[0]
     assert tr.t0 == every.t[flying[0]] and tr.t_end == every.t[flying[-1]]
     assert fl.takeoff_s < tr.t0 - BOOT < fl.takeoff_s + fl.climb_s
     before, after = every.t[flying[0]] - every.t0, every.t_end - every.t[flying[-1]]
     note = tr.notes[0]
-    assert f"skipped {before:.1f} s on the ground before takeoff and {after:.1f} s" in note
+    assert f"skipped {before:.1f} s before its takeoff and {after:.1f} s after its landing" in note
     assert "HEARTBEAT armed flag" in note
     assert before > fl.ground_s - 1.0 and after > fl.after_s - 1.0
+    assert len(tr.sorties) == 1 and tr.sorties[0].takeoff_s == tr.t0
 
 
 def test_px4_log_uses_the_landed_state(recorded_tlog, scenario_frame):
@@ -130,8 +131,10 @@ def test_px4_log_uses_the_landed_state(recorded_tlog, scenario_frame):
     tr = _read(path, scenario_frame, anchor="first-fix:0,0")
     fl = trajectories.CopterFlight(loops=1)
     assert "EXTENDED_SYS_STATE" in tr.notes[0]
-    # landed_state says TAKEOFF from the take-off instant on (before any height threshold)
-    assert 0.0 <= tr.t0 - BOOT - fl.takeoff_s < 0.25 + 1e-6
+    # airborne from the first sample above the liftoff height of the climb (cosine
+    # climb of 20 m in 8 s: 1 m after 1.15 s), samples at 4-10 Hz
+    climb = fl.climb_s * np.arccos(1 - 2 * LIFTOFF_HEIGHT_M / fl.height_m) / np.pi
+    assert 0.0 <= tr.t0 - BOOT - fl.takeoff_s - climb < 0.25 + 1e-6
     assert np.max(np.abs(tr.pos - _truth(tr, fl))) < TOL_M
     assert tr.message == "GLOBAL_POSITION_INT"
 

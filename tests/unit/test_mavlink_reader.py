@@ -184,7 +184,7 @@ def test_gap_is_warned_and_refused(tmp_path, recorded_tlog):
     path = _filtered(src, tmp_path / "gap.tlog",
                      keep=lambda r: not (r[1] in t_of and 60.0 < t_of[r[1]] < 70.0))
     with pytest.warns(TelemetryWarning, match=r"1 gap\(s\) longer than max_gap_s = 5 s.*59\.\d\d\.\.70\.\d\d"):
-        tr = read_truth(path, None, origin_from_first_fix=True)
+        tr = read_truth(path, None, origin_from_first_fix=True, window="all")
     a, b = tr.gaps[0]
     assert 59.0 < a <= 60.0 and 70.0 <= b < 71.0
     with pytest.raises(SourceError, match="gap"):
@@ -192,9 +192,17 @@ def test_gap_is_warned_and_refused(tmp_path, recorded_tlog):
     P, _ = tr.sample([50.0, 80.0])
     assert np.allclose(P, _copter_truth(tr, np.array([50.0, 80.0]))[0], atol=0.03)
     with pytest.raises(SourceError, match="gap"):
-        read_truth(path, None, origin_from_first_fix=True, strict=True)
+        read_truth(path, None, origin_from_first_fix=True, strict=True, window="all")
     # a longer limit accepts the gap
     assert _quiet_read(path, None, origin_from_first_fix=True, max_gap_s=12.0).covers(65.0)
+    # the automatic window is the longer gap-free part (70.x s to the end), and a window
+    # across the gap is refused naming the usable ones on either side
+    auto = _quiet_read(path, None, origin_from_first_fix=True)
+    assert auto.gaps == [] and auto.t0 == b and auto.t_end == tr.t_end
+    with pytest.raises(SourceError, match=r"window 50:80 s spans a gap with no position from "
+                                          r"59\.\d to 70\.\d s.*--eve-window 35\.\d+:(59|60)\.\d+ "
+                                          r"\(sortie 1.*--eve-window 70\.\d+:126\.\d+ \(sortie 1"):
+        read_truth(path, None, origin_from_first_fix=True, window="50:80")
 
 
 def test_truncated_log_drops_the_last_record(tmp_path, recorded_tlog, scenario_frame):
