@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from .scenario import Scenario, load_scenario
@@ -84,9 +85,31 @@ def fly(plan: str | os.PathLike, *, scenario: Scenario | str | os.PathLike | Non
 def read_truth(source: str | os.PathLike, *,
                scenario: Scenario | str | os.PathLike | None = None, **options):
     """The E-UAV truth from a ``.tlog`` or a pymavlink connection string, in the
-    scenario's ENU frame (options: those of :func:`isjc_cosim.mavlink.read_truth`)."""
-    from .mavlink import read_truth as _read
-    return _read(str(source), _scenario(scenario).geometry.frame(), **options)
+    scenario's ENU frame, read exactly as ``isjc-cosim run --eve-source`` reads it.
+
+    ``anchor``, ``alt``, ``window`` and ``strict`` default to the scenario's ``eve.*``
+    keys; without an anchor, a first fix more than 10 km from the scenario origin is
+    refused (a :class:`~isjc_cosim.errors.SourceError` naming the distance), as the
+    CLI refuses it.  The other options are those of
+    :func:`isjc_cosim.mavlink.read_truth` (``eve_sysid``, ``max_gap_s``, ``timeout_s``,
+    ``duration_s``, ``origin_from_first_fix``, ``refuse_far_m=None`` to only warn,
+    ...); ``docs/api.md`` lists them.
+    """
+    from .app.sources import read_source
+    return read_source(str(source), _scenario(scenario), via="api", **options)
+
+
+#: an unplaced truth whose first position lies farther from the scenario origin [m]
+#: is refused by :func:`simulate`, as the CLI refuses such a source
+def _check_placed(sc: Scenario, truth) -> None:
+    from .app.sources import FAR_HINT, MAX_UNANCHORED_M
+    from .errors import SourceError
+    d = float(np.hypot(*np.asarray(truth.pos[0], dtype=float)[:2]))
+    if d > MAX_UNANCHORED_M:
+        raise SourceError(f"the truth's first position is {d / 1e3:,.0f} km from the scenario "
+                          f"origin (more than {MAX_UNANCHORED_M / 1e3:g} km): read it with "
+                          f"read_truth(source, scenario=...) and {FAR_HINT['api']}",
+                          source=getattr(truth, "source", None) or None)
 
 
 def simulate(scenario: Scenario | str | os.PathLike | None, truth, *,
@@ -95,16 +118,20 @@ def simulate(scenario: Scenario | str | os.PathLike | None, truth, *,
     """Run the slot loop of paper Fig. 2 on a truth track and return a :class:`Result`.
 
     ``truth`` is a :class:`~isjc_cosim.mavlink.TruthTrack` (from :func:`fly` or
-    :func:`read_truth`) or a ``.tlog`` path.  ``tracker`` and ``allocator`` replace the
-    built-in ones by any object implementing
-    :class:`~isjc_cosim.isjc.interfaces.Tracker` /
+    :func:`read_truth`), or a ``.tlog`` path or connection string, read with the
+    scenario's ``eve.*`` keys as ``isjc-cosim run --eve-source`` reads it (a live source
+    is read for ``n_slots``).  A truth more than 10 km from the scenario origin is
+    refused, as by the CLI.  ``tracker`` and ``allocator`` replace the built-in ones by
+    any object implementing :class:`~isjc_cosim.isjc.interfaces.Tracker` /
     :class:`~isjc_cosim.isjc.interfaces.Allocator`; they are scored against the same
     truth and produce the same columns.
     """
     from .cosim import simulate as _simulate
     sc = _scenario(scenario)
     if isinstance(truth, (str, os.PathLike)):
-        truth = read_truth(truth, scenario=sc)
+        live = None if n_slots is None else (n_slots - 1) * sc.system.slot_s
+        truth = read_truth(truth, scenario=sc, duration_s=live)
+    _check_placed(sc, truth)
     kw: dict[str, Any] = {}
     if tracker is not None:
         kw["tracker"] = tracker

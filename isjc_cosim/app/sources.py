@@ -21,29 +21,41 @@ def eve_start_enu(sc: Scenario) -> np.ndarray:
 MAX_UNANCHORED_M = 10e3
 
 
+#: what a far source's refusal says to do, by where the options came from
+FAR_HINT = {"cli": "place it with --eve-anchor first-fix (or LAT,LON[,ALT]; scenario key "
+                   "eve.anchor)",
+            "api": "place it with anchor='first-fix' (or 'LAT,LON[,ALT]'; scenario key "
+                   "eve.anchor)"}
+
+
 def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
                 duration_s: float | None = None, anchor=None, alt=None, window=None,
-                strict: bool | None = None):
+                strict: bool | None = None, via: str = "cli", **read_kw):
     """A TruthTrack from a tlog path or a pymavlink connection string (MAVLink only).
 
     ``duration_s`` bounds a live source (stop once the track covers it).  ``anchor``,
     ``alt``, ``window`` and ``strict`` default to the scenario's ``eve`` keys; with no
     anchor a first fix more than :data:`MAX_UNANCHORED_M` from the scenario origin is
-    refused (never computed on)."""
+    refused (never computed on).  ``via`` ("cli" or "api") names the options in errors
+    as the caller spells them; ``read_kw`` go to :func:`~isjc_cosim.mavlink.read_truth`
+    (``refuse_far_m=None`` only warns about a far source)."""
     ev = sc.eve
+    spell = (lambda name: f"--eve-{name}") if via == "cli" else (lambda name: name)
 
-    def _opt(value, name, parse):  # a CLI value, else the scenario's key
+    def _opt(value, name, parse):  # an option's value, else the scenario's key
         return parse(getattr(ev, name), f"eve.{name}") if value is None else parse(
-            value, f"--eve-{name}")
+            value, spell(name))
 
     anchor = _opt(anchor, "anchor", parse_anchor)
+    if read_kw.get("origin_from_first_fix"):
+        anchor = parse_anchor("first-fix:0,0")
     start = (eve_start_enu(sc) if anchor.mode == "first-fix" and anchor.target_enu is None
              else None)
     kw = dict(eve_sysid=eve_sysid, anchor=anchor, alt=_opt(alt, "alt", parse_alt),
               window=_opt(window, "window", parse_window), start_enu=start,
               strict=ev.strict if strict is None else strict, refuse_far_m=MAX_UNANCHORED_M,
-              far_hint="place it with --eve-anchor first-fix (or LAT,LON[,ALT]; scenario key "
-                       "eve.anchor)")
+              far_hint=FAR_HINT[via])
+    kw.update(read_kw)
     if is_file(str(source)):
         return read_truth(str(source), sc.geometry.frame(), **kw)
     return read_truth(str(source), sc.geometry.frame(), duration_s=duration_s, **kw)

@@ -32,7 +32,7 @@ def test_first_fix_anchor_starts_at_the_eve_start_and_skips_the_ground(tmp_path)
              "--slots", "4", "--out", str(out))
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr and "warning" not in p.stderr.lower(), p.stderr
-    assert "skipped 3" in p.stderr and "s on the ground before takeoff" in p.stderr
+    assert "skipped 3" in p.stderr and "s before its takeoff" in p.stderr
     slots = pd.read_parquet(out / "slots.parquet")
     first = slots.iloc[0][["true_x", "true_y", "true_z"]].to_numpy(float)
     assert np.linalg.norm(first - eve_start_enu(Scenario())) < 1.0

@@ -49,7 +49,7 @@ def test_corrupt_log(tmp_path, recorded_tlog):
     data[100_000:100_400] = np.random.default_rng(2).integers(0, 256, 400, dtype=np.uint8).tobytes()
     (tmp_path / "c.tlog").write_bytes(bytes(data))
     p, dt = _run(tmp_path / "c.tlog")
-    _one_line(p, 1, "warning", "c.tlog", "corrupt bytes")
+    _one_line(p, 0, "warning", "c.tlog", "corrupt bytes")   # read, with a warning: exit 0
     assert "samples" in p.stdout and dt < 30
     p, dt = _run(tmp_path / "c.tlog", "--strict")
     _one_line(p, 2, "error", "c.tlog", "corrupt bytes")
@@ -60,7 +60,7 @@ def test_truncated_log(tmp_path, recorded_tlog):
     data = recorded_tlog("ardupilot_copter").read_bytes()
     (tmp_path / "t.tlog").write_bytes(data[:-3])
     p, _ = _run(tmp_path / "t.tlog", "--origin-from-first-fix")
-    _one_line(p, 1, "warning", "t.tlog", "truncated")
+    _one_line(p, 0, "warning", "t.tlog", "truncated")
 
 
 def test_a_log_truncated_to_nothing_useful(tmp_path, recorded_tlog):
