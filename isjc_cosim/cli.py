@@ -1,4 +1,4 @@
-"""The ``isjc-cosim`` command: ``fly``, ``run``, ``sweep``, ``inspect``.
+"""The ``isjc-cosim`` command: ``fly``, ``run``, ``sweep``, ``report``, ``inspect``, ``replay``.
 
 Each sub-command parses its arguments here and hands them to its module of the
 application layer (:mod:`isjc_cosim.app`).  Bad input ends in one line on stderr and exit status 2, never a
@@ -90,6 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_report(sub)
     from .app.inspect import add_parser
     add_parser(sub)
+    from .app.replay import add_parser as add_replay
+    add_replay(sub)
     return ap
 
 
@@ -186,6 +188,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "inspect":
             from .app.inspect import inspect_command
             return inspect_command(args)
+        if args.command == "replay":
+            from .app.replay import replay_command
+            return replay_command(args)
     except KeyboardInterrupt:
         print("isjc-cosim: interrupted", file=sys.stderr)
         return 130

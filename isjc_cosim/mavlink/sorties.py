@@ -17,9 +17,11 @@ before each takeoff and re-estimated after each landing:
   ground level, slower than :data:`STILL_SPEED_MPS`, its altitude within
   :data:`STILL_SPAN_M`).  The new ground level is that still stretch's median; the
   landing is the last sample more than :data:`LIFTOFF_HEIGHT_M` above it.
-- A log that starts in the air (EXTENDED_SYS_STATE says so, or the first fix is more
-  than :data:`TAKEOFF_HEIGHT_M` above the log's home) starts with a sortie whose ground
-  level is the home altitude; one that ends in the air ends with one.
+- A log that starts in the air (EXTENDED_SYS_STATE says so, the first fix is more than
+  :data:`LIFTOFF_HEIGHT_M` above the log's home or moves faster than
+  :data:`AIRBORNE_SPEED_MPS`) starts with a sortie whose ground level is the home
+  altitude; one that ends in the air ends with one.  A "sortie" that never climbs
+  :data:`TAKEOFF_HEIGHT_M` above its ground level (a barometer step) is none.
 
 Each :class:`Sortie` runs from its first to its last airborne sample, lists the gaps
 (no position for longer than ``max_gap_s``) inside it and its longest gap-free part,
@@ -178,7 +180,7 @@ def find_sorties(t, alt_msl_m, speed_h_mps, *, home_alt_m: float, landed=(), arm
         return [], signal
     spans = []   # (i_takeoff, i_landing, ground, starts, ends)
     i = 0
-    in_air = bool(ok[0] and (state[0] in (2, 3, 4) or alt[0] - home_alt_m > TAKEOFF_HEIGHT_M
+    in_air = bool(ok[0] and (state[0] in (2, 3, 4) or alt[0] - home_alt_m > LIFTOFF_HEIGHT_M
                              or speed[0] > AIRBORNE_SPEED_MPS))
     ground = home_alt_m if in_air else float(alt[0])
     buf = []            # ground samples (t, alt) for the running median
@@ -227,8 +229,8 @@ def find_sorties(t, alt_msl_m, speed_h_mps, *, home_alt_m: float, landed=(), arm
     gaps = _gap_list(t, max_gap_s)
     out = []
     for a, b, g, s0, s1 in spans:
-        if b <= a:
-            continue
+        if b <= a or np.max(alt[a:b + 1]) - g <= TAKEOFF_HEIGHT_M:
+            continue      # never climbed to a takeoff's height: a baro step, not a flight
         ta, tb = float(t[a]), float(t[b])
         inside = [(x, y) for x, y in gaps if x >= ta and y <= tb]
         cuts = [ta] + [c for x, y in inside for c in (x, y)] + [tb]
