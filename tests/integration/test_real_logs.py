@@ -1,0 +1,156 @@
+"""A day's log of several sorties, used as a researcher would: ``inspect`` lists the
+sorties, ``run --eve-window auto`` starts airborne, the Python API reads it as the CLI
+does, and ``replay`` into a live ``run`` gives the file's slots."""
+
+from __future__ import annotations
+
+import errno
+import math
+import re
+import socket
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from isjc_cosim.cli import main
+from isjc_cosim.synthetic import telemetry as syn
+from isjc_cosim.synthetic import trajectories as tj
+
+BOOT = syn.VehicleLog().boot_offset_s
+C = tj.CopterFlight
+DAY = tj.SortieFlights((C(loops=1, ground_s=60.0, arm_lead_s=40.0, after_s=15.0),
+                        C(loops=1, ground_s=20.0, after_s=10.0, height_m=30.0),
+                        C(loops=2, ground_s=25.0, after_s=30.0)))
+
+
+@pytest.fixture(scope="module")
+def day_log(tmp_path_factory):
+    """Old ArduCopter (vz positive up), 1-4 Hz, 1.3 m of baro drift while armed on the
+    ground, 6,074 km from the scenario origin."""
+    path = tmp_path_factory.mktemp("day") / "day.tlog"
+    syn.write_vehicle_log(path, [syn.VehicleLog(
+        flight=DAY, vz_up=True, banner="ArduCopter V3.5.7 (b11c6af3)",
+        baro_drift_m=lambda t: 1.3 * min(1.0, max(0.0, (t - 20.0) / 40.0)))],
+        rng=np.random.default_rng(21))
+    return path
+
+
+def _sorties(path):
+    from isjc_cosim.mavlink import read_truth
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return read_truth(path, None, anchor="first-fix:0,0").sorties
+
+
+def test_inspect_lists_every_sortie_with_its_window(day_log, capsys):
+    assert main(["inspect", str(day_log)]) == 0      # a readable (if far) log: exit 0
+    out = capsys.readouterr().out
+    windows = re.findall(r"--eve-window (\d+\.\d+:\d+\.\d+)", out)
+    assert windows == [s.window() for s in _sorties(day_log)] and len(windows) == 3
+    assert "sorties  3" in out and "vz is positive up, as ArduCopter V3.5.7" in out
+    for (up, down), w in zip(DAY.takeoffs_landings(), windows):
+        a, b = map(float, w.split(":"))
+        assert up < a - BOOT < b - BOOT < down
+    with pytest.raises(SystemExit):
+        main(["inspect", "--help"])
+    h = capsys.readouterr().out
+    assert "exit status:" in h and "\n  0  the source was read" in h
+
+
+def test_the_api_reads_the_log_as_the_cli_does(day_log, tmp_path):
+    import isjc_cosim as ic
+    from isjc_cosim.errors import SourceError
+
+    # without an anchor: refused, naming the distance, as run refuses it
+    # (tests/integration/test_eve_sources.py)
+    with pytest.raises(SourceError, match="6,074 km"):
+        ic.simulate(ic.load_scenario(), day_log, n_slots=3)
+    with pytest.raises(SourceError, match="6,074 km"):
+        ic.read_truth(day_log)
+    # every eve.* placement key from a scenario file: the same slots by both
+    second = _sorties(day_log)[1]
+    toml = tmp_path / "sc.toml"
+    toml.write_text(f'[eve]\nanchor = "first-fix:100,-50"\nalt = "40"\nwindow = "{second.window()}"\n'
+                    "strict = false\n")
+    assert main(["run", str(toml), "--eve-source", str(day_log), "--slots", "3", "--out",
+                 str(tmp_path / "o"), "--no-progress"]) == 0
+    by_cli = pd.read_parquet(tmp_path / "o" / "slots.parquet")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        by_api = ic.simulate(ic.load_scenario(toml), day_log, n_slots=3).slots
+    cols = [c for c in by_cli.columns if c not in ("solve_s", "flightplan")]
+    pd.testing.assert_frame_equal(by_cli[cols], by_api[cols])
+    assert by_api["t_s"].iloc[0] == second.takeoff_s
+    assert np.allclose(by_api[["true_x", "true_y"]].iloc[0], [100.0, -50.0], atol=0.05)
+    # a track read without its refusal is refused by simulate in its turn
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        far = ic.read_truth(day_log, refuse_far_m=None)
+    with pytest.raises(SourceError, match="km from the scenario origin"):
+        ic.simulate(ic.load_scenario(), far, n_slots=3)
+
+
+def _wait_bound(port, proc, timeout_s=30.0):
+    """Until the live run has bound its UDP port (our own bind then fails)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        assert proc.poll() is None, proc.communicate()
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                return
+            raise
+        finally:
+            s.close()
+        time.sleep(0.05)
+    raise AssertionError("the live run never listened")
+
+
+def test_replay_into_a_live_run_gives_the_file_slots(day_log, tmp_path, free_udp_port, capsys):
+    n = 6
+    opts = ["--eve-anchor", "first-fix", "--slots", str(n), "--no-progress"]
+    assert main(["run", "--eve-source", str(day_log), "--eve-window", "auto", *opts,
+                 "--out", str(tmp_path / "file")]) == 0
+    # the automatic window starts airborne: slot 1 in the longest sortie's climb
+    a = pd.read_parquet(tmp_path / "file" / "slots.parquet")
+    t1 = float(a["t_s"].iloc[0])
+    up, _ = DAY.takeoffs_landings()[2]
+    assert up < t1 - BOOT < up + DAY.flights[2].climb_s and DAY.pos_vel(t1 - BOOT)[0][2] > 1.0
+    assert "sortie 3 of 3" in capsys.readouterr().err
+    live = subprocess.Popen([sys.executable, "-m", "isjc_cosim.cli", "run", "--eve-source",
+                             f"udpin:127.0.0.1:{free_udp_port}", *opts, "--out",
+                             str(tmp_path / "live")], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_bound(free_udp_port, live)
+        # the longest sortie (143 s of the log's clock) at 100x: under 2 s
+        assert main(["replay", str(day_log), "--mavlink-out",
+                     f"udpout:127.0.0.1:{free_udp_port}", "--speed", "100", "--eve-window",
+                     "auto"]) == 0
+        assert re.search(r"replayed \d+ samples of sysid 1, .* at 100x in [\d.]+ s",
+                         capsys.readouterr().out)
+        out, err = live.communicate(timeout=60)
+    finally:
+        if live.poll() is None:
+            live.kill()
+            live.communicate()
+    assert live.returncode == 0, err
+    b = pd.read_parquet(tmp_path / "live" / "slots.parquet")
+    # slot instants come from the vehicle's own stamps, which the replay carries: equal;
+    # the truth re-sent in the same integer fields agrees within their quantisation
+    # (degE7 ~ 1.1 cm, 1 cm/s) and so do the tracker's estimates and every decision
+    assert len(a) == len(b) == n and np.array_equal(a["t_s"], b["t_s"])
+    for c in ("x", "y", "z"):
+        assert np.max(np.abs(a[f"true_{c}"] - b[f"true_{c}"])) < 0.02
+        assert np.max(np.abs(a[f"true_v{c}"] - b[f"true_v{c}"])) < 0.02
+        assert np.max(np.abs(a[f"est_{c}"] - b[f"est_{c}"])) < 0.05
+    for c in ("n_scheduled", "scheduled", "status", "n_secure_true"):
+        assert a[c].tolist() == b[c].tolist(), c
+    assert not math.isnan(a["nees"].iloc[-1])
