@@ -143,10 +143,12 @@ def test_replay_into_a_live_run_gives_the_file_slots(day_log, tmp_path, free_udp
             live.communicate()
     assert live.returncode == 0, err
     b = pd.read_parquet(tmp_path / "live" / "slots.parquet")
-    # slot instants come from the vehicle's own stamps, which the replay carries: equal;
-    # the truth re-sent in the same integer fields agrees within their quantisation
-    # (degE7 ~ 1.1 cm, 1 cm/s) and so do the tracker's estimates and every decision
-    assert len(a) == len(b) == n and np.array_equal(a["t_s"], b["t_s"])
+    # slot instants come from the vehicle's own stamps, which the replay carries (ms in
+    # the log, us in HIL_STATE_QUATERNION: equal but for the float rounding of 1e-3 vs
+    # 1e-6 units); the truth re-sent in the same integer fields agrees within their
+    # quantisation (degE7 ~ 1.1 cm, 1 cm/s) and so do the tracker's estimates and every
+    # decision
+    assert len(a) == len(b) == n and np.max(np.abs(a["t_s"] - b["t_s"])) < 1e-9
     for c in ("x", "y", "z"):
         assert np.max(np.abs(a[f"true_{c}"] - b[f"true_{c}"])) < 0.02
         assert np.max(np.abs(a[f"true_v{c}"] - b[f"true_v{c}"])) < 0.02
