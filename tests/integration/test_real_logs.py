@@ -8,8 +8,7 @@ import errno
 import math
 import re
 import socket
-import subprocess
-import sys
+import threading
 import time
 import warnings
 
@@ -95,11 +94,11 @@ def test_the_api_reads_the_log_as_the_cli_does(day_log, tmp_path):
         ic.simulate(ic.load_scenario(), far, n_slots=3)
 
 
-def _wait_bound(port, proc, timeout_s=30.0):
+def _wait_bound(port, alive, timeout_s=30.0):
     """Until the live run has bound its UDP port (our own bind then fails)."""
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
-        assert proc.poll() is None, proc.communicate()
+        assert alive(), "the live run ended before it listened"
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             s.bind(("127.0.0.1", port))
@@ -109,7 +108,7 @@ def _wait_bound(port, proc, timeout_s=30.0):
             raise
         finally:
             s.close()
-        time.sleep(0.05)
+        time.sleep(0.02)
     raise AssertionError("the live run never listened")
 
 
@@ -124,24 +123,21 @@ def test_replay_into_a_live_run_gives_the_file_slots(day_log, tmp_path, free_udp
     up, _ = DAY.takeoffs_landings()[2]
     assert up < t1 - BOOT < up + DAY.flights[2].climb_s and DAY.pos_vel(t1 - BOOT)[0][2] > 1.0
     assert "sortie 3 of 3" in capsys.readouterr().err
-    live = subprocess.Popen([sys.executable, "-m", "isjc_cosim.cli", "run", "--eve-source",
-                             f"udpin:127.0.0.1:{free_udp_port}", *opts, "--out",
-                             str(tmp_path / "live")], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        _wait_bound(free_udp_port, live)
-        # the longest sortie (143 s of the log's clock) at 100x: under 2 s
-        assert main(["replay", str(day_log), "--mavlink-out",
-                     f"udpout:127.0.0.1:{free_udp_port}", "--speed", "100", "--eve-window",
-                     "auto"]) == 0
-        assert re.search(r"replayed \d+ samples of sysid 1, .* at 100x in [\d.]+ s",
-                         capsys.readouterr().out)
-        out, err = live.communicate(timeout=60)
-    finally:
-        if live.poll() is None:
-            live.kill()
-            live.communicate()
-    assert live.returncode == 0, err
+    # the live run listens in a thread of this process (as a second process would: it
+    # knows nothing of the log but what arrives on the port)
+    rc = []
+    live = threading.Thread(target=lambda: rc.append(main(
+        ["run", "--eve-source", f"udpin:127.0.0.1:{free_udp_port}", *opts, "--out",
+         str(tmp_path / "live")])), daemon=True)
+    live.start()
+    _wait_bound(free_udp_port, live.is_alive)
+    # the longest sortie (143 s of the log's clock) at 100x: under 2 s
+    assert main(["replay", str(day_log), "--mavlink-out", f"udpout:127.0.0.1:{free_udp_port}",
+                 "--speed", "100", "--eve-window", "auto"]) == 0
+    live.join(timeout=60)
+    assert not live.is_alive() and rc == [0], capsys.readouterr().err
+    assert re.search(r"replayed \d+ samples of sysid 1, .* at 100x in [\d.]+ s",
+                     capsys.readouterr().out)
     b = pd.read_parquet(tmp_path / "live" / "slots.parquet")
     # slot instants come from the vehicle's own stamps, which the replay carries (ms in
     # the log, us in HIL_STATE_QUATERNION: equal but for the float rounding of 1e-3 vs

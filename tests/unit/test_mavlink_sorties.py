@@ -46,9 +46,14 @@ def _height(flight, t):
     return np.array([flight.pos_vel(x - BOOT)[0][2] for x in np.atleast_1d(t)])
 
 
+@pytest.fixture(scope="module")
+def day(tmp_path_factory):
+    return _log(tmp_path_factory.mktemp("day") / "day.tlog")
+
+
 @pytest.mark.parametrize("style", ["ardupilot", "px4"])
-def test_every_sortie_is_found_between_its_takeoff_and_landing(tmp_path, style):
-    tr = _read(_log(tmp_path / "day.tlog", style=style))
+def test_every_sortie_is_found_between_its_takeoff_and_landing(tmp_path, day, style):
+    tr = _read(day if style == "ardupilot" else _log(tmp_path / "day.tlog", style=style))
     truth = DAY.takeoffs_landings()
     assert len(tr.sorties) == len(truth)
     for s, (up, down), f in zip(tr.sorties, truth, DAY.flights):
@@ -65,8 +70,8 @@ def test_every_sortie_is_found_between_its_takeoff_and_landing(tmp_path, style):
     assert f"sortie {longest.index} of 3 (the longest gap-free one)" in tr.notes[0]
 
 
-def test_each_sorties_window_is_exactly_its_samples(tmp_path):
-    path = _log(tmp_path / "day.tlog")
+def test_each_sorties_window_is_exactly_its_samples(day):
+    path = day
     every = _read(path, window="all")
     for s in every.sorties:
         tr = _read(path, window=s.window())
