@@ -7,12 +7,13 @@ Rover 3.4 send it positive down, as the specification says).  A wrong sign is in
 in the positions but flips the truth's vertical velocity in every climb and descent.
 
 Each axis of the reported velocity is checked against the rate of change of the same
-source's positions (the trapezoid rule over each step, :func:`axis_agreement`), and, for
+source's positions (over baselines of at least a second, against the trapezoid mean of
+the velocities, :func:`axis_agreement`), and, for
 GLOBAL_POSITION_INT, against the LOCAL_POSITION_NED velocity the vehicle sends beside it:
 
 1. the data decide where the position moves enough on that axis (at least
-   :data:`MIN_MOVING_STEPS` steps faster than :data:`MOVING_RATE_MPS`): the reported sign
-   when at least :data:`AGREE_FRACTION` of those steps agree with it, the opposite sign
+   :data:`MIN_MOVING_STEPS` baselines faster than :data:`MOVING_RATE_MPS`): the reported
+   sign when at least :data:`AGREE_FRACTION` of them agree with it, the opposite sign
    when that share agree with the flipped one, the position rate itself when neither;
 2. otherwise the firmware decides (:func:`firmware_vz_up`: the autopilot's version from
    AUTOPILOT_VERSION or its STATUSTEXT banner), else the specification.
@@ -105,22 +106,50 @@ def firmware_vz_up(fw: Firmware) -> bool | None:
     return tuple(fw.version[:2]) < since
 
 
+#: positions are differenced over at least this baseline [s], so that their
+#: quantisation (degE7 ~ 1.1 cm) stays far below MOVING_RATE_MPS at any message rate
+BASELINE_S = 1.0
+
+
+def _baselines(t, max_gap_s):
+    """Index pairs (i, j) of consecutive samples at least BASELINE_S apart (or neighbours
+    farther apart), skipping spans longer than ``max_gap_s``."""
+    i, pairs, n = 0, [], len(t)
+    while i < n - 1:
+        j = max(i + 1, int(np.searchsorted(t, t[i] + BASELINE_S - 1e-9)))
+        if j >= n:
+            break
+        if j == i + 1 and t[j] - t[i] > max_gap_s:
+            i = j
+            continue
+        pairs.append((i, j))
+        i = j
+    return np.array(pairs, dtype=int).reshape(-1, 2)
+
+
 def axis_agreement(t, p, v, *, max_gap_s: float) -> tuple[int, float, float]:
-    """(moving steps, share agreeing with ``v``'s sign, share agreeing with ``-v``'s) of
-    one axis: a step (h <= max_gap_s) moves when |dp/h| > MOVING_RATE_MPS, and agrees when
-    the trapezoid mean (v_i + v_{i+1}) / 2 has the sign of dp and at least a third of its
-    size (a velocity near zero while the position moves agrees with neither)."""
+    """(moving baselines, share agreeing with ``v``'s sign, share agreeing with ``-v``'s)
+    of one axis.  Over each baseline (:data:`BASELINE_S`) the position's rate dp/h is
+    compared with the trapezoid mean of the velocities reported in it; a baseline moves
+    when |dp/h| > MOVING_RATE_MPS, and agrees when the mean has the sign of dp and at
+    least a third of its size (a velocity near zero while the position moves agrees
+    with neither)."""
     t, p, v = (np.asarray(a, dtype=float) for a in (t, p, v))
-    h = np.diff(t)
-    rate = np.diff(p) / np.where(h > 0, h, np.inf)
-    mean = 0.5 * (v[:-1] + v[1:])
-    moving = (h <= max_gap_s) & (np.abs(rate) > MOVING_RATE_MPS)
+    pairs = _baselines(t, max_gap_s)
+    if len(pairs) == 0:
+        return 0, float("nan"), float("nan")
+    area = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+    i, j = pairs[:, 0], pairs[:, 1]
+    h = t[j] - t[i]
+    rate, mean = (p[j] - p[i]) / h, (area[j] - area[i]) / h
+    moving = np.abs(rate) > MOVING_RATE_MPS
     n = int(moving.sum())
     if n == 0:
         return 0, float("nan"), float("nan")
     r, m = rate[moving], mean[moving]
-    same = np.mean((np.sign(m) == np.sign(r)) & (np.abs(m) >= np.abs(r) / 3.0))
-    flip = np.mean((np.sign(-m) == np.sign(r)) & (np.abs(m) >= np.abs(r) / 3.0))
+    big = np.abs(m) >= np.abs(r) / 3.0
+    same = np.mean((np.sign(m) == np.sign(r)) & big)
+    flip = np.mean((np.sign(-m) == np.sign(r)) & big)
     return n, float(same), float(flip)
 
 

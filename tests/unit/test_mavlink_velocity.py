@@ -140,3 +140,18 @@ def test_which_firmware_sends_vz_up():
     assert firmware_vz_up(Firmware(3, "plane", (3, 8, 5))) is True
     assert firmware_vz_up(Firmware(12, "copter", (1, 12, 0))) is None      # PX4
     assert firmware_vz_up(firmware_from(3, 2, [], (3 << 24) | (5 << 16) | (7 << 8))) is True
+
+
+@pytest.mark.parametrize("vz_up", [False, True])
+def test_fifty_hertz_quantised_positions_do_not_confuse_the_check(tmp_path, vz_up):
+    """At 50 Hz a degE7 step (1.1 cm) in 20 ms reads as 0.55 m/s: the check differences
+    the positions over a second, so a level axis is not taken for a contradiction."""
+    short = trajectories.CopterFlight(loops=1, period_s=20.0, ground_s=3.0, after_s=3.0)
+    path = tmp_path / "fast.tlog"
+    syn.write_vehicle_log(path, [syn.VehicleLog(flight=short, rate_hz=(45.0, 50.0), vz_up=vz_up)],
+                          rng=np.random.default_rng(8))
+    tr, warned = _read(path)
+    assert not warned
+    truth = np.array([short.pos_vel(t - BOOT)[1] for t in tr.t])
+    assert np.max(np.abs(tr.vel - truth)) < 0.01
+    assert any("vz is positive up" in x for x in tr.notes) == vz_up
