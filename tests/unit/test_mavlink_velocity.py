@@ -153,5 +153,7 @@ def test_fifty_hertz_quantised_positions_do_not_confuse_the_check(tmp_path, vz_u
     tr, warned = _read(path)
     assert not warned
     truth = np.array([short.pos_vel(t - BOOT)[1] for t in tr.t])
-    assert np.max(np.abs(tr.vel - truth)) < 0.01
+    # cm/s rounding (5 mm/s) + the ms stamp's rounding (0.5 ms) times the 20-s eight's
+    # largest acceleration, 2 b (2 pi / 10 s)^2 = 15.8 m/s^2
+    assert np.max(np.abs(tr.vel - truth)) < 0.005 + 15.8 * 5e-4
     assert any("vz is positive up" in x for x in tr.notes) == vz_up
