@@ -135,13 +135,7 @@ def axis_agreement(t, p, v, *, max_gap_s: float) -> tuple[int, float, float]:
     least a third of its size (a velocity near zero while the position moves agrees
     with neither)."""
     t, p, v = (np.asarray(a, dtype=float) for a in (t, p, v))
-    pairs = _baselines(t, max_gap_s)
-    if len(pairs) == 0:
-        return 0, float("nan"), float("nan")
-    area = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
-    i, j = pairs[:, 0], pairs[:, 1]
-    h = t[j] - t[i]
-    rate, mean = (p[j] - p[i]) / h, (area[j] - area[i]) / h
+    rate, mean = _rate_and_mean(t, p, v, max_gap_s)
     moving = np.abs(rate) > MOVING_RATE_MPS
     n = int(moving.sum())
     if n == 0:
@@ -185,6 +179,12 @@ def velocity_convention(t, pos, vel, kind: str, *, max_gap_s: float, firmware: F
         return vel, None, (f"{kind} velocities are all zero while the position moves (the "
                            "source reports none): using the positions' rate of change"), [0, 1, 2]
     notes, bad, replace = [], [], []
+    horizontal = _horizontal_convention(t, pos, vel, max_gap_s)
+    if horizontal is not None:
+        (ox, oy), (sx, sy), text = horizontal
+        vel[:, 0], vel[:, 1] = sx * vel[:, ox].copy(), sy * vel[:, oy].copy()
+        notes.append(f"{kind} horizontal velocity is {text}: the positions' rate fits it "
+                     "far better; put back to the specification")
     for k in range(3):
         n, same, flip = axis_agreement(t, pos[:, k], vel[:, k], max_gap_s=max_gap_s)
         field = f"{kind}.{fields[k]}"
@@ -226,6 +226,42 @@ def velocity_convention(t, pos, vel, kind: str, *, max_gap_s: float, firmware: F
                          f"climb or sink in only {n} steps, too few to tell); flipped to the "
                          "specification")
     return vel, ("; ".join(notes) or None), ("; ".join(bad) or None), replace
+
+
+def _rate_and_mean(t, p, v, max_gap_s):
+    """Per baseline: the position's rate and the reported velocity's trapezoid mean."""
+    pairs = _baselines(t, max_gap_s)
+    area = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+    i, j = pairs[:, 0], pairs[:, 1]
+    h = t[j] - t[i]
+    return (p[j] - p[i]) / h, (area[j] - area[i]) / h
+
+
+def _horizontal_convention(t, pos, vel, max_gap_s):
+    """None when the reported east/north velocity fits the positions' rate best as the
+    specification says; else ((source of east, of north), (signs), description) of the
+    swap and/or sign flips that fits it at least four times better (RMS over baselines)."""
+    t = np.asarray(t, float)
+    if len(_baselines(t, max_gap_s)) < MIN_MOVING_STEPS:
+        return None
+    rx, _ = _rate_and_mean(t, pos[:, 0], vel[:, 0], max_gap_s)
+    ry, _ = _rate_and_mean(t, pos[:, 1], vel[:, 1], max_gap_s)
+    if np.sum(np.hypot(rx, ry) > MOVING_RATE_MPS) < MIN_MOVING_STEPS:
+        return None
+    means = {k: _rate_and_mean(t, pos[:, 0], vel[:, k], max_gap_s)[1] for k in (0, 1)}
+    fits = {}
+    for order in ((0, 1), (1, 0)):
+        for signs in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+            ex, ny = signs[0] * means[order[0]], signs[1] * means[order[1]]
+            fits[(order, signs)] = float(np.sqrt(np.mean((rx - ex) ** 2 + (ry - ny) ** 2)))
+    best = min(fits, key=fits.get)
+    if best == ((0, 1), (1, 1)) or fits[best] * 4.0 > fits[((0, 1), (1, 1))]:
+        return None
+    names = {0: "vy", 1: "vx"}           # ENU east is the field vy, north vx
+    (ox, oy), (sx, sy) = best
+    text = (f"east = {'-' if sx < 0 else ''}{names[ox]}, north = {'-' if sy < 0 else ''}"
+            f"{names[oy]}")
+    return best[0], best[1], text
 
 
 def _vertical_from_local(t, vz_enu, local) -> bool | None:

@@ -125,6 +125,17 @@ def test_a_velocity_in_neither_sign_is_replaced_by_the_positions_rate():
     assert axes == [0] and "neither sign" in bad and "east axis" in bad
 
 
+def test_north_and_east_swapped_are_put_back():
+    t = np.arange(60, dtype=float)
+    pos = np.column_stack([30.0 * np.sin(t / 9.0), 20.0 * np.cos(t / 7.0), np.full(60, 50.0)])
+    true = np.column_stack([30.0 / 9.0 * np.cos(t / 9.0), -20.0 / 7.0 * np.sin(t / 7.0),
+                            np.zeros(60)])
+    v, note, bad, axes = velocity_convention(t, pos, true[:, [1, 0, 2]], "GLOBAL_POSITION_INT",
+                                             max_gap_s=5.0)
+    assert np.array_equal(v, true) and bad is None and axes == []
+    assert "horizontal velocity is east = vx, north = vy" in note
+
+
 @pytest.mark.parametrize("text, got", [("ArduCopter V3.5.7 (b11c6af3)", ("copter", (3, 5, 7))),
                                        ("APM:Copter V3.3.3 (e1bf6b7b)", ("copter", (3, 3, 3))),
                                        ("ArduPlane V3.8.2", ("plane", (3, 8, 2))),
