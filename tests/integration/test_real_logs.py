@@ -62,6 +62,8 @@ def test_inspect_lists_every_sortie_with_its_window(day_log, capsys):
 
 
 def test_the_api_reads_the_log_as_the_cli_does(day_log, tmp_path):
+    """Also: ``run --eve-anchor ... --eve-window auto`` on a multi-sortie log starts
+    airborne."""
     import isjc_cosim as ic
     from isjc_cosim.errors import SourceError
 
@@ -72,9 +74,8 @@ def test_the_api_reads_the_log_as_the_cli_does(day_log, tmp_path):
     with pytest.raises(SourceError, match="6,074 km"):
         ic.read_truth(day_log)
     # every eve.* placement key from a scenario file: the same slots by both
-    second = _sorties(day_log)[1]
     toml = tmp_path / "sc.toml"
-    toml.write_text(f'[eve]\nanchor = "first-fix:100,-50"\nalt = "40"\nwindow = "{second.window()}"\n'
+    toml.write_text('[eve]\nanchor = "first-fix:100,-50"\nalt = "40"\nwindow = "auto"\n'
                     "strict = false\n")
     assert main(["run", str(toml), "--eve-source", str(day_log), "--slots", "3", "--out",
                  str(tmp_path / "o"), "--no-progress"]) == 0
@@ -84,8 +85,12 @@ def test_the_api_reads_the_log_as_the_cli_does(day_log, tmp_path):
         by_api = ic.simulate(ic.load_scenario(toml), day_log, n_slots=3).slots
     cols = [c for c in by_cli.columns if c not in ("solve_s", "flightplan")]
     pd.testing.assert_frame_equal(by_cli[cols], by_api[cols])
-    assert by_api["t_s"].iloc[0] == second.takeoff_s
     assert np.allclose(by_api[["true_x", "true_y"]].iloc[0], [100.0, -50.0], atol=0.05)
+    # the automatic window starts airborne: slot 1 in the longest sortie's climb
+    t1 = float(by_cli["t_s"].iloc[0])
+    up, _ = DAY.takeoffs_landings()[2]
+    assert up < t1 - BOOT < up + DAY.flights[2].climb_s and DAY.pos_vel(t1 - BOOT)[0][2] > 1.0
+    assert t1 == _sorties(day_log)[2].takeoff_s
     # a track read without its refusal is refused by simulate in its turn
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -112,7 +117,42 @@ def _wait_bound(port, alive, timeout_s=30.0):
     raise AssertionError("the live run never listened")
 
 
+def _live(target, port):
+    """``target()`` (a live reader) in a thread, started once it listens on ``port``."""
+    out = []
+    th = threading.Thread(target=lambda: out.append(target()), daemon=True)
+    th.start()
+    _wait_bound(port, th.is_alive)
+    return th, out
+
+
+def test_replay_into_a_live_reader_gives_the_file_truth(day_log, free_udp_port, capsys):
+    """The live run's truth, without the run: a reader on the port gets the window's
+    track as the file gives it (same stamps, the fields' quantisation)."""
+    from isjc_cosim.mavlink import read_truth
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = read_truth(day_log, None, anchor="first-fix", start_enu=(0.0, 0.0, 100.0))
+    th, got = _live(lambda: read_truth(f"udpin:127.0.0.1:{free_udp_port}", None,
+                                       anchor="first-fix", start_enu=(0.0, 0.0, 100.0),
+                                       # stops on the last sample (the one before it
+                                       # is >= 0.25 s earlier)
+                                       duration_s=ref.duration - 1e-3, timeout_s=10.0),
+                        free_udp_port)
+    assert main(["replay", str(day_log), "--mavlink-out", f"udpout:127.0.0.1:{free_udp_port}",
+                 "--speed", "200", "--eve-window", "auto"]) == 0
+    th.join(timeout=30)
+    assert not th.is_alive() and len(got) == 1
+    tr = got[0]
+    assert "at 200x" in capsys.readouterr().out
+    assert len(tr) == len(ref) and np.max(np.abs(tr.t - ref.t)) < 1e-9
+    assert np.max(np.abs(tr.pos - ref.pos)) < 0.02 and np.max(np.abs(tr.vel - ref.vel)) < 0.02
+
+
+@pytest.mark.slow
 def test_replay_into_a_live_run_gives_the_file_slots(day_log, tmp_path, free_udp_port, capsys):
+    """The whole way: ``replay`` into ``run --eve-source udpin:...`` against ``run
+    --eve-source LOG`` (two runs with their figures: slow on a loaded machine)."""
     n = 6
     opts = ["--eve-anchor", "first-fix", "--slots", str(n), "--no-progress"]
     assert main(["run", "--eve-source", str(day_log), "--eve-window", "auto", *opts,
