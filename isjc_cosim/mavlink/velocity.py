@@ -33,7 +33,7 @@ import numpy as np
 #: a step's position rate above this is "moving" on that axis [m/s] (1 Hz fixes of mm
 #: altitude and cm position resolve it; baro noise on the ground stays below it)
 MOVING_RATE_MPS = 0.3
-#: the data decide a convention from at least this many moving steps
+#: the data decide a convention from at least this many moving baselines
 MIN_MOVING_STEPS = 5
 #: ... when at least this share of them agree with it in sign
 AGREE_FRACTION = 0.8
@@ -190,9 +190,9 @@ def velocity_convention(t, pos, vel, kind: str, *, max_gap_s: float, firmware: F
         field = f"{kind}.{fields[k]}"
         if n >= MIN_MOVING_STEPS and same >= AGREE_FRACTION:
             if k == 2 and firmware is not None and firmware_vz_up(firmware) and kind == "GLOBAL_POSITION_INT":
-                notes.append(f"{field} follows the specification (positive down) in {same:.0%} of "
-                             f"{n} climbing or sinking steps, although {firmware} is older than "
-                             "the fix: the data decide")
+                notes.append(f"{field} follows the specification (positive down) in {same:.0%} "
+                             f"of {n} climbing or sinking 1-s baselines, although {firmware} is "
+                             "older than the fix: the data decide")
             continue
         if n >= MIN_MOVING_STEPS and flip >= AGREE_FRACTION:
             vel[:, k] = -vel[:, k]
@@ -201,14 +201,14 @@ def velocity_convention(t, pos, vel, kind: str, *, max_gap_s: float, firmware: F
             if k == 2 and firmware is not None and firmware_vz_up(firmware):
                 why = f", as {firmware} sends it"
             notes.append(f"{field} is {sense}{why}: its sign agrees with the positions' rate "
-                         f"in {flip:.0%} of {n} moving steps (reported sign {same:.0%}); flipped "
-                         "to the specification")
+                         f"in {flip:.0%} of {n} moving 1-s baselines (reported sign {same:.0%}); "
+                         "flipped to the specification")
             continue
         if n >= MIN_MOVING_STEPS:
             replace.append(k)
             bad.append(f"{field} agrees with the positions' rate in neither sign ({same:.0%} / "
-                       f"{flip:.0%} of {n} moving steps): using the positions' rate of change "
-                       f"on the {_AXES[k]} axis")
+                       f"{flip:.0%} of {n} moving 1-s baselines): using the positions' rate of "
+                       f"change on the {_AXES[k]} axis")
             continue
         if k != 2 or kind != "GLOBAL_POSITION_INT":
             continue
@@ -223,7 +223,7 @@ def velocity_convention(t, pos, vel, kind: str, *, max_gap_s: float, firmware: F
         if firmware is not None and firmware_vz_up(firmware):
             vel[:, 2] = -vel[:, 2]
             notes.append(f"{field} taken as positive up, as {firmware} sends it (the positions "
-                         f"climb or sink in only {n} steps, too few to tell); flipped to the "
+                         f"climb or sink in only {n} 1-s baselines, too few to tell); flipped to the "
                          "specification")
     return vel, ("; ".join(notes) or None), ("; ".join(bad) or None), replace
 

@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
-from isjc_cosim.mavlink import TelemetryWarning, read_truth
+from isjc_cosim.mavlink import read_truth
 from isjc_cosim.mavlink.velocity import (Firmware, firmware_from, firmware_vz_up, parse_banner,
                                          velocity_convention)
 from isjc_cosim.synthetic import telemetry as syn
