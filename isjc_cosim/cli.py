@@ -45,7 +45,8 @@ def _add_run(sub) -> None:
     p.add_argument("--eve-alt", default=None, metavar="anchor|home|DZ",
                    help="its altitude: as the anchor says, height above its home, or that + DZ [m]")
     p.add_argument("--eve-window", default=None, metavar="auto|all|START:END",
-                   help="part of the source's clock [s] to use (default auto: takeoff to landing)")
+                   help="part of the source's clock [s] to use (default auto: the longest "
+                        "airborne gap-free sortie; `inspect` lists them)")
     p.add_argument("--eve-strict", action="store_true",
                    help="the source's warnings (position jumps, gaps, reboots) are errors")
     p.add_argument("--scheme", choices=choices("allocation.scheme"), default=None)

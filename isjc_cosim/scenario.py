@@ -250,7 +250,7 @@ class EveParams:
     fdm_hz: float = _f(100.0, lo=50.0, hi=1000.0, unit="Hz", doc="JSBSim integration rate [Hz]")
     anchor: str = _f("none", doc="recorded source placement: none | first-fix[:X,Y[,Z]] | LAT,LON[,ALT]")
     alt: str = _f("anchor", doc="recorded source altitude: anchor | home | offset DZ [m] above home")
-    window: str = _f("auto", doc="recorded source part: auto (takeoff..landing) | all | START:END [s]")
+    window: str = _f("auto", doc="recorded source part: auto (the longest airborne gap-free sortie) | all | START:END [s]")
     strict: bool = _f(False, doc="a recorded source's warnings (jumps, gaps, ...) are errors")
 
 

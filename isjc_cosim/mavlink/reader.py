@@ -564,8 +564,10 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
     alt : str or float
         ``anchor`` | ``home`` | a height offset [m] added to the height above home.
     window : str or tuple
-        ``auto`` (takeoff to landing) | ``all`` | ``(start, end)`` seconds of the source's
-        clock.  What was skipped is in ``track.notes``.
+        ``auto`` (the longest airborne gap-free sortie, :mod:`~.sorties`) | ``all`` |
+        ``(start, end)`` / ``"START:END"`` seconds of the source's clock (refused when it
+        holds no flight or spans a gap, naming the nearest usable windows).  What was
+        skipped is in ``track.notes``; every sortie of the boot in ``track.sorties``.
     start_enu : (3,), optional
         The scenario's E-UAV start, target of ``anchor="first-fix"``.
     max_gap_s : float
