@@ -56,7 +56,8 @@ def replay_command(args) -> int:
     for w in caught:
         print(f"isjc-cosim: warning: {w.message}", file=sys.stderr)
     for note in track.notes:
-        print(f"isjc-cosim: {args.log}: {note}", file=sys.stderr)
+        if not note.startswith("placed by anchor"):  # our own frame for re-encoding
+            print(f"isjc-cosim: {args.log}: {note}", file=sys.stderr)
     sent, wall = replay_track(track, args.mavlink_out, speed=args.speed)
     print(f"replayed {sent} samples of sysid {track.sysid}, {track.t0:.1f}..{track.t_end:.1f} s of "
           f"the log's clock, at {args.speed:g}x in {wall:.1f} s -> {args.mavlink_out}")
