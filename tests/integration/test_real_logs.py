@@ -153,8 +153,10 @@ def test_replay_into_a_live_reader_gives_the_file_truth(day_log, free_udp_port, 
 def test_replay_into_a_live_run_gives_the_file_slots(day_log, tmp_path, free_udp_port, capsys):
     """The whole way: ``replay`` into ``run --eve-source udpin:...`` against ``run
     --eve-source LOG`` (two runs with their figures: slow on a loaded machine)."""
-    n = 6
-    opts = ["--eve-anchor", "first-fix", "--slots", str(n), "--no-progress"]
+    n = 9
+    # MSE_max large enough for the copter's slots to serve users (from slot 7 on here):
+    # the decisions compared below are then not all "AN only"
+    opts = ["--eve-anchor", "first-fix", "--slots", str(n), "--mse-max", "2000", "--no-progress"]
     assert main(["run", "--eve-source", str(day_log), "--eve-window", "auto", *opts,
                  "--out", str(tmp_path / "file")]) == 0
     # the automatic window starts airborne: slot 1 in the longest sortie's climb
@@ -191,4 +193,5 @@ def test_replay_into_a_live_run_gives_the_file_slots(day_log, tmp_path, free_udp
         assert np.max(np.abs(a[f"est_{c}"] - b[f"est_{c}"])) < 0.05
     for c in ("n_scheduled", "scheduled", "status", "n_secure_true"):
         assert a[c].tolist() == b[c].tolist(), c
+    assert a["n_scheduled"].max() > 0
     assert not math.isnan(a["nees"].iloc[-1])
