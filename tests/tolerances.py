@@ -20,9 +20,10 @@ import numpy as np
 import pandas as pd
 
 #: The 16-slot reference run (``tests/data/reference_slots.parquet``) off the machine that
-#: recorded it.  Measured: every float column within 1.7e-5 of its value (relative; the
-#: largest, ``max_true_leakage``, under the Sandybridge BLAS kernel; 5.8e-6 between this
-#: machine's defaults and an earlier recording machine's), no schedule or status changed.
+#: recorded it.  Measured: every float column within 1.9e-5 of its RMS and 1.7e-5 of its
+#: value (the largest, an allocation column, under the Sandybridge BLAS kernel; 5.8e-6
+#: between this machine's defaults and an earlier recording machine's), no schedule or
+#: status changed.
 REFERENCE_RTOL = 1e-4
 #: schedule or status changes allowed in the 16-slot reference run off its machine
 #: (measured: none under any of four arithmetic configurations)
