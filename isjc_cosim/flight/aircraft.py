@@ -19,6 +19,7 @@ import jsbsim
 from ..errors import InputError
 from ..resources import AIRCRAFT_DIR, is_file
 from .autopilot import AutopilotGains
+from .copter import CopterParams
 
 
 @dataclass
@@ -39,6 +40,11 @@ class AircraftSpec:
     #: lowest level-flight airspeed [m/s] (0: unknown); banks are limited to the load
     #: factor n = (V / v_min_level)^2 that the controls can hold at airspeed V
     v_min_level_mps: float = 0.0
+    #: "fixed_wing" (bank-to-turn loops) or "copter" (the multirotor cascade, ``copter.py``)
+    kind: str = "fixed_wing"
+    copter: CopterParams | None = None
+    #: HEARTBEAT MAV_TYPE of the vehicle
+    mav_type: str = "FIXED_WING"
 
 
 #: Gains for JSBSim's own light aircraft (heavier, slower in roll than the Aerosonde).
@@ -50,6 +56,10 @@ GENERIC_GAINS = AutopilotGains(kp_phi=1.5, ki_phi=0.2, kd_phi=0.3, kp_theta=2.0,
 #: Known stall margins for a few shipped models: commanded airspeed is raised to this.
 _SHIPPED_MIN_AIRSPEED = {"c172x": 33.0, "c172p": 33.0, "c172r": 33.0, "c182": 35.0,
                          "pa28": 35.0, "J3Cub": 22.0}
+
+
+#: our multirotors and their outer-loop parameters
+COPTERS = {"quad": CopterParams()}
 
 
 def _ours() -> list[str]:
@@ -71,6 +81,12 @@ def available_aircraft() -> dict[str, list[str]]:
 def resolve_aircraft(name: str) -> AircraftSpec:
     """The :class:`AircraftSpec` for ``name``; unknown names raise :class:`InputError`."""
     name = str(name)
+    if name in COPTERS and is_file(AIRCRAFT_DIR / name / f"{name}.xml"):
+        d = AIRCRAFT_DIR / name
+        return AircraftSpec(name, AIRCRAFT_DIR, d, d, True, min_airspeed_mps=0.5,
+                            max_airspeed_mps=COPTERS[name].v_max_mps, throttle0=0.0,
+                            alpha0_rad=0.0, kind="copter", copter=COPTERS[name],
+                            mav_type="QUADROTOR")
     if is_file(AIRCRAFT_DIR / name / f"{name}.xml"):
         d = AIRCRAFT_DIR / name
         return AircraftSpec(name, AIRCRAFT_DIR, d / "Engines", d / "Systems", True,

@@ -83,9 +83,14 @@ class FlightDynamics:
         self._lin = self._linearisation(frame)
         pm = fdm.get_property_manager()
         node = lambda name: pm.get_node(name, True)  # noqa: E731
+        self.copter = spec.kind == "copter"
+        # a multirotor takes collective thrust and body rates (its FCS closes the rate loops)
         self._cmd = [node(n).set_double_value for n in (
-            "fcs/elevator-cmd-norm", "fcs/aileron-cmd-norm", "fcs/rudder-cmd-norm",
-            "fcs/throttle-cmd-norm")]
+            ("fcs/thrust-cmd-n", "fcs/p-cmd-rps", "fcs/q-cmd-rps", "fcs/r-cmd-rps") if self.copter
+            else ("fcs/elevator-cmd-norm", "fcs/aileron-cmd-norm", "fcs/rudder-cmd-norm",
+                  "fcs/throttle-cmd-norm"))]
+        self._att = [node(n).get_double_value for n in (
+            "attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad")]
         self._sens = [node(n).get_double_value for n in (
             "attitude/phi-rad", "attitude/theta-rad", "velocities/p-rad_sec",
             "velocities/q-rad_sec", "velocities/r-rad_sec", "aero/alpha-rad", "aero/beta-rad",
@@ -129,8 +134,15 @@ class FlightDynamics:
             raise InputError("JSBSim rejected the initial condition", key="aircraft")
         for axis, w in zip(("north", "east", "down"), self._wind):
             fdm[f"atmosphere/wind-{axis}-fps"] = w / FT
-        fdm["propulsion/set-running"] = -1
-        fdm["fcs/throttle-cmd-norm"] = throttle
+        if self.copter:    # rotors at the hover speed, collective at the weight
+            c = self.spec.copter
+            w = fdm["inertia/weight-lbs"] * LBF
+            for i in range(4):
+                fdm[f"fcs/rotor-{i}/omega-rps"] = math.sqrt(w / 4.0 / c.k_thrust)
+            fdm["fcs/thrust-cmd-n"] = w
+        else:
+            fdm["propulsion/set-running"] = -1
+            fdm["fcs/throttle-cmd-norm"] = throttle
         w20, sev = TURBULENCE[self._turb]
         if w20 > 0:
             fdm["atmosphere/turb-type"] = 3
@@ -162,6 +174,11 @@ class FlightDynamics:
         v = [g() for g in self._sens]
         return Sensors(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7] * FT,
                        v[8] - self.terrain_m, -v[9] * FT)
+
+    def attitude(self):
+        """(roll, pitch, yaw) [rad]."""
+        a = self._att
+        return a[0](), a[1](), a[2]()
 
     def agl_m(self) -> float:
         return self._geo[6]() * FT

@@ -41,11 +41,15 @@ from ..scenario import MAX_FLIGHT_S, Scenario, check_key
 from ..truth import TruthState
 from .aircraft import AircraftSpec, resolve_aircraft
 from .autopilot import Autopilot
+from .copter import CopterController, CopterGuidance
 from .fdm import FlightDynamics
 from .guidance import GuidanceParams, L1Guidance
 
 GUIDANCE_HZ = 20.0
 RUN_IN_S = 20.0
+#: a multirotor starts hovering over the first row and holds there this long before t = 0
+#: (the rotors and the integrators settle)
+COPTER_RUN_IN_S = 5.0
 #: rows visited by :func:`plan_sequence` before it gives up proving an end
 _MAX_PLAN_VISITS = 100_000
 #: slew rate of the airspeed command [m/s^2] (a DO_CHANGE_SPEED is flown as a ramp)
@@ -156,8 +160,10 @@ class Flight:
         if navigator is None:
             from .mission import MissionExecutor, load_mission
             self.plan_path = resolve_flightplan(flightplan or ev.flightplan)
+            copter = self.spec.kind == "copter"
             mission = load_mission(self.plan_path, self.frame, airspeed_range_mps=(
-                self.spec.min_airspeed_mps, self.spec.max_airspeed_mps), aircraft=self.spec.name)
+                self.spec.min_airspeed_mps, self.spec.max_airspeed_mps), aircraft=self.spec.name,
+                **({"min_speed_mps": self.spec.min_airspeed_mps} if copter else {}))
             self.mission = mission
             self.sequence, endless = plan_sequence(mission)
             if self.to_end and endless is not None:
@@ -167,8 +173,8 @@ class Flight:
                                  "--duration to fly it for a stated time", source=str(self.plan_path),
                                  line=endless.line)
             self._new_executor = lambda: MissionExecutor(  # noqa: E731
-                mission, cruise_speed_mps=self.cruise_mps,
-                duration_s=None if self.to_end else self.duration_s)
+                mission, cruise_speed_mps=min(self.cruise_mps, self.spec.max_airspeed_mps),
+                duration_s=None if self.to_end else self.duration_s, copter=copter)
             self.executor = self._new_executor()
             self.start = self._start_from_mission(mission)
         else:
@@ -224,13 +230,21 @@ class Flight:
                              turbulence=self.turbulence, seed=self.seed)
         p_start, heading, v0 = self.start
         p_start = np.asarray(p_start, dtype=float)
-        v0 = min(spec.max_airspeed_mps, max(spec.min_airspeed_mps, v0))
-        u = np.array([math.sin(heading), math.cos(heading), 0.0])
-        n_run = int(round(RUN_IN_S * fhz))
-        p0 = p_start - u * v0 * RUN_IN_S
-        dyn.initialise(p0, heading, v0, spec.throttle0)
-        ap = Autopilot(spec.gains, 1.0 / fhz, throttle0=spec.throttle0, alpha0=spec.alpha0_rad)
-        run_in = _Leg(p0, p_start, float(p_start[2]), v0)
+        copter = spec.kind == "copter"
+        if copter:      # hovering over the first row, nose towards the second
+            n_run = int(round(COPTER_RUN_IN_S * fhz))
+            dyn.initialise(p_start, heading, 0.0, 0.0)
+            ctrl = CopterController(spec.copter, 1.0 / fhz)
+            cguide = CopterGuidance(spec.copter)
+            run_in = _Leg(p_start, p_start, float(p_start[2]), 0.0, mode="hold")
+        else:
+            v0 = min(spec.max_airspeed_mps, max(spec.min_airspeed_mps, v0))
+            u = np.array([math.sin(heading), math.cos(heading), 0.0])
+            n_run = int(round(RUN_IN_S * fhz))
+            p0 = p_start - u * v0 * RUN_IN_S
+            dyn.initialise(p0, heading, v0, spec.throttle0)
+            ap = Autopilot(spec.gains, 1.0 / fhz, throttle0=spec.throttle0, alpha0=spec.alpha0_rad)
+            run_in = _Leg(p0, p_start, float(p_start[2]), v0)
         g_every = max(1, int(round(fhz / GUIDANCE_HZ)))
         to_end = self.to_end
         n_total = None if to_end else n_run + int(round(self.duration_s * fhz))
@@ -259,14 +273,20 @@ class Flight:
                 if self.end_s is None and getattr(self.executor, "finished", False):
                     self.end_s = next(e["t_s"] for e in self.executor.events
                                       if e["kind"] == "mission_complete")
-                sp = self.guidance.update(nav, x, y, vx, vy)
-                if spec.v_min_level_mps > 0:           # bank for the load factor we can pull
+                if copter:
+                    sp = cguide.update(nav, x, y, z, vx, vy, vz, dyn.attitude()[2])
+                    continue_fw = False
+                else:
+                    sp = self.guidance.update(nav, x, y, vx, vy)
+                    continue_fw = True
+                if continue_fw and spec.v_min_level_mps > 0:           # bank for the load factor we can pull
                     n_max = (dyn.sensors().airspeed / spec.v_min_level_mps) ** 2
                     lim = math.acos(min(1.0, 1.0 / n_max)) if n_max > 1.0 else 0.0
                     sp.roll_rad = max(-lim, min(lim, sp.roll_rad))
-                v_want = min(vmax, max(vmin, sp.airspeed_mps))
-                dv = AIRSPEED_SLEW_MPS2 * g_every / fhz
-                v_c = v_want if v_c is None else min(v_c + dv, max(v_c - dv, v_want))
+                if continue_fw:
+                    v_want = min(vmax, max(vmin, sp.airspeed_mps))
+                    dv = AIRSPEED_SLEW_MPS2 * g_every / fhz
+                    v_c = v_want if v_c is None else min(v_c + dv, max(v_c - dv, v_want))
             agl = agl_m()                                 # every FDM step
             if not agl > 0.0:                             # at or below ground, or NaN
                 raise self._where(f"the aircraft touched the ground (AGL {agl:.1f} m)",
@@ -285,7 +305,10 @@ class Flight:
                 left = ", ".join(f"{it.index} ({it.name})" for it in self.not_reached[:5])
                 raise self._where(f"the plan did not end within {MAX_FLIGHT_S:g} s of flight "
                                   f"(items not completed: {left})", MAX_FLIGHT_S)
-            dyn.command(*ap.step(dyn.sensors(), sp.roll_rad, sp.altitude_m, v_c))
+            if copter:
+                dyn.command(*ctrl.step(sp, *dyn.guidance_state(), *dyn.attitude()))
+            else:
+                dyn.command(*ap.step(dyn.sensors(), sp.roll_rad, sp.altitude_m, v_c))
             dyn.step()
             j += 1
         if to_end:

@@ -73,6 +73,17 @@ _INT_COLUMNS = (0, 1, 2, 3, 11)
 
 #: acceptance radius used when a NAV_WAYPOINT's param2 is 0 [m]
 DEFAULT_ACCEPTANCE_M = 15.0
+#: the same for a multirotor (ArduCopter's WPNAV_RADIUS default, 200 cm) [m]
+COPTER_ACCEPTANCE_M = 2.0
+#: circle radius of a multirotor's NAV_LOITER_TURNS with param3 = 0 (ArduCopter's
+#: CIRCLE_RADIUS default, 1000 cm) [m]
+COPTER_CIRCLE_RADIUS_M = 10.0
+#: ground phases are refused, with the reason: a co-simulated E-UAV is airborne throughout
+_GROUND_PHASES = {
+    _M.MAV_CMD_NAV_TAKEOFF: "MAV_CMD_NAV_TAKEOFF): the flight starts airborne over the first "
+    "navigation row; give a NAV_WAYPOINT at the take-off altitude instead",
+    _M.MAV_CMD_NAV_LAND: "MAV_CMD_NAV_LAND): the flight ends airborne (a landed E-UAV leaves the "
+    "scenario); end with a NAV_WAYPOINT or a loiter instead"}
 #: loiter radius used when a loiter's param3 is 0, and for holds and the end-of-mission loiter [m]
 DEFAULT_LOITER_RADIUS_M = 80.0
 #: a loiter counts as "on the circle" within max(this, 10 % of the radius) of it [m]
@@ -241,12 +252,14 @@ def _check_finite(path, line, name, value, what):
 
 
 def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows,
-               speeds=(MIN_SPEED_MPS, MAX_SPEED_MPS), aircraft=None):
+               speeds=(MIN_SPEED_MPS, MAX_SPEED_MPS), aircraft=None, floor=MIN_SPEED_MPS):
     """Value checks of one row (command, frame, parameters); raises InputError."""
     if current not in (0, 1):
         raise _err(path, line, f"column 2 (current) must be 0 or 1, got {current}")
     if autocont not in (0, 1):
         raise _err(path, line, f"column 12 (autocontinue) must be 0 or 1, got {autocont}")
+    if cmd in _GROUND_PHASES:
+        raise _err(path, line, f"unsupported command {cmd} ({_GROUND_PHASES[cmd]}")
     if cmd not in COMMAND_NAMES:
         name = _M.enums["MAV_CMD"][cmd].name if cmd in _M.enums["MAV_CMD"] else "unknown"
         raise _err(path, line, f"unsupported command {cmd} ({name}); supported: " + ", ".join(
@@ -322,7 +335,7 @@ def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows,
         if p[1] <= 0 and p[1] not in (-1, -2):
             raise _err(path, line, f"{name}: speed must be > 0 m/s (or -1 no change, -2 "
                                    f"default), got {p[1]:g} (param2)")
-        lo, hi = max(MIN_SPEED_MPS, speeds[0]), min(MAX_SPEED_MPS, speeds[1])
+        lo, hi = max(floor, speeds[0]), min(MAX_SPEED_MPS, speeds[1])
         if p[1] > 0 and not lo <= p[1] <= hi:
             who = f"the {aircraft} envelope" if aircraft else "the airspeed envelope"
             raise _err(path, line, f"{name}: speed {p[1]:g} m/s is outside {who}, "
@@ -331,7 +344,7 @@ def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows,
 
 def load_mission(path: str | os.PathLike, frame: LocalFrame, *,
                  airspeed_range_mps: tuple[float, float] | None = None,
-                 aircraft: str | None = None) -> Mission:
+                 aircraft: str | None = None, min_speed_mps: float = MIN_SPEED_MPS) -> Mission:
     """Read a QGC WPL 110 flight plan into local ENU about ``frame``'s origin, in time
     linear in its rows (at most :data:`MAX_ROWS`).
 
@@ -341,6 +354,7 @@ def load_mission(path: str | os.PathLike, frame: LocalFrame, *,
     frame : the scenario's local tangent frame (ground level = its origin altitude).
     airspeed_range_mps : the aircraft's (min, max) airspeed; DO_CHANGE_SPEED outside it
         (or outside 5..100 m/s) is refused, not clamped.  ``aircraft`` names it in errors.
+    min_speed_mps : the floor of that check (a multirotor flies slower than 5 m/s).
 
     Raises
     ------
@@ -397,7 +411,7 @@ def load_mission(path: str | os.PathLike, frame: LocalFrame, *,
         xyz = (float(w.x), float(w.y), float(w.z))
         cmd, fr = int(w.command), int(w.frame)
         _check_row(path, line, i, fr, cmd, p, xyz, int(w.current), int(w.autocontinue), n_rows,
-                   airspeed_range_mps or (MIN_SPEED_MPS, MAX_SPEED_MPS), aircraft)
+                   airspeed_range_mps or (MIN_SPEED_MPS, MAX_SPEED_MPS), aircraft, min_speed_mps)
         enu = None
         if cmd in NAV_COMMANDS:
             if fr in (FRAME_GLOBAL, FRAME_GLOBAL_INT):
@@ -499,6 +513,7 @@ class NavTarget:
     loiter_cw: bool
     acceptance_m: float
     index: int
+    end_speed_mps: float = 0.0   #: multirotor: speed to arrive with (0: stop at the target)
 
 
 @dataclass
@@ -566,10 +581,13 @@ class MissionExecutor:
 
     _MAX_DO_STEPS = MAX_DO_STEPS     # never reached: load_mission bounds DO runs below it
 
-    def __init__(self, mission: Mission, *, cruise_speed_mps: float, duration_s: float | None = None):
+    def __init__(self, mission: Mission, *, cruise_speed_mps: float, duration_s: float | None = None,
+                 copter: bool = False):
         if not cruise_speed_mps > 0:
             raise ValueError(f"cruise_speed_mps must be > 0, got {cruise_speed_mps}")
         self.mission = mission
+        self.copter = bool(copter)
+        self._dims = 3 if self.copter else 2     # a multirotor's passes are measured in 3-D
         self.cruise_speed_mps = float(cruise_speed_mps)
         self.duration_s = math.inf if duration_s is None else float(duration_s)
         self.airspeed_mps = self.cruise_speed_mps
@@ -669,7 +687,10 @@ class MissionExecutor:
 
     def _finish(self, t: float, pos: np.ndarray):
         last = self._cur if self._cur is not None else self.mission.nav_items[-1]
-        if last.command in LOITER_COMMANDS:
+        if self.copter:    # ArduCopter holds position where its mission ends
+            at = pos.copy() if last.command == CMD_LOITER_TURNS else last.enu.copy()
+            self._end_loiter = (at, 0.0, True, last.index)
+        elif last.command in LOITER_COMMANDS:
             self._end_loiter = (last.enu.copy(), last.loiter_radius_m, last.loiter_cw, last.index)
         else:
             self._end_loiter = (last.enu.copy(), DEFAULT_LOITER_RADIUS_M, True, last.index)
@@ -677,7 +698,8 @@ class MissionExecutor:
         self.events.append({"kind": "mission_complete", "t_s": t, "index": last.index})
 
     def _record_pass(self, it: MissionItem, miss: float, t: float, how: str, t_accept=None):
-        acc = it.capture_m if it.is_loiter else it.acceptance_m
+        acc = (self._copter_acceptance(it) if self.copter and it.command != CMD_LOITER_TURNS
+               else it.capture_m if it.is_loiter else it.acceptance_m)
         wp = self._passes.setdefault(it.index, WaypointPass(it.index, it.command, acceptance_m=acc))
         wp.misses_m.append(float(miss))
         wp.times_s.append(float(t))
@@ -685,12 +707,13 @@ class MissionExecutor:
                     t_accept_s=float(t if t_accept is None else t_accept))
         if it.command == CMD_WAYPOINT:
             # keep following the closest approach after the switch to the next leg
-            self._trail = [it.enu[:2].copy(), wp, len(wp.misses_m) - 1, self.events[-1]]
+            self._trail = [it.enu[:self._dims].copy(), wp, len(wp.misses_m) - 1, self.events[-1]]
 
     def _follow_trail(self, t: float, pos: np.ndarray):
         """Refine the last waypoint pass: closest approach may come after the leg switch."""
         c, wp, k, ev = self._trail
-        s, d = _closest_on_segment(self._last_pos[:2], pos[:2], c)
+        n = self._dims
+        s, d = _closest_on_segment(self._last_pos[:n], pos[:n], c)
         if d < wp.misses_m[k]:
             tc = self._last_t + s * (t - self._last_t)
             wp.misses_m[k], wp.times_s[k] = d, tc
@@ -707,6 +730,8 @@ class MissionExecutor:
     def _step(self, t: float, pos: np.ndarray) -> bool:
         """Check the current row's completion; True if it completed (check the next)."""
         it = self._cur
+        if self.copter and it.command != CMD_LOITER_TURNS:
+            return self._step_copter(t, pos)
         a, b = self._last_pos, pos
         if it.command == CMD_WAYPOINT and self._hold_since is None:
             c = it.enu
@@ -732,12 +757,17 @@ class MissionExecutor:
                 return True
             return False
 
-        # loiters
+        return self._step_loiter(t, pos)
+
+    def _step_loiter(self, t: float, pos: np.ndarray) -> bool:
+        """A loiter circle: capture, then turns or time about the centre."""
+        it = self._cur
+        a, b = self._last_pos, pos
         c = it.enu[:2]
-        r = it.loiter_radius_m
+        r = self._radius(it)
         d_now = float(np.hypot(*(b[:2] - c)))
         if self._t_arrive is None:
-            tol = it.capture_m
+            tol = max(LOITER_CAPTURE_M, 0.1 * r)
             d_last = float(np.hypot(*(a[:2] - c)))
             if abs(d_now - r) <= tol or (d_last - r) * (d_now - r) < 0:
                 self._t_arrive = t
@@ -758,7 +788,97 @@ class MissionExecutor:
             return True
         return False  # NAV_LOITER_UNLIM: until the run's duration
 
+    def _radius(self, it: MissionItem) -> float:
+        """Loiter radius: param3, else the default (a multirotor's: ArduCopter's CIRCLE_RADIUS)."""
+        if self.copter and not abs(it.params[2]) > 0:
+            return COPTER_CIRCLE_RADIUS_M
+        return it.loiter_radius_m
+
+    # -------------------------------------------------------------- multirotor
+    @staticmethod
+    def _copter_acceptance(it: MissionItem) -> float:
+        """NAV_WAYPOINT param2, else :data:`COPTER_ACCEPTANCE_M` (also for loiter points)."""
+        if it.command == CMD_WAYPOINT and it.params[1] > 0:
+            return float(it.params[1])
+        return COPTER_ACCEPTANCE_M
+
+    def _step_copter(self, t: float, pos: np.ndarray) -> bool:
+        """A multirotor's waypoint or loiter point: reached within the acceptance radius in
+        3-D (or past the plane through it perpendicular to the leg), then held there for
+        the hold time (NAV_WAYPOINT param1), the loiter time, or for ever (UNLIM)."""
+        it = self._cur
+        if self._hold_since is None:
+            c = it.enu
+            s, d = _closest_on_segment(self._last_pos, pos, c)
+            if d < self._leg_min[0]:
+                self._leg_min = (d, self._last_t + s * (t - self._last_t))
+            leg = c - self._prev
+            L = float(np.linalg.norm(leg))
+            crossed = L > 1e-6 and float((pos - self._prev) @ leg) / L >= L
+            acc = self._copter_acceptance(it)
+            if self._leg_min[0] <= acc or crossed:
+                how = "radius" if self._leg_min[0] <= acc else "plane"
+                self._record_pass(it, self._leg_min[0], self._leg_min[1], how, t_accept=t)
+                if it.command == CMD_WAYPOINT and it.hold_s <= 0:
+                    self._complete(t, pos, c)
+                    return True
+                self._hold_since = self._t_arrive = t
+            return False
+        if it.command == CMD_WAYPOINT and t - self._hold_since >= it.hold_s:
+            self._complete(t, pos, it.enu)
+            return True
+        if it.command == CMD_LOITER_TIME and t - self._hold_since >= it.params[0]:
+            self._event("loiter_time_done", t, loitered_s=t - self._hold_since)
+            self._complete(t, pos, it.enu)
+            return True
+        return False   # NAV_LOITER_UNLIM: until the run's duration
+
+    def _next_nav(self, it: MissionItem) -> MissionItem | None:
+        """The navigation row flown after ``it`` (DO_JUMP counters read, not spent)."""
+        items, k = self.mission.items, it.index + 1
+        for _ in range(len(items) + 2):
+            if k >= len(items):
+                return None
+            nxt = items[k]
+            if nxt.is_nav:
+                return nxt
+            k = (int(nxt.params[0]) if nxt.command == CMD_DO_JUMP and self._jumps_left[nxt.index] != 0
+                 else k + 1)
+        return None
+
+    def _end_speed(self, it: MissionItem) -> float:
+        """Speed to arrive at ``it`` with: 0 where the vehicle stops there, else the cruise
+        speed times the cosine of the turn onto the next leg (0 past 90 deg)."""
+        if it.command != CMD_WAYPOINT or it.hold_s > 0:
+            return 0.0
+        nxt = self._next_nav(it)
+        if nxt is None or nxt.command != CMD_WAYPOINT:
+            return 0.0
+        u, w = it.enu - self._prev, nxt.enu - it.enu
+        nu, nw = float(np.linalg.norm(u)), float(np.linalg.norm(w))
+        if nu < 1e-6 or nw < 1e-6:
+            return 0.0
+        return self.airspeed_mps * max(0.0, float(u @ w) / (nu * nw))
+
+    def _target_copter(self, pos: np.ndarray) -> NavTarget:
+        if self.finished:
+            at, _, _, idx = self._end_loiter
+            return NavTarget("hold", at.copy(), at.copy(), float(at[2]), self.airspeed_mps,
+                             0.0, True, COPTER_ACCEPTANCE_M, idx)
+        it = self._cur
+        acc = self._copter_acceptance(it)
+        if it.command == CMD_LOITER_TURNS:
+            return NavTarget("loiter", self._prev.copy(), it.enu.copy(), float(it.enu[2]),
+                             self.airspeed_mps, self._radius(it), bool(it.loiter_cw), acc, it.index)
+        if self._hold_since is not None:
+            return NavTarget("hold", it.enu.copy(), it.enu.copy(), float(it.enu[2]),
+                             self.airspeed_mps, 0.0, True, acc, it.index)
+        return NavTarget("track", self._prev.copy(), it.enu.copy(), float(it.enu[2]),
+                         self.airspeed_mps, 0.0, True, acc, it.index, self._end_speed(it))
+
     def _target(self, pos: np.ndarray) -> NavTarget:
+        if self.copter:
+            return self._target_copter(pos)
         if self.finished:
             centre, r, cw, idx = self._end_loiter
             return NavTarget("loiter", centre.copy(), centre.copy(), float(centre[2]),

@@ -68,6 +68,20 @@ PLANS["speed_change"] = [
     wp(-350, -150, 110), speed(28), wp(250, -150, 110), speed(18), wp(250, 150, 110),
     ltime(180, 190, 110, 12, -70), speed(28), wp(-300, 120, 110), speed(-2), wp(-300, -100, 110)]
 
+# Multirotor plans (flown with --aircraft quad; isjc_cosim.flight.aircraft.LIBRARY_AIRCRAFT):
+# ArduCopter semantics, holds at the points, speeds set by DO_CHANGE_SPEED.
+PLANS["hover_dash"] = [                        # hold, sprint 300 m, hold, sprint back, hold
+    speed(12), wp(-150, 60, 80, hold=15), wp(150, 60, 80, hold=15), wp(-150, 60, 80, hold=15)]
+PLANS["stop_and_go"] = [                       # a 120 m square at 8 m/s, 5 s stops at its corners
+    speed(8), wp(-60, -60, 80, hold=5), wp(60, -60, 80, hold=5), wp(60, 60, 80, hold=5),
+    wp(-60, 60, 80, hold=5), wp(-60, -60, 80, hold=5)]
+PLANS["vertical_jink"] = [                     # climbs and drops of 30-40 m, short side-steps
+    speed(6), wp(0, 150, 60, hold=3), wp(0, 150, 100, hold=3), wp(30, 150, 70, hold=3),
+    wp(30, 150, 110, hold=3), wp(-20, 150, 75, hold=3), wp(-20, 150, 105, hold=3),
+    wp(0, 150, 60, hold=3)]
+PLANS["orbit"] = [                             # two turns of a 60 m circle at 8 m/s
+    speed(8), wp(-60, 0, 90), lturns(0, 0, 90, 2, 60), wp(0, -120, 90)]
+
 if __name__ == "__main__":
     names = sys.argv[1:] or list(PLANS)
     for n in names:

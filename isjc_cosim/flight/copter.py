@@ -1,0 +1,198 @@
+"""Multirotor flight: set-points from a NavTarget, and the outer loops of the cascade.
+
+The cascade (docs/model.md, "Multirotor"), after ArduCopter's position controller
+(``AC_PosControl``) and attitude controller (``AC_AttitudeControl``):
+
+* guidance (20 Hz), :class:`CopterGuidance`: a NavTarget becomes a position set-point
+  p_sp on the path, a velocity feed-forward v_ff along it and a yaw.  On a leg the
+  along-track speed is v = min(v_cruise, sqrt(v_end^2 + 2 a_brake d)) with d the distance
+  left (v_end = 0 where the vehicle must stop: a hold, a loiter, the end), and its
+  vertical part is capped at the climb / descent rate; on a circle v = min(v_cruise,
+  sqrt(a_lat R)) tangentially;
+* position (FDM rate): v_c = v_ff + K_p (p_sp - p), the correction capped at v_corr_max,
+  horizontal |v_c| <= v_max, vertical within [-v_down, v_up];
+* velocity: a_c = K_v (v_c - v) + K_vi int(v_c - v); the integrators hold while the
+  lean or the collective saturates (anti-windup);
+* acceleration -> attitude: thrust along m (a_c + g e_up), lean capped at tilt_max;
+  theta_c = -atan2(a_fwd, g + a_z), phi_c = atan2(a_right cos(theta_c), g + a_z),
+  T = m (g + a_z) / (cos(phi) cos(theta)) within [0, T_max];
+* attitude: Euler-angle rates K_att (angle_c - angle), rate-limited, turned into body
+  rates p = phidot - sin(theta) psidot, q = cos(phi) thetadot + sin(phi) cos(theta) psidot,
+  r = -sin(phi) thetadot + cos(phi) cos(theta) psidot.
+
+The body-rate loops, the mixer, the saturation and the motors are the flight control
+system of the JSBSim model (``data/aircraft/quad/quad.xml``, ``make_quad.py``).  Plain
+float arithmetic: this runs at the FDM rate inside the lockstep loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+G0 = 9.80665
+
+
+@dataclass
+class CopterParams:
+    """Outer-loop gains and limits of the multirotor (values: docs/calibration.md)."""
+
+    mass_kg: float = 1.5
+    k_thrust: float = 5.84e-6       #: rotor thrust coefficient [N s^2] (make_quad.py)
+    thrust_max_n: float = 4 * 5.84e-6 * 1100.0 ** 2
+    kp_pos_xy: float = 1.0          #: 1/s (ArduCopter PSC_POSXY_P)
+    kp_pos_z: float = 1.0           #: 1/s (PSC_POSZ_P)
+    v_corr_max_mps: float = 5.0     #: most speed the position error may add
+    kp_vel_xy: float = 2.0          #: 1/s (PSC_VELXY_P)
+    ki_vel_xy: float = 1.0          #: 1/s^2 (PSC_VELXY_I)
+    kp_vel_z: float = 4.0           #: 1/s
+    ki_vel_z: float = 2.0           #: 1/s^2
+    i_max_mps2: float = 3.0         #: most acceleration the velocity integrators hold
+    tilt_max_deg: float = 30.0      #: lean limit (ArduCopter ANGLE_MAX 3000 cdeg)
+    kp_att: float = 6.0             #: 1/s (roll/pitch angle P)
+    kp_yaw: float = 3.0             #: 1/s
+    rate_max_rps: float = 3.5       #: roll/pitch rate limit
+    yaw_rate_max_rps: float = 1.5   #: yaw rate limit (~90 deg/s)
+    v_max_mps: float = 15.0         #: horizontal speed limit
+    v_up_mps: float = 5.0           #: climb rate
+    v_down_mps: float = 3.0         #: descent rate
+    a_brake_mps2: float = 2.5       #: deceleration planned into stops (WPNAV_ACCEL 250 cm/s^2)
+    a_lat_mps2: float = 2.5         #: lateral acceleration planned on circles and corners
+    yaw_min_dist_m: float = 3.0     #: face the target only when farther than this
+
+
+@dataclass
+class CopterSetPoint:
+    """Position (ENU) and velocity feed-forward set-points and a yaw (from north, cw)."""
+
+    px: float
+    py: float
+    pz: float
+    vx: float
+    vy: float
+    vz: float
+    yaw_rad: float
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class CopterGuidance:
+    """NavTarget -> :class:`CopterSetPoint` (module docstring)."""
+
+    def __init__(self, params: CopterParams):
+        self.p = params
+        self.yaw = None
+
+    def update(self, nav, x, y, z, vx, vy, vz, yaw_now) -> CopterSetPoint:
+        p = self.p
+        if self.yaw is None:
+            self.yaw = yaw_now
+        tx, ty, tz = (float(v) for v in nav.target_enu)
+        v_cruise = min(float(nav.airspeed_mps), p.v_max_mps)
+        if nav.mode == "hold":
+            return CopterSetPoint(tx, ty, tz, 0.0, 0.0, 0.0, self.yaw)
+        if nav.mode == "loiter":
+            R = float(nav.loiter_radius_m)
+            rx, ry = x - tx, y - ty
+            r = math.hypot(rx, ry)
+            if r < 1e-6:
+                rx, ry, r = 1.0, 0.0, 1.0
+            ux, uy = rx / r, ry / r
+            sx, sy = tx + R * ux, ty + R * uy              # nearest point on the circle
+            v = min(v_cruise, math.sqrt(p.a_lat_mps2 * R))
+            # tangent: clockwise seen from above turns (ux, uy) towards (uy, -ux)
+            d = 1.0 if nav.loiter_cw else -1.0
+            # closer than a radius away from the circle: fly along it; else head for it
+            w = max(0.0, 1.0 - abs(r - R) / max(R, 1.0))
+            fx, fy = d * uy * v * w, -d * ux * v * w
+            self.yaw = math.atan2(fx, fy) if w > 0.5 else self._face(sx - x, sy - y)
+            return CopterSetPoint(sx, sy, tz, fx, fy, 0.0, self.yaw)
+        # a leg, straight in 3-D from prev to target
+        ax, ay, az = (float(v) for v in nav.prev_enu)
+        dx, dy, dz = tx - ax, ty - ay, tz - az
+        L = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if L < 1e-6:
+            return CopterSetPoint(tx, ty, tz, 0.0, 0.0, 0.0, self.yaw)
+        ux, uy, uz = dx / L, dy / L, dz / L
+        s = (x - ax) * ux + (y - ay) * uy + (z - az) * uz
+        s = 0.0 if s < 0.0 else L if s > L else s
+        left = L - s
+        v_end = min(float(getattr(nav, "end_speed_mps", 0.0)), v_cruise)
+        v = min(v_cruise, math.sqrt(v_end * v_end + 2.0 * p.a_brake_mps2 * left))
+        if uz > 1e-9:
+            v = min(v, p.v_up_mps / uz)
+        elif uz < -1e-9:
+            v = min(v, p.v_down_mps / -uz)
+        h = math.hypot(tx - x, ty - y)
+        if h > p.yaw_min_dist_m:
+            self.yaw = self._face(tx - x, ty - y)
+        return CopterSetPoint(ax + s * ux, ay + s * uy, az + s * uz, v * ux, v * uy, v * uz,
+                              self.yaw)
+
+    def _face(self, de, dn):
+        return math.atan2(de, dn)
+
+
+class CopterController:
+    """Position, velocity and attitude loops; :meth:`step` returns (thrust N, p, q, r)."""
+
+    def __init__(self, params: CopterParams, dt: float):
+        self.p = params
+        self.dt = float(dt)
+        self.ix = self.iy = self.iz = 0.0
+        self.tan_tilt = math.tan(math.radians(params.tilt_max_deg))
+
+    def step(self, sp: CopterSetPoint, x, y, z, vx, vy, vz, phi, theta, psi):
+        p, dt = self.p, self.dt
+        # --- position -> velocity
+        cx, cy = p.kp_pos_xy * (sp.px - x), p.kp_pos_xy * (sp.py - y)
+        c = math.hypot(cx, cy)
+        if c > p.v_corr_max_mps:
+            cx, cy = cx * p.v_corr_max_mps / c, cy * p.v_corr_max_mps / c
+        vcx, vcy = sp.vx + cx, sp.vy + cy
+        vh = math.hypot(vcx, vcy)
+        if vh > p.v_max_mps:
+            vcx, vcy = vcx * p.v_max_mps / vh, vcy * p.v_max_mps / vh
+        vcz = sp.vz + p.kp_pos_z * (sp.pz - z)
+        vcz = -p.v_down_mps if vcz < -p.v_down_mps else p.v_up_mps if vcz > p.v_up_mps else vcz
+        # --- velocity -> acceleration (PI), anti-windup below
+        ex, ey, ez = vcx - vx, vcy - vy, vcz - vz
+        ax = p.kp_vel_xy * ex + self.ix
+        ay = p.kp_vel_xy * ey + self.iy
+        az = p.kp_vel_z * ez + self.iz
+        # vertical first: never ask for less than free fall, nor more than the rotors give
+        az_max = p.thrust_max_n / p.mass_kg * 0.9 - G0
+        z_sat = az < -0.8 * G0 or az > az_max
+        az = -0.8 * G0 if az < -0.8 * G0 else az_max if az > az_max else az
+        a_h_max = (G0 + az) * self.tan_tilt
+        ah = math.hypot(ax, ay)
+        h_sat = ah > a_h_max
+        if h_sat:
+            ax, ay = ax * a_h_max / ah, ay * a_h_max / ah
+        im = p.i_max_mps2
+        if not h_sat:
+            self.ix = max(-im, min(im, self.ix + p.ki_vel_xy * ex * dt))
+            self.iy = max(-im, min(im, self.iy + p.ki_vel_xy * ey * dt))
+        if not z_sat:
+            self.iz = max(-im, min(im, self.iz + p.ki_vel_z * ez * dt))
+        # --- acceleration -> attitude and collective
+        cps, sps = math.cos(psi), math.sin(psi)
+        a_fwd = ay * cps + ax * sps          # ENU: x east, y north
+        a_rgt = -ay * sps + ax * cps
+        gz = G0 + az
+        th_c = -math.atan2(a_fwd, gz)
+        ph_c = math.atan2(a_rgt * math.cos(th_c), gz)
+        cph, sph = math.cos(phi), math.sin(phi)
+        cth, sth = math.cos(theta), math.sin(theta)
+        tilt = max(cph * cth, 0.5)
+        thrust = p.mass_kg * gz / tilt
+        thrust = 0.0 if thrust < 0.0 else p.thrust_max_n if thrust > p.thrust_max_n else thrust
+        # --- attitude -> body rates
+        rm, ym = p.rate_max_rps, p.yaw_rate_max_rps
+        phd = max(-rm, min(rm, p.kp_att * (ph_c - phi)))
+        thd = max(-rm, min(rm, p.kp_att * (th_c - theta)))
+        psd = max(-ym, min(ym, p.kp_yaw * _wrap(sp.yaw_rad - psi)))
+        return (thrust, phd - sth * psd, cph * thd + sph * cth * psd,
+                -sph * thd + cph * cth * psd)
