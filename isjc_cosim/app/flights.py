@@ -48,7 +48,7 @@ def record_flight(sc: Scenario, tlog_path: str | Path, *, duration_s: float,
     flight = Flight(sc.eve.flightplan, scenario=sc, duration_s=duration_s)
     states = []
     with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog_path, mavlink_out=mavlink_out,
-                           home=flight.home_geodetic) as rec:
+                           home=flight.home_geodetic, mav_type=flight.spec.mav_type) as rec:
         for st in flight.states():
             rec.record(st)
             states.append(st)

@@ -43,7 +43,8 @@ def fly_command(args) -> int:
     flight = Flight(args.flightplan, scenario=sc, duration_s=args.duration)
     n = 0
     with TelemetryRecorder(flight.frame, tlog_path=args.out, mavlink_out=args.mavlink_out,
-                           realtime=bool(args.realtime), home=flight.home_geodetic) as rec:
+                           realtime=bool(args.realtime), home=flight.home_geodetic,
+                           mav_type=flight.spec.mav_type) as rec:
         for st in flight.states():
             rec.record(st)
             n += 1

@@ -61,6 +61,11 @@ _SHIPPED_MIN_AIRSPEED = {"c172x": 33.0, "c172p": 33.0, "c172r": 33.0, "c182": 35
 #: our multirotors and their outer-loop parameters
 COPTERS = {"quad": CopterParams()}
 
+#: library plans drawn for another aircraft than the scenario's default (the multirotor
+#: plans hold, stop and climb vertically: a fixed wing cannot fly them)
+LIBRARY_AIRCRAFT = {"hover_dash": "quad", "stop_and_go": "quad", "vertical_jink": "quad",
+                    "orbit": "quad"}
+
 
 def _ours() -> list[str]:
     if not AIRCRAFT_DIR.is_dir():

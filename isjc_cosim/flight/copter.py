@@ -5,10 +5,11 @@ The cascade (docs/model.md, "Multirotor"), after ArduCopter's position controlle
 
 * guidance (20 Hz), :class:`CopterGuidance`: a NavTarget becomes a position set-point
   p_sp on the path, a velocity feed-forward v_ff along it and a yaw.  On a leg the
-  along-track speed is v = min(v_cruise, sqrt(v_end^2 + 2 a_brake d)) with d the distance
-  left (v_end = 0 where the vehicle must stop: a hold, a loiter, the end), and its
-  vertical part is capped at the climb / descent rate; on a circle v = min(v_cruise,
-  sqrt(a_lat R)) tangentially;
+  target speed is v_t = min(v_cruise, sqrt(v_end^2 + a_brake d)) with d the distance
+  left (v_end = 0 where the vehicle must stop: a hold, a loiter, the end), its vertical
+  part capped at the climb / descent rate; on a circle v_t = min(v_cruise, sqrt(a_lat R))
+  tangentially.  The set-point speed follows v_t jerk-limited, as ArduCopter's S-curves:
+  a_t = clip(K_s (v_t - v), +-a_brake), da/dt within +-J, dv/dt = a (K_s = J / a_brake);
 * position (FDM rate): v_c = v_ff + K_p (p_sp - p), the correction capped at v_corr_max,
   horizontal |v_c| <= v_max, vertical within [-v_down, v_up];
 * velocity: a_c = K_v (v_c - v) + K_vi int(v_c - v); the integrators hold while the
@@ -58,6 +59,7 @@ class CopterParams:
     v_down_mps: float = 3.0         #: descent rate
     a_brake_mps2: float = 2.5       #: deceleration planned into stops (WPNAV_ACCEL 250 cm/s^2)
     a_lat_mps2: float = 2.5         #: lateral acceleration planned on circles and corners
+    jerk_mps3: float = 5.0          #: jerk limit of the speed set-point (PSC_JERK_XY 5 m/s^3)
     yaw_min_dist_m: float = 3.0     #: face the target only when farther than this
 
 
@@ -81,9 +83,23 @@ def _wrap(a: float) -> float:
 class CopterGuidance:
     """NavTarget -> :class:`CopterSetPoint` (module docstring)."""
 
-    def __init__(self, params: CopterParams):
+    def __init__(self, params: CopterParams, dt: float):
         self.p = params
+        self.dt = float(dt)
         self.yaw = None
+        self.v = 0.0      # set-point speed along the path
+        self.a = 0.0      # and its rate
+
+    def _speed(self, v_t: float) -> float:
+        """Advance the jerk-limited set-point speed one guidance step towards ``v_t``."""
+        p, dt = self.p, self.dt
+        a_t = max(-p.a_brake_mps2, min(p.a_brake_mps2, p.jerk_mps3 / p.a_brake_mps2 * (v_t - self.v)))
+        da = p.jerk_mps3 * dt
+        self.a = max(self.a - da, min(self.a + da, a_t))
+        self.v = max(0.0, self.v + self.a * dt)
+        if self.v <= 0.0 and self.a < 0.0:
+            self.a = 0.0
+        return self.v
 
     def update(self, nav, x, y, z, vx, vy, vz, yaw_now) -> CopterSetPoint:
         p = self.p
@@ -92,6 +108,7 @@ class CopterGuidance:
         tx, ty, tz = (float(v) for v in nav.target_enu)
         v_cruise = min(float(nav.airspeed_mps), p.v_max_mps)
         if nav.mode == "hold":
+            self.v = self.a = 0.0
             return CopterSetPoint(tx, ty, tz, 0.0, 0.0, 0.0, self.yaw)
         if nav.mode == "loiter":
             R = float(nav.loiter_radius_m)
@@ -101,7 +118,7 @@ class CopterGuidance:
                 rx, ry, r = 1.0, 0.0, 1.0
             ux, uy = rx / r, ry / r
             sx, sy = tx + R * ux, ty + R * uy              # nearest point on the circle
-            v = min(v_cruise, math.sqrt(p.a_lat_mps2 * R))
+            v = self._speed(min(v_cruise, math.sqrt(p.a_lat_mps2 * R)))
             # tangent: clockwise seen from above turns (ux, uy) towards (uy, -ux)
             d = 1.0 if nav.loiter_cw else -1.0
             # closer than a radius away from the circle: fly along it; else head for it
@@ -120,11 +137,13 @@ class CopterGuidance:
         s = 0.0 if s < 0.0 else L if s > L else s
         left = L - s
         v_end = min(float(getattr(nav, "end_speed_mps", 0.0)), v_cruise)
-        v = min(v_cruise, math.sqrt(v_end * v_end + 2.0 * p.a_brake_mps2 * left))
+        # braking planned at half the limit: the jerk-limited speed lags the profile
+        v = min(v_cruise, math.sqrt(v_end * v_end + p.a_brake_mps2 * left))
         if uz > 1e-9:
             v = min(v, p.v_up_mps / uz)
         elif uz < -1e-9:
             v = min(v, p.v_down_mps / -uz)
+        v = self._speed(v)
         h = math.hypot(tx - x, ty - y)
         if h > p.yaw_min_dist_m:
             self.yaw = self._face(tx - x, ty - y)

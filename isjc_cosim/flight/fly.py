@@ -231,11 +231,12 @@ class Flight:
         p_start, heading, v0 = self.start
         p_start = np.asarray(p_start, dtype=float)
         copter = spec.kind == "copter"
+        g_every = max(1, int(round(fhz / GUIDANCE_HZ)))
         if copter:      # hovering over the first row, nose towards the second
             n_run = int(round(COPTER_RUN_IN_S * fhz))
             dyn.initialise(p_start, heading, 0.0, 0.0)
             ctrl = CopterController(spec.copter, 1.0 / fhz)
-            cguide = CopterGuidance(spec.copter)
+            cguide = CopterGuidance(spec.copter, g_every / fhz)
             run_in = _Leg(p_start, p_start, float(p_start[2]), 0.0, mode="hold")
         else:
             v0 = min(spec.max_airspeed_mps, max(spec.min_airspeed_mps, v0))
@@ -245,7 +246,6 @@ class Flight:
             dyn.initialise(p0, heading, v0, spec.throttle0)
             ap = Autopilot(spec.gains, 1.0 / fhz, throttle0=spec.throttle0, alpha0=spec.alpha0_rad)
             run_in = _Leg(p0, p_start, float(p_start[2]), v0)
-        g_every = max(1, int(round(fhz / GUIDANCE_HZ)))
         to_end = self.to_end
         n_total = None if to_end else n_run + int(round(self.duration_s * fhz))
         n_samples = None if to_end else int(math.floor(self.duration_s * self.rate_hz + 1e-9)) + 1

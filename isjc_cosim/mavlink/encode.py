@@ -4,7 +4,9 @@ The ISJC side is ENU about the scenario origin; MAVLink is NED and geodetic
 (docs/architecture.md).  One recorded state becomes (MAVLink ``common`` field units):
 
 =======================  ==========================================================
-HEARTBEAT                MAV_TYPE of the aircraft, once per second of simulation time
+HEARTBEAT                MAV_TYPE of the aircraft, autopilot ARDUPILOTMEGA and the
+                         ArduPilot firmware's AUTO custom mode (:func:`ardupilot_mode`),
+                         armed, once per second of simulation time
 SYSTEM_TIME              ``time_unix_usec`` = :data:`EPOCH_US` + t, once per second
 GPS_GLOBAL_ORIGIN        the scenario origin (degE7, mm), once per second: the origin
                          of LOCAL_POSITION_NED, so the log describes itself
@@ -65,6 +67,36 @@ def mav_type_id(mav_type: str | int) -> int:
                           if not e.name.endswith("ENUM_END"))
         raise InputError(f"unknown MAV_TYPE '{mav_type}' (expected one of {known})", key="mav_type")
     return value
+
+
+#: ArduPilot's AUTO custom mode by firmware: ArduCopter ``Mode::Number::AUTO`` = 3,
+#: ArduPlane ``Mode::Number::AUTO`` = 10, Rover 10, ArduSub 3 (pymavlink's
+#: ``mode_mapping_acm`` / ``_apm`` / ``_rover`` / ``_sub`` name them)
+_AUTO_MODE = {"copter": 3, "plane": 10, "rover": 10, "sub": 3}
+
+
+def _firmware(mav_type: int) -> str:
+    """The ArduPilot firmware that flies a MAV_TYPE (as pymavlink's ``mode_mapping_bynumber``)."""
+    m = mavlink2
+    if mav_type in (m.MAV_TYPE_QUADROTOR, m.MAV_TYPE_HEXAROTOR, m.MAV_TYPE_OCTOROTOR,
+                    m.MAV_TYPE_TRICOPTER, m.MAV_TYPE_COAXIAL, m.MAV_TYPE_HELICOPTER,
+                    m.MAV_TYPE_DODECAROTOR, m.MAV_TYPE_DECAROTOR):
+        return "copter"
+    if mav_type in (m.MAV_TYPE_GROUND_ROVER, m.MAV_TYPE_SURFACE_BOAT):
+        return "rover"
+    if mav_type == m.MAV_TYPE_SUBMARINE:
+        return "sub"
+    return "plane"
+
+
+def ardupilot_mode(mav_type: str | int) -> tuple[int, int]:
+    """(base_mode, custom_mode) of an armed ArduPilot vehicle flying its mission in AUTO:
+    the custom-mode flag set, so that ground stations (MAVProxy, QGC) name the mode."""
+    m = mavlink2
+    base = (m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | m.MAV_MODE_FLAG_SAFETY_ARMED
+            | m.MAV_MODE_FLAG_STABILIZE_ENABLED | m.MAV_MODE_FLAG_GUIDED_ENABLED
+            | m.MAV_MODE_FLAG_AUTO_ENABLED)
+    return base, _AUTO_MODE[_firmware(mav_type_id(mav_type))]
 
 
 def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
@@ -139,6 +171,7 @@ class TruthEncoder:
             raise InputError(f"home must be three finite numbers (lat, lon, alt), got {home!r}",
                              key="home")
         self.mav_type = mav_type_id(mav_type)
+        self._base_mode, self._custom_mode = ardupilot_mode(self.mav_type)
         if not (1 <= int(sysid) <= 255 and 0 <= int(compid) <= 255):
             raise InputError(f"MAVLink ids out of range (sysid {sysid}, compid {compid})", key="sysid")
         self.mav = mavlink2.MAVLink(None, srcSystem=int(sysid), srcComponent=int(compid))
@@ -174,9 +207,8 @@ class TruthEncoder:
         if second != self._last_second:
             self._last_second = second
             out.append(m.MAVLink_heartbeat_message(
-                self.mav_type, m.MAV_AUTOPILOT_GENERIC,
-                m.MAV_MODE_FLAG_SAFETY_ARMED | m.MAV_MODE_FLAG_AUTO_ENABLED | m.MAV_MODE_FLAG_GUIDED_ENABLED,
-                0, m.MAV_STATE_ACTIVE, 3))
+                self.mav_type, m.MAV_AUTOPILOT_ARDUPILOTMEGA, self._base_mode,
+                self._custom_mode, m.MAV_STATE_ACTIVE, 3))
             out.append(m.MAVLink_system_time_message(EPOCH_US + t_us, t_ms))
             out.append(m.MAVLink_gps_global_origin_message(
                 int(round(self.frame.lat0_deg * 1e7)), int(round(self.frame.lon0_deg * 1e7)),

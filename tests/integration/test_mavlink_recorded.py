@@ -17,7 +17,7 @@ PLANS = RECORDED_PLANS
 
 
 def test_one_recording_per_library_plan():
-    assert PLANS == tuple(library_names(FLIGHTPLAN_DIR, ".waypoints")) and len(PLANS) == 8
+    assert PLANS == tuple(library_names(FLIGHTPLAN_DIR, ".waypoints")) and len(PLANS) == 12
 
 
 @pytest.mark.parametrize("plan", PLANS)
@@ -67,7 +67,7 @@ def test_a_fresh_flight_round_trips_through_its_tlog(tmp_path, recorded_tlog, sc
 
 
 # A change of the flight side shows in any plan: three in the default suite, all with -m slow.
-_CURRENT = [p if p in ("straight", "s_turns", "paper_intercept") else
+_CURRENT = [p if p in ("straight", "s_turns", "paper_intercept", "hover_dash") else
             pytest.param(p, marks=pytest.mark.slow) for p in PLANS]
 
 

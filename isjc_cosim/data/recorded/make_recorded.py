@@ -3,7 +3,8 @@
     python3 isjc_cosim/data/recorded/make_recorded.py [OUT_DIR]
 
 Each library plan is flown by the project's own command, ``isjc-cosim fly PLAN --out
-PLAN.tlog --duration 92``: the default scenario (paper geometry, no wind, no turbulence),
+PLAN.tlog --duration 92`` (with ``--aircraft quad`` for the multirotor plans,
+:data:`~isjc_cosim.flight.aircraft.LIBRARY_AIRCRAFT`): the default scenario (paper geometry, no wind, no turbulence),
 92 s (the paper's N = 92 one-second slots) at the default telemetry rate (10 Hz).  Lockstep
 and free of random noise, so the files are byte-identical on every run with the same
 JSBSim and aircraft.  They ship as package data: the pytest plugin's ``isjc_track``
@@ -18,6 +19,7 @@ import sys
 from pathlib import Path
 
 from isjc_cosim.cli import main as cli_main
+from isjc_cosim.flight.aircraft import LIBRARY_AIRCRAFT
 from isjc_cosim.resources import FLIGHTPLAN_DIR, library_names
 
 HERE = Path(__file__).resolve().parent
@@ -29,7 +31,8 @@ def record(plan: str, out: Path) -> Path:
     """Fly ``plan`` with ``isjc-cosim fly`` into ``out/<plan>.tlog``; return that path."""
     path = Path(out) / f"{plan}.tlog"
     with contextlib.redirect_stdout(io.StringIO()):
-        rc = cli_main(["fly", plan, "--out", str(path), "--duration", f"{DURATION_S:g}"])
+        craft = ["--aircraft", LIBRARY_AIRCRAFT[plan]] if plan in LIBRARY_AIRCRAFT else []
+        rc = cli_main(["fly", plan, "--out", str(path), "--duration", f"{DURATION_S:g}", *craft])
     if rc != 0:
         raise RuntimeError(f"isjc-cosim fly {plan} exited {rc}")
     return path
