@@ -37,52 +37,70 @@ def _fields(line: str) -> dict:
     return out
 
 
+class _GroundStation:
+    """MAVProxy, headless, listening on the loopback; :meth:`wait_for` reads its output."""
+
+    def __init__(self, tmp_path, conn: str):
+        exe = shutil.which("mavproxy.py")
+        if exe is None:
+            pytest.skip("mavproxy.py is not on PATH")
+        self.proc = subprocess.Popen([sys.executable, exe, "--master", f"udpin:{conn}",
+                                      "--state-basedir", str(tmp_path / "mavproxy")],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True, bufsize=1, cwd=tmp_path)
+        self.lines: queue.Queue = queue.Queue()
+        threading.Thread(target=lambda: [self.lines.put(x) for x in self.proc.stdout],
+                         daemon=True).start()
+        self.start, self.seen = time.monotonic(), []
+
+    def wait_for(self, pattern: str) -> str:
+        while time.monotonic() - self.start < DEADLINE_S:
+            try:
+                line = self.lines.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            self.seen.append(line)
+            if re.search(pattern, line):
+                return line
+        raise AssertionError(f"MAVProxy never printed {pattern!r}; it printed: {''.join(self.seen)[-2000:]}")
+
+    def send(self, command: str):
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+
+
+def _fly(plan, out, conn, seconds, *extra):
+    return subprocess.Popen([sys.executable, "-m", "isjc_cosim.cli", "fly", str(plan), "--out", str(out),
+                             "--duration", str(seconds), "--realtime", "--mavlink-out", f"udpout:{conn}",
+                             *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _stop(*procs):
+    for p in procs:
+        if p is not None and p.poll() is None:
+            p.kill()
+            p.wait(timeout=10)
+
+
 def test_mavproxy_reports_our_live_position(tmp_path, free_udp_port, recorded_tlog):
-    exe = shutil.which("mavproxy.py")
-    if exe is None:
-        pytest.skip("mavproxy.py is not on PATH")
     plan = recorded_tlog("synthetic_turn").parent / "hexagon_loiter.waypoints"
     conn = f"127.0.0.1:{free_udp_port}"
-    gcs = subprocess.Popen([sys.executable, exe, "--master", f"udpin:{conn}",
-                            "--state-basedir", str(tmp_path / "mavproxy")],
-                           stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                           text=True, bufsize=1, cwd=tmp_path)
-    lines: queue.Queue = queue.Queue()
-    threading.Thread(target=lambda: [lines.put(x) for x in gcs.stdout], daemon=True).start()
+    gs = _GroundStation(tmp_path, conn)
+    gcs, wait_for = gs.proc, gs.wait_for
     out = tmp_path / "live.tlog"
     flyer = None
     try:
-        flyer = subprocess.Popen([sys.executable, "-m", "isjc_cosim.cli", "fly", str(plan),
-                                  "--out", str(out), "--duration", "12", "--realtime",
-                                  "--mavlink-out", f"udpout:{conn}"],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        start, seen, reports = time.monotonic(), [], {}
-
-        def wait_for(pattern: str) -> str:
-            while time.monotonic() - start < DEADLINE_S:
-                try:
-                    line = lines.get(timeout=0.5)
-                except queue.Empty:
-                    continue
-                seen.append(line)
-                if re.search(pattern, line):
-                    return line
-            raise AssertionError(f"MAVProxy never printed {pattern!r}; it printed: {''.join(seen)[-2000:]}")
-
+        flyer = _fly(plan, out, conn, 12)
+        reports = {}
         wait_for(r"Detected vehicle 1:1")
         time.sleep(2.0)
         for msg in ("GLOBAL_POSITION_INT", "HOME_POSITION"):
-            gcs.stdin.write(f"status {msg}\n")
-            gcs.stdin.flush()
+            gs.send(f"status {msg}")
             reports[msg] = _fields(wait_for(rf"{msg} \{{"))
-        gcs.stdin.write("exit\n")
-        gcs.stdin.flush()
+        gs.send("exit")
         assert flyer.wait(timeout=DEADLINE_S) == 0, flyer.stderr.read()
     finally:
-        for p in (gcs, flyer):
-            if p is not None and p.poll() is None:
-                p.kill()
-                p.wait(timeout=10)
+        _stop(gcs, flyer)
 
     gpi, home = reports["GLOBAL_POSITION_INT"], reports["HOME_POSITION"]
     plan_home = next(ln.split("\t") for ln in plan.read_text().splitlines()[1:] if ln.startswith("0\t"))
@@ -102,3 +120,27 @@ def test_mavproxy_reports_our_live_position(tmp_path, free_udp_port, recorded_tl
     assert abs(int(gpi["alt"]) * 1e-3 - float(alt)) < 0.01
     # a ground station shows the height above the plan's home
     assert abs(int(gpi["relative_alt"]) * 1e-3 - (float(alt) - h_alt)) < 0.01
+
+
+# the mode tables themselves are checked for both airframes in test_mavlink_encode.py
+@pytest.mark.parametrize("plan, aircraft, mav_type", [
+    pytest.param("straight", "aerosonde", 1, marks=pytest.mark.slow), ("hover_dash", "quad", 2)])
+def test_mavproxy_names_the_mode_of_both_airframes(tmp_path, free_udp_port, plan, aircraft, mav_type):
+    """Our HEARTBEAT is an ArduPilot vehicle's: MAVProxy decodes its custom mode with
+    ArduPlane's or ArduCopter's table and names it AUTO (a GENERIC autopilot with custom
+    mode 0 reads as Mode(0x...))."""
+    conn = f"127.0.0.1:{free_udp_port}"
+    gs = _GroundStation(tmp_path, conn)
+    flyer = None
+    try:
+        flyer = _fly(plan, tmp_path / "live.tlog", conn, 6, "--aircraft", aircraft)
+        gs.wait_for(r"Detected vehicle 1:1")
+        assert "AUTO" in gs.wait_for(r"Mode \S+")
+        gs.send("status HEARTBEAT")
+        hb = _fields(gs.wait_for(r"HEARTBEAT \{"))
+        gs.send("exit")
+        assert flyer.wait(timeout=DEADLINE_S) == 0, flyer.stderr.read()
+    finally:
+        _stop(gs.proc, flyer)
+    assert int(hb["type"]) == mav_type and int(hb["autopilot"]) == 3     # MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert not any("Mode(0x" in ln for ln in gs.seen)

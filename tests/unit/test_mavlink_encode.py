@@ -131,6 +131,25 @@ def test_sequence_numbers_and_default_fixed_wing(frame):
     assert m["GLOBAL_POSITION_INT"].hdg == 9000  # moving east, attitude unknown: course 90 deg
 
 
+@pytest.mark.parametrize("mav_type, firmware_mode", [("FIXED_WING", "AUTO"), ("QUADROTOR", "AUTO"),
+                                                      ("HEXAROTOR", "AUTO")])
+def test_heartbeat_is_an_ardupilot_vehicle_in_auto(frame, mav_type, firmware_mode):
+    """pymavlink's mode_string_v10 (what MAVProxy and the reader print) names the mode from
+    ArduPlane's or ArduCopter's table: AUTO, armed, custom mode flag set."""
+    from pymavlink import mavutil
+
+    enc = TruthEncoder(frame, mav_type=mav_type)
+    m, _ = _parse(enc.encode(TruthState(t_s=0.0, pos_enu=np.zeros(3), vel_enu=np.zeros(3))))
+    hb = m["HEARTBEAT"]
+    assert hb.autopilot == common.MAV_AUTOPILOT_ARDUPILOTMEGA
+    assert hb.base_mode & common.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert hb.base_mode & common.MAV_MODE_FLAG_SAFETY_ARMED
+    assert mavutil.mode_string_v10(hb) == firmware_mode
+    # and the number is the firmware's own: ArduPlane AUTO = 10, ArduCopter AUTO = 3
+    table = mavutil.mode_mapping_bynumber(hb.type)
+    assert table[hb.custom_mode] == firmware_mode
+
+
 def test_quaternion_euler_inverse():
     rng = np.random.default_rng(3)
     for _ in range(500):
