@@ -698,7 +698,7 @@ class MissionExecutor:
         self.events.append({"kind": "mission_complete", "t_s": t, "index": last.index})
 
     def _record_pass(self, it: MissionItem, miss: float, t: float, how: str, t_accept=None):
-        acc = (self._copter_acceptance(it) if self.copter and it.command != CMD_LOITER_TURNS
+        acc = (self._copter_acceptance(it) if self.copter
                else it.capture_m if it.is_loiter else it.acceptance_m)
         wp = self._passes.setdefault(it.index, WaypointPass(it.index, it.command, acceptance_m=acc))
         wp.misses_m.append(float(miss))
@@ -767,7 +767,8 @@ class MissionExecutor:
         r = self._radius(it)
         d_now = float(np.hypot(*(b[:2] - c)))
         if self._t_arrive is None:
-            tol = max(LOITER_CAPTURE_M, 0.1 * r)
+            # a multirotor flies onto its circle: captured within its acceptance radius
+            tol = COPTER_ACCEPTANCE_M if self.copter else max(LOITER_CAPTURE_M, 0.1 * r)
             d_last = float(np.hypot(*(a[:2] - c)))
             if abs(d_now - r) <= tol or (d_last - r) * (d_now - r) < 0:
                 self._t_arrive = t
