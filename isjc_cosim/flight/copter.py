@@ -34,13 +34,85 @@ from dataclasses import dataclass
 G0 = 9.80665
 
 
+@dataclass(frozen=True)
+class RotorcraftFigures:
+    """The published figures of a multirotor and its FCS gains (``make_quad.py`` writes
+    the JSBSim model from them; sources in docs/model.md)."""
+
+    mass_kg: float
+    inertia_kgm2: tuple          #: Ixx, Iyy, Izz
+    rotors: tuple                #: (x forward, y right [m], spin +1 ccw seen from above)
+    k_thrust: float              #: T = k_T w^2 [N s^2]
+    k_moment_m: float            #: Q = k_M T [m]
+    w_max_rps: float
+    w_min_rps: float             #: idle spin
+    tau_up_s: float              #: motor lag spinning up
+    tau_down_s: float            #: and down
+    k_drag: float                #: rotor drag F = -k_D w v_perp [N s / (m rad)]
+    cda_m2: float                #: body drag area (ours)
+    rate_kp: tuple               #: body-rate loop: alpha = K_P e + K_I int(e) [1/s, 1/s^2]
+    rate_ki: tuple
+    rate_i_limit: tuple          #: rad/s^2 the integrators may add
+
+    @property
+    def thrust_max_n(self) -> float:
+        return len(self.rotors) * self.k_thrust * self.w_max_rps ** 2
+
+    def mixer(self) -> list:
+        """Rows of the inverse of rotor thrusts -> (T, L, M, N): a thrust T_i at body
+        (x_i, y_i) along -z gives L = -y_i T_i, M = x_i T_i; a rotor spinning
+        counter-clockwise seen from above drives the body clockwise, N = +k_M T_i."""
+        import numpy as np
+        A = np.array([[1.0] * len(self.rotors), [-y for _, y, _ in self.rotors],
+                      [x for x, _, _ in self.rotors], [s * self.k_moment_m for _, _, s in self.rotors]])
+        return np.linalg.inv(A).tolist()
+
+
+#: 3DR Iris class, the PX4 SITL Gazebo ``iris`` model's figures (docs/model.md)
+IRIS = RotorcraftFigures(
+    mass_kg=1.5, inertia_kgm2=(0.029125, 0.029125, 0.055225),
+    rotors=((0.13, 0.22, +1), (-0.13, -0.20, +1), (0.13, -0.22, -1), (-0.13, 0.20, -1)),
+    k_thrust=5.84e-6, k_moment_m=0.06, w_max_rps=1100.0, w_min_rps=100.0,
+    tau_up_s=0.0125, tau_down_s=0.025, k_drag=8.06428e-5, cda_m2=0.03,
+    rate_kp=(20.0, 20.0, 8.0), rate_ki=(10.0, 10.0, 2.0), rate_i_limit=(8.0, 8.0, 2.0))
+
+
+class PythonRateLoop:
+    """The FCS of ``quad.xml`` (rate PI loops with integrator hold, X mixer with
+    thrust-shift saturation) in Python: the reference the XML is checked and timed
+    against (``benchmarks/copter_fcs.py``).  :meth:`step` returns the four rotor thrusts."""
+
+    def __init__(self, fig: RotorcraftFigures, dt: float):
+        self.f, self.dt = fig, float(dt)
+        self.inv = fig.mixer()
+        self.tmin, self.tmax = fig.k_thrust * fig.w_min_rps ** 2, fig.k_thrust * fig.w_max_rps ** 2
+        self.i = [0.0, 0.0, 0.0]
+        self.hold = False
+
+    def step(self, thrust, pc, qc, rc, p, q, r):
+        f = self.f
+        e = (pc - p, qc - q, rc - r)
+        cmd = [thrust]
+        for k in range(3):
+            if not self.hold:      # JSBSim's PID trigger: no integration while non-zero
+                self.i[k] += f.rate_ki[k] * self.dt * e[k]
+            lim = f.rate_i_limit[k]
+            ik = -lim if self.i[k] < -lim else lim if self.i[k] > lim else self.i[k]
+            cmd.append(f.inertia_kgm2[k] * (f.rate_kp[k] * e[k] + ik))
+        raw = [sum(c * v for c, v in zip(row, cmd)) for row in self.inv]
+        lo, hi = min(raw), max(raw)
+        self.hold = lo < self.tmin or hi > self.tmax
+        shift = max(0.0, hi - self.tmax) + min(0.0, lo - self.tmin)
+        return [min(self.tmax, max(self.tmin, x - shift)) for x in raw]
+
+
 @dataclass
 class CopterParams:
     """Outer-loop gains and limits of the multirotor (values: docs/calibration.md)."""
 
-    mass_kg: float = 1.5
-    k_thrust: float = 5.84e-6       #: rotor thrust coefficient [N s^2] (make_quad.py)
-    thrust_max_n: float = 4 * 5.84e-6 * 1100.0 ** 2
+    mass_kg: float = IRIS.mass_kg
+    k_thrust: float = IRIS.k_thrust        #: rotor thrust coefficient [N s^2]
+    thrust_max_n: float = IRIS.thrust_max_n
     kp_pos_xy: float = 1.0          #: 1/s (ArduCopter PSC_POSXY_P)
     kp_pos_z: float = 1.0           #: 1/s (PSC_POSZ_P)
     v_corr_max_mps: float = 5.0     #: most speed the position error may add

@@ -91,6 +91,10 @@ class FlightDynamics:
                   "fcs/throttle-cmd-norm"))]
         self._att = [node(n).get_double_value for n in (
             "attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad")]
+        self._rates = [node(n).get_double_value for n in (
+            "velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec")]
+        self._rotor_ext = ([node(f"fcs/rotor-{i}/thrust-ext-n").set_double_value for i in range(4)]
+                           if self.copter else [])
         self._sens = [node(n).get_double_value for n in (
             "attitude/phi-rad", "attitude/theta-rad", "velocities/p-rad_sec",
             "velocities/q-rad_sec", "velocities/r-rad_sec", "aero/alpha-rad", "aero/beta-rad",
@@ -179,6 +183,20 @@ class FlightDynamics:
         """(roll, pitch, yaw) [rad]."""
         a = self._att
         return a[0](), a[1](), a[2]()
+
+    def body_rates(self):
+        """(p, q, r) [rad/s]."""
+        r = self._rates
+        return r[0](), r[1](), r[2]()
+
+    def command_rotors(self, thrusts_n):
+        """A multirotor's four rotor thrust commands [N], bypassing its FCS rate loops
+        and mixer (``fcs/rotor-cmd-external`` = 1, set by :meth:`external_rotors`)."""
+        for s, v in zip(self._rotor_ext, thrusts_n):
+            s(v)
+
+    def external_rotors(self):
+        self.fdm["fcs/rotor-cmd-external"] = 1.0
 
     def agl_m(self) -> float:
         return self._geo[6]() * FT

@@ -41,7 +41,7 @@ from ..scenario import MAX_FLIGHT_S, Scenario, check_key
 from ..truth import TruthState
 from .aircraft import AircraftSpec, resolve_aircraft
 from .autopilot import Autopilot
-from .copter import CopterController, CopterGuidance
+from .copter import IRIS, CopterController, CopterGuidance, PythonRateLoop
 from .fdm import FlightDynamics
 from .guidance import GuidanceParams, L1Guidance
 
@@ -121,6 +121,9 @@ class Flight:
     duration_s : float, optional
         Flight time; default: to the plan's end (module docstring), for a navigator the
         scenario's N slots.
+    rate_loop : "fcs" | "python"
+        A multirotor's body-rate loops and mixer: in its JSBSim FCS (the default), or in
+        :class:`~.copter.PythonRateLoop` (the same loops, for the benchmark and its check).
     Other parameters default to the scenario's ``eve`` section.
 
     After :meth:`states`: :attr:`end_s` (when the last item completed, None if it did
@@ -129,9 +132,12 @@ class Flight:
 
     def __init__(self, flightplan=None, *, scenario: Scenario | None = None, aircraft=None,
                  wind_ned=None, turbulence=None, seed=None, duration_s=None, rate_hz=None,
-                 navigator=None, guidance: GuidanceParams | None = None):
+                 navigator=None, guidance: GuidanceParams | None = None, rate_loop: str = "fcs"):
         sc = scenario if scenario is not None else Scenario()
         ev = sc.eve
+        if rate_loop not in ("fcs", "python"):
+            raise ValueError(f"rate_loop must be 'fcs' or 'python', got {rate_loop!r}")
+        self.rate_loop = rate_loop
         self.scenario = sc
         self.frame = sc.geometry.frame()
         self.spec: AircraftSpec = resolve_aircraft(aircraft or ev.aircraft)
@@ -236,6 +242,9 @@ class Flight:
             n_run = int(round(COPTER_RUN_IN_S * fhz))
             dyn.initialise(p_start, heading, 0.0, 0.0)
             ctrl = CopterController(spec.copter, 1.0 / fhz)
+            py_rates = PythonRateLoop(IRIS, 1.0 / fhz) if self.rate_loop == "python" else None
+            if py_rates is not None:
+                dyn.external_rotors()
             cguide = CopterGuidance(spec.copter, g_every / fhz)
             run_in = _Leg(p_start, p_start, float(p_start[2]), 0.0, mode="hold")
         else:
@@ -306,7 +315,11 @@ class Flight:
                 raise self._where(f"the plan did not end within {MAX_FLIGHT_S:g} s of flight "
                                   f"(items not completed: {left})", MAX_FLIGHT_S)
             if copter:
-                dyn.command(*ctrl.step(sp, *dyn.guidance_state(), *dyn.attitude()))
+                cmd = ctrl.step(sp, *dyn.guidance_state(), *dyn.attitude())
+                if py_rates is None:
+                    dyn.command(*cmd)
+                else:
+                    dyn.command_rotors(py_rates.step(*cmd, *dyn.body_rates()))
             else:
                 dyn.command(*ap.step(dyn.sensors(), sp.roll_rad, sp.altitude_m, v_c))
             dyn.step()

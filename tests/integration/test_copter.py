@@ -146,3 +146,13 @@ def test_copter_speeds_below_the_fixed_wing_floor(tmp_path):
     bad = _plan(tmp_path, [(178, 1, 40, -1, None), (16, 0, 0, 0, (0, 80, 60))], "bad.waypoints")
     with pytest.raises(InputError, match="envelope"):
         Flight(bad, aircraft="quad")
+
+
+def test_the_fcs_rate_loops_are_the_python_ones():
+    """quad.xml's rate loops and mixer (JSBSim FCS) and PythonRateLoop, written apart,
+    fly the same 30 s of hover_dash (a hold and a 12 m/s sprint) to within centimetres."""
+    a = np.array([s.pos_enu for s in Flight("hover_dash", aircraft="quad", duration_s=30.0).states()])
+    b = np.array([s.pos_enu for s in Flight("hover_dash", aircraft="quad", duration_s=30.0,
+                                            rate_loop="python").states()])
+    assert np.ptp(a[:, 0]) > 100.0                  # it did sprint
+    assert np.max(np.abs(a - b)) < 0.05

@@ -30,47 +30,29 @@ writes ``fcs/thrust-cmd-n`` and ``fcs/{p,q,r}-cmd-rps``.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
+
+from isjc_cosim.flight.copter import IRIS
 
 HERE = Path(__file__).resolve().parent
 
-MASS_KG = 1.5
-IXX, IYY, IZZ = 0.029125, 0.029125, 0.055225
-#: rotor (x forward, y right [m], spin: +1 counter-clockwise seen from above)
-ROTORS = ((0.13, 0.22, +1), (-0.13, -0.20, +1), (0.13, -0.22, -1), (-0.13, 0.20, -1))
-K_T = 5.84e-6
-K_M = 0.06
-W_MAX = 1100.0
-W_MIN = 100.0            #: idle spin (ArduCopter's MOT_SPIN_MIN class, ~9 % of w_max)
-TAU_UP, TAU_DOWN = 0.0125, 0.025
-K_D = 8.06428e-5
-CDA_M2 = 0.03
-#: body-rate loop: angular acceleration = K_P (w_c - w) + K_I int(w_c - w) [1/s, 1/s^2]
-RATE_KP = (20.0, 20.0, 8.0)
-RATE_KI = (10.0, 10.0, 2.0)
-RATE_I_LIMIT = (8.0, 8.0, 2.0)   #: rad/s^2 the integrators may add
+# the figures live in one place, isjc_cosim.flight.copter.IRIS (the outer loops read them too)
+MASS_KG = IRIS.mass_kg
+IXX, IYY, IZZ = IRIS.inertia_kgm2
+ROTORS = IRIS.rotors
+K_T, K_M = IRIS.k_thrust, IRIS.k_moment_m
+W_MAX, W_MIN = IRIS.w_max_rps, IRIS.w_min_rps
+TAU_UP, TAU_DOWN = IRIS.tau_up_s, IRIS.tau_down_s
+K_D = IRIS.k_drag
+CDA_M2 = IRIS.cda_m2
+RATE_KP, RATE_KI, RATE_I_LIMIT = IRIS.rate_kp, IRIS.rate_ki, IRIS.rate_i_limit
 
 LBF = 4.4482216152605
 FT = 0.3048
 KGM2_TO_SLUGFT2 = 1.0 / (14.593902937 * FT * FT)
 
 
-def mixer():
-    """The inverse of the map rotor thrusts -> (T, L, M, N), row per rotor.
-
-    A thrust T_i at body (x_i, y_i) along -z gives L = -y_i T_i, M = x_i T_i; a rotor
-    spinning counter-clockwise seen from above drives the body clockwise, N = +k_M T_i."""
-    import numpy as np
-    A = np.array([[1.0] * 4,
-                  [-y for _, y, _ in ROTORS],
-                  [x for x, _, _ in ROTORS],
-                  [s * K_M for _, _, s in ROTORS]])
-    return np.linalg.inv(A)
-
-
 def _rotor(i, row, x, y, s):
-    tmax, tmin = K_T * W_MAX ** 2, K_T * W_MIN ** 2
     terms = "\n".join(f"            <product><value>{c:.9g}</value><property>fcs/{n}</property></product>"
                       for c, n in zip(row, ("thrust-cmd-n", "l-cmd-nm", "m-cmd-nm", "n-cmd-nm")))
     return f"""
@@ -86,9 +68,12 @@ def _rotor_tail(i, s):
     p = f"fcs/rotor-{i}"
     return f"""
     <fcs_function name="{p}/thrust-cmd-n">
-      <function><min><value>{tmax:.9g}</value><max><value>{tmin:.9g}</value>
-        <difference><property>{p}/thrust-raw-n</property><property>fcs/mixer-shift-n</property></difference>
-      </max></min></function>
+      <function><ifthen><property>fcs/rotor-cmd-external</property>
+        <property>{p}/thrust-ext-n</property>
+        <min><value>{tmax:.9g}</value><max><value>{tmin:.9g}</value>
+          <difference><property>{p}/thrust-raw-n</property><property>fcs/mixer-shift-n</property></difference>
+        </max></min>
+      </ifthen></function>
     </fcs_function>
     <fcs_function name="{p}/omega-cmd-rps">
       <function><pow><quotient><property>{p}/thrust-cmd-n</property><value>{K_T:.9g}</value></quotient>
@@ -132,7 +117,7 @@ def _rate_loop(axis, rate, kp, ki, ilim, inertia, out):
 
 
 def write(path: Path = HERE / "quad.xml") -> Path:
-    inv = mixer()
+    inv = IRIS.mixer()
     tmax, tmin = K_T * W_MAX ** 2, K_T * W_MIN ** 2
     rotors_raw = "".join(_rotor(i, inv[i], x, y, s) for i, (x, y, s) in enumerate(ROTORS))
     raws = "".join(f"<property>fcs/rotor-{i}/thrust-raw-n</property>" for i in range(4))
@@ -209,6 +194,13 @@ def write(path: Path = HERE / "quad.xml") -> Path:
     <property value="0"> fcs/p-cmd-rps </property>
     <property value="0"> fcs/q-cmd-rps </property>
     <property value="0"> fcs/r-cmd-rps </property>
+    <!-- 1: rotor thrusts come from fcs/rotor-N/thrust-ext-n (the same loops run in Python,
+         copter.PythonRateLoop, for the benchmark and the test that checks these against them) -->
+    <property value="0"> fcs/rotor-cmd-external </property>
+    <property value="0"> fcs/rotor-0/thrust-ext-n </property>
+    <property value="0"> fcs/rotor-1/thrust-ext-n </property>
+    <property value="0"> fcs/rotor-2/thrust-ext-n </property>
+    <property value="0"> fcs/rotor-3/thrust-ext-n </property>
     <property value="0"> fcs/rotor-0/omega-rps </property>
     <property value="0"> fcs/rotor-1/omega-rps </property>
     <property value="0"> fcs/rotor-2/omega-rps </property>

@@ -54,6 +54,13 @@
     <property value="0"> fcs/p-cmd-rps </property>
     <property value="0"> fcs/q-cmd-rps </property>
     <property value="0"> fcs/r-cmd-rps </property>
+    <!-- 1: rotor thrusts come from fcs/rotor-N/thrust-ext-n (the same loops run in Python,
+         copter.PythonRateLoop, for the benchmark and the test that checks these against them) -->
+    <property value="0"> fcs/rotor-cmd-external </property>
+    <property value="0"> fcs/rotor-0/thrust-ext-n </property>
+    <property value="0"> fcs/rotor-1/thrust-ext-n </property>
+    <property value="0"> fcs/rotor-2/thrust-ext-n </property>
+    <property value="0"> fcs/rotor-3/thrust-ext-n </property>
     <property value="0"> fcs/rotor-0/omega-rps </property>
     <property value="0"> fcs/rotor-1/omega-rps </property>
     <property value="0"> fcs/rotor-2/omega-rps </property>
@@ -148,9 +155,12 @@
       </sum></function>
     </fcs_function>
     <fcs_function name="fcs/rotor-0/thrust-cmd-n">
-      <function><min><value>7.0664</value><max><value>0.0584</value>
-        <difference><property>fcs/rotor-0/thrust-raw-n</property><property>fcs/mixer-shift-n</property></difference>
-      </max></min></function>
+      <function><ifthen><property>fcs/rotor-cmd-external</property>
+        <property>fcs/rotor-0/thrust-ext-n</property>
+        <min><value>7.0664</value><max><value>0.0584</value>
+          <difference><property>fcs/rotor-0/thrust-raw-n</property><property>fcs/mixer-shift-n</property></difference>
+        </max></min>
+      </ifthen></function>
     </fcs_function>
     <fcs_function name="fcs/rotor-0/omega-cmd-rps">
       <function><pow><quotient><property>fcs/rotor-0/thrust-cmd-n</property><value>5.84e-06</value></quotient>
@@ -174,9 +184,12 @@
         <property>fcs/rotor-0/omega-rps</property><property>fcs/rotor-0/omega-rps</property></product></function>
     </fcs_function>
     <fcs_function name="fcs/rotor-1/thrust-cmd-n">
-      <function><min><value>7.0664</value><max><value>0.0584</value>
-        <difference><property>fcs/rotor-1/thrust-raw-n</property><property>fcs/mixer-shift-n</property></difference>
-      </max></min></function>
+      <function><ifthen><property>fcs/rotor-cmd-external</property>
+        <property>fcs/rotor-1/thrust-ext-n</property>
+        <min><value>7.0664</value><max><value>0.0584</value>
+          <difference><property>fcs/rotor-1/thrust-raw-n</property><property>fcs/mixer-shift-n</property></difference>
+        </max></min>
+      </ifthen></function>
     </fcs_function>
     <fcs_function name="fcs/rotor-1/omega-cmd-rps">
       <function><pow><quotient><property>fcs/rotor-1/thrust-cmd-n</property><value>5.84e-06</value></quotient>
@@ -200,9 +213,12 @@
         <property>fcs/rotor-1/omega-rps</property><property>fcs/rotor-1/omega-rps</property></product></function>
     </fcs_function>
     <fcs_function name="fcs/rotor-2/thrust-cmd-n">
-      <function><min><value>7.0664</value><max><value>0.0584</value>
-        <difference><property>fcs/rotor-2/thrust-raw-n</property><property>fcs/mixer-shift-n</property></difference>
-      </max></min></function>
+      <function><ifthen><property>fcs/rotor-cmd-external</property>
+        <property>fcs/rotor-2/thrust-ext-n</property>
+        <min><value>7.0664</value><max><value>0.0584</value>
+          <difference><property>fcs/rotor-2/thrust-raw-n</property><property>fcs/mixer-shift-n</property></difference>
+        </max></min>
+      </ifthen></function>
     </fcs_function>
     <fcs_function name="fcs/rotor-2/omega-cmd-rps">
       <function><pow><quotient><property>fcs/rotor-2/thrust-cmd-n</property><value>5.84e-06</value></quotient>
@@ -226,9 +242,12 @@
         <property>fcs/rotor-2/omega-rps</property><property>fcs/rotor-2/omega-rps</property></product></function>
     </fcs_function>
     <fcs_function name="fcs/rotor-3/thrust-cmd-n">
-      <function><min><value>7.0664</value><max><value>0.0584</value>
-        <difference><property>fcs/rotor-3/thrust-raw-n</property><property>fcs/mixer-shift-n</property></difference>
-      </max></min></function>
+      <function><ifthen><property>fcs/rotor-cmd-external</property>
+        <property>fcs/rotor-3/thrust-ext-n</property>
+        <min><value>7.0664</value><max><value>0.0584</value>
+          <difference><property>fcs/rotor-3/thrust-raw-n</property><property>fcs/mixer-shift-n</property></difference>
+        </max></min>
+      </ifthen></function>
     </fcs_function>
     <fcs_function name="fcs/rotor-3/omega-cmd-rps">
       <function><pow><quotient><property>fcs/rotor-3/thrust-cmd-n</property><value>5.84e-06</value></quotient>
