@@ -8,6 +8,7 @@ import pytest
 
 from isjc_cosim.cli import main as cli_main
 from isjc_cosim.errors import InputError
+from isjc_cosim.flight.aircraft import LIBRARY_AIRCRAFT
 from isjc_cosim.flight.fly import Flight, fly
 from isjc_cosim.flight.guidance import G0
 from isjc_cosim.flight.mission import NavTarget
@@ -45,7 +46,7 @@ def library_flights():
     """Each library plan flown once in still air to its end (cached for the module)."""
     out = {}
     for name in LIBRARY:
-        f = Flight(name, duration_s=FLY_TO_END_S)
+        f = Flight(name, aircraft=LIBRARY_AIRCRAFT.get(name), duration_s=FLY_TO_END_S)
         out[name] = (f, list(f.states()))
     return out
 

@@ -30,8 +30,14 @@ def test_library_studies_load_and_cover_the_issue():
     assert fig4.base["eve"]["flightplan"] == "paper_intercept" and len(fig4.replicates) > 1
     man = _library("maneuvers")
     from isjc_cosim.resources import FLIGHTPLAN_DIR
+    from isjc_cosim.flight.aircraft import LIBRARY_AIRCRAFT
     plans = {p.stem for p in FLIGHTPLAN_DIR.glob("*.waypoints")}
-    assert plans and set(man.axes["eve.flightplan"]) == plans
+    fixed_wing = plans - set(LIBRARY_AIRCRAFT)
+    assert fixed_wing and set(man.axes["eve.flightplan"]) == fixed_wing
+    # the multirotor plans have their own study, flown by the quad
+    cop = _library("copter_trackers")
+    assert set(cop.axes["eve.flightplan"]) == {p for p, a in LIBRARY_AIRCRAFT.items() if a == "quad"}
+    assert cop.base["eve"]["aircraft"] == "quad" and set(cop.axes["tracker.model"]) == {"cv", "imm"}
     assert man.axes["allocation.mse_max"] == [8, 14, 20]
     assert set(man.axes["eve.turbulence"]) == {"none", "moderate"}
 
