@@ -24,6 +24,11 @@ when the two coincide, heading away from home).  Because JSBSim's trim cannot se
 brushless-motor propeller, the flight begins :data:`RUN_IN_S` seconds *before* t = 0 on
 the backward extension of that leg, with the autopilot flying it; by t = 0 the aircraft
 is in trimmed level cruise over the first row, and that run-in is never reported.
+
+A multirotor (``spec.kind == "copter"``) starts hovering over the first row, nose towards
+the second, and holds there :data:`COPTER_RUN_IN_S` before t = 0; its outer loops
+(:mod:`.copter`) run at the FDM rate and write collective thrust and body rates to the
+model's FCS, which closes the rate loops; after its last item it holds position (ArduCopter).
 """
 
 from __future__ import annotations
@@ -284,15 +289,12 @@ class Flight:
                                       if e["kind"] == "mission_complete")
                 if copter:
                     sp = cguide.update(nav, x, y, z, vx, vy, vz, dyn.attitude()[2])
-                    continue_fw = False
                 else:
                     sp = self.guidance.update(nav, x, y, vx, vy)
-                    continue_fw = True
-                if continue_fw and spec.v_min_level_mps > 0:           # bank for the load factor we can pull
-                    n_max = (dyn.sensors().airspeed / spec.v_min_level_mps) ** 2
-                    lim = math.acos(min(1.0, 1.0 / n_max)) if n_max > 1.0 else 0.0
-                    sp.roll_rad = max(-lim, min(lim, sp.roll_rad))
-                if continue_fw:
+                    if spec.v_min_level_mps > 0:       # bank for the load factor we can pull
+                        n_max = (dyn.sensors().airspeed / spec.v_min_level_mps) ** 2
+                        lim = math.acos(min(1.0, 1.0 / n_max)) if n_max > 1.0 else 0.0
+                        sp.roll_rad = max(-lim, min(lim, sp.roll_rad))
                     v_want = min(vmax, max(vmin, sp.airspeed_mps))
                     dv = AIRSPEED_SLEW_MPS2 * g_every / fhz
                     v_c = v_want if v_c is None else min(v_c + dv, max(v_c - dv, v_want))
