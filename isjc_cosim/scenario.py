@@ -240,7 +240,7 @@ class EveParams:
     """The E-UAV's flight: plan, aircraft, environment, telemetry."""
 
     flightplan: str = _f("paper_intercept", doc="library plan name or path to a .waypoints file")
-    aircraft: str = _f("aerosonde", doc="JSBSim aircraft: ours (package data) or one JSBSim ships")
+    aircraft: str = _f("aerosonde", doc="JSBSim aircraft: ours (package data: aerosonde, quad) or one JSBSim ships")
     wind_ned_mps: list = _f([0.0, 0.0, 0.0], lo=(-40.0, -40.0, -10.0), hi=(40.0, 40.0, 10.0), unit="m/s", doc="steady wind (north, east, down) [m/s]")
     turbulence: str = _f("none", choices=("none", "light", "moderate", "severe"), doc="Milspec/Dryden severity")
     telemetry_hz: float = _f(10.0, lo=1.0, hi=50.0, unit="Hz", doc="MAVLink truth rate [Hz]")
