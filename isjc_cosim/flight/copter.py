@@ -12,8 +12,9 @@ The cascade (docs/model.md, "Multirotor"), after ArduCopter's position controlle
   a_t = clip(K_s (v_t - v), +-a_brake), da/dt within +-J, dv/dt = a (K_s = J / a_brake);
 * position (FDM rate): v_c = v_ff + K_p (p_sp - p), the correction capped at v_corr_max,
   horizontal |v_c| <= v_max, vertical within [-v_down, v_up];
-* velocity: a_c = K_v (v_c - v) + K_vi int(v_c - v); the integrators hold while the
-  lean or the collective saturates (anti-windup);
+* velocity: a_c = a_ff + K_v (v_c - v) + K_vi int(v_c - v), a_ff the set-point speed's
+  rate along the path; the integrators hold while the lean or the collective saturates
+  (anti-windup);
 * acceleration -> attitude: thrust along m (a_c + g e_up), lean capped at tilt_max;
   theta_c = -atan2(a_fwd, g + a_z), phi_c = atan2(a_right cos(theta_c), g + a_z),
   T = m (g + a_z) / (cos(phi) cos(theta)) within [0, T_max];
@@ -146,6 +147,9 @@ class CopterSetPoint:
     vy: float
     vz: float
     yaw_rad: float
+    ax: float = 0.0     #: acceleration feed-forward (the set-point speed's rate along the path)
+    ay: float = 0.0
+    az: float = 0.0
 
 
 def _wrap(a: float) -> float:
@@ -219,8 +223,9 @@ class CopterGuidance:
         h = math.hypot(tx - x, ty - y)
         if h > p.yaw_min_dist_m:
             self.yaw = self._face(tx - x, ty - y)
+        a = self.a
         return CopterSetPoint(ax + s * ux, ay + s * uy, az + s * uz, v * ux, v * uy, v * uz,
-                              self.yaw)
+                              self.yaw, a * ux, a * uy, a * uz)
 
     def _face(self, de, dn):
         return math.atan2(de, dn)
@@ -250,9 +255,9 @@ class CopterController:
         vcz = -p.v_down_mps if vcz < -p.v_down_mps else p.v_up_mps if vcz > p.v_up_mps else vcz
         # --- velocity -> acceleration (PI), anti-windup below
         ex, ey, ez = vcx - vx, vcy - vy, vcz - vz
-        ax = p.kp_vel_xy * ex + self.ix
-        ay = p.kp_vel_xy * ey + self.iy
-        az = p.kp_vel_z * ez + self.iz
+        ax = p.kp_vel_xy * ex + self.ix + sp.ax
+        ay = p.kp_vel_xy * ey + self.iy + sp.ay
+        az = p.kp_vel_z * ez + self.iz + sp.az
         # vertical first: never ask for less than free fall, nor more than the rotors give
         az_max = p.thrust_max_n / p.mass_kg * 0.9 - G0
         z_sat = az < -0.8 * G0 or az > az_max
