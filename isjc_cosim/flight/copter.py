@@ -10,7 +10,8 @@ The cascade (docs/model.md, "Multirotor"), after ArduCopter's position controlle
   part capped at the climb / descent rate; on a circle v_t = min(v_cruise, sqrt(a_lat R))
   tangentially.  The set-point speed follows v_t jerk-limited, as ArduCopter's S-curves:
   a_t = clip(K_s (v_t - v), +-a_brake), da/dt within +-J, dv/dt = a (K_s = J / a_brake);
-* position (FDM rate): v_c = v_ff + K_p (p_sp - p), the correction capped at v_corr_max,
+* position (FDM rate): v_c = v_ff + K_p (p_sp + v_ff tau - p), tau the time since the
+  guidance update (the target moves with its velocity), the correction capped at v_corr_max,
   horizontal |v_c| <= v_max, vertical within [-v_down, v_up];
 * velocity: a_c = a_ff + K_v (v_c - v) + K_vi int(v_c - v), a_ff the set-point speed's
   rate along the path; the integrators hold while the lean or the collective saturates
@@ -238,12 +239,21 @@ class CopterController:
         self.p = params
         self.dt = float(dt)
         self.ix = self.iy = self.iz = 0.0
+        self._sp, self._tau = None, 0.0
         self.tan_tilt = math.tan(math.radians(params.tilt_max_deg))
 
     def step(self, sp: CopterSetPoint, x, y, z, vx, vy, vz, phi, theta, psi):
         p, dt = self.p, self.dt
+        # the position target moves with the velocity target between guidance updates
+        # (a set-point held still for a guidance period would lag the vehicle along the path)
+        if sp is not self._sp:
+            self._sp, self._tau = sp, 0.0
+        else:
+            self._tau += dt
+        tau = self._tau
+        spx, spy, spz = sp.px + sp.vx * tau, sp.py + sp.vy * tau, sp.pz + sp.vz * tau
         # --- position -> velocity
-        cx, cy = p.kp_pos_xy * (sp.px - x), p.kp_pos_xy * (sp.py - y)
+        cx, cy = p.kp_pos_xy * (spx - x), p.kp_pos_xy * (spy - y)
         c = math.hypot(cx, cy)
         if c > p.v_corr_max_mps:
             cx, cy = cx * p.v_corr_max_mps / c, cy * p.v_corr_max_mps / c
@@ -251,7 +261,7 @@ class CopterController:
         vh = math.hypot(vcx, vcy)
         if vh > p.v_max_mps:
             vcx, vcy = vcx * p.v_max_mps / vh, vcy * p.v_max_mps / vh
-        vcz = sp.vz + p.kp_pos_z * (sp.pz - z)
+        vcz = sp.vz + p.kp_pos_z * (spz - z)
         vcz = -p.v_down_mps if vcz < -p.v_down_mps else p.v_up_mps if vcz > p.v_up_mps else vcz
         # --- velocity -> acceleration (PI), anti-windup below
         ex, ey, ez = vcx - vx, vcy - vy, vcz - vz
