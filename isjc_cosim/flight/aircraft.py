@@ -5,7 +5,9 @@ JSBSim's data (``jsbsim.get_default_root_dir()/aircraft``).  Our models carry tu
 autopilot gains; a JSBSim model is flown with conservative generic gains through the
 same normalised FCS inputs (``fcs/aileron-cmd-norm`` etc.), which is where "its controls
 allow" ends: an aircraft without those inputs, or one that cannot fly the plan's
-airspeeds, is outside what the guidance can do.
+airspeeds, is outside what the guidance can do.  Our multirotors (:data:`COPTERS`,
+``quad``) are flown by the cascade of :mod:`.copter` instead, with copter mission
+semantics, and say MAV_TYPE_QUADROTOR on MAVLink.
 """
 
 from __future__ import annotations

@@ -121,7 +121,8 @@ class FlightDynamics:
     # ------------------------------------------------------------------ setup
     def initialise(self, pos_enu, heading_rad: float, airspeed_mps: float, throttle: float):
         """Level flight at ``pos_enu`` heading ``heading_rad`` (from north, clockwise) at
-        ``airspeed_mps``, wings level, controls centred, ``throttle`` set."""
+        ``airspeed_mps``, wings level, controls centred, ``throttle`` set (a multirotor:
+        airspeed 0, its rotors at the speed that carries its weight)."""
         fdm = self.fdm
         lat, lon, alt = self.frame.enu_to_geodetic(np.asarray(pos_enu, dtype=float))
         fdm["ic/terrain-elevation-ft"] = self.terrain_m / FT
