@@ -31,7 +31,8 @@ def _plan(tmp_path, rows, name="p.waypoints"):
         else:
             lat, lon, _ = f.enu_to_geodetic([xyz[0], xyz[1], 0.0])
             alt, frame = xyz[2], 3
-        out.append(f"{i}\t0\t{frame}\t{cmd}\t{p1}\t{p2}\t{p3}\t0\t{float(lat):.8f}\t{float(lon):.8f}\t{alt}\t1")
+        out.append(f"{i}\t0\t{frame}\t{cmd}\t{p1}\t{p2}\t{p3}\t0\t{float(lat):.8f}\t"
+                   f"{float(lon):.8f}\t{alt}\t1")
     path = tmp_path / name
     path.write_text("\n".join(out) + "\n")
     return path
@@ -44,7 +45,6 @@ def test_hover_rotor_speed_is_the_one_that_carries_the_weight(tmp_path):
     fl = Flight(plan, aircraft="quad", duration_s=10.0)
     states = list(fl.states())
     spec = resolve_aircraft("quad")
-    import jsbsim  # noqa: F401  (the flight above ran JSBSim)
     acc = np.array([s.accel_body_mps2 for s in states[-20:]])
     # specific force in hover: -g along body z, nothing along x, y
     assert np.allclose(acc[:, 2], -G0, atol=0.05) and np.max(np.abs(acc[:, :2])) < 0.05
