@@ -411,7 +411,7 @@ def load_mission(path: str | os.PathLike, frame: LocalFrame, *,
         xyz = (float(w.x), float(w.y), float(w.z))
         cmd, fr = int(w.command), int(w.frame)
         _check_row(path, line, i, fr, cmd, p, xyz, int(w.current), int(w.autocontinue), n_rows,
-                   airspeed_range_mps or (MIN_SPEED_MPS, MAX_SPEED_MPS), aircraft, min_speed_mps)
+                   airspeed_range_mps or (min_speed_mps, MAX_SPEED_MPS), aircraft, min_speed_mps)
         enu = None
         if cmd in NAV_COMMANDS:
             if fr in (FRAME_GLOBAL, FRAME_GLOBAL_INT):

@@ -510,3 +510,61 @@ def test_a_finite_loop_of_do_rows_runs_out(tmp_path):
     assert sum(e["kind"] == "change_speed" for e in ex.events) == 4
     assert sum(e["kind"] == "jump" for e in ex.events) == 3
     assert 4 in ex.waypoint_passes() and tr["nav"][5].airspeed_mps == 20.0
+
+
+# --------------------------------------------------------------------------- multirotor
+
+def _hop(ex, start, duration_s, dt=0.05):
+    """A point that moves straight at the commanded speed towards the executor's target
+    and stops on it (a perfect multirotor): its NavTargets and times."""
+    p = np.asarray(start, dtype=float).copy()
+    out = []
+    for k in range(int(duration_s / dt) + 1):
+        t = k * dt
+        nav = ex.update(t, p, np.zeros(3))
+        out.append((t, nav.mode, nav.index, p.copy(), nav.end_speed_mps))
+        d = nav.target_enu - p
+        n = float(np.linalg.norm(d))
+        step = nav.airspeed_mps * dt
+        p = nav.target_enu.copy() if n <= step else p + d / n * step
+    return out
+
+
+def test_copter_semantics_hold_vertical_leg_corner_speed(tmp_path):
+    """ArduCopter's rules on an executor with copter=True: a vertical leg is reached in
+    3-D (not at once, as its horizontal distance is 0); a waypoint hold and a loiter time
+    are hovers of their stated length at the point; a pass-through corner of 60 deg is
+    flown at cos(60 deg) of the speed; the mission ends holding the last point."""
+    path = write_plan(tmp_path / "c.waypoints", [
+        ("speed", 4.0), ("wp", 0, 100, 60, 0, 5.0), ("wp", 0, 100, 100), ("wp", 40, 100, 100),
+        ("wp", 60, 100 + 20 * math.sqrt(3), 100), ("time", 60, 160, 100, 6.0, 0)])
+    m = load_mission(path, FRAME, min_speed_mps=0.5)
+    ex = MissionExecutor(m, cruise_speed_mps=4.0, copter=True)
+    tr = _hop(ex, m.nav_items[0].enu, 90.0)
+    ev = ex.events
+    t_of = lambda kind, idx: [e["t_s"] for e in ev if e["kind"] == kind and e.get("index") == idx]  # noqa: E731
+    # row 2: 5 s hover at the start; row 3 is 40 m straight up, reached after ~10 s of climb
+    assert t_of("done", 2)[0] == pytest.approx(5.0, abs=0.06)
+    assert t_of("pass", 3)[0] - t_of("done", 2)[0] > 9.0
+    holds = [r for r in tr if r[1] == "hold" and r[2] == 2]
+    assert len(holds) * 0.05 == pytest.approx(5.0, abs=0.1)
+    # the 60-degree corner at row 4 is to be reached at half the speed
+    ends = {r[2]: r[4] for r in tr if r[1] == "track"}
+    assert ends[4] == pytest.approx(4.0 * math.cos(math.radians(60)), rel=1e-4)   # 1e-8 deg rows
+    assert ends[3] == 0.0 and ends[5] == 0.0          # a 90-degree turn, and a loiter point
+    # the loiter time is a hover at the point for 6 s
+    lt = [e for e in ev if e["kind"] == "loiter_time_done"]
+    assert lt and lt[0]["loitered_s"] == pytest.approx(6.0, abs=0.06)
+    passes = ex.waypoint_passes()
+    assert all(p.miss_m <= p.acceptance_m == 2.0 for p in passes.values())
+    assert ex.finished and tr[-1][1] == "hold"
+    assert np.linalg.norm(tr[-1][3] - m.nav_items[-1].enu) < 1e-9
+
+
+def test_copter_speed_floor_is_the_aircrafts(tmp_path):
+    """DO_CHANGE_SPEED 2 m/s: refused under the fixed-wing floor (5 m/s), accepted with a
+    multirotor's floor."""
+    path = write_plan(tmp_path / "s.waypoints", [("speed", 2.0), ("wp", 0, 100, 60)])
+    with pytest.raises(InputError, match="speed 2"):
+        load_mission(path, FRAME)
+    assert load_mission(path, FRAME, min_speed_mps=0.5).items[1].params[1] == 2.0
