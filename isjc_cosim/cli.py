@@ -57,6 +57,9 @@ def _add_run(sub) -> None:
     p.add_argument("--mavlink-out", default=None, help="stream the truth live to a ground station")
     p.add_argument("--realtime", action="store_true", help="live mode: pace slots to the wall clock")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figures", action="store_true",
+                   help="write no figures/ (default: draw the scene and slot figures, "
+                        "PNG and SVG)")
 
 
 def _add_sweep(sub) -> None:

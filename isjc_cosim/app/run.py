@@ -14,7 +14,7 @@ import threading
 import warnings
 from pathlib import Path
 
-from .. import plots, results
+from .. import results
 from ..cosim import simulate
 from ..errors import InputError
 from ..flight.aircraft import resolve_aircraft
@@ -71,7 +71,7 @@ def _replay(states, sc: Scenario, conn: str, stop: threading.Event, home=None) -
             rec.record(st)
 
 
-def format_summary(summary: dict, out: Path) -> str:
+def format_summary(summary: dict, out: Path, figures: bool = True) -> str:
     """A few readable lines for the terminal."""
     s = summary
     return "\n".join([
@@ -83,7 +83,8 @@ def format_summary(summary: dict, out: Path) -> str:
         f"{s['vel_rmse_mps']:.2f} m/s   ANEES {s['anees']:.2f}",
         f"  allocation time per slot   median {s['median_solve_s'] * 1e3:.1f} ms   "
         f"p95 {s['p95_solve_s'] * 1e3:.1f} ms   deadline misses {s['deadline_misses']}",
-        f"  wrote {out}/slots.parquet, summary.json, telemetry.tlog, figures/",
+        f"  wrote {out}/slots.parquet, summary.json, telemetry.tlog" + (", figures/" if figures
+                                                                     else ""),
     ])
 
 
@@ -183,6 +184,8 @@ def run_command(args) -> int:
                 streamer.join(timeout=5)
         results.write_parquet(stage / "slots.parquet", slots)
         results.write_json(stage / "summary.json", summary)
-        plots.run_figures(sc, slots, stage / "figures")
-    print(format_summary(summary, out))
+        if not getattr(args, "no_figures", False):
+            from .. import plots     # matplotlib only when a figure is drawn
+            plots.run_figures(sc, slots, stage / "figures")
+    print(format_summary(summary, out, figures=not getattr(args, "no_figures", False)))
     return 0

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from .. import plots, results
+from .. import results
 from ..study import RUN_ID_COLUMNS, RunSpec, Study, load_study
 from ..errors import InputError
 from . import staging
@@ -166,6 +166,7 @@ def sweep_command(args) -> int:
         failed = exc
         runs, slots = exc.tables
     _record_session(out, time.monotonic() - t0, args, len(runs))
+    from .. import plots         # matplotlib only when a figure is drawn
     written = plots.study_figures(study, runs, slots, out / "figures")
     print(format_study_table(runs))
     print(f"\n{len(runs)} runs in {time.monotonic() - t0:.1f} s; wrote {out / 'runs.parquet'}, "

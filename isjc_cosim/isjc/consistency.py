@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.stats import chi2
 
 
 def squared_error(x, x_true) -> float:
@@ -29,6 +28,8 @@ def chi2_band(dof: int, n_runs: int = 1, prob: float = 0.95) -> tuple[float, flo
 
     n_runs * mean ~ chi2(n_runs * dof), so the band is chi2.ppf([a, 1-a], n dof) / n.
     """
+    from scipy.stats import chi2   # imported here: scipy.stats costs ~0.7 s of start-up
+
     a = 0.5 * (1.0 - prob)
     n = int(n_runs)
     return float(chi2.ppf(a, dof * n) / n), float(chi2.ppf(1.0 - a, dof * n) / n)

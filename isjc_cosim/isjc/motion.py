@@ -12,6 +12,10 @@ states follow and stay inside the tracker:
 ``ca``  [q; qdot; a] (9): constant acceleration, white jerk of PSD ``tracker.jerk_psd``
         (filterpy's ``Q_discrete_white_noise(dim=3, order_by_dim=False)``: order
         [q; qdot; a], not [x, xdot, xddot, ...]).
+
+The discrete white-noise Q is :func:`discrete_white_noise`, the formula of filterpy's
+``Q_discrete_white_noise`` (a unit test checks they agree exactly): importing
+``filterpy.common`` pulls in ``scipy.stats`` (about 0.7 s of every run's start-up).
 """
 
 from __future__ import annotations
@@ -19,7 +23,23 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from filterpy.common import Q_discrete_white_noise
+
+
+def discrete_white_noise(dim: int, dt: float, var: float, block_size: int) -> np.ndarray:
+    """Piecewise-constant white noise of the highest derivative over a step ``dt``, for
+    ``block_size`` axes, ordered by derivative ([q; qdot] or [q; qdot; a], each of
+    ``block_size`` entries): filterpy's ``Q_discrete_white_noise(dim, dt, var,
+    block_size, order_by_dim=False)``."""
+    if dim == 2:
+        Q = [[.25 * dt**4, .5 * dt**3],
+             [.5 * dt**3, dt**2]]
+    elif dim == 3:
+        Q = [[.25 * dt**4, .5 * dt**3, .5 * dt**2],
+             [.5 * dt**3, dt**2, dt],
+             [.5 * dt**2, dt, 1]]
+    else:
+        raise ValueError(f"dim must be 2 or 3, got {dim}")
+    return np.kron(np.array(Q), np.eye(block_size)) * var
 
 
 def transition_matrix(delta: float) -> np.ndarray:
@@ -31,8 +51,7 @@ def transition_matrix(delta: float) -> np.ndarray:
 
 def process_covariance(delta: float, accel_psd: float) -> np.ndarray:
     """Q_alpha of eq. (10): white acceleration, state order [q; qdot] (order_by_dim=False)."""
-    return Q_discrete_white_noise(dim=2, dt=delta, var=accel_psd / delta, block_size=3,
-                                  order_by_dim=False)
+    return discrete_white_noise(2, delta, accel_psd / delta, 3)
 
 
 class MotionModel:
@@ -155,8 +174,7 @@ class ConstantAcceleration(MotionModel):
         F[0:3, 6:9] = 0.5 * T * T * np.eye(3)
         F[3:6, 6:9] = T * np.eye(3)
         self.F = F
-        return Q_discrete_white_noise(dim=3, dt=T, var=params.jerk_psd / T, block_size=3,
-                                      order_by_dim=False)
+        return discrete_white_noise(3, T, params.jerk_psd / T, 3)
 
     def f(self, x):
         return np.asarray(x, float) @ self.F.T
