@@ -85,3 +85,15 @@ def test_ct_follows_accel_psd_unless_given_its_own():
     assert np.allclose(cv.Q[3:6, 3:6], 1e-5 * np.eye(3))
     assert np.allclose(ct.Q[3:6, 3:6], 3.0 * np.eye(3))
     assert np.allclose(ct.Q[:6, :6] / 3.0, cv.Q / 1e-5)      # the same white-noise shape
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("dt,var", [(1.0, 2.0), (0.37, 0.013), (2.5, 7.0)])
+def test_white_noise_q_equals_filterpys(dim, dt, var):
+    """The local discrete white-noise Q is filterpy's, entry for entry (an independent
+    implementation of the same formula, imported only here)."""
+    from filterpy.common import Q_discrete_white_noise
+
+    from isjc_cosim.isjc.motion import discrete_white_noise
+    ref = Q_discrete_white_noise(dim=dim, dt=dt, var=var, block_size=3, order_by_dim=False)
+    assert np.array_equal(discrete_white_noise(dim, dt, var, 3), ref)
