@@ -20,7 +20,8 @@ every constraint of (16) is linear in the powers p_k = ||w_k||^2, p_e = ||w_e||^
   the first square and the AN gain at least the second;
 - C4: p_e |a^H u_e|^2 >= tau ||a||^2 p_max (:func:`.reduction.c4_sensing_fraction`).
 
-One LP per alpha (HiGHS, maximise the smallest normalised slack t <= 1).  When its
+One LP per alpha (HiGHS through ``highspy``, maximise the smallest normalised slack
+t <= 1).  When its
 beamformers fail the exact check, C3 is refined by cutting planes: for fixed directions the
 exact C3 is max over the ball of M_e p_k |h^H u_k|^2 - Gamma_e M_e p_e |h^H u_e|^2, a
 maximum of functions linear in the powers, so each ball point h gives a valid linear row;
@@ -37,6 +38,7 @@ are then the witness's (zero-forcing, rank-one AN), not the SDR solution's
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from .problem import FeasibilityResult, SlotProblem
 from .reduction import c4_sensing_fraction
@@ -101,8 +103,6 @@ def power_lp(problem: SlotProblem, users, U: np.ndarray, u_e: np.ndarray, tau: f
     """Powers (p_1..p_m, p_e) [W] of the LP of the module docstring, or None when its
     optimal smallest slack is not positive.  ``cuts`` ({user position: [h, ...]}): C3 as
     one row per ball point h instead of the conservative row."""
-    from scipy.optimize import linprog
-
     p = problem
     m = U.shape[0]
     H = p.h_users[list(users)]
@@ -152,13 +152,44 @@ def power_lp(problem: SlotProblem, users, U: np.ndarray, u_e: np.ndarray, tau: f
         keep = np.r_[np.arange(m + 1), np.arange(2 * m + 1, len(b))]
         rows = np.vstack([rows[keep], extra])
         b = np.r_[b[keep], np.ones(len(extra))]
-    c = np.zeros(n)
-    c[-1] = -1.0
-    res = linprog(c, A_ub=rows, b_ub=b, bounds=[(0.0, None)] * (m + 1) + [(None, 1.0)],
-                  method="highs")
-    if res.status != 0 or not res.x[-1] > 0.0:
+    x = _max_last(rows, b)
+    if x is None or not x[-1] > 0.0:
         return None
-    return np.maximum(res.x[:m + 1], 0.0)
+    return np.maximum(x[:m + 1], 0.0)
+
+
+def _max_last(rows: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """argmax t = x[-1] s.t. rows x <= b, x[:-1] >= 0, t <= 1, by HiGHS (None unless
+    optimal).  HiGHS is called directly: the LP is solved a few hundred times per run,
+    and ``scipy.optimize.linprog(method="highs")`` (the same solver, the same solutions
+    bit for bit on the recorded runs' LPs) spent three quarters of each call checking
+    its inputs and options.  A fresh solver per LP keeps every solve independent of
+    the last (no basis carried over; the live mode's abandoned worker thread may still
+    be in one)."""
+    import highspy
+
+    nr, n = rows.shape
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = n, nr
+    cost = np.zeros(n)
+    cost[-1] = -1.0
+    lp.col_cost_ = cost
+    lp.col_lower_ = np.r_[np.zeros(n - 1), -np.inf]
+    lp.col_upper_ = np.r_[np.full(n - 1, np.inf), 1.0]
+    lp.row_lower_ = np.full(nr, -np.inf)
+    lp.row_upper_ = np.asarray(b, float)
+    A = sp.csc_matrix(rows)
+    mat = lp.a_matrix_
+    mat.format_ = highspy.MatrixFormat.kColwise
+    mat.num_col_, mat.num_row_ = n, nr
+    mat.start_, mat.index_, mat.value_ = A.indptr, A.indices, A.data
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    h.passModel(lp)
+    h.run()
+    if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+        return None
+    return np.array(h.getSolution().col_value)
 
 
 def zf_witness(problem: SlotProblem, users, *, alphas=ALPHAS,
