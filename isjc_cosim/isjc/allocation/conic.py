@@ -123,18 +123,37 @@ def _lmi_blocks(r: int, solver: str, field: str, rho: float):
 
     L = diag(lam I_r, c - lam) - Q B Q^H, Q = [rho I_r; e_0^T], B = X_k - Gamma_e X_e.
     Returns (GB, Glam, gc) with svec(L) = gc c + Glam lam - GB x_B.
+
+    Q E_p Q^H is rho^2 E_p in its top-left block, rho times E_p's first column and row
+    on the border and (E_p)_00 in the corner, so GB = rho^2 G2 + rho G1 + G0 with the
+    three parts fixed for (r, solver, field) (:func:`_lmi_parts`): the same numbers as
+    the product, without rebuilding it for every slot's rho.
     """
+    G2, G1, G0, gl, gc = _lmi_parts(r, solver, field)
+    return _sparse((rho * rho) * G2 + rho * G1 + G0), gl, gc
+
+
+@lru_cache(maxsize=64)
+def _lmi_parts(r: int, solver: str, field: str):
+    """(G2, G1, G0, Glam, gc) of :func:`_lmi_blocks`: svec of E_p placed in the top-left
+    block, on the border and in the corner of an (r + 1) x (r + 1) matrix (disjoint)."""
     E = _sym_basis(r, field)
-    Q = np.zeros((r + 1, r))
-    Q[:r, :r] = rho * np.eye(r)
-    Q[r, 0] = 1.0
-    QEQ = np.einsum("ai,pij,bj->pab", Q, E, Q)
-    GB = _svec(QEQ, solver, field).T
+    parts = []
+    for where in ("block", "border", "corner"):
+        M = np.zeros((E.shape[0], r + 1, r + 1), complex)
+        if where == "block":
+            M[:, :r, :r] = E
+        elif where == "border":
+            M[:, :r, r] = E[:, :, 0]
+            M[:, r, :r] = E[:, 0, :]
+        else:
+            M[:, r, r] = E[:, 0, 0]
+        parts.append(_svec(M, solver, field).T)
     D = np.eye(r + 1, dtype=complex)
     D[r, r] = -1.0
     Ec = np.zeros((r + 1, r + 1), complex)
     Ec[r, r] = 1.0
-    return _sparse(GB), _svec(D, solver, field), _svec(Ec, solver, field)
+    return (*parts, _svec(D, solver, field), _svec(Ec, solver, field))
 
 
 @dataclass
@@ -386,7 +405,7 @@ def c3_cut_points(cd: ConicData, x: np.ndarray, *, rel_tol: float = 1e-9) -> lis
     X_e, the unit-ball form of the S-procedure constraint; exact trust-region solve), kept
     when z^H B_a z > c3 (1 + rel_tol).  Returns [(a, z), ...]; z is pulled just inside the
     ball, so each row of :func:`with_c3_cuts` is implied by C3 (a valid relaxation)."""
-    from .verify import _trs_max
+    from .verify import _trs_max_batch
     m, r, field = cd.m, cd.r, cd.field
     npar = _sym_basis(r, field).shape[0]
     X = matrix_from_params(x[:(m + 1) * npar].reshape(m + 1, npar), r, field)
@@ -396,8 +415,8 @@ def c3_cut_points(cd: ConicData, x: np.ndarray, *, rel_tol: float = 1e-9) -> lis
     e0 = np.zeros(r, X.dtype)
     e0[0] = 1.0
     out = []
-    for a in range(m):
-        val, z = _trs_max(X[a] - ge * X[m], e0, rho)
+    vals, zs = _trs_max_batch(X[:m] - ge * X[m], np.broadcast_to(e0, (m, r)), rho)
+    for a, (val, z) in enumerate(zip(vals, zs)):
         if val > c3 * (1.0 + rel_tol):
             d = z - e0
             nd = float(np.linalg.norm(d))

@@ -26,7 +26,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 
 from ..channel import sinr_leakage, sinr_user
 from .problem import SlotProblem
@@ -70,93 +69,147 @@ def leakage_sinr(problem: SlotProblem, h_be: np.ndarray, w_k: np.ndarray, w_e: n
 def _trs_max(B: np.ndarray, c: np.ndarray, rho: float) -> tuple[float, np.ndarray]:
     """max z^H B z over ||z - c|| <= rho (B Hermitian); returns (value, maximiser).
 
+    One problem of :func:`_trs_max_batch`."""
+    val, z = _trs_max_batch(np.asarray(B)[None], np.asarray(c)[None], rho)
+    return float(val[0]), z[0]
+
+
+def _trs_max_batch(B: np.ndarray, c: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """max z^H B_i z over ||z - c_i|| <= rho for a stack B (m, d, d) Hermitian, c (m, d);
+    returns (values (m,), maximisers (m, d)).
+
     In B's eigenbasis (B = Q diag(mu) Q^H, z = Q y) the KKT point is
     y_i = eta c_i / (eta - mu_i) with eta >= max(mu_max, 0) solving the secular equation
-    sum |c_i|^2 mu_i^2 / (eta - mu_i)^2 = rho^2; the hard case (top eigenvector
-    orthogonal to c) fills the radius along that eigenvector.
+    phi(eta) = sum |c_i|^2 mu_i^2 / (eta - mu_i)^2 = rho^2; the hard case (top
+    eigenvector orthogonal to c) fills the radius along that eigenvector.  The root is
+    found for the whole stack at once by Newton's method on 1/sqrt(phi(eta)) = 1/rho,
+    a concave increasing function of eta (Moré and Sorensen, 1983), started left of the
+    root (at the largest root of a single term), so the iterates rise monotonically to
+    it; stopped at a step of 1e-15 eta.
     """
-    mu, Q = np.linalg.eigh(0.5 * (B + B.conj().T))
-    cy = Q.conj().T @ c
-    mu_max = mu[-1]
-    lo = max(mu_max, 0.0)
+    B = np.asarray(B)
+    c = np.asarray(c)
+    mu, Q = np.linalg.eigh(0.5 * (B + np.conj(np.swapaxes(B, -1, -2))))
+    cy = np.einsum("mji,mj->mi", Q.conj(), c)                  # Q^H c
+    mu_max = mu[:, -1]
+    lo = np.maximum(mu_max, 0.0)
     w2 = np.abs(cy) ** 2 * mu ** 2
-
-    terms = [(float(a), float(m)) for a, m in zip(w2, mu) if a > 0]
-
-    def phi(eta):
-        # plain floats: called ~10 times per root on <= 3 terms (worst_case_leakage_sinr)
-        return sum(a / (eta - m) ** 2 if eta != m else math.inf for a, m in terms)
-
-    scale = max(abs(mu).max(), 1e-300)
-    if rho <= 0:
-        y = cy
-    else:
-        eps = 1e-13 * scale
-        if phi(lo + eps) <= rho ** 2:
-            # interior (mu_max <= 0) or hard case: eta = lo
-            eta = lo
+    scale = np.maximum(np.abs(mu).max(axis=1), 1e-300)
+    eps = 1e-13 * scale
+    y = cy.copy()
+    if rho > 0:
+        a = lo + eps
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = np.where(w2 > 0, w2 / (a[:, None] - mu) ** 2, 0.0)
+        sec = ~(t.sum(axis=1) <= rho ** 2)      # the secular root lies right of lo
+        for i in np.flatnonzero(~sec):          # interior (mu_max <= 0) or hard case: eta = lo
+            eta = lo[i]
             with np.errstate(divide="ignore", invalid="ignore"):
-                y = np.where(np.abs(eta - mu) > eps, eta * cy / (eta - mu), cy)
-            if mu_max > 0:
-                rest = rho ** 2 - float(np.sum(np.abs(y - cy) ** 2))
+                yi = np.where(np.abs(eta - mu[i]) > eps[i], eta * cy[i] / (eta - mu[i]), cy[i])
+            if mu_max[i] > 0:
+                rest = rho ** 2 - float(np.sum(np.abs(yi - cy[i]) ** 2))
                 if rest > 0:
-                    top = int(np.argmax(mu))
-                    y = y.copy()
+                    top = int(np.argmax(mu[i]))
                     # add along the top eigenvector, same phase as its current entry
-                    ph = y[top] / abs(y[top]) if abs(y[top]) > 0 else 1.0
-                    y[top] = y[top] + ph * math.sqrt(rest)
-        else:
-            a, b = lo + eps, lo + math.sqrt(float(w2.sum())) / rho + scale + eps
-            while phi(b) > rho ** 2:
-                b = lo + 2 * (b - lo)
-            # phi is convex decreasing on (lo, inf): solve 1/sqrt(phi) = 1/rho (nearly linear)
-            eta = brentq(lambda e: 1.0 / math.sqrt(phi(e)) - 1.0 / rho, a, b,
-                         xtol=1e-15 * b, rtol=1e-15, maxiter=200)
-            y = eta * cy / (eta - mu)
-    z = Q @ y
-    return float(np.real(np.vdot(z, B @ z))), z
+                    ph = yi[top] / abs(yi[top]) if abs(yi[top]) > 0 else 1.0
+                    yi[top] = yi[top] + ph * math.sqrt(rest)
+            y[i] = yi
+        if sec.any():
+            # every row steps (the others are overwritten above or stay at y = cy);
+            # a row whose step is negligible stays where it is
+            pos = w2 > 0
+            # start at the largest one-term root mu_i + |c_i mu_i| / rho: each term alone
+            # is at most rho^2 at the root, so it lies left of the root
+            eta = np.maximum(a, (mu + np.sqrt(w2) / rho).max(axis=1))
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                for _ in range(100):
+                    d = eta[:, None] - mu
+                    tt = np.where(pos, w2 / (d * d), 0.0)
+                    phi = tt.sum(axis=1)
+                    # Newton on phi^-1/2 = 1/rho: (1/rho - phi^-1/2) / (phi^-3/2 sum tt/d)
+                    dsum = np.where(pos, tt / d, 0.0).sum(axis=1)
+                    step = (1.0 / rho - phi ** -0.5) * phi ** 1.5 / dsum
+                    step = np.where(sec & (step > 0), step, 0.0)
+                    eta = eta + step
+                    if not (step > 1e-15 * eta).any():
+                        break
+            y[sec] = eta[sec, None] * cy[sec] / (eta[sec, None] - mu[sec])
+    z = np.einsum("mij,mj->mi", Q, y)
+    val = np.einsum("mi,mij,mj->m", z.conj(), B, z).real
+    return val, z
 
 
 def worst_case_leakage_sinr(problem: SlotProblem, w_k: np.ndarray, w_e: np.ndarray,
                             h_be_hat: np.ndarray | None = None, sigma_h2: float | None = None,
                             ) -> tuple[float, np.ndarray]:
-    """max over ||h - h_be_hat||^2 <= sigma_h^2 of the leakage SINR of eq. (4), and the maximiser.
+    """max over ||h - h_be_hat||^2 <= sigma_h^2 of the leakage SINR of eq. (4), and the
+    maximiser (one user of :func:`worst_case_leakage_sinrs`)."""
+    g, h = worst_case_leakage_sinrs(problem, np.asarray(w_k)[None], w_e, h_be_hat, sigma_h2)
+    return float(g[0]), h[0]
+
+
+def worst_case_leakage_sinrs(problem: SlotProblem, w_users: np.ndarray, w_e: np.ndarray,
+                             h_be_hat: np.ndarray | None = None,
+                             sigma_h2: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """For each row w_k of ``w_users``: the maximum over ||h - h_be_hat||^2 <= sigma_h^2
+    of the leakage SINR of eq. (4), and the maximiser h (rows).
 
     The ratio's maximum Gamma* is the smallest Gamma with
     max_ball h^H (w_k w_k^H - Gamma w_e w_e^H) h <= Gamma sigma_e^2 / M_e
     (the C3 constraint family); found by Dinkelbach's iteration with the exact
-    trust-region maximum (:func:`_trs_max`) at each step.
+    trust-region maximum (:func:`_trs_max_batch`) at each step, all users at once.
     """
     h0 = problem.h_be_hat if h_be_hat is None else h_be_hat
     s2 = problem.sigma_h2 if sigma_h2 is None else sigma_h2
+    W = np.asarray(w_users, complex)
+    m, n = W.shape
     s = np.linalg.norm(h0)
     rho = math.sqrt(max(s2, 0.0)) / s
     # unit-free: h = s z, ||z - u|| <= rho; SINR = |z^H wk|^2 / (|z^H we|^2 + 1).  Only the
     # part of z in span{u, w_k, w_e} changes the ratio, and a step outside it spends radius
     # for nothing, so the maximiser lies in u + that span: solved in its (<= 3-dim) basis V.
     f = s * math.sqrt(problem.m_e / problem.sigma_e2)
-    V = _span(h0 / s, w_k, w_e)
-    u, wk, we = V.conj().T @ (h0 / s), V.conj().T @ (w_k * f), V.conj().T @ (w_e * f)
-    Pk = np.outer(wk, wk.conj())
-    Pe = np.outer(we, we.conj())
+    u0 = h0 / s
+    Us, sv, _ = np.linalg.svd(np.stack([np.broadcast_to(u0, (m, n)), W,
+                                        np.broadcast_to(w_e, (m, n))], axis=-1),
+                              full_matrices=False)
+    # the rank cut of :func:`_span`, user by user; users of one rank are solved together
+    rank = np.where(sv[:, 0] > 0, np.sum(sv > 1e-12 * sv[:, :1], axis=1), 1)
+    g_out = np.empty(m)
+    h_out = np.empty((m, n), complex)
+    for d in np.unique(rank):
+        sel = np.flatnonzero(rank == d)
+        V = Us[sel, :, :d]
+        Vh = np.conj(np.swapaxes(V, -1, -2))
+        u = Vh @ u0
+        wk = np.einsum("mij,mj->mi", Vh, W[sel] * f)
+        we = Vh @ (w_e * f)
+        Pk = wk[:, :, None] * wk[:, None, :].conj()
+        Pe = we[:, :, None] * we[:, None, :].conj()
 
-    def ratio(z):
-        return float(abs(np.vdot(z, wk)) ** 2 / (abs(np.vdot(z, we)) ** 2 + 1.0))
+        # Dinkelbach: g <- N(z*)/D(z*) with z* the exact maximiser of N - g D on the ball;
+        # g increases monotonically to the global maximum of the ratio.
+        z = u.copy()
+        g = ratio_rows(z, wk, we)
+        live = np.ones(len(sel), bool)
+        for _ in range(100):
+            val, z_new = _trs_max_batch(Pk - g[:, None, None] * Pe, u, rho)
+            g_new = ratio_rows(z_new, wk, we)
+            live &= ~(val - g <= 1e-13 * np.maximum(g, 1e-300)) & (g_new > g)
+            if not live.any():
+                break
+            z = np.where(live[:, None], z_new, z)
+            g = np.where(live, g_new, g)
+        h = s * np.einsum("mij,mj->mi", V, z)
+        h_out[sel] = h
+        g_out[sel] = [leakage_sinr(problem, h[j], W[sel[j]], w_e) for j in range(len(sel))]
+    return g_out, h_out
 
-    # Dinkelbach: g <- N(z*)/D(z*) with z* the exact maximiser of N - g D on the ball;
-    # g increases monotonically to the global maximum of the ratio.
-    z = u
-    g = ratio(z)
-    for _ in range(100):
-        val, z_new = _trs_max(Pk - g * Pe, u, rho)
-        if val - g <= 1e-13 * max(g, 1e-300):
-            break
-        g_new = ratio(z_new)
-        if g_new <= g:
-            break
-        z, g = z_new, g_new
-    h = s * (V @ z)
-    return leakage_sinr(problem, h, w_k, w_e), h
+
+def ratio_rows(z: np.ndarray, wk: np.ndarray, we: np.ndarray) -> np.ndarray:
+    """|z^H w_k|^2 / (|z^H w_e|^2 + 1) row by row (the unit-free leakage SINR)."""
+    return (np.abs(np.einsum("mi,mi->m", z.conj(), wk)) ** 2
+            / (np.abs(np.einsum("mi,mi->m", z.conj(), we)) ** 2 + 1.0))
 
 
 def _span(*vecs: np.ndarray) -> np.ndarray:
@@ -232,14 +285,13 @@ def verify_allocation(problem: SlotProblem, users, w_users: np.ndarray, w_e: np.
     c1 = p / problem.p_max - 1.0
     sinr = user_sinrs(problem, users, w_users, w_e)
     c2 = 1.0 - sinr / problem.gamma_min
-    c3 = np.empty(len(users))
-    leak = np.empty(len(users))
-    hs = []
-    for j in range(len(users)):
-        g, h = worst_case_leakage_sinr(problem, w_users[j], w_e)
-        c3[j] = g / problem.gamma_leak - 1.0
-        leak[j] = math.log2(1.0 + g)
-        hs.append(h)
+    if users:
+        g, H = worst_case_leakage_sinrs(problem, w_users, w_e)
+    else:
+        g, H = np.zeros(0), np.zeros((0, problem.n_tx), complex)
+    c3 = g / problem.gamma_leak - 1.0
+    leak = np.log2(1.0 + g)
+    hs = list(H)
     mse = predicted_mse(problem, sensing_snr(problem, w_e))
     c4 = mse / problem.mse_max - 1.0 if math.isfinite(problem.mse_max) else -math.inf
     return VerifyReport(c1=c1, c2=c2, c3=c3, c4=c4, worst_leakage_rate=leak,
