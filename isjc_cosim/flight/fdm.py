@@ -94,6 +94,16 @@ class FlightDynamics:
             "position/lat-geod-rad", "position/long-gc-rad", "position/h-sl-meters",
             "velocities/v-east-fps", "velocities/v-north-fps", "velocities/v-down-fps",
             "position/h-agl-ft")]
+        self._agl = self._geo[6]
+        # the truth read-out at the telemetry rate: nodes looked up once, not by name
+        # on every sample
+        self._truth = [node(n).get_double_value for n in (
+            "position/lat-geod-deg", "position/long-gc-deg", "position/h-sl-meters",
+            "velocities/v-east-fps", "velocities/v-north-fps", "velocities/v-down-fps",
+            "inertia/mass-slugs", "forces/fbx-total-lbs", "forces/fby-total-lbs",
+            "forces/fbz-total-lbs", "attitude/phi-rad", "attitude/theta-rad",
+            "attitude/psi-rad", "velocities/p-rad_sec", "velocities/q-rad_sec",
+            "velocities/r-rad_sec", "velocities/vt-fps")]
 
     @staticmethod
     def _linearisation(frame: LocalFrame):
@@ -159,12 +169,12 @@ class FlightDynamics:
 
     # ------------------------------------------------------------------ read-out
     def sensors(self) -> Sensors:
-        v = [g() for g in self._sens]
-        return Sensors(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7] * FT,
-                       v[8] - self.terrain_m, -v[9] * FT)
+        g = self._sens
+        return Sensors(g[0](), g[1](), g[2](), g[3](), g[4](), g[5](), g[6](), g[7]() * FT,
+                       g[8]() - self.terrain_m, -g[9]() * FT)
 
     def agl_m(self) -> float:
-        return self._geo[6]() * FT
+        return self._agl() * FT
 
     def guidance_state(self):
         """(x, y, z, vx, vy, vz) ENU from the linearised transform (guidance only)."""
@@ -178,28 +188,24 @@ class FlightDynamics:
 
     def position_velocity(self):
         """(pos_enu, vel_enu) exact (WGS-84 -> ENU about the origin)."""
-        f = self.fdm
-        lat, lon = f["position/lat-geod-deg"], f["position/long-gc-deg"]
-        pos = self.frame.geodetic_to_enu(lat, lon, f["position/h-sl-meters"])
+        return self._position_velocity([g() for g in self._truth[:6]])
+
+    def _position_velocity(self, v):
+        """:meth:`position_velocity` from (lat, lon [deg], alt [m], v_east, v_north,
+        v_down [ft/s])."""
+        lat, lon = v[0], v[1]
+        pos = self.frame.geodetic_to_enu(lat, lon, v[2])
         r_here = _enu_rotation(lat, lon)          # rows E, N, U of the aircraft in ECEF
-        v_here = np.array([f["velocities/v-east-fps"], f["velocities/v-north-fps"],
-                           -f["velocities/v-down-fps"]]) * FT
+        v_here = np.array([v[3], v[4], -v[5]]) * FT
         return np.asarray(pos, dtype=float), self._rot @ (r_here.T @ v_here)
 
     def truth(self, t_s: float) -> TruthState:
         """The full :class:`TruthState` now, stamped ``t_s`` (exact WGS-84 -> ENU)."""
-        f = self.fdm
-        lat, lon = f["position/lat-geod-deg"], f["position/long-gc-deg"]
-        alt = f["position/h-sl-meters"]
-        pos, vel = self.position_velocity()
-        m = f["inertia/mass-slugs"]
-        acc = np.array([f["forces/fbx-total-lbs"], f["forces/fby-total-lbs"],
-                        f["forces/fbz-total-lbs"]]) / m * FT
+        v = [g() for g in self._truth]
+        pos, vel = self._position_velocity(v)
+        acc = np.array(v[7:10]) / v[6] * FT
         return TruthState(
             t_s=float(t_s), pos_enu=np.asarray(pos, dtype=float), vel_enu=vel,
-            lat_deg=float(lat), lon_deg=float(lon), alt_msl_m=float(alt),
-            roll_rad=f["attitude/phi-rad"], pitch_rad=f["attitude/theta-rad"],
-            yaw_rad=f["attitude/psi-rad"],
-            rates_rps=np.array([f["velocities/p-rad_sec"], f["velocities/q-rad_sec"],
-                                f["velocities/r-rad_sec"]]),
-            accel_body_mps2=acc, airspeed_mps=f["velocities/vt-fps"] * FT)
+            lat_deg=float(v[0]), lon_deg=float(v[1]), alt_msl_m=float(v[2]),
+            roll_rad=v[10], pitch_rad=v[11], yaw_rad=v[12], rates_rps=np.array(v[13:16]),
+            accel_body_mps2=acc, airspeed_mps=v[16] * FT)
