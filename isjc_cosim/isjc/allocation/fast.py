@@ -212,7 +212,7 @@ def _relaxation_witness(run: _Pipeline, cd: ConicData, x: np.ndarray):
     res = _result_from_x(run.problem, run.users, cd, x, "relaxed", run.t0, {"n_solves": 0})
     U = np.array([np.linalg.eigh(W)[1][:, -1] for W in res.W_users])
     u_e = np.linalg.eigh(res.W_e)[1][:, -1]
-    return direction_witness(run.problem, run.users, U, u_e, tau=None,
+    return direction_witness(run.problem, run.users, U, u_e, tau=run.tau,
                              stage="screen_witness")
 
 
@@ -354,7 +354,7 @@ def solve_feasibility_fast(problem: SlotProblem, users, *, solver: str = "clarab
         return done
     if witness and objective is None:
         from .witness import zf_witness
-        found = zf_witness(problem, run.users)
+        found = zf_witness(problem, run.users, tau=run.tau)
         if found is not None:
             found.info.update(tau=run.tau, solver=solver, iterations=0)
             found.solve_s = time.perf_counter() - run.t0

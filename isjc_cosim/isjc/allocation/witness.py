@@ -192,14 +192,16 @@ def _max_last(rows: np.ndarray, b: np.ndarray) -> np.ndarray | None:
     return np.array(h.getSolution().col_value)
 
 
-def zf_witness(problem: SlotProblem, users, *, alphas=ALPHAS,
-               margin: float = MODEL_MARGIN) -> FeasibilityResult | None:
+def zf_witness(problem: SlotProblem, users, *, alphas=ALPHAS, margin: float = MODEL_MARGIN,
+               tau: float | None = None) -> FeasibilityResult | None:
     """A verified feasible :class:`FeasibilityResult` (``status="Witness"``, beamformers
-    set, no conic solve) for ``users``, or None when no direction of ``alphas`` gives one."""
+    set, no conic solve) for ``users``, or None when no direction of ``alphas`` gives one.
+    ``tau``: :func:`.reduction.c4_sensing_fraction` at ``margin``, when the caller has it."""
     users = tuple(int(k) for k in users)
     if not users:
         return None
-    tau = c4_sensing_fraction(problem, margin)
+    if tau is None:
+        tau = c4_sensing_fraction(problem, margin)
     if not np.isfinite(tau) or tau > 1.0:
         return None
     U = zf_directions(problem, users)
