@@ -26,6 +26,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import brentq
 
 from ..channel import sinr_leakage, sinr_user
 from .problem import SlotProblem
@@ -69,9 +70,56 @@ def leakage_sinr(problem: SlotProblem, h_be: np.ndarray, w_k: np.ndarray, w_e: n
 def _trs_max(B: np.ndarray, c: np.ndarray, rho: float) -> tuple[float, np.ndarray]:
     """max z^H B z over ||z - c|| <= rho (B Hermitian); returns (value, maximiser).
 
-    One problem of :func:`_trs_max_batch`."""
-    val, z = _trs_max_batch(np.asarray(B)[None], np.asarray(c)[None], rho)
-    return float(val[0]), z[0]
+    One problem at a time, in plain floats (Brent's method on the secular equation):
+    cheaper per call than :func:`_trs_max_batch` for the callers that solve one problem
+    after another (the C4-binding root search, the SDR residuals); a unit test checks
+    that the two agree.
+
+    In B's eigenbasis (B = Q diag(mu) Q^H, z = Q y) the KKT point is
+    y_i = eta c_i / (eta - mu_i) with eta >= max(mu_max, 0) solving the secular equation
+    sum |c_i|^2 mu_i^2 / (eta - mu_i)^2 = rho^2; the hard case (top eigenvector
+    orthogonal to c) fills the radius along that eigenvector.
+    """
+    mu, Q = np.linalg.eigh(0.5 * (B + B.conj().T))
+    cy = Q.conj().T @ c
+    mu_max = mu[-1]
+    lo = max(mu_max, 0.0)
+    w2 = np.abs(cy) ** 2 * mu ** 2
+
+    terms = [(float(a), float(m)) for a, m in zip(w2, mu) if a > 0]
+
+    def phi(eta):
+        # plain floats: called ~10 times per root on <= 3 terms (worst_case_leakage_sinr)
+        return sum(a / (eta - m) ** 2 if eta != m else math.inf for a, m in terms)
+
+    scale = max(abs(mu).max(), 1e-300)
+    if rho <= 0:
+        y = cy
+    else:
+        eps = 1e-13 * scale
+        if phi(lo + eps) <= rho ** 2:
+            # interior (mu_max <= 0) or hard case: eta = lo
+            eta = lo
+            with np.errstate(divide="ignore", invalid="ignore"):
+                y = np.where(np.abs(eta - mu) > eps, eta * cy / (eta - mu), cy)
+            if mu_max > 0:
+                rest = rho ** 2 - float(np.sum(np.abs(y - cy) ** 2))
+                if rest > 0:
+                    top = int(np.argmax(mu))
+                    y = y.copy()
+                    # add along the top eigenvector, same phase as its current entry
+                    ph = y[top] / abs(y[top]) if abs(y[top]) > 0 else 1.0
+                    y[top] = y[top] + ph * math.sqrt(rest)
+        else:
+            a, b = lo + eps, lo + math.sqrt(float(w2.sum())) / rho + scale + eps
+            while phi(b) > rho ** 2:
+                b = lo + 2 * (b - lo)
+            # phi is convex decreasing on (lo, inf): solve 1/sqrt(phi) = 1/rho (nearly linear)
+            eta = brentq(lambda e: 1.0 / math.sqrt(phi(e)) - 1.0 / rho, a, b,
+                         xtol=1e-15 * b, rtol=1e-15, maxiter=200)
+            y = eta * cy / (eta - mu)
+    z = Q @ y
+    return float(np.real(np.vdot(z, B @ z))), z
 
 
 def _trs_max_batch(B: np.ndarray, c: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
@@ -115,25 +163,23 @@ def _trs_max_batch(B: np.ndarray, c: np.ndarray, rho: float) -> tuple[np.ndarray
                     yi[top] = yi[top] + ph * math.sqrt(rest)
             y[i] = yi
         if sec.any():
-            # every row steps (the others are overwritten above or stay at y = cy);
-            # a row whose step is negligible stays where it is
-            pos = w2 > 0
+            # rows of the secular case only: there eta > mu_max, so every eta - mu_i > 0
+            # and phi > 0 (no masks needed inside the loop)
+            W2, MU, cs = w2[sec], mu[sec], cy[sec]
             # start at the largest one-term root mu_i + |c_i mu_i| / rho: each term alone
             # is at most rho^2 at the root, so it lies left of the root
-            eta = np.maximum(a, (mu + np.sqrt(w2) / rho).max(axis=1))
-            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                for _ in range(100):
-                    d = eta[:, None] - mu
-                    tt = np.where(pos, w2 / (d * d), 0.0)
-                    phi = tt.sum(axis=1)
-                    # Newton on phi^-1/2 = 1/rho: (1/rho - phi^-1/2) / (phi^-3/2 sum tt/d)
-                    dsum = np.where(pos, tt / d, 0.0).sum(axis=1)
-                    step = (1.0 / rho - phi ** -0.5) * phi ** 1.5 / dsum
-                    step = np.where(sec & (step > 0), step, 0.0)
-                    eta = eta + step
-                    if not (step > 1e-15 * eta).any():
-                        break
-            y[sec] = eta[sec, None] * cy[sec] / (eta[sec, None] - mu[sec])
+            eta = np.maximum(a[sec], (MU + np.sqrt(W2) / rho).max(axis=1))
+            for _ in range(100):
+                d = eta[:, None] - MU
+                tt = W2 / (d * d)
+                phi = tt.sum(axis=1)
+                # Newton on phi^-1/2 = 1/rho: (1/rho - phi^-1/2) / (phi^-3/2 sum tt/d)
+                step = np.maximum((1.0 / rho - phi ** -0.5) * phi ** 1.5 / (tt / d).sum(axis=1),
+                                  0.0)
+                eta = eta + step
+                if (step <= 1e-15 * eta).all():
+                    break
+            y[sec] = eta[:, None] * cs / (eta[:, None] - MU)
     z = np.einsum("mij,mj->mi", Q, y)
     val = np.einsum("mi,mij,mj->m", z.conj(), B, z).real
     return val, z
