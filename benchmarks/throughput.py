@@ -186,7 +186,10 @@ def _extract(commit: str, into: Path) -> Path:
         subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit, "isjc_cosim"],
                        stdout=f, check=True, stderr=subprocess.PIPE)
     with tarfile.open(arch) as t:
-        t.extractall(into, filter="data")
+        if hasattr(tarfile, "data_filter"):      # Python >= 3.11.4
+            t.extractall(into, filter="data")
+        else:
+            t.extractall(into)
     return into
 
 
