@@ -223,7 +223,7 @@ def choose_window(t, sorties, window, *, source: str,
             return keep, None                     # flying all through: nothing to say
         i = np.nonzero(keep)[0]
         part = ("" if (a, b) == (s.takeoff_s, s.landing_s) else
-                f", its longest gap-free part of {s.duration_s:.1f} s")
+                f", its longest gap-free part: {b - a:.1f} of {s.duration_s:.1f} s")
         which = (f"sortie {s.index} of {len(sorties)} (the longest gap-free one{part})"
                  if len(sorties) > 1 or part else "the flight")
         return keep, (f"{which}: {t[i[0]]:.1f}..{t[i[-1]]:.1f} s of the source's clock; "

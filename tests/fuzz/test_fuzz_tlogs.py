@@ -93,14 +93,21 @@ def test_impossible_values_in_valid_packets(tmp_path, base_tlog, kind, field, va
 
 
 def test_tlogs_through_the_cli(tmp_path, capsys, base_tlog):
-    """The 2^62 us stamp without --slots is refused before the slot loop; a truncated log
-    runs 3 slots with no traceback."""
+    """A last sample stamped 2^62 us: the automatic window keeps the gap-free flight before
+    it and says what it skipped; the whole log (``--eve-window all``) without --slots is
+    refused before the slot loop.  A truncated log runs 3 slots with no traceback."""
     data = base_tlog
     huge = tmp_path / "huge.tlog"
     huge.write_bytes(retime(data, "HIL_STATE_QUATERNION", "time_usec", 2**62))
-    rc, err = run_cli(["run", "--eve-source", str(huge), "--out", str(tmp_path / "o1"),
-                       "--no-progress"], capsys, "tlog", str(huge))
+    rc, err = run_cli(["run", "--eve-source", str(huge), "--eve-window", "all", "--out",
+                       str(tmp_path / "o1"), "--no-progress", "--no-figures"], capsys, "tlog",
+                      str(huge))
     assert rc == 2 and "largest run" in err, err
+    rc, err = run_cli(["run", "--eve-source", str(huge), "--out", str(tmp_path / "o0"),
+                       "--no-progress", "--no-figures"], capsys, "tlog", str(huge))
+    assert rc == 0 and "its longest gap-free part" in err, err
+    kept = float(err.split("gap-free part: ")[1].split(" of")[0])
+    assert 0 < kept < 1e3, err                    # the outlier's span is not in the window
     cut = tmp_path / "cut.tlog"
     cut.write_bytes(data[:len(data) * 2 // 3 + 5])
     rc, err = run_cli(["run", "--eve-source", str(cut), "--slots", "3", "--out",
