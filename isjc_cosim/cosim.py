@@ -62,6 +62,7 @@ from .isjc.allocation.scoring import score
 from .isjc.array import angles, upa_steering
 from .isjc.channel import channel_vector, mrt_beam
 from .isjc.consistency import nees, squared_error
+from .isjc.coverage import CalibratedBound
 from .isjc.interfaces import check_allocation
 from .isjc.prediction import ChannelSide
 from .isjc.sensing import RadarSensor, SensingConstants, measurement_function
@@ -130,6 +131,7 @@ class _Run:
     rng_radar: np.random.Generator
     rng_alloc: np.random.Generator
     side: ChannelSide             # completes a tracker's Prediction(x, c_pred)
+    calibrator: CalibratedBound | None = None   # tracker.uncertainty_bound = "calibrated"
 
 
 @dataclass
@@ -148,6 +150,7 @@ class _Slot:
     scored: dict
     err2: float                   # ||h_be,true - h_be[n|n-1]||^2
     binding: dict                 # C4 against C3 on the AN beam (results.C4_COLUMNS)
+    calibration: dict             # the calibrated bound's state (empty for mc, gamma)
 
 
 def _start(sc: Scenario, *, realtime: bool, allocator=None, tracker=None) -> _Run:
@@ -166,8 +169,14 @@ def _start(sc: Scenario, *, realtime: bool, allocator=None, tracker=None) -> _Ru
     # the tracker stream again, fresh: a user's tracker that predicts the built-in's state
     # and covariance gets the built-in's Monte-Carlo draws, hence the same bound
     side = ChannelSide(sc, consts, rng=_rng(sc.seed, _STREAM_TRACKER))
+    calibrator = (CalibratedBound(side) if sc.tracker.uncertainty_bound == "calibrated"
+                  else None)
     return _Run(sc, q_b, channel_vector(q_b, users, s.beta0, s.tx_array), sensor, tracker,
-                allocator, rng_cue, rng_radar, rng_alloc, side)
+                allocator, rng_cue, rng_radar, rng_alloc, side, calibrator)
+
+
+def _calibration_state(run: _Run) -> dict:
+    return {} if run.calibrator is None else run.calibrator.empty_state()
 
 
 def init_slot(run: _Run, truth) -> _Slot:
@@ -192,13 +201,17 @@ def init_slot(run: _Run, truth) -> _Slot:
                  pred_mse=math.nan, p_info_w=0.0, p_an_w=float(np.sum(np.abs(w_e) ** 2)),
                  snr=snr, scored={"n_secure_true": 0, "max_true_leakage": math.nan,
                                   "min_true_rate": math.nan, "true_leakage": []},
-                 err2=math.nan, binding=dict(binding_none))
+                 err2=math.nan, binding=dict(binding_none), calibration=_calibration_state(run))
 
 
 def predict(run: _Run):
     """Step 1: alpha_hat[n|n-1], C_e[n|n-1] (eq. 11) from the tracker, and what follows
-    from them (eqs. 7, 12, 14, C3's bound) wherever the tracker left it to the loop."""
-    return run.side.complete(run.tracker.predict())
+    from them (eqs. 7, 12, 14, C3's bound) wherever the tracker left it to the loop;
+    with the ``calibrated`` bound, sigma_h^2 from the calibration's state, which only
+    the predictions and posteriors up to slot n-1 have moved
+    (:class:`~isjc_cosim.isjc.coverage.CalibratedBound`)."""
+    pred = run.side.complete(run.tracker.predict())
+    return pred if run.calibrator is None else run.calibrator.calibrate(pred)
 
 
 def build_problem(run: _Run, pred, n: int) -> SlotProblem:
@@ -230,8 +243,12 @@ def sense(run: _Run, truth, alloc, pred):
 
 
 def update(run: _Run, beta, snr):
-    """Step 5: the tracker's update with beta_e[n] (eqs. 13-15)."""
-    return run.tracker.update(beta, snr)
+    """Step 5: the tracker's update with beta_e[n] (eqs. 13-15); the calibrated bound
+    observes the posterior (the only thing of the echo it sees)."""
+    post = run.tracker.update(beta, snr)
+    if run.calibrator is not None:
+        run.calibrator.observe(post)
+    return post
 
 
 def score_slot(run: _Run, truth, pred, problem, alloc, post, snr) -> _Slot:
@@ -243,7 +260,8 @@ def score_slot(run: _Run, truth, pred, problem, alloc, post, snr) -> _Slot:
                  pred_mse=float(alloc.pred_mse), p_info_w=float(alloc.p_info_w),
                  p_an_w=float(alloc.p_an_w), snr=snr, scored=score(alloc, problem, h_true),
                  err2=float(np.sum(np.abs(h_true - pred.h_be_hat) ** 2)),
-                 binding=c4_binding(problem, alloc))
+                 binding=c4_binding(problem, alloc),
+                 calibration=({} if run.calibrator is None else dict(run.calibrator.state)))
 
 
 def slot(run: _Run, n: int, truth) -> _Slot:
@@ -269,7 +287,7 @@ def _row(run: _Run, labels: dict, n: int, t_n: float, truth, out: _Slot) -> dict
                                p_info_w=out.p_info_w, p_an_w=out.p_an_w, snr=out.snr,
                                solve_s=out.solve_s, status=out.status),
             **results.tracker_columns(run.tracker, out.pred, post, out.err2),
-            **out.binding}
+            **out.binding, **out.calibration}
 
 
 def _n_leaking(run: _Run, out: _Slot) -> int:

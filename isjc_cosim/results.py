@@ -31,6 +31,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .errors import InputError
+from .isjc.coverage import CALIBRATION_COLUMNS as COVERAGE_STATE
 
 #: The interface contract (docs/usage.md), ``slots.parquet`` columns, in order.
 SLOT_COLUMNS: tuple[str, ...] = (
@@ -50,6 +51,13 @@ TRACKER_COLUMNS: tuple[str, ...] = ("tracker_model", "true_channel_err2", "sigma
                                     "inside_bound")
 MODE_PROB_PREFIX = "mode_prob_"
 
+#: Calibration columns after the constraint columns, in runs whose
+#: ``tracker.uncertainty_bound`` is ``calibrated`` (NaN in slot 1): the total inflation
+#: lambda of C_e[n|n-1] the bound was drawn at, its innovation and conformal factors, and
+#: the posterior's estimate of the probability that the ball missed
+#: (:mod:`isjc_cosim.isjc.coverage`).
+CALIBRATION_COLUMNS = COVERAGE_STATE
+
 #: Constraint columns after the tracker's (written by the slot loop,
 #: :func:`isjc_cosim.isjc.allocation.binding.c4_binding`): C4's SNR s_min, the AN power
 #: on the allocated beam that C4 needs and that C3 (jamming) alone needs, and whether C4
@@ -60,7 +68,7 @@ C4_COLUMNS: tuple[str, ...] = ("s_min", "an_c4_w", "an_jam_w", "c4_binds")
 SUMMARY_KEYS: tuple[str, ...] = (
     "scheme", "mse_max", "slots", "avg_scheduled", "avg_secure_true", "secrecy_outage_rate",
     "pos_rmse_m", "vel_rmse_mps", "anees", "median_solve_s", "p95_solve_s", "wall_s",
-    "deadline_misses",
+    "deadline_misses", "ball_coverage",
     "tracker_model",
 )
 
@@ -126,7 +134,7 @@ def slots_frame(rows: list[dict]) -> pd.DataFrame:
     """Rows (dicts with :data:`SLOT_COLUMNS`, optionally :data:`TRACKER_COLUMNS` and
     ``mode_prob_*``) -> the typed ``slots`` table in that column order."""
     cols = list(SLOT_COLUMNS)
-    for group in (TRACKER_COLUMNS, C4_COLUMNS):
+    for group in (TRACKER_COLUMNS, C4_COLUMNS, CALIBRATION_COLUMNS):
         if rows and all(c in rows[0] for c in group):
             cols += list(group)
     modes = [c for c in (rows[0] if rows else {}) if c.startswith(MODE_PROB_PREFIX)]
@@ -150,6 +158,7 @@ def _typed(df: pd.DataFrame) -> pd.DataFrame:
         elif c in ("inside_bound", "c4_binds"):
             df[c] = df[c].astype("boolean")
         elif c in SLOT_COLUMNS or c in TRACKER_COLUMNS or c in C4_COLUMNS \
+                or c in CALIBRATION_COLUMNS \
                 or c.startswith(MODE_PROB_PREFIX):
             df[c] = df[c].astype("float64")
     return df
@@ -163,6 +172,15 @@ def _finite(a) -> np.ndarray:
 def _mean(a) -> float:
     a = _finite(a)
     return float(a.mean()) if a.size else float("nan")
+
+
+def _ball_coverage(slots: pd.DataFrame) -> float:
+    """Share of the slots with a bound (all but slot 1) whose true channel error lay inside
+    C3's ball (``inside_bound``); NaN without tracker columns."""
+    if "inside_bound" not in slots:
+        return float("nan")
+    inside = slots["inside_bound"].dropna()
+    return float(inside.astype(bool).mean()) if len(inside) else float("nan")
 
 
 def summarise(slots: pd.DataFrame, *, n_leaking: Iterable[int] | None = None,
@@ -216,6 +234,7 @@ def summarise(slots: pd.DataFrame, *, n_leaking: Iterable[int] | None = None,
         "p95_solve_s": float(np.percentile(solve, 95)) if solve.size else float("nan"),
         "wall_s": float(wall_s),
         "deadline_misses": int((slots["status"] == "deadline").sum()) if len(slots) else 0,
+        "ball_coverage": _ball_coverage(slots),
         "tracker_model": (str(slots["tracker_model"].iloc[0])
                           if "tracker_model" in slots and len(slots) else ""),
     }

@@ -212,8 +212,17 @@ class TrackerParams:
     adaptive_window: int = _f(5, lo=1, hi=100, unit="",
                               doc="updates in the fading factor's NIS mean")
     adaptive_max: float = _f(10.0, lo=1.0, hi=1e3, unit="", doc="upper limit of the fading factor")
-    uncertainty_bound: str = _f("mc", choices=("mc", "gamma"),
-                                doc="sigma_h^2: 'mc' quantile of ||dh_be||^2 or the paper's ||gamma^H C||^2")
+    uncertainty_bound: str = _f("mc", choices=("mc", "gamma", "calibrated"),
+                                doc="sigma_h^2: 'mc' quantile of ||dh_be||^2, the paper's ||gamma^H C||^2, "
+                                    "or 'calibrated': 'mc' of the predicted covariance inflated online "
+                                    "to hold the true channel in a share 'coverage' of slots")
+    coverage: float = _f(0.95, lo=0.5, hi=0.999, unit="", seeded=False,
+                         doc="'calibrated': share of slots whose true channel C3's ball must hold")
+    calibration_rate: float = _f(1.0, lo=0.0, lo_open=True, hi=10.0, unit="", seeded=False,
+                                 doc="'calibrated': step eta of the online conformal level "
+                                     "(log-inflation per unit miss)")
+    calibration_window: int = _f(1, lo=1, hi=100, unit="", seeded=False,
+                                 doc="'calibrated': echoes in the innovation inflation's NIS sum")
     mc_samples: int = _f(200, lo=10, hi=100000, unit="", doc="samples of the 'mc' channel-uncertainty bound")
     mc_quantile: float = _f(0.95, lo=0.5, hi=1.0, unit="", doc="quantile of ||dh_be||^2 the bound covers")
     gamma: list = _f([-2.61083e-06, -4.10159e-06, 1.11497e-06, 7.498e-06, 9.37784e-06, -2.74643e-06], lo=-1.0, hi=1.0, unit="",

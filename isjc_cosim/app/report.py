@@ -23,6 +23,12 @@ Definitions (each column of the tables):
 * ``AN power`` [W] and ``sensing SNR`` [dB]: means over slots;
 * ``max leakage`` [bit/s/Hz]: the largest true leakage rate of a scheduled user.
 
+A study whose grid has ``tracker.uncertainty_bound`` adds the coverage tables
+(:func:`coverage_table`, :func:`coverage_pairs`): per configuration the ball's coverage
+pooled over slots and its smallest run value, the true secrecy outage pooled over
+scheduled user-slots, and the median sigma_h^2; per plan and model, ``calibrated``
+against ``mc`` (coverage, served-user ratio, sigma_h^2 ratio).
+
 The *mismatch cost* of a plan is the loss in securely served users per slot against
 ``straight``, paired run by run (same other grid values and replicate), with a 95 %
 Student-t interval over the pairs.
@@ -165,6 +171,104 @@ def mismatch_cost(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
                      "95 % half-width": hw, "served loss": _finite_mean(d_srv),
                      "pos RMSE ratio": _finite_mean(ratio)})
     return pd.DataFrame(rows)
+
+
+#: columns of the coverage tables: (header, format)
+COVERAGE_FORMATS = {"runs": "{:d}", "coverage": "{:.3f}", "min run coverage": "{:.3f}",
+                    "outage": "{:.4f}", "leaking user-slots": "{:d}", "served": "{:.3f}",
+                    "secure": "{:.3f}", "median sigma_h2": "{:.3g}",
+                    "median inflation": "{:.3g}"}
+PAIR_FORMATS = {"coverage mc": "{:.3f}", "coverage calibrated": "{:.3f}",
+                "served ratio": "{:.3f}", "secure ratio": "{:.3f}",
+                "sigma_h2 ratio": "{:.3g}", "outage calibrated": "{:.4f}"}
+#: the allowance below the coverage target that a configuration may fall
+COVERAGE_SLACK = 0.03
+#: the largest true secrecy outage (of scheduled user-slots) a calibrated run may show
+OUTAGE_LIMIT = 0.002
+
+
+def _leaking_user_slots(runs: pd.DataFrame) -> np.ndarray:
+    """Per run: scheduled user-slots whose true leakage exceeded R_Leakage
+    (``secrecy_outage_rate`` times the scheduled user-slots)."""
+    sched = (runs["avg_scheduled"] * runs["slots"]).to_numpy(float)
+    rate = runs["secrecy_outage_rate"].to_numpy(float)
+    return np.where(sched > 0, np.rint(np.nan_to_num(rate) * sched), 0.0)
+
+
+def coverage_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """Per configuration: coverage pooled over slots and its smallest run value, the
+    pooled true secrecy outage, served / secure users and the median sigma_h^2 (and the
+    calibrated bound's median inflation)."""
+    rows = []
+    for vals, g in runs.groupby(keys, sort=True):
+        vals = vals if isinstance(vals, tuple) else (vals,)
+        gs = slots[slots["run_id"].isin(g["run_id"])]
+        inside = gs["inside_bound"].dropna().astype(bool)
+        per_run = gs.dropna(subset=["inside_bound"]).groupby("run_id")["inside_bound"] \
+            .apply(lambda x: x.astype(bool).mean())
+        sched = float((g["avg_scheduled"] * g["slots"]).sum())
+        leak = float(_leaking_user_slots(g).sum())
+        infl = gs["bound_inflation"].to_numpy(float) if "bound_inflation" in gs else np.array([])
+        infl = infl[np.isfinite(infl)]
+        rows.append({**dict(zip(keys, vals)), "runs": int(len(g)),
+                     "coverage": float(inside.mean()) if len(inside) else float("nan"),
+                     "min run coverage": float(per_run.min()) if len(per_run) else float("nan"),
+                     "outage": leak / sched if sched > 0 else float("nan"),
+                     "leaking user-slots": int(leak),
+                     "served": float(g["avg_scheduled"].mean()),
+                     "secure": float(g["avg_secure_true"].mean()),
+                     "median sigma_h2": float(np.nanmedian(gs["sigma_h2"].to_numpy(float))),
+                     "median inflation": float(np.median(infl)) if infl.size else float("nan")})
+    return pd.DataFrame(rows)
+
+
+def coverage_pairs(table: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """Per value of the other keys: ``calibrated`` against ``mc`` from
+    :func:`coverage_table` (ratios calibrated / mc)."""
+    other = [k for k in keys if k != "uncertainty_bound"]
+    rows = []
+    for vals, g in table.groupby(other, sort=True):
+        vals = vals if isinstance(vals, tuple) else (vals,)
+        b = g.set_index("uncertainty_bound")
+        if not {"mc", "calibrated"} <= set(b.index):
+            continue
+        mc, cal = b.loc["mc"], b.loc["calibrated"]
+        rows.append({**dict(zip(other, vals)),
+                     "coverage mc": mc["coverage"], "coverage calibrated": cal["coverage"],
+                     "served ratio": cal["served"] / mc["served"] if mc["served"] > 0
+                     else float("nan"),
+                     "secure ratio": cal["secure"] / mc["secure"] if mc["secure"] > 0
+                     else float("nan"),
+                     "sigma_h2 ratio": cal["median sigma_h2"] / mc["median sigma_h2"],
+                     "outage calibrated": cal["outage"]})
+    return pd.DataFrame(rows)
+
+
+def coverage_sentence(table: pd.DataFrame, pairs: pd.DataFrame, target: float) -> str:
+    """What the coverage tables show, in one paragraph."""
+    cal = table[table["uncertainty_bound"] == "calibrated"]
+    mc = table[table["uncertainty_bound"] == "mc"]
+    floor = target - COVERAGE_SLACK
+    text = []
+    if len(cal):
+        ok = int((cal["min run coverage"] >= floor).sum())
+        text.append(f"With `calibrated` (coverage {target:g}), {ok} of {len(cal)} "
+                    f"configurations kept every run's coverage at or above {floor:.2f} "
+                    f"(smallest run {cal['min run coverage'].min():.3f}, pooled "
+                    f"{cal['coverage'].min():.3f}-{cal['coverage'].max():.3f}); `mc` pooled "
+                    f"{mc['coverage'].min():.3f}-{mc['coverage'].max():.3f}.")
+        ok = int((cal["outage"].fillna(0.0) <= OUTAGE_LIMIT).sum())
+        text.append(f"The true secrecy outage of `calibrated` was at most {OUTAGE_LIMIT:g} of "
+                    f"the scheduled user-slots in {ok} of {len(cal)} configurations (largest "
+                    f"{cal['outage'].max():.4f}, {int(cal['leaking user-slots'].sum())} leaking "
+                    f"user-slots in all; `mc`: {int(mc['leaking user-slots'].sum())}).")
+    if len(pairs):
+        text.append(f"It served {pairs['served ratio'].min():.2f}-"
+                    f"{pairs['served ratio'].max():.2f} times the users of `mc` on the same "
+                    f"plan and model (median {pairs['served ratio'].median():.2f}), with a "
+                    f"median sigma_h^2 {pairs['sigma_h2 ratio'].min():.2f}-"
+                    f"{pairs['sigma_h2 ratio'].max():.2f} times `mc`'s.")
+    return " ".join(text)
 
 
 # --------------------------------------------------------------------------- the page
@@ -449,6 +553,26 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
                          "paired by the other grid values and the replicate; served loss "
                          "the same for scheduled users; position RMSE ratio plan / straight."),
                    ("table", cost, COST_FORMATS)]
+    if "uncertainty_bound" in keys:
+        target = float(definition.get("base", {}).get("tracker", {}).get(
+            "coverage", base.tracker.coverage))
+        ctab = coverage_table(runs, slots, keys)
+        pairs = coverage_pairs(ctab, keys)
+        blocks += [("h2", "Coverage of the uncertainty ball"),
+                   ("p", coverage_sentence(ctab, pairs, target)),
+                   ("p", "Coverage: share of the slots with a prediction whose true channel "
+                         "error lay inside C3's ball (`inside_bound`), pooled over the runs, "
+                         "and its smallest run value; outage: scheduled user-slots whose "
+                         "true leakage exceeded R_Leakage over all scheduled user-slots, "
+                         "pooled; median sigma_h2 over slots; median inflation: the "
+                         "calibrated bound's factor on C_e[n|n-1] (`bound_inflation`)."),
+                   ("table", ctab, COVERAGE_FORMATS)]
+        if len(pairs):
+            blocks += [("h2", "`calibrated` against `mc`"),
+                       ("p", "Per plan and model: pooled coverage of each, and calibrated / "
+                             "mc ratios of the mean served and securely served users per "
+                             "slot and of the median sigma_h^2."),
+                       ("table", pairs, PAIR_FORMATS)]
     blocks += [("h2", "Figures")]
     captions = {"fig4": "The paper's Fig. 4: tracking MSE per slot and average scheduled "
                         "users against MSE_max",

@@ -6,7 +6,9 @@ follows from those two and the scenario's geometry (Sec. 3.3):
 
 - the predicted channel h_be[n|n-1] = beta0 / d_hat A(theta_hat, phi_hat), eq. (12);
 - the uncertainty radius sigma_h^2 of C3, ||Delta h_be[n|n-1]||^2 <= sigma_h^2
-  (``tracker.uncertainty_bound``: ``mc`` or the paper's ``gamma``);
+  (``tracker.uncertainty_bound``: ``mc`` or the paper's ``gamma``; ``calibrated`` is
+  the ``mc`` bound here, widened by the slot loop from what the I-UAV observes,
+  :mod:`isjc_cosim.isjc.coverage`);
 - the steering vector a and the SNR per unit beam gain kappa of eq. (7) at the predicted
   distance (SNR = kappa |a^H w_e|^2);
 - the Fisher term J of eq. (14), C_hat_e[n]^-1 = C_e[n|n-1]^-1 + SNR J.
@@ -30,11 +32,12 @@ from .interfaces import DERIVED_FIELDS, Prediction
 from .sensing import SensingConstants, covariance_factor, fisher_per_snr
 
 
-def channel_error_samples(x, c, q_b, beta0, tx_array, z) -> np.ndarray:
-    """||h_be(alpha_i) - h_be(x)||^2 for alpha_i = x + L z_i, L L^T = C (positions only)."""
+def channel_error_samples(x, c, q_b, beta0, tx_array, z, h_ref=None) -> np.ndarray:
+    """||h_be(alpha_i) - h_ref||^2 for alpha_i = x + L z_i, L L^T = C (positions only);
+    ``h_ref`` defaults to h_be(x)."""
     L = covariance_factor(c)
     pos = x[:3] + z @ L[:3, :].T
-    h0 = channel_vector(q_b, x[:3], beta0, tx_array)
+    h0 = channel_vector(q_b, x[:3], beta0, tx_array) if h_ref is None else h_ref
     dh = channel_vector(q_b, pos, beta0, tx_array) - h0
     return np.sum(np.abs(dh) ** 2, axis=-1)
 
@@ -85,9 +88,14 @@ class ChannelSide:
         ``gamma``: the paper's ||gamma^H C_e[n|n-1]||^2 with the fitted gamma.
         ``mc``: the ``tracker.mc_quantile`` quantile of ||h_be(alpha) - h_be(x)||^2 over
         ``mc_samples`` draws alpha ~ N(x, C) (fixed seeded draws).
+        ``calibrated``: the ``mc`` bound, which the slot loop's
+        :class:`~isjc_cosim.isjc.coverage.CalibratedBound` replaces by that of the
+        inflated covariance (a state across slots no single prediction has).
         Default: ``tracker.uncertainty_bound``.
         """
         method = method or self.params.uncertainty_bound
+        if method == "calibrated":
+            method = "mc"
         if method == "gamma":
             return float(np.sum((self.gamma @ c) ** 2))
         if method == "mc":

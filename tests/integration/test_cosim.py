@@ -195,3 +195,50 @@ def test_live_mode_paces_slots_to_the_wall_clock(tmp_path):
     s, _ = cosim.simulate(sc, _track(n=2), n_slots=4,
                           on_slot=lambda n, row: starts.append(time.monotonic() - t0))
     assert np.allclose(np.diff(s["t_s"]), 0.3)
+
+
+def test_calibrated_bound_is_causal_and_sees_no_truth():
+    """With the ``calibrated`` bound, changing the truth from slot k on changes nothing the
+    allocator saw up to slot k (its prediction is made from posteriors up to k-1): every
+    slot problem up to k is identical, field by field.  The perturbed echo then moves the
+    calibration (slot k's miss proxy and later inflations), so the test can fail."""
+    import dataclasses
+
+    from isjc_cosim.isjc.allocation.allocator import SlotAllocator
+    from isjc_cosim.isjc.coverage import CALIBRATION_COLUMNS
+    sc = Scenario().replace(**{"tracker.uncertainty_bound": "calibrated"})
+
+    class Seeing:
+        """The built-in allocator, recording every problem it is given."""
+
+        def __init__(self):
+            self.inner, self.seen = SlotAllocator.from_scenario(sc), []
+
+        def allocate(self, problem, rng):
+            self.seen.append(problem)
+            return self.inner.allocate(problem, rng)
+
+    k, n = 6, 8                                    # slot 6 at t0 + 5 s: first changed truth
+    runs = []
+    for track in (_track(n=8), _track(n=8, turn_from=4.5)):
+        seeing = Seeing()
+        slots, summary = cosim.simulate(sc, track, n_slots=n, allocator=seeing)
+        runs.append((slots, summary, seeing.seen))
+    (a, sa, pa), (b, sb, pb) = runs
+    assert list(a.columns[-len(CALIBRATION_COLUMNS):]) == list(CALIBRATION_COLUMNS)
+    assert not np.isclose(a.loc[k - 1, "true_y"], b.loc[k - 1, "true_y"])
+    for slot in range(2, k + 1):                   # slot problems 2..k
+        for f in dataclasses.fields(pa[slot - 2]):
+            x, y = getattr(pa[slot - 2], f.name), getattr(pb[slot - 2], f.name)
+            if isinstance(x, np.ndarray):
+                assert np.array_equal(x, y), (slot, f.name)
+            else:
+                assert x == y, (slot, f.name)
+    state = ["sigma_h2", "bound_inflation", "bound_innovation", "bound_conformal"]
+    pd.testing.assert_frame_equal(a.loc[:k - 1, state], b.loc[:k - 1, state])
+    # the truth did reach the echo, hence the calibration, after slot k's allocation
+    after = ["bound_miss_proxy", "bound_inflation", "sigma_h2"]
+    assert not np.allclose(a.loc[k - 1:, after].to_numpy(float),
+                           b.loc[k - 1:, after].to_numpy(float), equal_nan=True)
+    assert 0.0 <= sa["ball_coverage"] <= 1.0
+    assert sa["ball_coverage"] == pytest.approx(a["inside_bound"].iloc[1:].astype(bool).mean())
