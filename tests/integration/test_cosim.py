@@ -242,3 +242,34 @@ def test_calibrated_bound_is_causal_and_sees_no_truth():
                            b.loc[k - 1:, after].to_numpy(float), equal_nan=True)
     assert 0.0 <= sa["ball_coverage"] <= 1.0
     assert sa["ball_coverage"] == pytest.approx(a["inside_bound"].iloc[1:].astype(bool).mean())
+
+
+def test_calibrated_bound_serves_a_users_tracker_like_the_built_in():
+    """A user's tracker that answers only ``Prediction(x, c_pred)`` gets the same
+    calibrated bound, hence the same slots, as the built-in tracker it wraps."""
+    from isjc_cosim.isjc.interfaces import Prediction
+    from isjc_cosim.isjc.trackers import build_tracker
+    sc = Scenario().replace(**{"tracker.uncertainty_bound": "calibrated"})
+
+    class Minimal:
+        model = "minimal"
+
+        def __init__(self):
+            self.inner = build_tracker(sc, rng=cosim._rng(sc.seed, 4))
+
+        def initialise(self, beta, snr):
+            return self.inner.initialise(beta, snr)
+
+        def predict(self):
+            p = self.inner.predict()
+            return Prediction(x=p.x, c_pred=p.c_pred)
+
+        def update(self, beta, snr):
+            return self.inner.update(beta, snr)
+
+    track = _track(turn_from=2.0)
+    a, _ = cosim.simulate(sc, track, n_slots=5)
+    b, _ = cosim.simulate(sc, track, n_slots=5, tracker=Minimal())
+    pd.testing.assert_frame_equal(a.drop(columns=TIMING + ["tracker_model"]),
+                                  b.drop(columns=TIMING + ["tracker_model"]))
+    assert (a["bound_inflation"].iloc[1:] >= 1.0).all()
