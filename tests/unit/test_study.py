@@ -36,6 +36,19 @@ def test_library_studies_load_and_cover_the_issue():
     assert set(man.axes["eve.turbulence"]) == {"none", "moderate"}
 
 
+def test_coverage_study_crosses_every_plan_with_both_trackers_and_bounds():
+    """Every library plan x {cv, imm} x {mc, calibrated}, >= 3 replicates, at the default
+    coverage target (the comparison docs/results/coverage/ reports)."""
+    from isjc_cosim.resources import FLIGHTPLAN_DIR
+    from isjc_cosim.scenario import Scenario
+    cov = _library("coverage")
+    assert set(cov.axes["eve.flightplan"]) == {p.stem for p in FLIGHTPLAN_DIR.glob("*.waypoints")}
+    assert set(cov.axes["tracker.model"]) == {"cv", "imm"}
+    assert set(cov.axes["tracker.uncertainty_bound"]) == {"mc", "calibrated"}
+    assert len(cov.replicates) >= 3
+    assert cov.base["tracker"]["coverage"] == Scenario().tracker.coverage == 0.95
+
+
 def test_regime_studies_span_what_the_claims_need():
     """>= 5 paper_scale values over 4 decades around the default, >= 3 jamming levels,
     an interior MSE_max between two ends, both schemes, >= 3 replicates; the readings
