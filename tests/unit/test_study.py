@@ -43,12 +43,15 @@ def test_library_studies_load_and_cover_the_issue():
 
 
 def test_coverage_study_crosses_every_plan_with_both_trackers_and_bounds():
-    """Every library plan x {cv, imm} x {mc, calibrated}, >= 3 replicates, at the default
-    coverage target (the comparison docs/results/coverage/ reports)."""
+    """Every fixed-wing library plan x {cv, imm} x {mc, calibrated}, >= 3 replicates, at
+    the default coverage target (the comparison docs/results/coverage/ reports; the
+    multirotor plans fly another aircraft, so they cannot share its grid)."""
+    from isjc_cosim.flight.aircraft import LIBRARY_AIRCRAFT
     from isjc_cosim.resources import FLIGHTPLAN_DIR
     from isjc_cosim.scenario import Scenario
     cov = _library("coverage")
-    assert set(cov.axes["eve.flightplan"]) == {p.stem for p in FLIGHTPLAN_DIR.glob("*.waypoints")}
+    plans = {p.stem for p in FLIGHTPLAN_DIR.glob("*.waypoints")} - set(LIBRARY_AIRCRAFT)
+    assert plans and set(cov.axes["eve.flightplan"]) == plans
     assert set(cov.axes["tracker.model"]) == {"cv", "imm"}
     assert set(cov.axes["tracker.uncertainty_bound"]) == {"mc", "calibrated"}
     assert len(cov.replicates) >= 3
