@@ -164,12 +164,39 @@ def _bug_log(args, argv) -> Path:
     return Path(tempfile.gettempdir()) / name   # pragma: no cover - nowhere writable
 
 
+class Interrupted(KeyboardInterrupt):
+    """A termination signal (SIGTERM from ``timeout``, systemd or SLURM; SIGHUP from a
+    closed terminal), raised in the main thread like Ctrl-C's KeyboardInterrupt: the
+    command unwinds (a sweep stops its pool and releases its lock, a half-built result
+    is removed) and exits with 128 + the signal's number."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum, frame):
+    raise Interrupted(signum)
+
+
+def _install_signal_handlers() -> None:
+    import signal
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            try:
+                signal.signal(sig, _on_signal)
+            except (ValueError, OSError):   # not the main thread: leave them be
+                pass
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command.  The error boundary: bad input, unreadable or unwritable paths,
     undecodable text and too-deep nesting end in one line on stderr and exit 2; anything
     else is a bug, reported in one line naming the log file that holds its traceback."""
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    _install_signal_handlers()
     try:
         if args.command == "fly":
             from .app.fly import fly_command
@@ -186,9 +213,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "inspect":
             from .app.inspect import inspect_command
             return inspect_command(args)
-    except KeyboardInterrupt:
-        print("isjc-cosim: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        import signal
+        signum = getattr(exc, "signum", int(signal.SIGINT))
+        print(f"isjc-cosim: interrupted ({signal.Signals(signum).name}); nothing half "
+              "written is left, and a sweep resumes with --resume", file=sys.stderr)
+        return 128 + signum
     except InputError as exc:
         print(f"isjc-cosim: error: {_one_line(exc)}", file=sys.stderr)
         return 2

@@ -42,16 +42,27 @@ _SCHEME_STYLE = {"isjc": dict(color="C0", marker="o", label="proposed ISJC"),
 
 def save(fig, out_dir: str | Path, name: str) -> list[Path]:
     """Save ``fig`` as ``out_dir/name.png`` and ``.svg``; close it; return the paths."""
+    from .errors import InputError
+    from .results import _atomic_path
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for ext in FORMATS:
-        p = out_dir / f"{name}.{ext}"
-        # no date and a fixed id salt: the same figure gives the same bytes
-        fig.savefig(p, dpi=150 if ext == "png" else None, bbox_inches="tight",
-                    metadata={"Date": None} if ext == "svg" else None)
-        paths.append(p)
-    plt.close(fig)
+    try:
+        for p in (out_dir, *(out_dir / f"{name}.{ext}" for ext in FORMATS)):
+            if p.is_symlink():   # a figure is written beside a link, never through it
+                raise InputError("is a symbolic link; figures are never written through "
+                                 "one -- replace it with a folder or file of its own",
+                                 source=str(p))
+        out_dir.mkdir(parents=True, exist_ok=True)
+        paths = []
+        for ext in FORMATS:
+            p = out_dir / f"{name}.{ext}"
+            with _atomic_path(p) as tmp:
+                # no date and a fixed id salt: the same figure gives the same bytes
+                fig.savefig(tmp, format=ext, dpi=150 if ext == "png" else None,
+                            bbox_inches="tight",
+                            metadata={"Date": None} if ext == "svg" else None)
+            paths.append(p)
+    finally:
+        plt.close(fig)
     return paths
 
 

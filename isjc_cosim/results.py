@@ -31,6 +31,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .errors import InputError
+from .tempfiles import temp_prefix
 
 #: The interface contract (docs/usage.md), ``slots.parquet`` columns, in order.
 SLOT_COLUMNS: tuple[str, ...] = (
@@ -236,7 +237,8 @@ def _atomic_path(path: Path, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path next to ``path``; on success move it into place."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix + ".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(path.name), suffix=suffix + ".tmp",
+                               dir=path.parent)
     os.close(fd)
     tmp = Path(tmp)
     try:
@@ -290,5 +292,12 @@ def read_run_file(path: str | Path) -> tuple[pd.DataFrame, dict]:
     meta = (table.schema.metadata or {}).get(RUN_META_KEY)
     if meta is None:
         raise InputError("not a run file (no run metadata)", source=str(path))
-    df = table.to_pandas()
-    return df, json.loads(meta.decode("utf-8"))
+    try:
+        info = json.loads(meta.decode("utf-8"))
+    except (UnicodeError, ValueError):
+        raise InputError("unreadable run file (its run metadata is not JSON)",
+                         source=str(path)) from None
+    if not isinstance(info, dict):
+        raise InputError("not a run file (its run metadata is not a JSON object)",
+                         source=str(path))
+    return table.to_pandas(), info

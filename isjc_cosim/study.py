@@ -105,12 +105,28 @@ class Study:
     slots: int | None = None
     description: str = ""
     figures: list[str] = field(default_factory=list)
+    scenario_file: str | None = None   # the base scenario TOML (``study.scenario``)
 
     def definition(self) -> dict:
         """Everything that determines the runs' results (stored as ``study.json``)."""
         return {"name": self.name, "base": self.base, "axes": self.axes,
                 "replicates": self.replicates, "master_seed": self.master_seed,
                 "slots": self.slots}
+
+    def input_files(self) -> list[Path]:
+        """Absolute paths of every file the runs read: the base scenario file, each
+        flight plan and each aircraft definition (ours or JSBSim's)."""
+        from .flight.aircraft import resolve_aircraft
+        from .resources import resolve_flightplan
+        plans = {self.base["eve"]["flightplan"], *self.axes.get("eve.flightplan", [])}
+        crafts = {self.base["eve"]["aircraft"], *self.axes.get("eve.aircraft", [])}
+        out = {Path(resolve_flightplan(p)).resolve() for p in plans}
+        for name in crafts:
+            spec = resolve_aircraft(name)
+            out.add((Path(spec.aircraft_path) / spec.name / f"{spec.name}.xml").resolve())
+        if self.scenario_file is not None:
+            out.add(Path(self.scenario_file).resolve())
+        return sorted(out)
 
     def runs(self, cache_dir: str | None = None) -> list[RunSpec]:
         """Expand the grid: axis values in file order (last axis fastest), then replicates."""
@@ -268,6 +284,7 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
 
     # base scenario: file (relative to the study) + inline overrides
     base_sc = Scenario()
+    scenario_file = None
     if "scenario" in head:
         sp = head["scenario"]
         if not isinstance(sp, str):
@@ -276,6 +293,7 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
         if not p.is_absolute() and base_dir is not None:
             p = base_dir / p
         base_sc = load_scenario(p)
+        scenario_file = str(p)
     base = base_sc.to_dict()
     inline = data.get("base", {})
     if not isinstance(inline, dict):
@@ -297,8 +315,20 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
         if n_runs > MAX_RUNS:
             raise InputError(f"the grid so far has {n_runs} runs (with the replicates), more "
                              f"than {MAX_RUNS}", source=source, key=f"grid.{k}")
+        if k == "system.n_slots" and slots is not None:
+            raise InputError("study.slots sets every run's slot count; a grid over "
+                             "system.n_slots would be overridden by it -- give one or the "
+                             "other", source=source, key=f"grid.{k}")
+        seen: dict[str, int] = {}
         for i, val in enumerate(values):   # each value against its field's bounds and unit
-            check_key(k, val, source=source, key=f"grid.{k}[{i}]")
+            norm = _normalised(k, check_key(k, val, source=source, key=f"grid.{k}[{i}]"),
+                               source, f"grid.{k}[{i}]")
+            if norm in seen:
+                raise InputError(f"values {seen[norm]} and {i} ({short_repr(values[seen[norm]])}"
+                                 f" and {short_repr(val)}) are the same value: the runs would "
+                                 "repeat, counted as replicates", source=source,
+                                 key=f"grid.{k}")
+            seen[norm] = i
         for val in values:           # and each against the cross-checks of the scenario
             d = json.loads(json.dumps(base))
             set_dotted(d, k, val)
@@ -316,10 +346,33 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
         raise InputError(f"expected a list of {', '.join(map(repr, _FIGURES))}, got {figures!r}",
                          source=source, key="study.figures")
 
+    for key in ("eve.flightplan", "eve.aircraft"):
+        if key not in axes:           # a grid axis was checked value by value above
+            where = f"base.{key}" if key in _flatten(inline) else key
+            _normalised(key, base["eve"][key.split(".")[1]], source, where)
+
     st = Study(name=name, source=source, base=base, axes=axes, replicates=replicates,
-               master_seed=master, slots=slots, description=desc, figures=list(figures))
+               master_seed=master, slots=slots, description=desc, figures=list(figures),
+               scenario_file=scenario_file)
     st.runs()  # validates every combination (cross-checks between axes)
     return st
+
+
+def _normalised(key: str, value: Any, source: str, where: str) -> str:
+    """A grid value as the run sees it (canonical JSON of the checked value; a flight
+    plan or aircraft as the file it names), so ``8`` and ``8.0`` or a plan's name and
+    its path compare equal; a plan or aircraft that does not exist is refused here."""
+    if key in ("eve.flightplan", "eve.aircraft"):
+        from .resources import resolve_flightplan
+        try:
+            if key == "eve.flightplan":
+                return str(Path(resolve_flightplan(value)).resolve())
+            from .flight.aircraft import resolve_aircraft
+            spec = resolve_aircraft(value)
+            return str((Path(spec.aircraft_path) / spec.name).resolve())
+        except InputError as exc:
+            raise InputError(exc.message, source=source, key=where) from None
+    return _canonical(value)
 
 
 def _flatten_grid(grid: dict, prefix: str = "") -> dict:

@@ -65,8 +65,81 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
     if n == 1 or len(specs) == 1:
         drain(_InProcess(), specs, run_fn, on_result, failed, in_flight=1)
         return
-    with ProcessPoolExecutor(max_workers=min(n, len(specs))) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(n, len(specs)), initializer=_worker_init,
+                               initargs=(os.getpid(),))
+    try:
         drain(pool, specs, run_fn, on_result, failed)
+    except BaseException:
+        stop_pool(pool)            # now: a run in flight may take minutes
+        raise
+    pool.shutdown(wait=True)
+
+
+#: ``prctl(2)`` option: the signal a process gets when its parent dies (Linux).
+_PR_SET_PDEATHSIG = 1
+
+
+def _worker_init(parent_pid: int) -> None:
+    """In each pool worker: die with the parent, leave interrupts to it.
+
+    * Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, so a parent killed by any signal,
+      ``kill -9`` included, takes its workers along; elsewhere a watchdog thread ends
+      the worker once the parent's pid is gone.
+    * SIGINT (Ctrl-C goes to the whole process group) and SIGHUP are ignored: the
+      parent stops the pool, and no worker prints a ``KeyboardInterrupt`` traceback.
+    * The copies of the parent's output locks are closed, so a lock lives only as
+      long as the sweep that took it.
+    """
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    from .staging import close_inherited_locks
+    close_inherited_locks()
+    if not _die_with_parent():
+        import threading
+        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    if os.getppid() != parent_pid:      # the parent died before prctl took hold
+        os._exit(1)
+
+
+def _die_with_parent() -> bool:
+    import signal
+    import sys
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent_pid: int, poll_s: float = 1.0) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(poll_s)
+    os._exit(1)
+
+
+def stop_pool(pool: ProcessPoolExecutor, grace_s: float = 5.0) -> None:
+    """Stop a process pool now: cancel what has not started, terminate the workers
+    (SIGTERM, then SIGKILL after ``grace_s``) and reap them."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        try:
+            p.terminate()
+        except (OSError, ValueError, AttributeError):
+            pass
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        try:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join(1.0)
+        except (OSError, ValueError, AttributeError):
+            pass
+    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def drain(executor: Executor, specs: list[RunSpec], run_fn: RunFn, on_result: OnResult,

@@ -354,6 +354,72 @@ def headline(runs: pd.DataFrame, slots: pd.DataFrame, cost: pd.DataFrame, r_leak
     return " ".join(s)
 
 
+#: columns of runs.parquet (and slots.parquet) a page is computed from
+_RUN_COLUMNS = ("run_id", "scheme", "mse_max", "seed", "flightplan", "avg_scheduled",
+                "avg_secure_true", "secrecy_outage_rate", "pos_rmse_m", "anees")
+_SLOT_COLUMNS = ("run_id", "scheme", "mse_max", "slot", "sq_err")
+
+
+def _read_json_object(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeError, ValueError) as exc:
+        raise InputError(f"unreadable ({type(exc).__name__}: {' '.join(str(exc).split())})",
+                         source=str(path)) from None
+    if not isinstance(data, dict):
+        raise InputError("expected a JSON object", source=str(path))
+    return data
+
+
+def read_study_tables(study_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
+    """The runs and slots tables and the definition of a finished study folder; a
+    corrupted or empty table is one InputError naming the file."""
+    out = []
+    for name, cols in (("runs.parquet", _RUN_COLUMNS), ("slots.parquet", _SLOT_COLUMNS)):
+        p = study_dir / name
+        try:
+            df = pd.read_parquet(p)
+        except Exception as exc:  # noqa: BLE001 - pyarrow raises many kinds on a bad file
+            raise InputError(f"unreadable table ({type(exc).__name__}); rebuild it with "
+                             "`isjc-cosim sweep STUDY --out DIR --resume`",
+                             source=str(p)) from None
+        if df.empty:
+            raise InputError("holds no finished run (every run of the study failed?); "
+                             "--resume the sweep first", source=str(p))
+        missing = [c for c in cols if c not in df.columns]
+        if missing:
+            raise InputError(f"lacks the column(s) {', '.join(missing)}: not a table "
+                             "isjc-cosim sweep wrote", source=str(p))
+        out.append(df)
+    definition = _read_json_object(study_dir / "study.json")
+    for key in ("axes", "base"):
+        if not isinstance(definition.get(key, {}), dict):
+            raise InputError("expected a JSON object", source=str(study_dir / "study.json"),
+                             key=key)
+    return out[0], out[1], definition
+
+
+def _read_timing(path: Path) -> dict:
+    """``timing.json`` (the sessions' wall times), or {} with a warning if unreadable."""
+    if not path.is_file():
+        return {}
+    try:
+        timing = _read_json_object(path)
+        sessions = timing.get("sessions", [])
+        if not isinstance(sessions, list) or not all(
+                isinstance(x, dict) and all(isinstance(x.get(k, 0), (int, float, type(None)))
+                                            and not isinstance(x.get(k, 0), bool)
+                                            for k in ("wall_s", "workers", "runs_stored"))
+                for x in sessions):
+            raise InputError("expected a list of sessions with numbers", source=str(path),
+                             key="sessions")
+        return timing
+    except InputError as exc:
+        print(f"isjc-cosim: warning: {exc}; the page leaves the wall times out",
+              file=sys.stderr)
+        return {}
+
+
 def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
     """Read the study folder, write the figures into ``figures``, return the page
     (``page_dir``: the page folder as the command names it)."""
@@ -364,8 +430,7 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
         if not p.is_file():
             raise InputError("not a finished study folder (no "
                              f"{p.name}; run `isjc-cosim sweep` first)", source=str(study_dir))
-    runs, slots = pd.read_parquet(runs_p), pd.read_parquet(slots_p)
-    definition = json.loads((study_dir / "study.json").read_text(encoding="utf-8"))
+    runs, slots, definition = read_study_tables(study_dir)
     name = definition.get("name", study_dir.name)
     keys = [k.rsplit(".", 1)[-1] for k in definition.get("axes", {})]
     keys = [k for k in keys if k in runs.columns] or ["flightplan"]
@@ -374,10 +439,7 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
                                                                      base.system.r_leakage))
     iuav = definition.get("base", {}).get("geometry", {}).get("iuav_enu",
                                                               base.geometry.iuav_enu)
-    timing = {}
-    tp = study_dir / "timing.json"
-    if tp.is_file():
-        timing = json.loads(tp.read_text(encoding="utf-8"))
+    timing = _read_timing(study_dir / "timing.json")
     table = config_table(runs, slots, keys)
     cost = mismatch_cost(runs, keys)
     figs = []

@@ -7,13 +7,19 @@ rows, with its summary and parameters in the Parquet metadata), ``flights/`` (th
 cache) and the combined ``runs.parquet`` / ``slots.parquet`` rebuilt atomically from
 them.  A sweep killed at any moment loses only the runs in flight; ``--resume`` skips
 the stored ones and first deletes the temporary files a kill left
-(:meth:`Store.stale_files`).
+(:meth:`Store.stale_files`: only names carrying a token the marker records).
+
+``study.json`` also records the SHA-256 of every input file the runs read (flight
+plans, aircraft, the base scenario file) under ``inputs``; a resume whose inputs
+changed is refused, naming the file, so one study never mixes two versions of a plan.
+A stored run file is counted only when the run id and parameters inside it are those
+of the run its name says.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
-import os
 from pathlib import Path
 
 import pandas as pd
@@ -48,9 +54,11 @@ class Store:
                 old = json.loads((self.root / "study.json").read_text(encoding="utf-8"))
             except (OSError, UnicodeError, json.JSONDecodeError):
                 old = None
+            inputs = old.pop("inputs", None) if isinstance(old, dict) else None
             if not isinstance(old, dict) or not same_definition(old, study.definition()):
                 raise InputError("holds the results of a different study definition; "
                                  "choose another --out", source=str(self.root))
+            check_inputs(inputs, study, self.root)
             if not resume and any(self.runs_dir.glob("*.parquet")):
                 raise InputError("already holds results of this study; pass --resume to "
                                  "continue it, or choose another --out", source=str(self.root))
@@ -86,25 +94,37 @@ class Store:
         if entries and staging.read_marker(self.root) is None:
             return False          # the marker is written first: without it, not ours
         ours = {p.name for p in self._subdirs()}
+        tokens = self._tokens()
         for e in entries:
-            if e.name == staging.MARKER or (e.is_file() and staging.TEMP_FILE.match(e.name)):
+            if e.name == staging.MARKER or (e.is_file() and staging.is_our_temp(e.name, tokens)):
                 continue
             if e.name in ours and e.is_dir() and not e.is_symlink() and all(
-                    f.is_file() and staging.TEMP_FILE.match(f.name) for f in e.iterdir()):
+                    f.is_file() and staging.is_our_temp(f.name, tokens) for f in e.iterdir()):
                 continue
             return False
         return True
 
+    def _tokens(self) -> list[str]:
+        mark = staging.read_marker(self.root)
+        toks = (mark or {}).get("temp_tokens")
+        return [t for t in toks if isinstance(t, str)] if isinstance(toks, list) else []
+
     def stale_files(self) -> list[Path]:
-        """Temporary files a killed sweep left (``.NAME.XXXXXXXX.tmp|part``)."""
+        """Temporary files a killed sweep left: named with a token the folder's marker
+        records (see :mod:`isjc_cosim.tempfiles`); any other name is the user's."""
         out = []
         if staging.read_marker(self.root) is None:
             return out            # only a folder a sweep marked holds our temporaries
+        tokens = self._tokens()
         for d in (self.root, *self._subdirs()):
             if d.is_dir() and not d.is_symlink():   # never through a link out of the folder
                 out += [p for p in d.iterdir() if p.is_file() and not p.is_symlink()
-                        and staging.TEMP_FILE.match(p.name)]
+                        and staging.is_our_temp(p.name, tokens)]
         return sorted(out)
+
+    #: what a sweep writes in its folder: never through a link
+    WRITES = ("runs", "flights", "figures", "runs.parquet", "slots.parquet", "study.json",
+              "timing.json")
 
     def open(self, study: Study, *, resume: bool) -> None:
         """Create the folder, or check that it holds this study (``--resume``).
@@ -114,43 +134,58 @@ class Store:
         temporary files of a killed sweep are removed; the folder is locked against a
         second sweep into it while this one runs."""
         meta = self.root / "study.json"
-        state = self.check(study, resume=resume)
+        self.check(study, resume=resume)
         self.root.mkdir(parents=True, exist_ok=True)
         self._lock()
-        for stale in self.stale_files():
-            stale.unlink(missing_ok=True)
-        if staging.read_marker(self.root) is None:
-            staging.write_marker(self.root, staging.manifest("study", "sweep", study=study.name))
-        if state == "new":
-            results.write_json(meta, json.loads(_canonical(study.definition())))
-        self.runs_dir.mkdir(exist_ok=True)
-        self.flights_dir.mkdir(exist_ok=True)
+        try:
+            state = self.check(study, resume=resume)   # again, now that we hold the lock
+            staging.refuse_links(self.root, (*self.WRITES, staging.MARKER))
+            mark = staging.read_marker(self.root)
+            token = staging.temp_token()
+            if mark is None:
+                staging.write_marker(self.root, staging.manifest("study", "sweep",
+                                                                 study=study.name))
+            elif token not in self._tokens():  # recorded before this session writes any
+                mark["temp_tokens"] = self._tokens() + [token]
+                staging.write_marker(self.root, mark)
+            for stale in self.stale_files():
+                stale.unlink(missing_ok=True)
+            if state == "new":
+                definition = json.loads(_canonical(study.definition()))
+                definition["inputs"] = input_digests(study)
+                results.write_json(meta, definition)
+            self.runs_dir.mkdir(exist_ok=True)
+            self.flights_dir.mkdir(exist_ok=True)
+        except BaseException:
+            self.close()
+            raise
 
     def _lock(self) -> None:
-        import fcntl
-        fd = os.open(self.root, os.O_RDONLY)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            raise InputError("is in use by another sweep; wait for it to finish",
-                             source=str(self.root), key="--out") from None
-        self._lock_fd = fd
+        """One sweep per folder (:func:`~.staging.out_lock`); released by :meth:`close`."""
+        lock = staging.out_lock(self.root.resolve(), self.root)
+        lock.__enter__()
+        self._lock_cm = lock
 
     def close(self) -> None:
         """Release the folder's lock."""
-        fd, self._lock_fd = getattr(self, "_lock_fd", None), None
-        if fd is not None:
-            os.close(fd)
+        lock, self._lock_cm = getattr(self, "_lock_cm", None), None
+        if lock is not None:
+            lock.__exit__(None, None, None)
 
-    def finished(self) -> set[str]:
-        """Ids of the runs stored completely (a file that cannot be read is not counted)."""
+    def finished(self, specs: list[RunSpec] | None = None) -> set[str]:
+        """Ids of the runs stored completely (a file that cannot be read is not counted).
+
+        Given the study's ``specs``, a file whose run id or parameters differ from the
+        run its name says (a copied or foreign file) is refused, naming it."""
         done = set()
-        for p in self.runs_dir.glob("*.parquet"):
+        by_id = {s.run_id: s for s in specs} if specs is not None else None
+        for p in sorted(self.runs_dir.glob("*.parquet")):
             try:
-                results.read_run_file(p)
+                _, meta = read_run(p)
             except InputError:
                 continue
+            if by_id is not None:
+                check_run_meta(p, meta, by_id.get(p.stem))
             done.add(p.stem)
         return done
 
@@ -171,7 +206,7 @@ class Store:
             p = self.run_path(spec.run_id)
             if not p.exists():
                 continue
-            slots, meta = results.read_run_file(p)
+            slots, meta = read_run(p)
             extra = grid_columns(meta["params"])
             row = {"run_id": meta["run_id"], "replicate": meta["replicate"],
                    "seed": meta["seed"], "flightplan": meta["flightplan"]}
@@ -192,6 +227,76 @@ class Store:
         results.write_parquet(self.root / "runs.parquet", runs)
         results.write_parquet(self.root / "slots.parquet", slots_all)
         return runs, slots_all
+
+
+#: The keys of a run file's metadata (:meth:`Store.save`).
+RUN_META_KEYS = ("run_id", "params", "replicate", "seed", "flightplan", "summary")
+
+
+def read_run(path: Path) -> tuple[pd.DataFrame, dict]:
+    """A stored run file: its slots and metadata, every key :meth:`Store.save` writes
+    present (InputError naming the file otherwise)."""
+    slots, meta = results.read_run_file(path)
+    missing = [k for k in RUN_META_KEYS if k not in meta]
+    if missing:
+        raise InputError(f"not a run file of a sweep (its run metadata lacks "
+                         f"{', '.join(missing)})", source=str(path))
+    if not isinstance(meta["params"], dict) or not isinstance(meta["summary"], dict):
+        raise InputError("not a run file of a sweep (its params or summary is not a table)",
+                         source=str(path))
+    return slots, meta
+
+
+def check_run_meta(path: Path, meta: dict, spec: RunSpec | None) -> None:
+    """Refuse a stored run file that is not the run its name says (InputError naming it)."""
+    rel = f"runs/{path.name}"
+    if spec is None:
+        raise InputError("is not a run of this study (no run of its grid has this id); "
+                         "move it out of runs/", source=str(path))
+    for key, want in (("run_id", spec.run_id), ("replicate", spec.replicate),
+                      ("seed", spec.seed)):
+        if meta.get(key) != want:
+            raise InputError(f"holds {key} {short(meta.get(key))}, but {rel} is run "
+                             f"{spec.run_id} ({key} {short(want)}): a copied or foreign "
+                             "file -- move it out of runs/ and --resume reruns it",
+                             source=str(path))
+    if _canonical(meta.get("params")) != _canonical(spec.params):
+        raise InputError(f"holds the parameters {short(meta.get('params'))}, not those of run "
+                         f"{spec.run_id} ({short(spec.params)}) -- move it out of runs/ and "
+                         "--resume reruns it", source=str(path))
+
+
+def short(v) -> str:
+    text = json.dumps(v, default=str)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def input_digests(study: Study) -> dict:
+    """{absolute path: SHA-256} of every input file the study's runs read."""
+    return {str(p): staging._sha256(p) for p in study.input_files()}
+
+
+def check_inputs(recorded, study: Study, root: Path) -> None:
+    """Refuse a resume whose input files changed since ``study.json`` recorded them."""
+    if not isinstance(recorded, dict):
+        return                    # a study folder written before inputs were recorded
+    now = {str(p): p for p in study.input_files()}
+    for path, digest in recorded.items():
+        p = Path(path)
+        try:
+            same = staging._sha256(p) == digest
+        except OSError:
+            raise InputError(f"an input of the study in {root} is gone (it read this file "
+                             "when the study began); restore it, or sweep into a new --out",
+                             source=path) from None
+        if not same:
+            raise InputError(f"changed since the study in {root} began (SHA-256 differs); a "
+                             "resume would mix runs of two versions -- restore it, or sweep "
+                             "into a new --out", source=path)
+    extra = sorted(set(now) - set(recorded))
+    if extra:
+        raise InputError(f"is read by this study but was not when the study in {root} "
+                         "began; sweep into a new --out", source=extra[0])
 
 
 def grid_columns(params: dict) -> dict:

@@ -52,7 +52,7 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
 def _sweep_into(store: Store, study: Study, run_fn: RunFn, *, workers, client, resume,
                 progress, rebuild_every_s, dask_wait_s) -> tuple[pd.DataFrame, pd.DataFrame]:
     specs = study.runs(cache_dir=str(store.flights_dir.resolve()))
-    done = store.finished() if resume else set()
+    done = store.finished(specs) if resume else set()
     todo = [s for s in specs if s.run_id not in done]
 
     bar = None

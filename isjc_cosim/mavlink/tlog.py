@@ -22,6 +22,7 @@ from pymavlink.generator.mavcrc import x25crc
 
 from ..errors import SourceError
 from ..frames import LocalFrame
+from ..tempfiles import temp_prefix
 from ..truth import TruthState
 from .encode import EPOCH_US, TruthEncoder
 
@@ -74,7 +75,7 @@ class TelemetryRecorder:
         try:
             if self.tlog_path is not None:
                 self.tlog_path.parent.mkdir(parents=True, exist_ok=True)
-                fd, tmp = tempfile.mkstemp(prefix=f".{self.tlog_path.name}.", suffix=".part",
+                fd, tmp = tempfile.mkstemp(prefix=temp_prefix(self.tlog_path.name), suffix=".part",
                                            dir=self.tlog_path.parent)
                 self._tmp = Path(tmp)
                 self._file = os.fdopen(fd, "wb")

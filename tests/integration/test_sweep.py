@@ -210,15 +210,26 @@ def test_resume_accepts_what_a_kill_before_study_json_left(tmp_path):
     (out / "runs").mkdir(parents=True)
     outputs.write_marker(out, outputs.manifest("study", "sweep", study=st.name))
     (out / "flights").mkdir()
-    (out / "flights" / ".paper_intercept-0123456789abcdef.tlog.k3j_x9q2.part").write_bytes(b"x")
-    (out / ".study.json.ab12cd34.tmp").write_text("{")
+    tok = outputs.temp_prefix
+    (out / "flights" / f"{tok('paper_intercept-0123456789abcdef.tlog')}k3j_x9q2.part").write_bytes(b"x")
+    (out / f"{tok('study.json')}ab12cd34.tmp").write_text("{")
+    (out / ".mynotes.20241231.tmp").write_text("mine")          # a user's, named like ours
+    (out / "runs" / ".draft.backup01.tmp").write_text("mine too")
+    with pytest.raises(InputError, match="not a study folder"):   # the user's files
+        run_sweep(st, out, sweep_helpers.fake_run, workers=1, resume=True)
+    (out / ".mynotes.20241231.tmp").unlink()
+    (out / "runs" / ".draft.backup01.tmp").unlink()
     runs, _ = run_sweep(st, out, sweep_helpers.fake_run, workers=1, resume=True)
     assert len(runs) == 6
     assert not list(out.rglob("*.part")) and not list(out.rglob("*.tmp"))
-    # with study.json in place, stale files of a killed resume are cleaned too
-    (out / "runs" / ".0123456789abcdef.parquet.zz99yy88.tmp").write_bytes(b"PAR1")
+    # with study.json in place, stale files of a killed resume are cleaned too, and a
+    # user's file named like a temporary is kept
+    (out / "runs" / f"{tok('0123456789abcdef.parquet')}zz99yy88.tmp").write_bytes(b"PAR1")
+    (out / "runs" / ".draft.backup01.tmp").write_text("mine")
+    (out / ".mynotes.20241231.tmp").write_text("mine")
     run_sweep(st, out, sweep_helpers.fake_run, workers=1, resume=True)
-    assert not list(out.rglob("*.tmp"))
+    assert sorted(p.name for p in out.rglob("*.tmp")) == [".draft.backup01.tmp",
+                                                         ".mynotes.20241231.tmp"]
     assert json.loads((out / outputs.MARKER).read_text())["kind"] == "study"
 
 
@@ -238,7 +249,9 @@ def test_a_folder_without_the_marker_keeps_files_named_like_ours(tmp_path):
     (ext / ".draft.abcdefgh.part").write_text("keep")
     shutil.rmtree(out / "flights")
     (out / "flights").symlink_to(ext, target_is_directory=True)
-    run_sweep(st, out, sweep_helpers.fake_run, workers=1, resume=True)
+    with pytest.raises(InputError, match="flights is a symbolic link"):
+        run_sweep(st, out, sweep_helpers.fake_run, workers=1, resume=True)
+    assert [p.name for p in ext.iterdir()] == [".draft.abcdefgh.part"]
     assert (ext / ".draft.abcdefgh.part").read_text() == "keep"
 
 
@@ -247,7 +260,7 @@ def test_a_second_sweep_into_a_running_folder_is_refused(tmp_path):
     store = Store(tmp_path / "o")
     store.open(st, resume=False)
     try:
-        with pytest.raises(InputError, match="in use by another sweep"):
+        with pytest.raises(InputError, match="being written by another isjc-cosim"):
             run_sweep(st, tmp_path / "o", sweep_helpers.fake_run, workers=1, resume=True)
     finally:
         store.close()
