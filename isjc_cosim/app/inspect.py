@@ -14,6 +14,7 @@ from ..mavlink import read_truth
 from ..mavlink.placement import parse_anchor
 from ..scenario import load_scenario
 from .sources import eve_start_enu
+from .staging import check_file_target, npz_is_ours, write_npz
 
 
 def add_parser(sub) -> None:
@@ -46,6 +47,8 @@ def inspect_command(args) -> int:
         print(f"isjc-cosim: warning: {message}", file=sys.stderr)
 
     sc = load_scenario(args.scenario)
+    if args.save_npz is not None:    # before any reading: never replaces what is not ours
+        check_file_target(args.save_npz, suffix=".npz", option="--save-npz", ours=npz_is_ours)
 
     def _ready():
         print(f"listening on {args.source}", flush=True)
@@ -65,6 +68,6 @@ def inspect_command(args) -> int:
     print(track.summary(), flush=True)
     for note in track.notes:
         print(f"note     {note}", flush=True)
-    if args.save_npz:
-        track.save_npz(args.save_npz)
+    if args.save_npz is not None:
+        write_npz(args.save_npz, track.npz_arrays())
     return 1 if track.warnings else 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 import struct
 import tempfile
 import time
@@ -219,49 +220,84 @@ def _msgid(pkt: bytes) -> int:
     return pkt[5]
 
 
+#: Bytes read at a time: the reader holds at most this plus :data:`_LOOKAHEAD`, whatever
+#: the file's size.
+_CHUNK = 1 << 22
+#: Bytes a framing decision looks ahead of a record's start: its stamp, the longest
+#: MAVLink 2 packet (280) and the next record's stamp and first three bytes.
+_LOOKAHEAD = 8 + 280 + 8 + 9
+_MAGIC = re.compile(b"[" + bytes([mavlink_read.PROTOCOL_MARKER_V2,
+                                  mavlink_read.PROTOCOL_MARKER_V1]) + b"]")
+
+
 def iter_tlog(path, stats: FrameStats | None = None):
     """Yield ``(stamp_us, message)`` from a .tlog, skipping what is not a valid record.
 
     A record is accepted when a MAVLink magic byte follows the 8 stamp bytes, the packet
     fits the file and its CRC checks (CRC_EXTRA of the message id).  Anything else is
-    skipped one byte at a time until the next valid record (resynchronisation); the
-    counts go to ``stats``.  A record cut off by the end of the file is reported in
-    ``stats.truncated`` and dropped.
+    skipped until the next valid record (resynchronisation: a scan for the next magic
+    byte); the counts go to ``stats``.  A record cut off by the end of the file is
+    reported in ``stats.truncated`` and dropped.  The file is streamed in blocks of
+    :data:`_CHUNK` bytes: memory stays bounded for a file of any size.
     """
     stats = stats if stats is not None else FrameStats()
     try:
-        data = Path(path).read_bytes()
+        fh = open(path, "rb")
     except OSError as exc:
         raise SourceError(f"cannot read: {exc.strerror}", source=str(path)) from None
+    with fh:
+        yield from _frames(fh, stats, str(path))
+
+
+def _frames(fh, stats: FrameStats, name: str):
     mav = new_parser()
-    n, i = len(data), 0
-    bad_start = None
+    data, base, i, eof = b"", 0, 0, False
+    bad_start = None                  # absolute offset where a corrupt stretch began
 
     def _bad(at):
         nonlocal bad_start
         if bad_start is None:
-            bad_start = at
+            bad_start = base + at
         if stats.first_bad_offset is None:
-            stats.first_bad_offset = at
+            stats.first_bad_offset = base + at
+
+    def _good(at):
+        nonlocal bad_start
+        if bad_start is not None:
+            stats.skipped_bytes += base + at - bad_start
+            bad_start = None
 
     def _tail(at: int) -> None:
         """The data ends inside a record at ``at``: truncated after good records,
         otherwise the end of a corrupt stretch."""
         nonlocal bad_start
         if bad_start is None:
-            stats.truncated = at
+            stats.truncated = base + at
         else:
-            stats.skipped_bytes += n - bad_start
+            stats.skipped_bytes += base + n - bad_start
             bad_start = None
 
-    while i < n:
+    while True:
+        if not eof and len(data) - i < _LOOKAHEAD:
+            try:
+                chunk = fh.read(_CHUNK)
+            except OSError as exc:
+                raise SourceError(f"cannot read: {exc.strerror}", source=name) from None
+            data, base, i, eof = data[i:] + chunk, base + i, 0, not chunk
+            continue
+        # Away from the end of the file the window holds _LOOKAHEAD bytes past i, so
+        # none of the end-of-data tests below can fire before the file really ends.
+        n = len(data)
+        if i >= n:
+            break
         if i + 8 >= n:
             _tail(i)
             break
         length = _packet_length(data, i + 8)
         if length is None:
             _bad(i)
-            i += 1
+            m = _MAGIC.search(data, i + 9)   # the next offset whose byte 8 is a magic
+            i = m.start() - 8 if m is not None else n - 8
             continue
         if length < 0 or i + 8 + length > n:
             _tail(i)  # cut off by the end of the file
@@ -273,9 +309,7 @@ def iter_tlog(path, stats: FrameStats | None = None):
             # cannot check its CRC; accept its length only if another record follows
             nxt = i + 8 + length
             if nxt == n or (nxt + 8 < n and _packet_length(data, nxt + 8) is not None):
-                if bad_start is not None:
-                    stats.skipped_bytes += i - bad_start
-                    bad_start = None
+                _good(i)
                 stats.unknown_ids[msgid] = stats.unknown_ids.get(msgid, 0) + 1
                 i = nxt
                 continue
@@ -294,9 +328,7 @@ def iter_tlog(path, stats: FrameStats | None = None):
             _bad(i)
             i += 1
             continue
-        if bad_start is not None:
-            stats.skipped_bytes += i - bad_start
-            bad_start = None
+        _good(i)
         stats.n_packets += 1
         yield _STAMP.unpack_from(data, i)[0], msg
         i += 8 + length

@@ -241,7 +241,12 @@ class TruthTrack:
         ]
         return "\n".join(lines)
 
+    def npz_arrays(self) -> dict:
+        """t, pos, vel and the origin (lat, lon, alt), as :meth:`save_npz` stores them."""
+        return {"t": self.t, "pos": self.pos, "vel": self.vel,
+                "origin": np.array([self.frame.lat0_deg, self.frame.lon0_deg,
+                                    self.frame.alt0_m])}
+
     def save_npz(self, path) -> None:
         """Store t, pos, vel (and the origin) in a .npz file (for comparisons)."""
-        np.savez(path, t=self.t, pos=self.pos, vel=self.vel,
-                 origin=np.array([self.frame.lat0_deg, self.frame.lon0_deg, self.frame.alt0_m]))
+        np.savez(path, **self.npz_arrays())

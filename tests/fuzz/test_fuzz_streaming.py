@@ -1,0 +1,136 @@
+"""Fuzz: the streaming tlog reader against a whole-file reference framer.
+
+The reader (:func:`isjc_cosim.mavlink.tlog.iter_tlog`) holds a bounded window of the
+file and jumps over corrupt stretches to the next magic byte.  The reference here reads
+the whole file and steps one byte at a time (the definition of resynchronisation).  On
+mutated recordings, with windows small enough that every boundary case falls inside a
+record, both must yield the same records and the same counts of skipped bytes, bad CRCs
+and truncation; a sparse file of any size is read in bounded memory.
+"""
+
+from __future__ import annotations
+
+import random
+import tracemalloc
+
+import pytest
+
+from fuzz_harness import count
+from tlog_mutations import mutate, records
+from isjc_cosim.errors import SourceError
+from isjc_cosim.mavlink import tlog
+from isjc_cosim.mavlink.tlog import (FrameStats, _STAMP, _crc_ok, _msgid, _packet_length,
+                                     mavlink_read, new_parser)
+
+
+def reference_frames(data: bytes) -> tuple[list, FrameStats]:
+    """(stamp, msgid, seq) of every record accepted and the stats, one byte at a time."""
+    stats, mav, out = FrameStats(), new_parser(), []
+    n, i, bad_start = len(data), 0, None
+
+    def bad(at):
+        nonlocal bad_start
+        bad_start = at if bad_start is None else bad_start
+        stats.first_bad_offset = at if stats.first_bad_offset is None else stats.first_bad_offset
+
+    while i < n:
+        if i + 8 >= n:
+            break
+        length = _packet_length(data, i + 8)
+        if length is None:
+            bad(i)
+            i += 1
+            continue
+        if length < 0 or i + 8 + length > n:
+            break
+        pkt = data[i + 8:i + 8 + length]
+        cls = mavlink_read.mavlink_map.get(_msgid(pkt))
+        if cls is None:
+            nxt = i + 8 + length
+            if nxt == n or (nxt + 8 < n and _packet_length(data, nxt + 8) is not None):
+                if bad_start is not None:
+                    stats.skipped_bytes += i - bad_start
+                    bad_start = None
+                stats.unknown_ids[_msgid(pkt)] = stats.unknown_ids.get(_msgid(pkt), 0) + 1
+                i = nxt
+                continue
+            bad(i)
+            i += 1
+            continue
+        if not _crc_ok(pkt, cls.crc_extra):
+            stats.bad_crc += bad_start is None
+            bad(i)
+            i += 1
+            continue
+        try:
+            msg = mav.decode(bytearray(pkt))
+        except Exception:  # noqa: BLE001
+            bad(i)
+            i += 1
+            continue
+        if bad_start is not None:
+            stats.skipped_bytes += i - bad_start
+            bad_start = None
+        stats.n_packets += 1
+        out.append((_STAMP.unpack_from(data, i)[0], msg.get_msgId(), msg.get_seq()))
+        i += 8 + length
+    if i < n and bad_start is None:
+        stats.truncated = i
+    elif bad_start is not None:
+        stats.skipped_bytes += n - bad_start
+    return out, stats
+
+
+def streamed(path, chunk: int, monkeypatch) -> tuple[list, FrameStats]:
+    monkeypatch.setattr(tlog, "_CHUNK", chunk)
+    stats = FrameStats()
+    got = [(s, m.get_msgId(), m.get_seq()) for s, m in tlog.iter_tlog(path, stats)]
+    return got, stats
+
+
+@pytest.fixture(scope="module")
+def short_tlog(recorded_tlog) -> bytes:
+    data = recorded_tlog("straight").read_bytes()
+    off, _ = records(data)[300]
+    return data[:off]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_streaming_matches_the_whole_file_reference(seed, short_tlog, tmp_path, monkeypatch):
+    rng = random.Random(seed)
+    what, data = mutate(short_tlog, rng)
+    if seed % 3 == 0:               # and a second corruption on top
+        what2, data = mutate(data, rng)
+        what += "; " + what2
+    path = tmp_path / "m.tlog"
+    path.write_bytes(data)
+    want, ref = reference_frames(data)
+    for chunk in (1 << 22, 4096, 333):
+        got, stats = streamed(path, chunk, monkeypatch)
+        assert got == want, (what, chunk)
+        for field in ("n_packets", "skipped_bytes", "bad_crc", "truncated",
+                      "first_bad_offset", "unknown_ids"):
+            assert getattr(stats, field) == getattr(ref, field), (what, chunk, field)
+    count("stream", "matched")
+
+
+def test_a_sparse_file_is_read_in_bounded_memory(tmp_path):
+    """64 MB of zeros (sparse: no disk used) hold no packet; the reader's peak Python
+    allocation stays near one window, far below the file's size."""
+    path = tmp_path / "sparse.tlog"
+    with open(path, "wb") as fh:
+        fh.truncate(64 << 20)
+    tracemalloc.start()
+    stats = FrameStats()
+    assert list(tlog.iter_tlog(path, stats)) == []
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert stats.n_packets == 0 and stats.skipped_bytes == 64 << 20
+    assert peak < 4 * tlog._CHUNK, peak
+    count("stream", "bounded")
+
+
+def test_an_unreadable_file_is_one_source_error(tmp_path):
+    with pytest.raises(SourceError, match="cannot read"):
+        list(tlog.iter_tlog(tmp_path / "missing.tlog"))
+    count("stream", "refused")
