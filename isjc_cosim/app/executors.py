@@ -232,22 +232,51 @@ class _DaskWatch:
                               f"and none joined within {self.wait_s:g} s")
 
 
+#: How long connecting to a Dask scheduler, handshake included, may take [s].
+DASK_CONNECT_S = 10.0
+
+
+def _client_within(Client, address: str, limit_s: float):
+    """``Client(address)`` or InputError once ``limit_s`` has passed: the connect runs in
+    a daemon thread, so a peer that accepts and then says nothing (or answers in another
+    protocol) cannot hold the sweep."""
+    import threading
+    box: dict = {}
+
+    def connect():
+        try:
+            box["client"] = Client(address, timeout=limit_s)
+        except BaseException as exc:  # noqa: BLE001 - any failure is "not a scheduler"
+            box["error"] = exc
+
+    th = threading.Thread(target=connect, name="isjc-dask-connect", daemon=True)
+    th.start()
+    th.join(limit_s)
+    if th.is_alive():
+        raise InputError(f"no Dask scheduler answered at {address} within {limit_s:g} s "
+                         "(is it a Dask scheduler's address?)", key="--dask")
+    exc = box.get("error")
+    if exc is not None:
+        why = " ".join(str(exc).split())[:160] or type(exc).__name__
+        if isinstance(exc, (MemoryError, EOFError)) or "deserial" in why.lower():
+            why = f"it does not speak Dask's protocol: {type(exc).__name__}"
+        raise InputError(f"cannot reach the Dask scheduler at {address} ({why})",
+                         key="--dask") from None
+    return box["client"]
+
+
 def connect_dask(address: str, wait_s: float = DASK_WORKER_WAIT_S):
     """A client of the Dask scheduler at ``address`` with at least one worker.
 
-    InputError (one line) if the scheduler cannot be reached within 10 s or no worker
-    joins it within ``wait_s`` seconds."""
+    InputError (one line) if the scheduler cannot be reached, handshake included,
+    within :data:`DASK_CONNECT_S`, or no worker joins it within ``wait_s`` seconds."""
     try:
         from dask.distributed import Client
     except ImportError:
         raise InputError("--dask needs the optional extra: python3 -m pip install "
                          "'isjc-cosim[dask]'", key="--dask") from None
     with quiet_dask():
-        try:
-            client = Client(address, timeout=10)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError(f"cannot reach the Dask scheduler at {address} "
-                             f"({' '.join(str(exc).split())})", key="--dask") from None
+        client = _client_within(Client, address, DASK_CONNECT_S)
         try:
             client.wait_for_workers(1, timeout=wait_s)
         except (OSError, TimeoutError):

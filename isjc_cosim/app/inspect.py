@@ -11,6 +11,7 @@ import sys
 import warnings
 
 from ..mavlink import read_truth
+from ..mavlink.live import check_wait
 from ..mavlink.placement import parse_anchor
 from ..scenario import load_scenario
 from .sources import eve_start_enu
@@ -46,6 +47,10 @@ def inspect_command(args) -> int:
     def _show(message, category, filename, lineno, file=None, line=None):
         print(f"isjc-cosim: warning: {message}", file=sys.stderr)
 
+    for value, option, optional in ((args.timeout, "--timeout", False),
+                                    (args.duration, "--duration", True),
+                                    (args.max_gap, "--max-gap", False)):
+        check_wait(value, option, optional=optional)
     sc = load_scenario(args.scenario)
     if args.save_npz is not None:    # before any reading: never replaces what is not ours
         check_file_target(args.save_npz, suffix=".npz", option="--save-npz", ours=npz_is_ours)
@@ -62,7 +67,9 @@ def inspect_command(args) -> int:
                            origin_from_first_fix=args.origin_from_first_fix, anchor=anchor,
                            alt=args.alt, window=args.window, start_enu=start,
                            max_gap_s=args.max_gap, timeout_s=args.timeout,
-                           duration_s=args.duration, strict=args.strict, on_open=_ready)
+                           duration_s=args.duration, strict=args.strict, on_open=_ready,
+                           on_progress=lambda s: print(f"received {s:.1f} s of track",
+                                                       file=sys.stderr, flush=True))
     finally:
         warnings.showwarning = shown
     print(track.summary(), flush=True)

@@ -20,6 +20,7 @@ from ..errors import InputError
 from ..flight.aircraft import resolve_aircraft
 from ..flight.mission import load_mission
 from ..mavlink import TelemetryRecorder
+from ..mavlink.live import is_connection_string
 from ..resources import resolve_flightplan
 from ..scenario import Scenario, load_scenario, with_overrides
 from .flights import flight_duration, plan_label, record_flight
@@ -91,10 +92,21 @@ def _recorded_truth(args, sc: Scenario, tlog: Path):
     """The truth of ``--eve-source`` (a tlog or a live link), its problems said one line
     each; the truth the run used is stored as the result's ``telemetry.tlog``."""
     src = args.eve_source
-    live_s = None if args.slots is None else (args.slots - 1) * sc.system.slot_s
+    n_live = args.slots if args.slots is not None else sc.system.n_slots
+    live_s = (n_live - 1) * sc.system.slot_s
+    on_progress = None
+    if is_connection_string(str(src)) and not Path(src).is_file():
+        # a live stream may never end by itself: it is read for the run's slots
+        print(f"isjc-cosim: reading {src} until it covers {live_s:g} s of track "
+              f"({n_live} slots{'' if args.slots is not None else ', the scenario default; --slots sets it'})"
+              " or goes quiet", file=sys.stderr)
+
+        def on_progress(covered: float) -> None:
+            print(f"isjc-cosim: {src}: {covered:.1f} of {live_s:g} s of track", file=sys.stderr)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         track = read_source(src, sc, eve_sysid=args.eve_sysid, duration_s=live_s,
+                            on_progress=on_progress,
                             anchor=getattr(args, "eve_anchor", None),
                             alt=getattr(args, "eve_alt", None),
                             window=getattr(args, "eve_window", None),

@@ -23,7 +23,7 @@ MAX_UNANCHORED_M = 10e3
 
 def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
                 duration_s: float | None = None, anchor=None, alt=None, window=None,
-                strict: bool | None = None):
+                strict: bool | None = None, on_progress=None):
     """A TruthTrack from a tlog path or a pymavlink connection string (MAVLink only).
 
     ``duration_s`` bounds a live source (stop once the track covers it).  ``anchor``,
@@ -46,7 +46,8 @@ def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
                        "eve.anchor)")
     if is_file(str(source)):
         return read_truth(str(source), sc.geometry.frame(), **kw)
-    return read_truth(str(source), sc.geometry.frame(), duration_s=duration_s, **kw)
+    return read_truth(str(source), sc.geometry.frame(), duration_s=duration_s,
+                      on_progress=on_progress, **kw)
 
 
 def read_own_flight(tlog, sc: Scenario):

@@ -11,13 +11,15 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 import select
 import socket
+import sys
 import time
 
 from pymavlink import mavutil
 
-from ..errors import SourceError
+from ..errors import InputError, SourceError
 from .tlog import mavlink_read, new_parser
 
 #: connection-string prefixes understood by pymavlink
@@ -35,12 +37,57 @@ def is_connection_string(source: str) -> bool:
     return s.startswith(LIVE_PREFIXES) or s.startswith("/dev/") or s.upper().startswith("COM")
 
 
+#: the longest any network wait may be given [s] (a day): beyond it is a typo
+MAX_WAIT_S = 86400.0
+#: prefixes of connection strings that listen (bind a local address)
+_LISTENING = ("udpin:", "udp:", "tcpin:")
+#: addresses that listen on every interface
+_ALL_INTERFACES = ("0.0.0.0", "::", "[::]", "*")
+
+
+def check_wait(value, key: str, *, optional: bool = False) -> float | None:
+    """A wait in seconds: a finite real number in (0, :data:`MAX_WAIT_S`]; ``inf``,
+    ``nan``, zero, negatives and non-numbers are an InputError naming ``key``."""
+    if value is None and optional:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"expected a number of seconds, got {value!r}", key=key)
+    v = float(value)
+    if not (math.isfinite(v) and 0 < v <= MAX_WAIT_S):
+        raise InputError(f"expected finite seconds in (0, {MAX_WAIT_S:g}], got {value!r}",
+                         key=key)
+    return v
+
+
+def listening_address(source: str) -> str:
+    """``source`` with an empty listening host made loopback (``udpin::14550`` ->
+    ``udpin:127.0.0.1:14550``); listening on every interface takes the explicit
+    address (``udpin:0.0.0.0:14550``) and is said in one line on stderr."""
+    for prefix in _LISTENING:
+        if source.startswith(prefix):
+            rest = source[len(prefix):]
+            host, sep, port = rest.rpartition(":")
+            if not sep:                    # udpin:14550: a port alone
+                host, port = "", rest
+            if host == "":
+                return f"{prefix}127.0.0.1:{port}"
+            if host in _ALL_INTERFACES:
+                print(f"isjc-cosim: warning: {source} listens on every network interface; "
+                      f"use {prefix}127.0.0.1:{port} unless the vehicle is on another "
+                      "machine", file=sys.stderr)
+            return source
+    return source
+
+
 def open_input(source: str, *, timeout_s: float):
     """Open a live source for reading; SourceError (one line) if it cannot be opened.
 
-    TCP connections are retried quietly until ``timeout_s`` has passed.
+    TCP connections are retried quietly until ``timeout_s`` has passed.  A listening
+    source with no host listens on loopback (:func:`listening_address`).
     """
+    timeout_s = check_wait(timeout_s, "timeout_s")
     kwargs = {}
+    source = listening_address(source)
     device = source
     if source.startswith("/dev/") or source.upper().startswith("COM"):
         if "," in source:

@@ -41,7 +41,7 @@ import numpy as np
 from ..errors import InputError, SourceError
 from ..frames import LocalFrame
 from .encode import POSITION_MESSAGES, decode_position
-from .live import is_connection_string, iter_live, open_input
+from .live import check_wait, is_connection_string, iter_live, open_input
 from .placement import (ARMED_FLAG, MAX_REBOOTS, ORIGIN_AT_FIRST_FIX, REBOOT_BACKSTEP_S, Anchor,
                         check_impossible, check_jumps, choose_window, flying_flags,
                         great_circle_m, parse_alt, parse_anchor, parse_window)
@@ -496,7 +496,7 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
                window="auto", start_enu=None, max_gap_s: float = 5.0,
                timeout_s: float = 10.0, duration_s: float | None = None,
                strict: bool = False, on_open=None, refuse_far_m: float | None = None,
-               far_hint: str = "place it with an anchor") -> TruthTrack:
+               far_hint: str = "place it with an anchor", on_progress=None) -> TruthTrack:
     """Read the E-UAV's truth from a .tlog or a live MAVLink source.
 
     Parameters
@@ -536,6 +536,9 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
         tracks interleaved under one system id, are errors in any case.
     on_open : callable, optional
         Called once a live source is open and listening (used by the CLI).
+    on_progress : callable, optional
+        Live sources: called about every :data:`PROGRESS_EVERY_S` seconds with the
+        seconds of track received so far.
     refuse_far_m : float, optional
         Without an anchor, a first fix farther than this from the scenario origin is a
         SourceError (naming the distance and ``far_hint``) instead of a warning.
@@ -544,8 +547,9 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
         from ..scenario import Scenario
         g = Scenario().geometry
         frame = g.frame()
-    if not (max_gap_s > 0 and timeout_s > 0):
-        raise InputError("max_gap_s and timeout_s must be positive", key="max_gap_s")
+    max_gap_s = check_wait(max_gap_s, "max_gap_s")
+    timeout_s = check_wait(timeout_s, "timeout_s")
+    duration_s = check_wait(duration_s, "duration_s", optional=True)
     name = str(source)
     anchor = ORIGIN_AT_FIRST_FIX if origin_from_first_fix else parse_anchor(anchor, "anchor")
     alt = parse_alt(alt, "alt")
@@ -574,7 +578,7 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
                      sum(stats.unknown_ids.values()), sorted(stats.unknown_ids))
     elif is_connection_string(name):
         _read_live(name, col, eve_sysid=eve_sysid, timeout_s=timeout_s, duration_s=duration_s,
-                   problems=problems, on_open=on_open)
+                   problems=problems, on_open=on_open, on_progress=on_progress)
     else:
         if path.suffix or "/" in name or "\\" in name:
             raise SourceError("no such file", source=name)
@@ -594,7 +598,12 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
     return track
 
 
-def _read_live(name, col, *, eve_sysid, timeout_s, duration_s, problems, on_open):
+#: seconds between two progress calls of a live read
+PROGRESS_EVERY_S = 5.0
+
+
+def _read_live(name, col, *, eve_sysid, timeout_s, duration_s, problems, on_open,
+               on_progress=None):
     conn = open_input(name, timeout_s=timeout_s)
     try:
         if on_open is not None:
@@ -602,9 +611,13 @@ def _read_live(name, col, *, eve_sysid, timeout_s, duration_s, problems, on_open
         start = time.monotonic()
         stats: dict = {}
         reason = {"why": "closed"}
+        shown = [start]
 
         def stop() -> bool:
             now = time.monotonic()
+            if on_progress is not None and now - shown[0] >= PROGRESS_EVERY_S:
+                shown[0] = now
+                on_progress(col.coverage(eve_sysid))
             if col.last_position_wall is None:
                 if now - start > timeout_s:
                     reason["why"] = "silent"
