@@ -16,7 +16,8 @@ from typing import Any
 
 import pandas as pd
 
-from .scenario import Scenario, load_scenario
+from . import arguments as A
+from .scenario import MAX_SEED, Scenario, load_scenario
 
 __all__ = ["Result", "SweepResult", "fly", "read_truth", "simulate", "sweep"]
 
@@ -64,6 +65,13 @@ def fly(plan: str | os.PathLike, *, scenario: Scenario | str | os.PathLike | Non
     """
     from .app.flights import flight_duration, record_flight
     from .app.sources import read_own_flight
+    from .flight.fly import check_duration
+    A.check_path(plan, "plan")
+    A.check_scenario_arg(scenario)
+    A.check_path(out, "out", optional=True)
+    if duration_s is not None:
+        check_duration(duration_s, key="duration_s")
+    A.check_int(seed, "seed", lo=0, hi=MAX_SEED, optional=True)
     sc = _scenario(scenario)
     over: dict[str, Any] = {"eve.flightplan": str(plan)}
     if seed is not None:
@@ -86,6 +94,9 @@ def read_truth(source: str | os.PathLike, *,
     """The E-UAV truth from a ``.tlog`` or a pymavlink connection string, in the
     scenario's ENU frame (options: those of :func:`isjc_cosim.mavlink.read_truth`)."""
     from .mavlink import read_truth as _read
+    A.check_path(source, "source")
+    A.check_scenario_arg(scenario)
+    A.check_options(options, _read, "options")
     return _read(str(source), _scenario(scenario).geometry.frame(), **options)
 
 
@@ -102,6 +113,17 @@ def simulate(scenario: Scenario | str | os.PathLike | None, truth, *,
     truth and produce the same columns.
     """
     from .cosim import simulate as _simulate
+    from .scenario import MAX_SLOTS
+    A.check_scenario_arg(scenario)
+    if truth is None or not isinstance(truth, (str, os.PathLike)):
+        A.check_implements(truth if truth is not None else object(), "truth",
+                           ("at",), "a truth track (TruthTrack, or a .tlog path)")
+    A.check_int(n_slots, "n_slots", lo=2, hi=MAX_SLOTS, optional=True)
+    A.check_implements(tracker, "tracker", ("initialise", "predict", "update"),
+                       "the Tracker protocol")
+    A.check_implements(allocator, "allocator", ("allocate",), "the Allocator protocol")
+    A.check_str(flightplan, "flightplan")
+    A.check_bool(progress, "progress")
     sc = _scenario(scenario)
     if isinstance(truth, (str, os.PathLike)):
         truth = read_truth(truth, scenario=sc)
@@ -122,6 +144,12 @@ def sweep(study, out: str | os.PathLike, *, workers: int | None = None,
     from .resources import resolve_study
     from .app.sweep import run_sweep
     from .study import Study, load_study
+    if not isinstance(study, Study):
+        A.check_path(study, "study")
+    A.check_path(out, "out")
+    A.check_int(workers, "workers", lo=1, hi=1024, optional=True)
+    A.check_str(dask, "dask", optional=True)
+    A.check_bool(resume, "resume")
     if not isinstance(study, Study):
         study = load_study(resolve_study(study))
     runs, slots = run_sweep(study, out, workers=workers, dask_address=dask, resume=resume)

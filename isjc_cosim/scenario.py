@@ -273,6 +273,12 @@ class Scenario:
         """A copy with ``{"allocation.mse_max": 8, "seed": 3}`` style overrides, validated."""
         d = self.to_dict()
         for key, value in dotted.items():
+            if key != "seed":
+                try:
+                    scenario_field(key)
+                except (KeyError, TypeError):
+                    raise InputError("not a scenario key (see docs/usage.md)",
+                                     source="<override>", key=key) from None
             set_dotted(d, key, value)
         return scenario_from_dict(d, source="<override>")
 
@@ -537,5 +543,7 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     """Load and validate a scenario TOML file; ``None`` gives the paper's defaults."""
     if path is None:
         return Scenario()
+    from .arguments import check_path
+    path = check_path(path, "path")
     data = read_toml(path, "scenario")
     return scenario_from_dict(data, source=str(Path(path)))

@@ -52,12 +52,19 @@ def recorded_track(name_or_path: str | os.PathLike, frame=None, **read_truth_kw)
     origin) or None (the default scenario's); ``read_truth_kw`` go to
     :func:`isjc_cosim.mavlink.read_truth`.  Cached per process: treat it as read-only.
     """
+    from . import arguments as A
     from .mavlink import read_truth
     from .scenario import Scenario
 
+    A.check_path(name_or_path, "name_or_path")
+    A.check_frame(frame)
+    A.check_options(read_truth_kw, read_truth, "read_truth_kw")
     if frame is None or isinstance(frame, Scenario):
         frame = (frame or Scenario()).geometry.frame()
-    path = recorded_tlog(name_or_path).resolve()
+    try:
+        path = recorded_tlog(name_or_path).resolve()
+    except A.InputError as exc:
+        raise A.InputError(exc.message, source=exc.source, key="name_or_path") from None
     key = (str(path), frame.lat0_deg, frame.lon0_deg, frame.alt0_m,
            tuple(sorted(read_truth_kw.items())))
     if key not in _TRACKS:
@@ -91,6 +98,11 @@ def run_recorded(track: Any = "s_turns", *, tracker=None, allocator=None, scenar
     from .api import simulate
     from .app.flights import plan_label
 
+    from . import arguments as A
+    if not isinstance(track, (str, os.PathLike)):
+        A.check_implements(track if track is not None else object(), "track", ("at",),
+                           "a truth track (a plan name, a tlog path or a TruthTrack)")
+    A.check_scenario_arg(scenario)
     sc = scenario if scenario is not None else make_scenario()
     label = ""
     if isinstance(track, (str, os.PathLike)):
@@ -159,8 +171,15 @@ def assert_consistent(slots, prob: float = 0.95, *, state_dim: int = 6,
     out the slots numbered up to it: the transient after the initialisation from the
     external cue, whose error the covariance of the first echo does not describe.
     """
-    if not 0.0 < prob < 1.0:
-        raise ValueError(f"prob must lie in (0, 1), got {prob}")
+    from . import arguments as A
+    A.check_slots_table(slots, "slots", ("slot", "nees", "nis"))
+    if A.check_number(prob, "prob", lo=0.0, hi=1.0, open_lo=True) == 1.0:
+        raise A.InputError(f"expected a probability in (0, 1), got {prob!r}", key="prob")
+    A.check_int(state_dim, "state_dim", lo=1)
+    A.check_int(meas_dim, "meas_dim", lo=1)
+    A.check_int(burn_in, "burn_in", lo=0)
+    A.check_number(min_inside, "min_inside", lo=0.0, hi=1.0, optional=True)
+    A.check_int(n_worst, "n_worst", lo=0)
     slots = slots[slots["slot"] > burn_in].reset_index(drop=True)
     problems, notes = [], []
     for col, dof in (("nees", state_dim), ("nis", meas_dim)):
@@ -189,6 +208,10 @@ def assert_secure(slots, max_outage: float = 0.0, *, n_worst: int = 5) -> None:
     (the columns ``n_scheduled``, ``n_secure_true``).  A run that schedules nobody fails:
     its security says nothing of the allocator.
     """
+    from . import arguments as A
+    A.check_slots_table(slots, "slots", ("slot", "n_scheduled", "n_secure_true"))
+    A.check_number(max_outage, "max_outage", lo=0.0, hi=1.0)
+    A.check_int(n_worst, "n_worst", lo=0)
     n_sched = slots["n_scheduled"].to_numpy(float)
     total = float(n_sched.sum())
     if total <= 0:
@@ -220,6 +243,10 @@ def assert_c4(slots, *, rtol: float | None = None, n_worst: int = 5) -> None:
     :data:`isjc_cosim.isjc.allocation.verify.VERIFY_TOL`).  Such a slot with a NaN
     ``pred_mse`` fails, and so does a run with no such slot (nothing was checked).
     """
+    from . import arguments as A
+    A.check_slots_table(slots, "slots", ("slot", "status", "pred_mse", "mse_max"))
+    A.check_number(rtol, "rtol", lo=0.0, hi=1.0, optional=True)
+    A.check_int(n_worst, "n_worst", lo=0)
     if rtol is None:
         from .isjc.allocation.verify import VERIFY_TOL
         rtol = VERIFY_TOL

@@ -68,7 +68,7 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
     pool = ProcessPoolExecutor(max_workers=min(n, len(specs)), initializer=_worker_init,
                                initargs=(os.getpid(),))
     try:
-        drain(pool, specs, run_fn, on_result, failed)
+        drain(pool, specs, run_fn, on_result, failed, cancel=False)
     except BaseException:
         stop_pool(pool)            # now: a run in flight may take minutes
         raise
@@ -86,13 +86,15 @@ def _worker_init(parent_pid: int) -> None:
       ``kill -9`` included, takes its workers along; elsewhere a watchdog thread ends
       the worker once the parent's pid is gone.
     * SIGINT (Ctrl-C goes to the whole process group) and SIGHUP are ignored: the
-      parent stops the pool, and no worker prints a ``KeyboardInterrupt`` traceback.
+      parent stops the pool, and no worker prints a ``KeyboardInterrupt`` traceback;
+      SIGTERM (the parent's way to stop a worker) ends it at once, silently.
     * The copies of the parent's output locks are closed, so a lock lives only as
       long as the sweep that took it.
     """
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)   # the parent's handler is the parent's
     from .staging import close_inherited_locks
     close_inherited_locks()
     if not _die_with_parent():
@@ -125,6 +127,10 @@ def stop_pool(pool: ProcessPoolExecutor, grace_s: float = 5.0) -> None:
     """Stop a process pool now: cancel what has not started, terminate the workers
     (SIGTERM, then SIGKILL after ``grace_s``) and reap them."""
     procs = list((getattr(pool, "_processes", None) or {}).values())
+    # Only the pool's own manager thread may cancel its futures: one cancelled from here
+    # makes that thread raise (InvalidStateError) once it fails the pending items of a
+    # pool whose workers died -- a traceback on stderr (CPython 3.11).
+    pool.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         try:
             p.terminate()
@@ -139,18 +145,20 @@ def stop_pool(pool: ProcessPoolExecutor, grace_s: float = 5.0) -> None:
                 p.join(1.0)
         except (OSError, ValueError, AttributeError):
             pass
-    pool.shutdown(wait=False, cancel_futures=True)
 
 
 def drain(executor: Executor, specs: list[RunSpec], run_fn: RunFn, on_result: OnResult,
           failed: Callable[[RunSpec, BaseException], None], *, poll_s: float | None = None,
-          watch: "_DaskWatch | None" = None, in_flight: int | None = None) -> None:
+          watch: "_DaskWatch | None" = None, in_flight: int | None = None,
+          cancel: bool = True) -> None:
     """Submit the specs to ``executor`` and hand each outcome on as it completes.
 
     At most ``in_flight`` runs are submitted at a time (default: all at once), so an
     executor that runs a call on submission stores each result before the next run.
     ``watch`` (Dask) is asked after each poll whether the cluster is still there, and
-    tells a run's own exception from one the lost cluster gave its future."""
+    tells a run's own exception from one the lost cluster gave its future.  On an
+    exception the pending futures are cancelled unless ``cancel`` is false (a process
+    pool, which :func:`stop_pool` stops)."""
     queue = list(reversed(specs))
     pending: dict[Future, RunSpec] = {}
 
@@ -178,8 +186,9 @@ def drain(executor: Executor, specs: list[RunSpec], run_fn: RunFn, on_result: On
             if watch is not None and pending:
                 watch.check_cluster(progressed=bool(done))
     except BaseException:
-        for fut in pending:
-            fut.cancel()
+        if cancel:
+            for fut in pending:
+                fut.cancel()
         raise
 
 

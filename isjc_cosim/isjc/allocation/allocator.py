@@ -31,6 +31,7 @@ import numpy as np
 
 from ...errors import InputError
 from . import scheduling
+from .scheduling import METHODS, SEARCHES
 from .baseline import LEAKAGE_READINGS, allocate_separate
 from .deadline import Deadline
 from .problem import SlotProblem
@@ -103,6 +104,19 @@ class SlotAllocator:
                  search: str = "linear", deadline_s: float = math.inf, realtime: bool = False,
                  lockstep_iter_s: float = 0.03, warm: bool = True, witness: str = "zf",
                  baseline_leakage: str = "time_scaled"):
+        from ...arguments import check_bool, check_number
+        from ...scenario import check_key
+        check_key("allocation.scheme", scheme, key="scheme")
+        check_key("allocation.solver", solver, key="solver")
+        for name, value, allowed in (("method", method, METHODS), ("search", search, SEARCHES)):
+            if value not in allowed:
+                raise InputError(f"expected one of {', '.join(allowed)}, got {value!r}",
+                                 key=name)
+        if not (isinstance(deadline_s, (int, float)) and deadline_s == math.inf):
+            check_number(deadline_s, "deadline_s", lo=0.0, hi=86400.0, open_lo=True)
+        check_number(lockstep_iter_s, "lockstep_iter_s", lo=0.0, hi=60.0, open_lo=True)
+        check_bool(realtime, "realtime")
+        check_bool(warm, "warm")
         self.scheme, self.solver, self.method, self.search = scheme, solver, method, search
         self.deadline_s = float(deadline_s)
         self.realtime = bool(realtime)
