@@ -190,6 +190,10 @@ def _install_signal_handlers() -> None:
                 pass
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"isjc-cosim: warning: {_one_line(message)}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command.  The error boundary: bad input, unreadable or unwritable paths,
     undecodable text and too-deep nesting end in one line on stderr and exit 2; anything
@@ -197,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
     _install_signal_handlers()
+    import warnings
+    warnings.showwarning = _one_line_warning
     try:
         if args.command == "fly":
             from .app.fly import fly_command

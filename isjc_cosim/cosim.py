@@ -54,6 +54,7 @@ import pandas as pd
 
 from . import results
 from .errors import InputError
+from .plausibility import check_truth
 from .isjc.allocation.allocator import SlotAllocator
 from .isjc.allocation.binding import NONE as binding_none
 from .isjc.allocation.binding import c4_binding
@@ -301,6 +302,9 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
     """
     t_wall = time.perf_counter()
     times = slot_times(track, sc.system.slot_s, n_slots)
+    check_truth(sc, track.sample(times)[0] if hasattr(track, "sample") else
+                np.array([track.at(float(t)).pos_enu for t in times]),
+                getattr(track, "source", None))
     run = _start(sc, realtime=realtime, allocator=allocator, tracker=tracker)
     labels = {"scheme": sc.allocation.scheme, "mse_max": sc.allocation.mse_max,
               "seed": sc.seed, "flightplan": flightplan}

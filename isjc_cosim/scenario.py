@@ -144,6 +144,8 @@ class GeometryParams:
         [120.0, 60.0], [160.0, -40.0], [90.0, -140.0], [-30.0, -170.0], [-140.0, -110.0],
         [-180.0, 20.0], [-120.0, 130.0], [0.0, 170.0], [80.0, 150.0], [200.0, 100.0],
     ], lo=-MAX_RANGE_M, hi=MAX_RANGE_M, unit="m", doc="q_k = [x_k, y_k, 0], ground-user positions [m]; K rows")
+    keepout_m: float = _f(10.0, lo=0.0, hi=1e3, unit="m", seeded=False,
+                          doc="keep-out radius about the I-UAV: an E-UAV truth inside it is refused [m]")
 
     def frame(self) -> LocalFrame:
         """The local ENU frame about the scenario origin."""

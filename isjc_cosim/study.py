@@ -256,8 +256,11 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
                              key=f"study.{k}")
 
     name = head.get("name", default_name)
-    if not isinstance(name, str) or not name or any(c in name for c in "/\\"):
-        raise InputError("expected a non-empty name without slashes", source=source, key="study.name")
+    if not isinstance(name, str) or not name.strip() or any(c in name for c in "/\\\0") \
+            or name in (".", ".."):
+        raise InputError("expected a non-empty name without slashes or NUL, not . or .. (it "
+                         "names the default output folder out/NAME)", source=source,
+                         key="study.name")
     desc = head.get("description", "")
     if not isinstance(desc, str):
         raise InputError("expected a string", source=source, key="study.description")

@@ -47,6 +47,11 @@ def fly_command(args) -> int:
         for st in flight.states():
             rec.record(st)
             n += 1
+        if n < 2:       # raised inside the recorder: nothing is written
+            raise InputError(f"the plan is complete at t = {flight.duration_s:g} s, before a "
+                             "second state: a degenerate plan (one repeated point, or every "
+                             "item done where the aircraft starts) flies no track -- give "
+                             "waypoints apart, or --duration", source=str(args.flightplan))
     passes = flight.executor.waypoint_passes()
     print(f"flew {flight.plan_path.name} with {flight.spec.name}: {n} states at {flight.rate_hz:g} Hz "
           f"over {flight.duration_s:g} s, {len(passes)} waypoints reached, min AGL "

@@ -360,3 +360,35 @@ def test_an_unending_stream_is_read_to_the_stated_duration(scenario_frame, free_
         th.join(10)
     assert 3.0 <= tr.duration < 4.0 and wall < 30
     count("sources", "bounded")
+
+
+# --------------------------------------------------------------------------- plausibility
+
+def _track(pos, frame):
+    from isjc_cosim.mavlink.track import TruthTrack
+    t = np.arange(0.0, 6.0, 0.5)
+    pos = np.broadcast_to(np.asarray(pos, float), (len(t), 3)).copy()
+    return TruthTrack(t, pos, np.zeros_like(pos), frame, source="synthetic")
+
+
+@pytest.mark.parametrize("where, match", [
+    ("iuav", "inside the I-UAV's keep-out radius"),
+    ("far", "off the scenario"),
+    ("underground", "below the ground"),
+])
+def test_implausible_truth_is_refused_naming_the_slot(where, match, scenario_frame):
+    import isjc_cosim as ic
+    sc = ic.Scenario()
+    pos = {"iuav": sc.geometry.iuav_enu, "far": [11.79e6, 0.0, 120.0],
+           "underground": [200.0, 0.0, -4900.0]}[where]
+    err = _refused(lambda: ic.simulate(sc, _track(pos, scenario_frame), n_slots=3),
+                   match, "plausibility")
+    assert "slot 1" in str(err)
+
+
+def test_a_landed_dip_is_warned_not_refused(scenario_frame):
+    from isjc_cosim.plausibility import PlausibilityWarning, check_truth
+    import isjc_cosim as ic
+    with pytest.warns(PlausibilityWarning, match="slot 2"):
+        check_truth(ic.Scenario(), np.array([[200.0, 0, 1.0], [200.0, 0, -2.0]]), "x.tlog")
+    count("plausibility", "warned")
