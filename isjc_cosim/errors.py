@@ -18,11 +18,16 @@ class InputError(Exception):
         self.key = key
         where = []
         if source is not None:
-            where.append(str(source) + (f":{line}" if line is not None else ""))
+            where.append(_printable(str(source)) + (f":{line}" if line is not None else ""))
         if key is not None:
-            where.append(f"key '{key}'")
+            where.append(f"key '{_printable(str(key))}'")
         prefix = ", ".join(where)
         super().__init__(f"{prefix}: {message}" if prefix else message)
+
+
+def _printable(text: str) -> str:
+    """``text`` with control characters escaped, so the message stays one line."""
+    return text if text.isprintable() else text.encode("unicode_escape").decode("ascii")
 
 
 class SourceError(InputError):
