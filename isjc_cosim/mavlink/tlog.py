@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import re
 import struct
 import tempfile
 import time
@@ -226,8 +225,7 @@ _CHUNK = 1 << 22
 #: Bytes a framing decision looks ahead of a record's start: its stamp, the longest
 #: MAVLink 2 packet (280) and the next record's stamp and first three bytes.
 _LOOKAHEAD = 8 + 280 + 8 + 9
-_MAGIC = re.compile(b"[" + bytes([mavlink_read.PROTOCOL_MARKER_V2,
-                                  mavlink_read.PROTOCOL_MARKER_V1]) + b"]")
+_MAGICS = (bytes([mavlink_read.PROTOCOL_MARKER_V2]), bytes([mavlink_read.PROTOCOL_MARKER_V1]))
 
 
 def iter_tlog(path, stats: FrameStats | None = None):
@@ -253,6 +251,20 @@ def _frames(fh, stats: FrameStats, name: str):
     mav = new_parser()
     data, base, i, eof = b"", 0, 0, False
     bad_start = None                  # absolute offset where a corrupt stretch began
+    # next offset of each magic byte in the window at or after the last search (-1:
+    # none left; -2: not searched): bytes.find per magic is a memchr, and the cache keeps
+    # a window where one magic is frequent and the other absent linear
+    found = [-2, -2]
+
+    def _next_magic(start: int) -> int:
+        best = -1
+        for k, magic in enumerate(_MAGICS):
+            at = found[k]
+            if at == -2 or -1 < at < start:
+                at = found[k] = data.find(magic, start)
+            if at != -1 and (best == -1 or at < best):
+                best = at
+        return best
 
     def _bad(at):
         nonlocal bad_start
@@ -284,6 +296,7 @@ def _frames(fh, stats: FrameStats, name: str):
             except OSError as exc:
                 raise SourceError(f"cannot read: {exc.strerror}", source=name) from None
             data, base, i, eof = data[i:] + chunk, base + i, 0, not chunk
+            found[:] = [-2, -2]
             continue
         # Away from the end of the file the window holds _LOOKAHEAD bytes past i, so
         # none of the end-of-data tests below can fire before the file really ends.
@@ -296,8 +309,8 @@ def _frames(fh, stats: FrameStats, name: str):
         length = _packet_length(data, i + 8)
         if length is None:
             _bad(i)
-            m = _MAGIC.search(data, i + 9)   # the next offset whose byte 8 is a magic
-            i = m.start() - 8 if m is not None else n - 8
+            j = _next_magic(i + 9)          # the next offset whose byte 8 is a magic
+            i = j - 8 if j != -1 else n - 8
             continue
         if length < 0 or i + 8 + length > n:
             _tail(i)  # cut off by the end of the file
