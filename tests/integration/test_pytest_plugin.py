@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 import pytest
 
@@ -49,7 +51,9 @@ def test_isjc_run_forwards_tracker_and_allocator_only_when_given(isjc_run, monke
     monkeypatch.setattr(cosim, "simulate", fake_simulate)
     run = isjc_run("straight", n_slots=2)
     assert run == ("slots", {"summary": 1}) and run.slots == "slots"
-    mine, alloc = object(), object()
+    # stand-ins with the protocols' methods (an object without them is refused)
+    mine = types.SimpleNamespace(initialise=print, predict=print, update=print)
+    alloc = types.SimpleNamespace(allocate=print)
     isjc_run("straight", tracker=mine)
     isjc_run("straight", allocator=alloc)
     assert "tracker" not in seen[0] and "allocator" not in seen[0]
