@@ -1,4 +1,4 @@
-"""The ``isjc-cosim`` command: ``fly``, ``run``, ``sweep``, ``inspect``.
+"""The ``isjc-cosim`` command: ``fly``, ``run``, ``sweep``, ``report``, ``inspect``, ``replay``.
 
 Each sub-command parses its arguments here and hands them to its module of the
 application layer (:mod:`isjc_cosim.app`).  Bad input ends in one line on stderr and exit status 2, never a
@@ -45,7 +45,8 @@ def _add_run(sub) -> None:
     p.add_argument("--eve-alt", default=None, metavar="anchor|home|DZ",
                    help="its altitude: as the anchor says, height above its home, or that + DZ [m]")
     p.add_argument("--eve-window", default=None, metavar="auto|all|START:END",
-                   help="part of the source's clock [s] to use (default auto: takeoff to landing)")
+                   help="part of the source's clock [s] to use (default auto: the longest "
+                        "airborne gap-free sortie; `inspect` lists them)")
     p.add_argument("--eve-strict", action="store_true",
                    help="the source's warnings (position jumps, gaps, reboots) are errors")
     p.add_argument("--scheme", choices=choices("allocation.scheme"), default=None)
@@ -90,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_report(sub)
     from .app.inspect import add_parser
     add_parser(sub)
+    from .app.replay import add_parser as add_replay
+    add_replay(sub)
     return ap
 
 
@@ -219,6 +222,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "inspect":
             from .app.inspect import inspect_command
             return inspect_command(args)
+        if args.command == "replay":
+            from .app.replay import replay_command
+            return replay_command(args)
     except KeyboardInterrupt as exc:
         import signal
         signum = getattr(exc, "signum", int(signal.SIGINT))

@@ -242,7 +242,7 @@ class EveParams:
     """The E-UAV's flight: plan, aircraft, environment, telemetry."""
 
     flightplan: str = _f("paper_intercept", doc="library plan name or path to a .waypoints file")
-    aircraft: str = _f("aerosonde", doc="JSBSim aircraft: ours (package data) or one JSBSim ships")
+    aircraft: str = _f("aerosonde", doc="JSBSim aircraft: ours (package data: aerosonde, quad) or one JSBSim ships")
     wind_ned_mps: list = _f([0.0, 0.0, 0.0], lo=(-40.0, -40.0, -10.0), hi=(40.0, 40.0, 10.0), unit="m/s", doc="steady wind (north, east, down) [m/s]")
     turbulence: str = _f("none", choices=("none", "light", "moderate", "severe"), doc="Milspec/Dryden severity")
     telemetry_hz: float = _f(10.0, lo=1.0, hi=50.0, unit="Hz", doc="MAVLink truth rate [Hz]")
@@ -252,7 +252,7 @@ class EveParams:
     fdm_hz: float = _f(100.0, lo=50.0, hi=1000.0, unit="Hz", doc="JSBSim integration rate [Hz]")
     anchor: str = _f("none", doc="recorded source placement: none | first-fix[:X,Y[,Z]] | LAT,LON[,ALT]")
     alt: str = _f("anchor", doc="recorded source altitude: anchor | home | offset DZ [m] above home")
-    window: str = _f("auto", doc="recorded source part: auto (takeoff..landing) | all | START:END [s]")
+    window: str = _f("auto", doc="recorded source part: auto (the longest airborne gap-free sortie) | all | START:END [s]")
     strict: bool = _f(False, doc="a recorded source's warnings (jumps, gaps, ...) are errors")
 
 
