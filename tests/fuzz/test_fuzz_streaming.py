@@ -23,61 +23,60 @@ from isjc_cosim.mavlink.tlog import (FrameStats, _STAMP, _crc_ok, _msgid, _packe
                                      mavlink_read, new_parser)
 
 
+def record_at(data: bytes, i: int, mav):
+    """What the whole file holds at offset ``i``: ("end",) when no complete record fits
+    before its end, ("none",) for no record, ("crc",) for a packet whose CRC fails,
+    ("unknown", msgid, size) or ("good", message, size)."""
+    n = len(data)
+    if i + 8 >= n:
+        return ("end",)
+    length = _packet_length(data, i + 8)
+    if length is None:
+        return ("none",)
+    if length < 0 or i + 8 + length > n:
+        return ("end",)
+    pkt = data[i + 8:i + 8 + length]
+    cls = mavlink_read.mavlink_map.get(_msgid(pkt))
+    if cls is None:
+        after = i + 8 + length
+        followed = after == n or (after + 8 < n and _packet_length(data, after + 8) is not None)
+        return ("unknown", _msgid(pkt), 8 + length) if followed else ("none",)
+    if not _crc_ok(pkt, cls.crc_extra):
+        return ("crc",)
+    try:
+        return ("good", mav.decode(bytearray(pkt)), 8 + length)
+    except Exception:  # noqa: BLE001
+        return ("none",)
+
+
 def reference_frames(data: bytes) -> tuple[list, FrameStats]:
     """(stamp, msgid, seq) of every record accepted and the stats, one byte at a time."""
     stats, mav, out = FrameStats(), new_parser(), []
-    n, i, bad_start = len(data), 0, None
-
-    def bad(at):
-        nonlocal bad_start
-        bad_start = at if bad_start is None else bad_start
-        stats.first_bad_offset = at if stats.first_bad_offset is None else stats.first_bad_offset
-
-    while i < n:
-        if i + 8 >= n:
+    i, corrupt_from = 0, None
+    while True:
+        what = record_at(data, i, mav)
+        if what[0] == "end":
             break
-        length = _packet_length(data, i + 8)
-        if length is None:
-            bad(i)
+        if what[0] in ("none", "crc"):
+            stats.bad_crc += what[0] == "crc" and corrupt_from is None
+            corrupt_from = i if corrupt_from is None else corrupt_from
+            if stats.first_bad_offset is None:
+                stats.first_bad_offset = i
             i += 1
             continue
-        if length < 0 or i + 8 + length > n:
-            break
-        pkt = data[i + 8:i + 8 + length]
-        cls = mavlink_read.mavlink_map.get(_msgid(pkt))
-        if cls is None:
-            nxt = i + 8 + length
-            if nxt == n or (nxt + 8 < n and _packet_length(data, nxt + 8) is not None):
-                if bad_start is not None:
-                    stats.skipped_bytes += i - bad_start
-                    bad_start = None
-                stats.unknown_ids[_msgid(pkt)] = stats.unknown_ids.get(_msgid(pkt), 0) + 1
-                i = nxt
-                continue
-            bad(i)
-            i += 1
-            continue
-        if not _crc_ok(pkt, cls.crc_extra):
-            stats.bad_crc += bad_start is None
-            bad(i)
-            i += 1
-            continue
-        try:
-            msg = mav.decode(bytearray(pkt))
-        except Exception:  # noqa: BLE001
-            bad(i)
-            i += 1
-            continue
-        if bad_start is not None:
-            stats.skipped_bytes += i - bad_start
-            bad_start = None
-        stats.n_packets += 1
-        out.append((_STAMP.unpack_from(data, i)[0], msg.get_msgId(), msg.get_seq()))
-        i += 8 + length
-    if i < n and bad_start is None:
+        if corrupt_from is not None:
+            stats.skipped_bytes += i - corrupt_from
+            corrupt_from = None
+        if what[0] == "unknown":
+            stats.unknown_ids[what[1]] = stats.unknown_ids.get(what[1], 0) + 1
+        else:
+            stats.n_packets += 1
+            out.append((_STAMP.unpack_from(data, i)[0], what[1].get_msgId(), what[1].get_seq()))
+        i += what[2]
+    if corrupt_from is not None:
+        stats.skipped_bytes += len(data) - corrupt_from
+    elif i < len(data):
         stats.truncated = i
-    elif bad_start is not None:
-        stats.skipped_bytes += n - bad_start
     return out, stats
 
 
