@@ -131,3 +131,18 @@ def check_slots_table(slots: Any, name: str, columns: Iterable[str]) -> None:
                          "(isjc_cosim.results.SLOT_COLUMNS)", key=name)
     if slots.empty:
         raise InputError("holds no slot", key=name)
+
+
+def check_model_args(scenario: Any, consts: Any = None, rng: Any = None) -> None:
+    """The arguments of the I-UAV side's builders (``build_tracker``, ``ChannelSide``,
+    ``MeasurementModel.from_scenario``): a Scenario, SensingConstants or None, a numpy
+    Generator or None."""
+    import numpy as np
+    from .isjc.sensing import SensingConstants
+    from .scenario import Scenario
+    for value, name, kind, optional in ((scenario, "scenario", Scenario, False),
+                                        (consts, "consts", SensingConstants, True),
+                                        (rng, "rng", np.random.Generator, True)):
+        if not (isinstance(value, kind) or (optional and value is None)):
+            raise InputError(f"expected {kind.__name__}{' or None' if optional else ''}, got "
+                             f"{type(value).__name__}", key=name)

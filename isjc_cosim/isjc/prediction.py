@@ -50,6 +50,8 @@ class ChannelSide:
         self._setup_side(scenario, consts, rng)
 
     def _setup_side(self, scenario, consts, rng):
+        from ..arguments import check_model_args
+        check_model_args(scenario, consts, rng)
         self.scenario = scenario
         self.consts = consts or SensingConstants.from_scenario(scenario)
         sy, tp = scenario.system, scenario.tracker

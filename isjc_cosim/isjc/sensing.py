@@ -312,6 +312,8 @@ class MeasurementModel:
 
     @classmethod
     def from_scenario(cls, scenario, consts: SensingConstants | None = None):
+        from ..arguments import check_model_args
+        check_model_args(scenario, consts)
         return cls(np.asarray(scenario.geometry.iuav_enu, float), scenario.sensing.fc_hz,
                    consts or SensingConstants.from_scenario(scenario))
 

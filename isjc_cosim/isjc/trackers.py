@@ -18,16 +18,8 @@ from .tracker import EUAVTracker
 def build_tracker(scenario, consts: SensingConstants | None = None,
                   rng: np.random.Generator | None = None):
     """The tracker named by the scenario's ``tracker`` section (IMM or one model)."""
-    from ..errors import InputError
-    from ..scenario import Scenario
-    if not isinstance(scenario, Scenario):
-        raise InputError(f"expected a Scenario, got {type(scenario).__name__}", key="scenario")
-    if consts is not None and not isinstance(consts, SensingConstants):
-        raise InputError(f"expected SensingConstants or None, got {type(consts).__name__}",
-                         key="consts")
-    if rng is not None and not isinstance(rng, np.random.Generator):
-        raise InputError(f"expected a numpy Generator or None, got {type(rng).__name__}",
-                         key="rng")
+    from ..arguments import check_model_args
+    check_model_args(scenario, consts, rng)
     if scenario.tracker.model == "imm":
         return IMMTracker(scenario, consts, rng)
     return EUAVTracker(scenario, consts, rng)
