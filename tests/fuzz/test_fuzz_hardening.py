@@ -364,11 +364,12 @@ def test_an_unending_stream_is_read_to_the_stated_duration(scenario_frame, free_
 
 # --------------------------------------------------------------------------- plausibility
 
-def _track(pos, frame):
+def _track(pos, frame, *, from_s=0.0):
+    """A hovering truth at ``pos`` from ``from_s`` on (at a plausible point before)."""
     from isjc_cosim.mavlink.track import TruthTrack
     t = np.arange(0.0, 6.0, 0.5)
-    pos = np.broadcast_to(np.asarray(pos, float), (len(t), 3)).copy()
-    return TruthTrack(t, pos, np.zeros_like(pos), frame, source="synthetic")
+    at = np.where((t >= from_s)[:, None], np.asarray(pos, float), [200.0, 0.0, 120.0])
+    return TruthTrack(t, at, np.zeros_like(at), frame, source="synthetic")
 
 
 @pytest.mark.parametrize("where, match", [
@@ -381,9 +382,10 @@ def test_implausible_truth_is_refused_naming_the_slot(where, match, scenario_fra
     sc = ic.Scenario()
     pos = {"iuav": sc.geometry.iuav_enu, "far": [11.79e6, 0.0, 120.0],
            "underground": [200.0, 0.0, -4900.0]}[where]
-    err = _refused(lambda: ic.simulate(sc, _track(pos, scenario_frame), n_slots=3),
-                   match, "plausibility")
-    assert "slot 1" in str(err)
+    # from slot 2 on: a first position off the scenario is refused before, as unplaced
+    err = _refused(lambda: ic.simulate(sc, _track(pos, scenario_frame, from_s=1.0),
+                                       n_slots=3), match, "plausibility")
+    assert "in slot 2" in str(err)
 
 
 def test_a_landed_dip_is_warned_not_refused(scenario_frame):
