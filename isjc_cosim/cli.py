@@ -182,15 +182,18 @@ def _on_signal(signum, frame):
     raise Interrupted(signum)
 
 
-def _install_signal_handlers() -> None:
+def _install_signal_handlers() -> dict:
+    """Route SIGTERM and SIGHUP to :class:`Interrupted`; return the handlers replaced."""
     import signal
+    old = {}
     for name in ("SIGTERM", "SIGHUP"):
         sig = getattr(signal, name, None)
         if sig is not None:
             try:
-                signal.signal(sig, _on_signal)
+                old[sig] = signal.signal(sig, _on_signal)
             except (ValueError, OSError):   # not the main thread: leave them be
                 pass
+    return old
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
@@ -198,12 +201,30 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command (see :func:`_main`); the signal handlers and the warning display
+    it sets are put back afterwards, so a caller in the same process keeps its own."""
+    import signal
+    import warnings
+    shown = warnings.showwarning
+    handlers = {}
+    try:
+        return _main(argv, handlers)
+    finally:
+        warnings.showwarning = shown
+        for sig, handler in handlers.items():
+            try:
+                signal.signal(sig, handler)
+            except (ValueError, OSError, TypeError):
+                pass
+
+
+def _main(argv: list[str] | None, handlers: dict) -> int:
     """Run one command.  The error boundary: bad input, unreadable or unwritable paths,
     undecodable text and too-deep nesting end in one line on stderr and exit 2; anything
     else is a bug, reported in one line naming the log file that holds its traceback."""
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    _install_signal_handlers()
+    handlers.update(_install_signal_handlers())
     import warnings
     warnings.showwarning = _one_line_warning
     try:
