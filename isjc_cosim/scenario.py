@@ -144,6 +144,8 @@ class GeometryParams:
         [120.0, 60.0], [160.0, -40.0], [90.0, -140.0], [-30.0, -170.0], [-140.0, -110.0],
         [-180.0, 20.0], [-120.0, 130.0], [0.0, 170.0], [80.0, 150.0], [200.0, 100.0],
     ], lo=-MAX_RANGE_M, hi=MAX_RANGE_M, unit="m", doc="q_k = [x_k, y_k, 0], ground-user positions [m]; K rows")
+    keepout_m: float = _f(10.0, lo=0.0, hi=1e3, unit="m", seeded=False,
+                          doc="keep-out radius about the I-UAV: an E-UAV truth inside it is refused [m]")
 
     def frame(self) -> LocalFrame:
         """The local ENU frame about the scenario origin."""
@@ -282,6 +284,12 @@ class Scenario:
         """A copy with ``{"allocation.mse_max": 8, "seed": 3}`` style overrides, validated."""
         d = self.to_dict()
         for key, value in dotted.items():
+            if key != "seed":
+                try:
+                    scenario_field(key)
+                except (KeyError, TypeError):
+                    raise InputError("not a scenario key (see docs/usage.md)",
+                                     source="<override>", key=key) from None
             set_dotted(d, key, value)
         return scenario_from_dict(d, source="<override>")
 
@@ -546,5 +554,7 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     """Load and validate a scenario TOML file; ``None`` gives the paper's defaults."""
     if path is None:
         return Scenario()
+    from .arguments import check_path
+    path = check_path(path, "path")
     data = read_toml(path, "scenario")
     return scenario_from_dict(data, source=str(Path(path)))

@@ -65,19 +65,100 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
     if n == 1 or len(specs) == 1:
         drain(_InProcess(), specs, run_fn, on_result, failed, in_flight=1)
         return
-    with ProcessPoolExecutor(max_workers=min(n, len(specs))) as pool:
-        drain(pool, specs, run_fn, on_result, failed)
+    pool = ProcessPoolExecutor(max_workers=min(n, len(specs)), initializer=_worker_init,
+                               initargs=(os.getpid(),))
+    try:
+        drain(pool, specs, run_fn, on_result, failed, cancel=False)
+    except BaseException:
+        stop_pool(pool)            # now: a run in flight may take minutes
+        raise
+    pool.shutdown(wait=True)
+
+
+#: ``prctl(2)`` option: the signal a process gets when its parent dies (Linux).
+_PR_SET_PDEATHSIG = 1
+
+
+def _worker_init(parent_pid: int) -> None:
+    """In each pool worker: die with the parent, leave interrupts to it.
+
+    * Linux: ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, so a parent killed by any signal,
+      ``kill -9`` included, takes its workers along; elsewhere a watchdog thread ends
+      the worker once the parent's pid is gone.
+    * SIGINT (Ctrl-C goes to the whole process group) and SIGHUP are ignored: the
+      parent stops the pool, and no worker prints a ``KeyboardInterrupt`` traceback;
+      SIGTERM (the parent's way to stop a worker) ends it at once, silently.
+    * The copies of the parent's output locks are closed, so a lock lives only as
+      long as the sweep that took it.
+    """
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)   # the parent's handler is the parent's
+    from .staging import close_inherited_locks
+    close_inherited_locks()
+    if not _die_with_parent():
+        import threading
+        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    if os.getppid() != parent_pid:      # the parent died before prctl took hold
+        os._exit(1)
+
+
+def _die_with_parent() -> bool:
+    import signal
+    import sys
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent_pid: int, poll_s: float = 1.0) -> None:
+    while os.getppid() == parent_pid:
+        time.sleep(poll_s)
+    os._exit(1)
+
+
+def stop_pool(pool: ProcessPoolExecutor, grace_s: float = 5.0) -> None:
+    """Stop a process pool now: cancel what has not started, terminate the workers
+    (SIGTERM, then SIGKILL after ``grace_s``) and reap them."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    # Only the pool's own manager thread may cancel its futures: one cancelled from here
+    # makes that thread raise (InvalidStateError) once it fails the pending items of a
+    # pool whose workers died -- a traceback on stderr (CPython 3.11).
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        try:
+            p.terminate()
+        except (OSError, ValueError, AttributeError):
+            pass
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        try:
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join(1.0)
+        except (OSError, ValueError, AttributeError):
+            pass
 
 
 def drain(executor: Executor, specs: list[RunSpec], run_fn: RunFn, on_result: OnResult,
           failed: Callable[[RunSpec, BaseException], None], *, poll_s: float | None = None,
-          watch: "_DaskWatch | None" = None, in_flight: int | None = None) -> None:
+          watch: "_DaskWatch | None" = None, in_flight: int | None = None,
+          cancel: bool = True) -> None:
     """Submit the specs to ``executor`` and hand each outcome on as it completes.
 
     At most ``in_flight`` runs are submitted at a time (default: all at once), so an
     executor that runs a call on submission stores each result before the next run.
     ``watch`` (Dask) is asked after each poll whether the cluster is still there, and
-    tells a run's own exception from one the lost cluster gave its future."""
+    tells a run's own exception from one the lost cluster gave its future.  On an
+    exception the pending futures are cancelled unless ``cancel`` is false (a process
+    pool, which :func:`stop_pool` stops)."""
     queue = list(reversed(specs))
     pending: dict[Future, RunSpec] = {}
 
@@ -105,8 +186,9 @@ def drain(executor: Executor, specs: list[RunSpec], run_fn: RunFn, on_result: On
             if watch is not None and pending:
                 watch.check_cluster(progressed=bool(done))
     except BaseException:
-        for fut in pending:
-            fut.cancel()
+        if cancel:
+            for fut in pending:
+                fut.cancel()
         raise
 
 
@@ -159,22 +241,51 @@ class _DaskWatch:
                               f"and none joined within {self.wait_s:g} s")
 
 
+#: How long connecting to a Dask scheduler, handshake included, may take [s].
+DASK_CONNECT_S = 10.0
+
+
+def _client_within(Client, address: str, limit_s: float):
+    """``Client(address)`` or InputError once ``limit_s`` has passed: the connect runs in
+    a daemon thread, so a peer that accepts and then says nothing (or answers in another
+    protocol) cannot hold the sweep."""
+    import threading
+    box: dict = {}
+
+    def connect():
+        try:
+            box["client"] = Client(address, timeout=limit_s)
+        except BaseException as exc:  # noqa: BLE001 - any failure is "not a scheduler"
+            box["error"] = exc
+
+    th = threading.Thread(target=connect, name="isjc-dask-connect", daemon=True)
+    th.start()
+    th.join(limit_s)
+    if th.is_alive():
+        raise InputError(f"no Dask scheduler answered at {address} within {limit_s:g} s "
+                         "(is it a Dask scheduler's address?)", key="--dask")
+    exc = box.get("error")
+    if exc is not None:
+        why = " ".join(str(exc).split())[:160] or type(exc).__name__
+        if isinstance(exc, (MemoryError, EOFError)) or "deserial" in why.lower():
+            why = f"it does not speak Dask's protocol: {type(exc).__name__}"
+        raise InputError(f"cannot reach the Dask scheduler at {address} ({why})",
+                         key="--dask") from None
+    return box["client"]
+
+
 def connect_dask(address: str, wait_s: float = DASK_WORKER_WAIT_S):
     """A client of the Dask scheduler at ``address`` with at least one worker.
 
-    InputError (one line) if the scheduler cannot be reached within 10 s or no worker
-    joins it within ``wait_s`` seconds."""
+    InputError (one line) if the scheduler cannot be reached, handshake included,
+    within :data:`DASK_CONNECT_S`, or no worker joins it within ``wait_s`` seconds."""
     try:
         from dask.distributed import Client
     except ImportError:
         raise InputError("--dask needs the optional extra: python3 -m pip install "
                          "'isjc-cosim[dask]'", key="--dask") from None
     with quiet_dask():
-        try:
-            client = Client(address, timeout=10)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError(f"cannot reach the Dask scheduler at {address} "
-                             f"({' '.join(str(exc).split())})", key="--dask") from None
+        client = _client_within(Client, address, DASK_CONNECT_S)
         try:
             client.wait_for_workers(1, timeout=wait_s)
         except (OSError, TimeoutError):

@@ -15,9 +15,11 @@ import warnings
 import argparse
 
 from ..mavlink import read_truth
+from ..mavlink.live import check_wait
 from ..mavlink.placement import parse_anchor
 from ..scenario import load_scenario
 from .sources import eve_start_enu
+from .staging import check_file_target, npz_is_ours, write_npz
 
 
 EXIT_CODES = """exit status:
@@ -59,7 +61,13 @@ def inspect_command(args) -> int:
     def _show(message, category, filename, lineno, file=None, line=None):
         print(f"isjc-cosim: warning: {message}", file=sys.stderr)
 
+    for value, option, optional in ((args.timeout, "--timeout", False),
+                                    (args.duration, "--duration", True),
+                                    (args.max_gap, "--max-gap", False)):
+        check_wait(value, option, optional=optional)
     sc = load_scenario(args.scenario)
+    if args.save_npz is not None:    # before any reading: never replaces what is not ours
+        check_file_target(args.save_npz, suffix=".npz", option="--save-npz", ours=npz_is_ours)
 
     def _ready():
         print(f"listening on {args.source}", flush=True)
@@ -73,15 +81,17 @@ def inspect_command(args) -> int:
                            origin_from_first_fix=args.origin_from_first_fix, anchor=anchor,
                            alt=args.alt, window=args.window, start_enu=start,
                            max_gap_s=args.max_gap, timeout_s=args.timeout,
-                           duration_s=args.duration, strict=args.strict, on_open=_ready)
+                           duration_s=args.duration, strict=args.strict, on_open=_ready,
+                           on_progress=lambda s: print(f"received {s:.1f} s of track",
+                                                       file=sys.stderr, flush=True))
     finally:
         warnings.showwarning = shown
     print(track.summary(), flush=True)
     for note in track.notes:
         print(f"note     {note}", flush=True)
     print(sorties_text(track.sorties), flush=True)
-    if args.save_npz:
-        track.save_npz(args.save_npz)
+    if args.save_npz is not None:
+        write_npz(args.save_npz, track.npz_arrays())
     return 0
 
 

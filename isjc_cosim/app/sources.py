@@ -30,7 +30,8 @@ FAR_HINT = {"cli": "place it with --eve-anchor first-fix (or LAT,LON[,ALT]; scen
 
 def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
                 duration_s: float | None = None, anchor=None, alt=None, window=None,
-                strict: bool | None = None, via: str = "cli", **read_kw):
+                strict: bool | None = None, via: str = "cli", on_progress=None,
+                **read_kw):
     """A TruthTrack from a tlog path or a pymavlink connection string (MAVLink only).
 
     ``duration_s`` bounds a live source (stop once the track covers it).  ``anchor``,
@@ -58,7 +59,8 @@ def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
     kw.update(read_kw)
     if is_file(str(source)):
         return read_truth(str(source), sc.geometry.frame(), **kw)
-    return read_truth(str(source), sc.geometry.frame(), duration_s=duration_s, **kw)
+    return read_truth(str(source), sc.geometry.frame(), duration_s=duration_s,
+                      on_progress=on_progress, **kw)
 
 
 def read_own_flight(tlog, sc: Scenario):
