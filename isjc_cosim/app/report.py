@@ -139,17 +139,23 @@ def ci_decimals(half_width: float, default: int) -> int:
     return int(min(default, max(0, 1 - math.floor(math.log10(half_width)))))
 
 
-def ci_formats(runs: pd.DataFrame, keys: list[str], formats: dict) -> dict:
-    """``formats`` with each run-mean column printed to the precision its widest 95 %
-    interval over the table's rows supports (``RUN_MEANS``)."""
+def ci_cells(runs: pd.DataFrame, table: pd.DataFrame, keys: list[str],
+             formats: dict) -> tuple[pd.DataFrame, dict]:
+    """``table`` with each run-mean cell (``RUN_MEANS``) printed to the precision its own
+    95 % interval over the row's runs supports, and the formats to render it with."""
     from ..plots import mean_ci
-    out = dict(formats)
+    out, fmts = table.copy(), dict(formats)
+    groups = [g for _, g in runs.groupby(keys, sort=True)]
+    assert len(groups) == len(table)
     for col, src in RUN_MEANS.items():
-        widest = max((mean_ci(g[src])[1] for _, g in runs.groupby(keys, sort=True)),
-                     default=float("nan"), key=lambda h: h if math.isfinite(h) else -1.0)
         default = int(formats[col].split(".")[1].split("f")[0])
-        out[col] = f"{{:.{ci_decimals(widest, default)}f}}"
-    return out
+        cells = []
+        for value, g in zip(table[col], groups):
+            d = ci_decimals(mean_ci(g[src])[1], default)
+            cells.append("–" if not np.isfinite(value) else f"{value:.{d}f}")
+        out[col] = cells
+        fmts[col] = None
+    return out, fmts
 
 
 def mismatch_cost(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
@@ -606,9 +612,9 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
               ("p", "Means over runs (served, secure, outage, ANEES) or over slots (the "
                     "rest); turn slots are those with true horizontal acceleration above "
                     f"{plots.MANEUVER_ACCEL_MPS2:g} m/s^2. Units: users per slot, m, m/s, "
-                    "W, dB, bit/s/Hz. The means over runs carry the digits that the widest "
-                    "95 % interval over runs in their column supports."),
-              ("table", table, ci_formats(runs, keys, TABLE_FORMATS))]
+                    "W, dB, bit/s/Hz. Each mean over runs carries the digits that its own 95 % "
+                    "interval over the row's runs supports."),
+              ("table", *ci_cells(runs, table, keys, TABLE_FORMATS))]
     if len(cost):
         blocks += [("h2", f"Mismatch cost against `{REFERENCE_PLAN}`"),
                    ("p", "Loss in securely served users per slot (straight minus plan), "

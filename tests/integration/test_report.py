@@ -56,16 +56,13 @@ def _fmt(x: float, digits: int) -> str:
     return "–" if not np.isfinite(x) else f"{x:.{digits}f}"
 
 
-def _ci_digits(runs: pd.DataFrame, col: str, default: int) -> int:
-    """Two significant figures of the widest 95 % Student-t half-width over the plans'
-    runs, at most ``default`` decimals (the page's stated precision rule)."""
+def _ci_digits(values, default: int) -> int:
+    """Two significant figures of the 95 % Student-t half-width over a row's runs, at most
+    ``default`` decimals (the page's stated precision rule)."""
     from scipy import stats
-    widest = 0.0
-    for _, g in runs.groupby("flightplan"):
-        v = g[col].dropna().to_numpy(float)
-        if len(v) > 1:
-            widest = max(widest, stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / len(v) ** 0.5)
-    return default if widest <= 0 else min(default, max(0, 1 - math.floor(math.log10(widest))))
+    v = pd.Series(values).dropna().to_numpy(float)
+    hw = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / len(v) ** 0.5 if len(v) > 1 else 0.0
+    return default if not hw > 0 else min(default, max(0, 1 - math.floor(math.log10(hw))))
 
 
 def _turn_mask(g: pd.DataFrame) -> np.ndarray:
@@ -81,13 +78,13 @@ def test_every_table_number_comes_from_the_study_tables(page):
     slots = pd.read_parquet(study / "slots.parquet")
     config, cost = _tables((pdir / "index.md").read_text(encoding="utf-8"))
     assert list(config["flightplan"]) == ["s_turns", "straight"]
-    digits = {c: _ci_digits(runs, c, d) for c, d in
-              (("avg_scheduled", 3), ("avg_secure_true", 3), ("secrecy_outage_rate", 4),
-               ("anees", 2))}
     for _, row in config.iterrows():
         r = runs[runs["flightplan"] == row["flightplan"]]
         s = slots[slots["flightplan"] == row["flightplan"]]
         assert int(row["runs"]) == len(r) == 2
+        digits = {c: _ci_digits(r[c], d) for c, d in
+                  (("avg_scheduled", 3), ("avg_secure_true", 3), ("secrecy_outage_rate", 4),
+                   ("anees", 2))}
         assert row["served"] == _fmt(r["avg_scheduled"].mean(), digits["avg_scheduled"])
         assert row["secure"] == _fmt(r["avg_secure_true"].mean(), digits["avg_secure_true"])
         assert row["outage"] == _fmt(r["secrecy_outage_rate"].dropna().mean()
