@@ -4,10 +4,9 @@ does, and ``replay`` into a live ``run`` gives the file's slots."""
 
 from __future__ import annotations
 
-import errno
+import os
 import math
 import re
-import socket
 import threading
 import time
 import warnings
@@ -99,20 +98,30 @@ def test_the_api_reads_the_log_as_the_cli_does(day_log, tmp_path):
         ic.simulate(ic.load_scenario(), far, n_slots=3)
 
 
+def _udp_bound(port: int) -> bool:
+    """Whether a socket of this machine is bound to UDP ``port``, read from the kernel's
+    table: probing by binding the port ourselves could take it before the live run does."""
+    want = f":{port:04X}"
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            with open(table, encoding="ascii") as f:
+                next(f)
+                if any(line.split()[1].endswith(want) for line in f):
+                    return True
+        except OSError:
+            continue
+    return False
+
+
 def _wait_bound(port, alive, timeout_s=30.0):
-    """Until the live run has bound its UDP port (our own bind then fails)."""
+    """Until the live run has bound its UDP port."""
+    if not os.path.exists("/proc/net/udp"):
+        pytest.skip("needs the kernel's UDP table (/proc/net/udp) to see the live run listen")
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         assert alive(), "the live run ended before it listened"
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError as exc:
-            if exc.errno == errno.EADDRINUSE:
-                return
-            raise
-        finally:
-            s.close()
+        if _udp_bound(port):
+            return
         time.sleep(0.02)
     raise AssertionError("the live run never listened")
 
