@@ -18,7 +18,6 @@ of the run its name says.
 
 from __future__ import annotations
 
-import contextlib
 import json
 from pathlib import Path
 
@@ -26,6 +25,7 @@ import pandas as pd
 
 from .. import results
 from ..errors import InputError
+from ..resources import DATA_DIR
 from ..study import RUN_ID_COLUMNS, RunSpec, Study, _canonical, same_definition
 from . import staging
 
@@ -271,29 +271,53 @@ def short(v) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
+#: how ``study.json`` names an input that is package data: by this prefix and its path
+#: in the data folder, so a study folder (and a committed one) carries no machine's path
+PACKAGE_DATA = "isjc_cosim/data/"
+
+
+def input_key(path: Path) -> str:
+    """``study.json``'s name of an input file: ``isjc_cosim/data/...`` for package data,
+    the absolute path for the user's own file."""
+    p = Path(path).resolve()
+    try:
+        return PACKAGE_DATA + p.relative_to(DATA_DIR.resolve()).as_posix()
+    except ValueError:
+        return str(p)
+
+
+def input_path(key: str) -> Path:
+    """The file an :func:`input_key` names on this machine."""
+    if key.startswith(PACKAGE_DATA):
+        return DATA_DIR / key[len(PACKAGE_DATA):]
+    return Path(key)
+
+
 def input_digests(study: Study) -> dict:
-    """{absolute path: SHA-256} of every input file the study's runs read."""
-    return {str(p): staging._sha256(p) for p in study.input_files()}
+    """{:func:`input_key`: SHA-256} of every input file the study's runs read."""
+    return {input_key(p): staging._sha256(p) for p in study.input_files()}
 
 
 def check_inputs(recorded, study: Study, root: Path) -> None:
     """Refuse a resume whose input files changed since ``study.json`` recorded them."""
     if not isinstance(recorded, dict):
         return                    # a study folder written before inputs were recorded
-    now = {str(p): p for p in study.input_files()}
-    for path, digest in recorded.items():
-        p = Path(path)
+    # a folder written when package data was recorded by absolute path names it so
+    recorded = {input_key(Path(k)) if Path(k).is_absolute() else k: v
+                for k, v in recorded.items()}
+    now = {input_key(p) for p in study.input_files()}
+    for key, digest in recorded.items():
         try:
-            same = staging._sha256(p) == digest
+            same = staging._sha256(input_path(key)) == digest
         except OSError:
             raise InputError(f"an input of the study in {root} is gone (it read this file "
                              "when the study began); restore it, or sweep into a new --out",
-                             source=path) from None
+                             source=key) from None
         if not same:
             raise InputError(f"changed since the study in {root} began (SHA-256 differs); a "
                              "resume would mix runs of two versions -- restore it, or sweep "
-                             "into a new --out", source=path)
-    extra = sorted(set(now) - set(recorded))
+                             "into a new --out", source=key)
+    extra = sorted(now - set(recorded))
     if extra:
         raise InputError(f"is read by this study but was not when the study in {root} "
                          "began; sweep into a new --out", source=extra[0])
