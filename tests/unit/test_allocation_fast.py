@@ -113,7 +113,7 @@ def test_fast_agrees_with_reference_more():
 
 @pytest.mark.slow
 def test_clarabel_and_scs_agree_on_20_slot_problems():
-    """Issue 5: same feasibility verdict from both solvers (fast path, K=3 user sets).
+    """The same feasibility verdict from both solvers (fast path, K=3 user sets).
 
     Every verdict SCS reaches must match Clarabel's.  Measured: SCS stops
     at max_iters, unconverged, on 7 of these 20 problems (recorded as ``solver_failed``,
