@@ -1,6 +1,6 @@
 """Regenerate the recorded truth logs (the ``*.tlog`` next to this script), one per library plan.
 
-    python3 isjc_cosim/data/recorded/make_recorded.py [OUT_DIR]
+    python3 isjc_cosim/data/recorded/make_recorded.py [OUT_DIR [PLAN ...]]
 
 Each library plan is flown by the project's own command, ``isjc-cosim fly PLAN --out
 PLAN.tlog --duration 92`` (with ``--aircraft quad`` for the multirotor plans,
@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import contextlib
 import io
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 from isjc_cosim.cli import main as cli_main
@@ -38,11 +40,14 @@ def record(plan: str, out: Path) -> Path:
     return path
 
 
-def main(out: Path = HERE) -> None:
-    for plan in PLANS:
-        path = record(plan, out)
-        print(f"{path.name:24s} {path.stat().st_size:8d} bytes")
+def main(out: Path = HERE, plans: tuple[str, ...] = PLANS) -> None:
+    # The CLI never writes inside the installed package, so each log is flown into a
+    # scratch folder and then moved next to this script.
+    with tempfile.TemporaryDirectory() as scratch:
+        for plan in plans:
+            path = Path(shutil.move(record(plan, Path(scratch)), Path(out) / f"{plan}.tlog"))
+            print(f"{path.name:24s} {path.stat().st_size:8d} bytes")
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]) if len(sys.argv) > 1 else HERE)
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else HERE, tuple(sys.argv[2:]) or PLANS)
