@@ -115,3 +115,14 @@ def test_after_the_last_item_it_loiters_about_it(tmp_path):
     assert "the plan ends at t = " in p.stderr and "loiters about its last item" in p.stderr
     import pandas as pd
     assert len(pd.read_parquet(tmp_path / "o" / "slots.parquet")) == 25
+
+
+def test_the_default_plan_outlasts_the_default_slots():
+    """The default scenario's plan is still being flown at the end of its last slot, so the
+    default run never loiters about the plan's end (nor warns that it does)."""
+    from isjc_cosim.resources import resolve_flightplan
+    sc = Scenario()
+    f = Flight(resolve_flightplan(sc.eve.flightplan), duration_s=float(sc.system.n_slots))
+    states = list(f.states())
+    assert states[-1].t_s >= sc.system.n_slots - 0.5
+    assert f.end_s is None, f.end_s

@@ -161,8 +161,9 @@ def test_library_exercises_every_supported_command():
 @pytest.mark.parametrize("name", LIBRARY)
 def test_library_plan_is_flyable_by_a_point_mass(name):
     """Every waypoint of a plan is passed within its acceptance radius by the 45-degree
-    unicycle within the default run (straight: its end lies beyond, on purpose)."""
-    duration = 92.0 if name != "straight" else 125.0
+    unicycle within the default run (straight and paper_intercept: their last leg runs on past
+    the 92 slots, on purpose, so the slots never see the loiter after the plan's end)."""
+    duration = {"straight": 125.0, "paper_intercept": 110.0}.get(name, 92.0)
     m, ex, tr = run(FLIGHTPLAN_DIR / f"{name}.waypoints", duration)
     passes = ex.waypoint_passes()
     for it in m.nav_items:
