@@ -110,6 +110,22 @@ def functions(path: Path):
             yield node.name, node.lineno, node.end_lineno - node.lineno + 1
 
 
+def import_graph(mods: dict[str, Path] | None = None) -> dict[str, set[str]]:
+    """Module -> the intra-package modules it imports."""
+    mods = modules() if mods is None else mods
+    known = set(mods)
+    # package __init__ re-exports are the package's face, not a dependency of its parts
+    return {n: {m for m in imports(n, p, known)
+                if not (p.name == "__init__.py" and m.startswith(n + "."))}
+            for n, p in mods.items()}
+
+
+def upward_arrows(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    """Library modules importing the application layer (scripts beside the data may)."""
+    return sorted((a, b) for a, deps in graph.items() for b in deps
+                  if not is_app(a) and not is_app(a, SCRIPTS) and is_app(b))
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--top", type=int, default=10)
@@ -125,10 +141,8 @@ def main() -> int:
     print("largest functions:")
     for ln, f in funcs[:args.top]:
         print(f"  {ln:5d}  {f}")
-    # package __init__ re-exports are the package's face, not a dependency of its parts
-    graph = {n: {m for m in imports(n, p, known) if not (p.name == "__init__.py" and m.startswith(n + "."))}
-             for n, p in mods.items()}
-    up = sorted((a, b) for a, deps in graph.items() for b in deps if not is_app(a) and not is_app(a, SCRIPTS) and is_app(b))
+    graph = import_graph(mods)
+    up = upward_arrows(graph)
     app_edges = sorted((a, b) for a, deps in graph.items() for b in deps if is_app(a) and not is_app(b))
     print(f"app -> library imports ({len(app_edges)}):")
     for a in sorted({a for a, _ in app_edges}):

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from . import arguments as A
-from .scenario import MAX_SEED, Scenario, load_scenario
+from .scenario import MAX_SEED, Scenario, check_scenario_arg, load_scenario
 
 __all__ = ["Result", "SweepResult", "fly", "read_truth", "simulate", "sweep"]
 
@@ -68,7 +68,7 @@ def fly(plan: str | os.PathLike, *, scenario: Scenario | str | os.PathLike | Non
     from .app.sources import read_own_flight
     from .flight.fly import check_duration
     A.check_path(plan, "plan")
-    A.check_scenario_arg(scenario)
+    check_scenario_arg(scenario)
     A.check_path(out, "out", optional=True)
     if duration_s is not None:
         check_duration(duration_s, key="duration_s")
@@ -106,7 +106,7 @@ def read_truth(source: str | os.PathLike, *,
     from .app.sources import read_source
     from .mavlink import read_truth as _read
     A.check_path(source, "source")
-    A.check_scenario_arg(scenario)
+    check_scenario_arg(scenario)
     A.check_options(options, _read, "options")
     return read_source(str(source), _scenario(scenario), via="api", **options)
 
@@ -140,7 +140,7 @@ def simulate(scenario: Scenario | str | os.PathLike | None, truth, *,
     """
     from .cosim import simulate as _simulate
     from .scenario import MAX_SLOTS
-    A.check_scenario_arg(scenario)
+    check_scenario_arg(scenario)
     if truth is None or not isinstance(truth, (str, os.PathLike)):
         A.check_implements(truth if truth is not None else object(), "truth",
                            ("at",), "a truth track (TruthTrack, or a .tlog path)")

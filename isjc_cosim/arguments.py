@@ -36,15 +36,6 @@ def check_path(value: Any, name: str, *, optional: bool = False) -> Any:
     return value
 
 
-def check_scenario_arg(value: Any, name: str = "scenario") -> Any:
-    """A Scenario, a scenario TOML path, or None (the paper's defaults)."""
-    from .scenario import Scenario
-    if value is None or isinstance(value, Scenario):
-        return value
-    check_path(value, name)
-    return value
-
-
 def check_int(value: Any, name: str, *, lo: int, hi: int | None = None,
               optional: bool = False) -> int | None:
     """An integer in [lo, hi]: ``bool``, floats (``2.5``, ``nan``) and strings refused."""
@@ -100,15 +91,6 @@ def check_implements(obj: Any, name: str, methods: Iterable[str], protocol: str)
                          f"{', '.join(missing)}); see docs/api.md", key=name)
 
 
-def check_frame(value: Any, name: str = "frame") -> None:
-    """A LocalFrame, a Scenario (its origin) or None."""
-    from .frames import LocalFrame
-    from .scenario import Scenario
-    if value is not None and not isinstance(value, (LocalFrame, Scenario)):
-        raise InputError(f"expected a LocalFrame, a Scenario or None, got {_got(value)}",
-                         key=name)
-
-
 def check_options(options: dict, fn, name: str) -> None:
     """Every key of ``options`` is a keyword parameter of ``fn``."""
     import inspect
@@ -131,18 +113,3 @@ def check_slots_table(slots: Any, name: str, columns: Iterable[str]) -> None:
                          "(isjc_cosim.results.SLOT_COLUMNS)", key=name)
     if slots.empty:
         raise InputError("holds no slot", key=name)
-
-
-def check_model_args(scenario: Any, consts: Any = None, rng: Any = None) -> None:
-    """The arguments of the I-UAV side's builders (``build_tracker``, ``ChannelSide``,
-    ``MeasurementModel.from_scenario``): a Scenario, SensingConstants or None, a numpy
-    Generator or None."""
-    import numpy as np
-    from .isjc.sensing import SensingConstants
-    from .scenario import Scenario
-    for value, name, kind, optional in ((scenario, "scenario", Scenario, False),
-                                        (consts, "consts", SensingConstants, True),
-                                        (rng, "rng", np.random.Generator, True)):
-        if not (isinstance(value, kind) or (optional and value is None)):
-            raise InputError(f"expected {kind.__name__}{' or None' if optional else ''}, got "
-                             f"{type(value).__name__}", key=name)

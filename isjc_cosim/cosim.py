@@ -200,7 +200,8 @@ def init_slot(run: _Run, truth) -> _Slot:
             measurement_function(cue_prior[0], run.q_b, sc.sensing.fc_hz), None)
     return _Slot(pred=None, post=post, scheduled=(), status="an_only", solve_s=math.nan,
                  pred_mse=math.nan, p_info_w=0.0, p_an_w=float(np.sum(np.abs(w_e) ** 2)),
-                 snr=snr, scored={"n_secure_true": 0, "max_true_leakage": math.nan,
+                 snr=snr, scored={"n_secure_true": 0, "n_leaking": 0,
+                                  "max_true_leakage": math.nan,
                                   "min_true_rate": math.nan, "true_leakage": []},
                  err2=math.nan, binding=dict(binding_none), calibration=_calibration_state(run))
 
@@ -288,13 +289,7 @@ def _row(run: _Run, labels: dict, n: int, t_n: float, truth, out: _Slot) -> dict
                                p_info_w=out.p_info_w, p_an_w=out.p_an_w, snr=out.snr,
                                solve_s=out.solve_s, status=out.status),
             **results.tracker_columns(run.tracker, out.pred, post, out.err2),
-            **out.binding, **out.calibration}
-
-
-def _n_leaking(run: _Run, out: _Slot) -> int:
-    """Scheduled users whose TRUE leakage rate exceeds R_Leakage (secrecy outage)."""
-    return int(np.sum(np.asarray(out.scored["true_leakage"], float)
-                      > run.sc.system.r_leakage * (1 + 1e-9)))
+            **out.binding, **out.calibration, "n_leaking": int(out.scored["n_leaking"])}
 
 
 def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str = "",
@@ -336,7 +331,7 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
     run = _start(sc, realtime=realtime, allocator=allocator, tracker=tracker)
     labels = {"scheme": sc.allocation.scheme, "mse_max": sc.allocation.mse_max,
               "seed": sc.seed, "flightplan": flightplan}
-    rows, leaking = [], []
+    rows = []
     pacer = _Pacer(sc.system.slot_s, realtime)
     bar = _progress_bar(sc, len(times)) if progress else None
     try:
@@ -345,7 +340,6 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
             truth = track.at(float(t_n))          # enters only sensing and scoring
             out = init_slot(run, truth) if n == 1 else slot(run, n, truth)
             rows.append(_row(run, labels, n, float(t_n), truth, out))
-            leaking.append(_n_leaking(run, out))
             if on_slot is not None:
                 on_slot(n, rows[-1])
             if bar is not None:
@@ -354,7 +348,7 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
         if bar is not None:
             bar.close()
     slots = results.slots_frame(rows)
-    summary = results.summarise(slots, n_leaking=leaking, wall_s=time.perf_counter() - t_wall)
+    summary = results.summarise(slots, wall_s=time.perf_counter() - t_wall)
     return slots, summary
 
 

@@ -13,9 +13,9 @@
 * :func:`maneuver_figure` -- one column per flight plan: tracking error, NEES and
   securely served users per slot, for each scheme.
 
-Maneuver segments (:func:`maneuver_mask`) are the slots where the TRUE horizontal
-acceleration, from the finite difference of the true velocities between slots, exceeds
-a threshold (default 2 m/s^2): where the EKF's constant-velocity model is violated.
+Maneuver segments are the slots of :func:`isjc_cosim.evaluation.maneuvers.maneuver_mask`
+(true horizontal acceleration above 2 m/s^2): where the EKF's constant-velocity model is
+violated.
 """
 
 from __future__ import annotations
@@ -32,10 +32,11 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
+# the report reads the maneuver threshold and mask through this module
+from .evaluation.maneuvers import MANEUVER_ACCEL_MPS2, maneuver_mask  # noqa: E402,F401
 from .isjc.consistency import chi2_band  # noqa: E402
 
 FORMATS = ("png", "svg")
-MANEUVER_ACCEL_MPS2 = 2.0
 _SCHEME_STYLE = {"isjc": dict(color="C0", marker="o", label="proposed ISJC"),
                  "separate": dict(color="C3", marker="s", label="separate sensing (baseline)")}
 
@@ -81,22 +82,6 @@ def projection_points(users_xyz, track_xyz) -> np.ndarray:
     u = np.asarray(users_xyz, float)[:, None, :]
     t = np.asarray(track_xyz, float)[None, :, :]
     return np.argmin(np.linalg.norm(u - t, axis=2), axis=1)
-
-
-def horizontal_accel(slots: pd.DataFrame) -> np.ndarray:
-    """True horizontal acceleration magnitude per slot [m/s^2] (backward difference;
-    the first slot takes the second's value)."""
-    v = slots[["true_vx", "true_vy"]].to_numpy(float)
-    t = slots["t_s"].to_numpy(float)
-    if len(t) < 2:
-        return np.zeros(len(t))
-    a = np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(t)
-    return np.concatenate([a[:1], a])
-
-
-def maneuver_mask(slots: pd.DataFrame, threshold: float = MANEUVER_ACCEL_MPS2) -> np.ndarray:
-    """Slots whose true horizontal acceleration exceeds ``threshold`` [m/s^2]."""
-    return horizontal_accel(slots) > threshold
 
 
 def _segments(mask: np.ndarray) -> list[tuple[int, int]]:

@@ -32,6 +32,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from .evaluation.maneuvers import maneuver_mask
+
 #: significance level of every interval and test here
 ALPHA = 0.05
 PAIR_KEY = "replicate"
@@ -161,9 +163,8 @@ def _converged(run_slots: pd.DataFrame) -> pd.DataFrame:
 def turn_peak(slots: pd.DataFrame, keys: list[str], scheme: str = "isjc") -> pd.DataFrame:
     """Per regime: log10 of mean sq_err over turn slots over that of the other slots, per
     replicate (mean over its MSE_max runs), from the first converged slot of each run on
-    (:func:`_converged`); turn slots as :func:`isjc_cosim.plots.maneuver_mask`.  "yes"
+    (:func:`_converged`); turn slots as :func:`isjc_cosim.evaluation.maneuvers.maneuver_mask`.  "yes"
     when the 95 % interval of the log ratio lies above 0."""
-    from .plots import maneuver_mask
     rows = []
     for cell, g in _groups(slots[slots["scheme"] == scheme], keys):
         per_rep: dict = {}

@@ -31,7 +31,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .errors import InputError
+from .evaluation.secrecy import secrecy_outage_rate
 from .isjc.coverage import CALIBRATION_COLUMNS as COVERAGE_STATE
+from .isjc.interfaces import STATUSES  # noqa: F401 -- the status column says the allocator's
 from .tempfiles import temp_prefix
 
 #: The interface contract (docs/usage.md), ``slots.parquet`` columns, in order.
@@ -65,6 +67,11 @@ CALIBRATION_COLUMNS = COVERAGE_STATE
 #: needs more (NaN / NA for slots serving nobody and for the separate baseline).
 C4_COLUMNS: tuple[str, ...] = ("s_min", "an_c4_w", "an_jam_w", "c4_binds")
 
+#: The secrecy column, last (after any ``mode_prob_<name>``; written by the slot loop):
+#: the scheduled users whose TRUE leakage exceeds R_Leakage, the count the secrecy outage
+#: is defined by (:mod:`isjc_cosim.evaluation.secrecy`).
+SECRECY_COLUMNS: tuple[str, ...] = ("n_leaking",)
+
 #: The interface contract (docs/usage.md), ``summary.json`` keys, in order (``tracker_model`` last).
 SUMMARY_KEYS: tuple[str, ...] = (
     "scheme", "mse_max", "slots", "avg_scheduled", "avg_secure_true", "secrecy_outage_rate",
@@ -73,11 +80,8 @@ SUMMARY_KEYS: tuple[str, ...] = (
     "tracker_model",
 )
 
-#: Allowed values of the ``status`` column.
-STATUSES: tuple[str, ...] = ("optimal", "an_only", "solver_failed", "deadline")
-
 _STR_COLS = ("scheme", "flightplan", "scheduled", "status", "tracker_model")
-_INT_COLS = ("seed", "slot", "n_scheduled", "n_secure_true")
+_INT_COLS = ("seed", "slot", "n_scheduled", "n_secure_true", "n_leaking")
 
 #: Parquet schema-metadata key under which a run file stores its summary and parameters.
 RUN_META_KEY = b"isjc_cosim.run"
@@ -132,14 +136,17 @@ def slot_row(labels: dict, slot: int, t_s: float, truth_state, estimate, *, pred
 
 
 def slots_frame(rows: list[dict]) -> pd.DataFrame:
-    """Rows (dicts with :data:`SLOT_COLUMNS`, optionally :data:`TRACKER_COLUMNS` and
-    ``mode_prob_*``) -> the typed ``slots`` table in that column order."""
+    """Rows (dicts with :data:`SLOT_COLUMNS`, optionally :data:`TRACKER_COLUMNS`,
+    :data:`C4_COLUMNS`, :data:`CALIBRATION_COLUMNS`, ``mode_prob_*`` and
+    :data:`SECRECY_COLUMNS`) -> the typed ``slots`` table in that column order."""
     cols = list(SLOT_COLUMNS)
     for group in (TRACKER_COLUMNS, C4_COLUMNS, CALIBRATION_COLUMNS):
         if rows and all(c in rows[0] for c in group):
             cols += list(group)
     modes = [c for c in (rows[0] if rows else {}) if c.startswith(MODE_PROB_PREFIX)]
     cols += modes
+    if rows and all(c in rows[0] for c in SECRECY_COLUMNS):
+        cols += list(SECRECY_COLUMNS)
     for i, row in enumerate(rows):
         missing = [c for c in cols if c not in row]
         extra = [c for c in row if c not in cols]
@@ -184,19 +191,16 @@ def _ball_coverage(slots: pd.DataFrame) -> float:
     return float(inside.astype(bool).mean()) if len(inside) else float("nan")
 
 
-def summarise(slots: pd.DataFrame, *, n_leaking: Iterable[int] | None = None,
-              wall_s: float = float("nan"), state_dim: int = 6) -> dict[str, Any]:
+def summarise(slots: pd.DataFrame, *, wall_s: float = float("nan"),
+              state_dim: int = 6) -> dict[str, Any]:
     """The run summary (docs/usage.md) from one run's ``slots`` table.
 
     Parameters
     ----------
     slots : DataFrame
-        One run's rows (:data:`SLOT_COLUMNS`).
-    n_leaking : iterable of int, optional
-        Per slot, the scheduled users whose leakage rate with the TRUE E-UAV channel
-        exceeds R_Leakage.  ``secrecy_outage_rate`` = sum(n_leaking) / sum(n_scheduled)
-        (NaN when no user was ever scheduled).  Without it the rate counts every
-        scheduled user that was not securely served (rate or leakage failed).
+        One run's rows (:data:`SLOT_COLUMNS` and :data:`SECRECY_COLUMNS`).
+        ``secrecy_outage_rate`` is :func:`isjc_cosim.evaluation.secrecy.secrecy_outage_rate`,
+        sum(n_leaking) / sum(n_scheduled), NaN when no user was ever scheduled.
     wall_s : float
         Wall-clock time of the run.
     state_dim : int
@@ -211,11 +215,6 @@ def summarise(slots: pd.DataFrame, *, n_leaking: Iterable[int] | None = None,
     counts the slots whose allocation the deadline cut (status ``deadline``).
     """
     n_sched = slots["n_scheduled"].to_numpy(dtype=float)
-    total = float(n_sched.sum())
-    if n_leaking is not None:
-        leak = float(np.sum(np.asarray(list(n_leaking), dtype=float)))
-    else:
-        leak = float((slots["n_scheduled"] - slots["n_secure_true"]).sum())
     est = slots[["est_x", "est_y", "est_z"]].to_numpy(float)
     tru = slots[["true_x", "true_y", "true_z"]].to_numpy(float)
     estv = slots[["est_vx", "est_vy", "est_vz"]].to_numpy(float)
@@ -227,7 +226,7 @@ def summarise(slots: pd.DataFrame, *, n_leaking: Iterable[int] | None = None,
         "slots": int(len(slots)),
         "avg_scheduled": _mean(n_sched),
         "avg_secure_true": _mean(slots["n_secure_true"]),
-        "secrecy_outage_rate": leak / total if total > 0 else float("nan"),
+        "secrecy_outage_rate": secrecy_outage_rate(slots),
         "pos_rmse_m": math.sqrt(_mean(np.sum((est - tru) ** 2, axis=1))),
         "vel_rmse_mps": math.sqrt(_mean(np.sum((estv - truv) ** 2, axis=1))),
         "anees": _mean(slots["nees"]) / state_dim,

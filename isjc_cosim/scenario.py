@@ -558,3 +558,19 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     path = check_path(path, "path")
     data = read_toml(path, "scenario")
     return scenario_from_dict(data, source=str(Path(path)))
+
+
+def check_scenario_arg(value: Any, name: str = "scenario") -> Any:
+    """A Scenario, a scenario TOML path, or None (the paper's defaults)."""
+    if value is None or isinstance(value, Scenario):
+        return value
+    from .arguments import check_path
+    check_path(value, name)
+    return value
+
+
+def check_frame(value: Any, name: str = "frame") -> None:
+    """A LocalFrame, a Scenario (its origin) or None."""
+    if value is not None and not isinstance(value, (LocalFrame, Scenario)):
+        raise InputError(f"expected a LocalFrame, a Scenario or None, got {type(value).__name__}",
+                         key=name)

@@ -7,7 +7,8 @@ back through MAVLink.  The assertions check one run's ``slots`` table (the colum
 and the slots that broke it:
 
 * :func:`assert_consistent` -- the tracker's NEES and NIS against their chi-square bands;
-* :func:`assert_secure` -- the secrecy outage under the TRUE E-UAV channel;
+* :func:`assert_secure` -- the secrecy outage under the TRUE E-UAV channel (and, on
+  request, the insecure-service rate);
 * :func:`assert_c4` -- the tracking-MSE constraint C4, Tr(C_hat_e[n]) <= MSE_max (eq. 17).
 
 They raise :class:`AssertionError`, so they work in pytest, unittest and a notebook
@@ -54,10 +55,10 @@ def recorded_track(name_or_path: str | os.PathLike, frame=None, **read_truth_kw)
     """
     from . import arguments as A
     from .mavlink import read_truth
-    from .scenario import Scenario
+    from .scenario import Scenario, check_frame
 
     A.check_path(name_or_path, "name_or_path")
-    A.check_frame(frame)
+    check_frame(frame)
     A.check_options(read_truth_kw, read_truth, "read_truth_kw")
     if frame is None or isinstance(frame, Scenario):
         frame = (frame or Scenario()).geometry.frame()
@@ -99,10 +100,11 @@ def run_recorded(track: Any = "s_turns", *, tracker=None, allocator=None, scenar
     from .app.flights import plan_label
 
     from . import arguments as A
+    from .scenario import check_scenario_arg
     if not isinstance(track, (str, os.PathLike)):
         A.check_implements(track if track is not None else object(), "track", ("at",),
                            "a truth track (a plan name, a tlog path or a TruthTrack)")
-    A.check_scenario_arg(scenario)
+    check_scenario_arg(scenario)
     sc = scenario if scenario is not None else make_scenario()
     label = ""
     if isinstance(track, (str, os.PathLike)):
@@ -199,40 +201,56 @@ def assert_consistent(slots, prob: float = 0.95, *, state_dim: int = 6,
                              + ("" if not notes else " (" + "; ".join(notes) + ")"))
 
 
-def assert_secure(slots, max_outage: float = 0.0, *, n_worst: int = 5) -> None:
+def assert_secure(slots, max_outage: float = 0.0, *, max_insecure: float | None = None,
+                  n_worst: int = 5) -> None:
     """Assert the true secrecy outage rate is at most ``max_outage``.
 
-    The outage rate is the share of scheduled users not served securely under the TRUE
-    E-UAV channel, 1 - sum_n n_secure_true / sum_n n_scheduled: a scheduled user counts
-    as an outage when its true rate is below R_min or its true leakage exceeds R_Leakage
-    (the columns ``n_scheduled``, ``n_secure_true``).  A run that schedules nobody fails:
-    its security says nothing of the allocator.
+    The secrecy outage rate is the summary's ``secrecy_outage_rate``
+    (:func:`isjc_cosim.evaluation.secrecy.secrecy_outage_rate`): the share of scheduled
+    users whose leakage under the TRUE E-UAV channel exceeds R_Leakage,
+    sum_n n_leaking / sum_n n_scheduled.  With ``max_insecure``, the insecure-service rate
+    (:func:`~isjc_cosim.evaluation.secrecy.insecure_service_rate`, users whose true rate
+    is also below R_min counted, 1 - sum_n n_secure_true / sum_n n_scheduled) must be at
+    most that too.  A run that schedules nobody fails: its security says nothing of the
+    allocator.
     """
     from . import arguments as A
-    A.check_slots_table(slots, "slots", ("slot", "n_scheduled", "n_secure_true"))
+    from .evaluation.secrecy import insecure_service_rate, secrecy_outage_rate
+    need = ("slot", "n_scheduled", "n_leaking", "max_true_leakage", "min_true_rate") + (
+        () if max_insecure is None else ("n_secure_true",))
+    A.check_slots_table(slots, "slots", need)
     A.check_number(max_outage, "max_outage", lo=0.0, hi=1.0)
+    A.check_number(max_insecure, "max_insecure", lo=0.0, hi=1.0, optional=True)
     A.check_int(n_worst, "n_worst", lo=0)
     n_sched = slots["n_scheduled"].to_numpy(float)
     total = float(n_sched.sum())
     if total <= 0:
         raise AssertionError(f"no user was scheduled in any of {len(slots)} slots: "
                              "the secrecy outage is undefined")
-    lost = n_sched - slots["n_secure_true"].to_numpy(float)
-    rate = float(lost.sum()) / total
-    if rate <= max_outage:
-        return
     s = slots.reset_index(drop=True)
-    bad = np.flatnonzero(lost > 0)
-    order = bad[np.argsort(-lost[bad], kind="stable")][:n_worst]
-    worst = ", ".join(
-        f"{int(s.at[i, 'slot'])}: {int(lost[i])}/{int(n_sched[i])} "
-        f"(leak {s.at[i, 'max_true_leakage']:.3g}, rate {s.at[i, 'min_true_rate']:.3g})"
-        for i in order)
-    raise AssertionError(
-        f"secrecy outage {rate:.3g} > max_outage {max_outage:g}: {int(lost.sum())} of "
-        f"{int(total)} scheduled users in {bad.size} of {len(s)} slots not served securely "
-        f"under the true channel; worst slots (slot: outages/scheduled, max true leakage, "
-        f"min true rate [bit/s/Hz]): {worst}")
+    problems = []
+    checks = [("secrecy outage", secrecy_outage_rate(s), max_outage, "max_outage",
+               s["n_leaking"].to_numpy(float), "leaking above R_Leakage")]
+    if max_insecure is not None:
+        checks.append(("insecure-service rate", insecure_service_rate(s), max_insecure,
+                       "max_insecure", n_sched - s["n_secure_true"].to_numpy(float),
+                       "not served securely (rate below R_min or leakage above R_Leakage)"))
+    for what, rate, bound, arg, lost, how in checks:
+        if rate <= bound:
+            continue
+        bad = np.flatnonzero(lost > 0)
+        order = bad[np.argsort(-lost[bad], kind="stable")][:n_worst]
+        worst = ", ".join(
+            f"{int(s.at[i, 'slot'])}: {int(lost[i])}/{int(n_sched[i])} "
+            f"(leak {s.at[i, 'max_true_leakage']:.3g}, rate {s.at[i, 'min_true_rate']:.3g})"
+            for i in order)
+        problems.append(
+            f"{what} {rate:.3g} > {arg} {bound:g}: {int(lost.sum())} of {int(total)} "
+            f"scheduled users in {bad.size} of {len(s)} slots {how} under the true channel; "
+            f"worst slots (slot: count/scheduled, max true leakage, min true rate "
+            f"[bit/s/Hz]): {worst}")
+    if problems:
+        raise AssertionError("; and ".join(problems))
 
 
 def assert_c4(slots, *, rtol: float | None = None, n_worst: int = 5) -> None:

@@ -22,6 +22,11 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+#: What an :class:`Allocation`'s ``status`` may say, and so the ``status`` column of a
+#: run's slots table: ``optimal`` (a verified solution of (17)), ``an_only`` (nobody
+#: served: AN only), ``solver_failed``, ``deadline`` (the allocation deadline cut the search).
+STATUSES: tuple[str, ...] = ("optimal", "an_only", "solver_failed", "deadline")
+
 
 @dataclass(frozen=True)
 class Prediction:
@@ -119,7 +124,6 @@ def check_allocation(alloc, problem) -> None:
     ``p_info_w`` / ``p_an_w`` are sum_k ||w_k||^2 and ||w_e||^2 within C1's p_max.
     """
     from ..errors import InputError
-    from ..results import STATUSES
     from .allocation.scheduling import Allocation
     if not isinstance(alloc, Allocation):
         raise InputError(f"allocate() returned {type(alloc).__name__}, expected an "

@@ -29,7 +29,7 @@ from ..errors import InputError
 from .array import angles, upa_steering
 from .channel import channel_vector, mf_snr_per_w
 from .interfaces import DERIVED_FIELDS, Prediction
-from .sensing import SensingConstants, covariance_factor, fisher_per_snr
+from .sensing import SensingConstants, check_model_args, covariance_factor, fisher_per_snr
 
 
 def channel_error_samples(x, c, q_b, beta0, tx_array, z, h_ref=None) -> np.ndarray:
@@ -53,7 +53,6 @@ class ChannelSide:
         self._setup_side(scenario, consts, rng)
 
     def _setup_side(self, scenario, consts, rng):
-        from ..arguments import check_model_args
         check_model_args(scenario, consts, rng)
         self.scenario = scenario
         self.consts = consts or SensingConstants.from_scenario(scenario)

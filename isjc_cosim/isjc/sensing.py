@@ -312,7 +312,6 @@ class MeasurementModel:
 
     @classmethod
     def from_scenario(cls, scenario, consts: SensingConstants | None = None):
-        from ..arguments import check_model_args
         check_model_args(scenario, consts)
         return cls(np.asarray(scenario.geometry.iuav_enu, float), scenario.sensing.fc_hz,
                    consts or SensingConstants.from_scenario(scenario))
@@ -456,3 +455,16 @@ class RadarSensor:
         if not est.detected:
             return np.full(5, np.nan), est.snr
         return beta_from_estimate(est, up), est.snr
+
+
+def check_model_args(scenario: Any, consts: Any = None, rng: Any = None) -> None:
+    """The arguments of the I-UAV side's builders (``build_tracker``, ``ChannelSide``,
+    ``MeasurementModel.from_scenario``): a Scenario, SensingConstants or None, a numpy
+    Generator or None."""
+    from ..scenario import Scenario
+    for value, name, kind, optional in ((scenario, "scenario", Scenario, False),
+                                        (consts, "consts", SensingConstants, True),
+                                        (rng, "rng", np.random.Generator, True)):
+        if not (isinstance(value, kind) or (optional and value is None)):
+            raise InputError(f"expected {kind.__name__}{' or None' if optional else ''}, got "
+                             f"{type(value).__name__}", key=name)

@@ -11,14 +11,13 @@ from __future__ import annotations
 import numpy as np
 
 from .imm import IMMTracker
-from .sensing import SensingConstants
+from .sensing import SensingConstants, check_model_args
 from .tracker import EUAVTracker
 
 
 def build_tracker(scenario, consts: SensingConstants | None = None,
                   rng: np.random.Generator | None = None):
     """The tracker named by the scenario's ``tracker`` section (IMM or one model)."""
-    from ..arguments import check_model_args
     check_model_args(scenario, consts, rng)
     if scenario.tracker.model == "imm":
         return IMMTracker(scenario, consts, rng)

@@ -42,7 +42,8 @@ DATA = {
 EMPTY = pd.DataFrame({c: [] for c in ("slot", "nees", "nis", "n_scheduled", "n_secure_true",
                                       "status", "pred_mse", "mse_max")})
 ONE = pd.DataFrame({"slot": [1], "nees": [1.0], "nis": [1.0], "n_scheduled": [1],
-                    "n_secure_true": [1], "status": ["optimal"], "pred_mse": [1.0],
+                    "n_secure_true": [1], "n_leaking": [0], "max_true_leakage": [0.0],
+                    "min_true_rate": [5.0], "status": ["optimal"], "pred_mse": [1.0],
                     "mse_max": [14.0]})
 NAN, INF = float("nan"), float("inf")
 

@@ -27,7 +27,7 @@ def fake_run(spec):
             **{f"est_{c}": v[6 + j] for j, c in enumerate(("x", "y", "z", "vx", "vy", "vz"))},
             "pred_mse": mse * rng.random(), "post_mse": rng.random(), "sq_err": rng.random(),
             "nees": 6 * rng.random(), "nis": 4 * rng.random(), "n_scheduled": k,
-            "scheduled": results.format_scheduled(range(k)), "n_secure_true": k,
+            "scheduled": results.format_scheduled(range(k)), "n_secure_true": k, "n_leaking": 0,
             "max_true_leakage": 0.0, "min_true_rate": 5.0, "p_info_w": 0.5, "p_an_w": 0.5,
             "sensing_snr_db": -10.0, "solve_s": 0.01, "status": "optimal",
         })

@@ -109,7 +109,8 @@ def test_loop_is_deterministic_and_meets_c4():
     pd.testing.assert_frame_equal(a.drop(columns=TIMING), b.drop(columns=TIMING))
     c, _ = cosim.simulate(sc.replace(seed=6), _track(), n_slots=2)
     assert not np.allclose(a["est_x"][:2], c["est_x"])          # the seed reaches the noise
-    assert tuple(a.columns) == results.SLOT_COLUMNS + results.TRACKER_COLUMNS + results.C4_COLUMNS
+    assert tuple(a.columns) == (results.SLOT_COLUMNS + results.TRACKER_COLUMNS
+                                  + results.C4_COLUMNS + results.SECRECY_COLUMNS)
     assert tuple(sa) == results.SUMMARY_KEYS and sa["tracker_model"] == "cv"
     assert a["slot"].tolist() == list(range(1, 6))
     assert (a["n_scheduled"] > 0).any()                           # the allocator was exercised
@@ -148,7 +149,8 @@ def test_run_default_writes_every_output(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "MSE_max 14" in p.stdout and "scheduled" in p.stdout
     slots = pd.read_parquet(out / "slots.parquet")
-    assert tuple(slots.columns) == results.SLOT_COLUMNS + results.TRACKER_COLUMNS + results.C4_COLUMNS
+    assert tuple(slots.columns) == (results.SLOT_COLUMNS + results.TRACKER_COLUMNS
+                                  + results.C4_COLUMNS + results.SECRECY_COLUMNS)
     assert len(slots) == 8
     assert (slots["flightplan"] == "paper_intercept").all() and (slots["scheme"] == "isjc").all()
     summary = json.loads((out / "summary.json").read_text())

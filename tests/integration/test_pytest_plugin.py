@@ -67,7 +67,8 @@ def test_isjc_run_simulates_on_the_recorded_truth(isjc_run, isjc_track):
     # reach the allocator's C4
     run = isjc_run("s_turns", n_slots=6)
     slots = run.slots
-    assert tuple(slots.columns) == results.SLOT_COLUMNS + results.TRACKER_COLUMNS + results.C4_COLUMNS and list(slots["slot"]) == [1, 2, 3, 4, 5, 6]
+    assert tuple(slots.columns) == (results.SLOT_COLUMNS + results.TRACKER_COLUMNS
+                                  + results.C4_COLUMNS + results.SECRECY_COLUMNS) and list(slots["slot"]) == [1, 2, 3, 4, 5, 6]
     assert set(slots["flightplan"]) == {"s_turns"} and run.summary["slots"] == 6
     track = isjc_track("s_turns")
     truth = np.array([track.at(float(t)).state for t in slots["t_s"]])

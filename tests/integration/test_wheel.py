@@ -111,6 +111,7 @@ def test_recorded_track(isjc_track, isjc_scenario):
 
 def test_outage_message():
     slots = pd.DataFrame({"slot": [1, 2], "n_scheduled": [4, 4], "n_secure_true": [4, 1],
+                          "n_leaking": [0, 3],
                           "max_true_leakage": [0.0, 0.2], "min_true_rate": [1.0, 1.0]})
     assert_secure(slots)
 '''

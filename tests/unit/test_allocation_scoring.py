@@ -38,6 +38,7 @@ def test_score_matches_equations_and_counts():
     assert np.isclose(s["max_true_leakage"], leaks.max(), rtol=1e-10)
     assert np.isclose(s["min_true_rate"], rates.min(), rtol=1e-10)
     assert s["secrecy_outage_rate_slot"] == np.mean(leaks > p.r_leakage * (1 + 1e-9))
+    assert s["n_leaking"] == int(np.sum(leaks > p.r_leakage * (1 + 1e-9)))
 
 
 def test_eavesdropper_on_a_user_beam_is_an_outage():
@@ -49,6 +50,7 @@ def test_eavesdropper_on_a_user_beam_is_an_outage():
     a2 = Allocation(**{**a.__dict__, "w_e": np.zeros_like(a.w_e)})
     s = score(a2, p, h_true)
     assert s["secrecy_outage_rate_slot"] > 0 and s["max_true_leakage"] > p.r_leakage
+    assert s["n_leaking"] == round(s["secrecy_outage_rate_slot"] * len(a.scheduled)) >= 1
     assert s["n_secure_true"] < len(a.scheduled)
 
 
@@ -57,4 +59,4 @@ def test_nobody_scheduled():
     a = Allocation(scheduled=(), w_users=np.zeros_like(p.h_users), w_e=p.h_be_hat, status="an_only",
                    pred_mse=0.0, p_info_w=0.0, p_an_w=0.0)
     s = score(a, p, p.h_be_hat)
-    assert s["n_secure_true"] == 0 and s["secrecy_outage_rate_slot"] == 0.0
+    assert s["n_secure_true"] == 0 and s["n_leaking"] == 0 and s["secrecy_outage_rate_slot"] == 0.0

@@ -17,9 +17,11 @@ def _rows(n, rng, scheme="isjc"):
     rows = []
     for i in range(n):
         k = int(rng.integers(0, 5))
+        secure = int(rng.integers(0, k + 1))
         rows.append({c: float(rng.normal()) for c in results.SLOT_COLUMNS} | {
             "scheme": scheme, "mse_max": 14.0, "seed": 3, "flightplan": "straight",
-            "slot": i + 1, "n_scheduled": k, "n_secure_true": int(rng.integers(0, k + 1)),
+            "slot": i + 1, "n_scheduled": k, "n_secure_true": secure,
+            "n_leaking": int(rng.integers(0, k - secure + 1)),
             "scheduled": results.format_scheduled(rng.choice(10, k, replace=False)),
             "status": "optimal", "nees": float(rng.chisquare(6)), "solve_s": float(rng.random())})
     return rows
@@ -27,7 +29,10 @@ def _rows(n, rng, scheme="isjc"):
 
 def test_slot_table_has_exactly_the_contract_columns():
     df = results.slots_frame(_rows(4, np.random.default_rng(0)))
-    assert tuple(df.columns) == results.SLOT_COLUMNS
+    assert tuple(df.columns) == results.SLOT_COLUMNS + results.SECRECY_COLUMNS
+    assert tuple(results.slots_frame([{c: r[c] for c in results.SLOT_COLUMNS}
+                                      for r in _rows(2, np.random.default_rng(0))]).columns) \
+        == results.SLOT_COLUMNS
     assert df["slot"].dtype == np.int64 and pd.api.types.is_string_dtype(df["scheduled"])
     bad = _rows(1, np.random.default_rng(0))
     bad[0].pop("nis")
@@ -49,8 +54,8 @@ def test_scheduled_text_round_trip():
 def test_summary_definitions():
     rng = np.random.default_rng(1)
     df = results.slots_frame(_rows(50, rng))
-    leak = rng.integers(0, 2, 50) * (df["n_scheduled"] > 0)
-    s = results.summarise(df, n_leaking=leak, wall_s=2.5)
+    leak = df["n_leaking"].to_numpy()
+    s = results.summarise(df, wall_s=2.5)
     assert tuple(s) == results.SUMMARY_KEYS
     assert s["slots"] == 50 and s["wall_s"] == 2.5
     # independent per-slot loop for the RMSE definitions
@@ -58,6 +63,10 @@ def test_summary_definitions():
           for r in df.itertuples()]
     assert s["pos_rmse_m"] == pytest.approx(np.sqrt(np.mean(se)), rel=1e-12)
     assert s["secrecy_outage_rate"] == pytest.approx(leak.sum() / df["n_scheduled"].sum())
+    # leakage alone is the outage; a user short of R_min is insecure service, not outage
+    insecure = 1 - s["avg_secure_true"] / s["avg_scheduled"]
+    assert leak.sum() < (df["n_scheduled"] - df["n_secure_true"]).sum()
+    assert s["secrecy_outage_rate"] < insecure
     assert 0 <= s["secrecy_outage_rate"] <= 1
     assert s["avg_secure_true"] <= s["avg_scheduled"]
     assert s["median_solve_s"] <= s["p95_solve_s"] <= df["solve_s"].max()
@@ -70,7 +79,8 @@ def test_summary_definitions():
 def test_summary_without_scheduled_users_has_nan_outage():
     rows = _rows(3, np.random.default_rng(2))
     for r in rows:
-        r.update(n_scheduled=0, n_secure_true=0, scheduled="", solve_s=float("nan"))
+        r.update(n_scheduled=0, n_secure_true=0, n_leaking=0, scheduled="",
+                 solve_s=float("nan"))
     s = results.summarise(results.slots_frame(rows))
     assert np.isnan(s["secrecy_outage_rate"]) and np.isnan(s["median_solve_s"])
 

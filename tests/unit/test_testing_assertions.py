@@ -23,7 +23,7 @@ from isjc_cosim.testing import assert_c4, assert_consistent, assert_secure
 def _row(n: int, **kw) -> dict:
     row = {c: 0.0 for c in results.SLOT_COLUMNS}
     row.update(scheme="isjc", mse_max=14.0, seed=0, flightplan="constructed", slot=n,
-               t_s=float(n - 1), scheduled="", n_scheduled=0, n_secure_true=0,
+               t_s=float(n - 1), scheduled="", n_scheduled=0, n_secure_true=0, n_leaking=0,
                pred_mse=float("nan"), nis=float("nan"), status="an_only" if n == 1 else "optimal")
     row.update(kw)
     return row
@@ -127,25 +127,44 @@ def test_missing_nees_fails_and_missing_nis_is_not_tested():
 
 # ------------------------------------------------------------------------ assert_secure
 
-def _secure_table(pairs):
-    return _table([_row(i + 1, n_scheduled=k, n_secure_true=s, max_true_leakage=0.01 * (k - s),
-                        min_true_rate=1.0) for i, (k, s) in enumerate(pairs)])
+def _secure_table(triples):
+    """Per slot (scheduled, securely served, leaking above R_Leakage)."""
+    return _table([_row(i + 1, n_scheduled=k, n_secure_true=s, n_leaking=leak,
+                        max_true_leakage=0.01 * (1 + leak), min_true_rate=1.0)
+                   for i, (k, s, leak) in enumerate(triples)])
 
 
 def test_secure_run_passes_and_outage_is_counted_over_scheduled_users():
-    assert_secure(_secure_table([(0, 0), (5, 5), (4, 4)]))
-    slots = _secure_table([(0, 0), (5, 4), (5, 3), (10, 10)])     # 3 of 20 users lost
+    assert_secure(_secure_table([(0, 0, 0), (5, 5, 0), (4, 4, 0)]))
+    slots = _secure_table([(0, 0, 0), (5, 4, 1), (5, 3, 2), (10, 10, 0)])  # 3 of 20 leak
     assert_secure(slots, max_outage=0.15)
     with pytest.raises(AssertionError) as exc:
         assert_secure(slots, max_outage=0.1)
     msg = str(exc.value)
     assert "secrecy outage 0.15 > max_outage 0.1" in msg and "3 of 20 scheduled users" in msg
-    assert "worst slots (slot: outages/scheduled" in msg and msg.index("3: 2/5") < msg.index("2: 1/5")
+    assert "worst slots (slot: count/scheduled" in msg and msg.index("3: 2/5") < msg.index("2: 1/5")
+
+
+def test_the_assertion_tests_the_summary_s_outage_and_names_the_second_meaning():
+    """Users short of R_min that do not leak are no secrecy outage (the summary's rate
+    and the assertion's agree); they are insecure service, asserted by its own name."""
+    slots = _secure_table([(5, 3, 1), (5, 5, 0), (6, 4, 0)])    # 1 of 16 leaks, 4 insecure
+    rate = results.summarise(slots)["secrecy_outage_rate"]
+    assert rate == pytest.approx(1 / 16)
+    assert_secure(slots, max_outage=rate)
+    with pytest.raises(AssertionError, match="secrecy outage 0.0625 > max_outage"):
+        assert_secure(slots, max_outage=np.nextafter(rate, 0.0))
+    assert_secure(slots, max_outage=rate, max_insecure=0.25)
+    with pytest.raises(AssertionError) as exc:
+        assert_secure(slots, max_outage=rate, max_insecure=0.2)
+    msg = str(exc.value)
+    assert "insecure-service rate 0.25 > max_insecure 0.2" in msg and "4 of 16" in msg
+    assert "secrecy outage" not in msg
 
 
 def test_a_run_that_serves_nobody_is_not_called_secure():
     with pytest.raises(AssertionError, match="no user was scheduled"):
-        assert_secure(_secure_table([(0, 0), (0, 0)]))
+        assert_secure(_secure_table([(0, 0, 0), (0, 0, 0)]))
 
 
 # ------------------------------------------------------------------------ assert_c4

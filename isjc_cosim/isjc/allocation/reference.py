@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .problem import FeasibilityResult, SlotProblem
-from .solvers import SOLVER_THREADS
+from .solvers import SOLVER_THREADS, is_solver_panic
 from .verify import MODEL_MARGIN
 
 SOLVERS = ("clarabel", "scs")
@@ -183,15 +183,6 @@ def build_model(problem: SlotProblem, users, *, margin: float = MODEL_MARGIN,
     else:
         prob = cp.Problem(cp.Minimize(0), cons)
     return prob, X, Xe, (s if phase_one else None)
-
-
-def is_solver_panic(exc: BaseException) -> bool:
-    """True for a Rust panic surfacing from Clarabel (``pyo3_runtime.PanicException``).
-
-    PyO3 derives it from ``BaseException`` (not ``Exception``), so ``except Exception``
-    misses it; seen as "SVD error" inside Clarabel on hard infeasible slots.
-    """
-    return type(exc).__name__ == "PanicException"
 
 
 def _run(prob, solver, verbose):

@@ -8,8 +8,9 @@ constraints, see baseline.py); with ``allocation.baseline_leakage = "per_symbol"
 leakage is the rate while it transmits (``Allocation.leakage_share`` = 1).
 
 ``n_secure_true`` counts scheduled users with true rate >= R_min and true leakage
-<= R_Leakage; ``secrecy_outage_rate_slot`` is the share of scheduled users whose true
-leakage exceeds R_Leakage (0 when nobody is scheduled).
+<= R_Leakage; ``n_leaking`` those whose true leakage exceeds R_Leakage (the secrecy
+outage, :mod:`isjc_cosim.evaluation.secrecy`), and ``secrecy_outage_rate_slot`` is their
+share of the scheduled users (0 when nobody is scheduled).
 """
 
 from __future__ import annotations
@@ -35,13 +36,13 @@ def score(allocation: Allocation, problem: SlotProblem, h_be_true: np.ndarray,
 
     Returns
     -------
-    dict with n_secure_true, max_true_leakage, min_true_rate (bit/s/Hz; NaN when nobody
-    is scheduled), secrecy_outage_rate_slot, and true_rates / true_leakage per scheduled user.
+    dict with n_secure_true, n_leaking, max_true_leakage, min_true_rate (bit/s/Hz; NaN
+    when nobody is scheduled), secrecy_outage_rate_slot, and true_rates / true_leakage per scheduled user.
     """
     H = problem.h_users if h_users_true is None else h_users_true
     sched = list(allocation.scheduled)
     if not sched:
-        return {"n_secure_true": 0, "max_true_leakage": math.nan, "min_true_rate": math.nan,
+        return {"n_secure_true": 0, "n_leaking": 0, "max_true_leakage": math.nan, "min_true_rate": math.nan,
                 "secrecy_outage_rate_slot": 0.0, "true_rates": [], "true_leakage": []}
     K = H.shape[0]
     u = np.zeros(K)
@@ -55,7 +56,7 @@ def score(allocation: Allocation, problem: SlotProblem, h_be_true: np.ndarray,
     tol = 1e-9
     ok_rate = rates >= problem.r_min * (1 - tol)
     ok_leak = leak <= problem.r_leakage * (1 + tol)
-    return {"n_secure_true": int(np.sum(ok_rate & ok_leak)),
+    return {"n_secure_true": int(np.sum(ok_rate & ok_leak)), "n_leaking": int(np.sum(~ok_leak)),
             "max_true_leakage": float(leak.max()), "min_true_rate": float(rates.min()),
             "secrecy_outage_rate_slot": float(np.mean(~ok_leak)),
             "true_rates": rates.tolist(), "true_leakage": leak.tolist()}

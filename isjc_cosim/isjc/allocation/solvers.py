@@ -86,6 +86,15 @@ CLARABEL_SETTINGS = {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6,
 FEASIBILITY_MAX_ITER = 20
 
 
+def is_solver_panic(exc: BaseException) -> bool:
+    """True for a Rust panic surfacing from Clarabel (``pyo3_runtime.PanicException``).
+
+    PyO3 derives it from ``BaseException`` (not ``Exception``), so ``except Exception``
+    misses it; seen as "SVD error" inside Clarabel on hard infeasible slots.
+    """
+    return type(exc).__name__ == "PanicException"
+
+
 def run_clarabel(cd: ConicData, settings: dict | None, certify=None, stop=_early_stop,
                   resolve: bool = True, deadline=None) -> SolveOutcome:
     """Solve with Clarabel.  ``certify(z) -> bool`` enables an early infeasibility stop:
@@ -168,7 +177,6 @@ def _run_clarabel_conf(cd: ConicData, conf: dict, certify, stop, resolve: bool,
             if halted:
                 return SolveOutcome(None, "Deadline", "deadline", extra + sol.iterations)
     except BaseException as exc:  # noqa: B036 -- a Rust panic derives from BaseException
-        from .reference import is_solver_panic
         if is_solver_panic(exc):
             return SolveOutcome(None, f"solver_panic: {exc}", "unknown", extra)
         raise

@@ -1,0 +1,20 @@
+"""The package's import graph: no import cycle, no library module importing the commands.
+
+``benchmarks/code_shape.py`` prints the graph and exits 1 on either; a cycle hidden in a
+function-level import counts too (the script reads every import statement).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks" / "code_shape.py"
+
+
+def test_no_import_cycle_and_no_upward_arrow():
+    p = subprocess.run([sys.executable, str(SCRIPT), "--top", "1"], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "import cycles (0):" in p.stdout and "upward arrows library -> app (0):" in p.stdout
