@@ -57,16 +57,18 @@ def _f(default, *, lo=None, hi=None, lo_open=False, choices=None, unit=None, doc
     seeds were fixed: it enters a run's seed only when set away from its default
     (:func:`unseeded_defaults`), so adding it re-seeds no published run.
     """
+    text = doc
     if unit is not None and (lo is not None or hi is not None):
-        doc = f"{doc}; {_bounds_text(lo, hi, lo_open, unit)}" if doc else _bounds_text(lo, hi, lo_open, unit)
+        doc = f"{doc}; {bounds_text(lo, hi, lo_open, unit)}" if doc else bounds_text(lo, hi, lo_open, unit)
+    # "text": the field's own words, without the bounds (docs/parameters.md has a column)
     meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "unit": unit, "doc": doc,
-            "seeded": seeded}
+            "text": text, "seeded": seeded}
     if isinstance(default, (list, tuple, dict)):
         return field(default_factory=lambda d=default: typing.cast(Any, type(d))(d), metadata=meta)
     return field(default=default, metadata=meta)
 
 
-def _bounds_text(lo, hi, lo_open, unit) -> str:
+def bounds_text(lo, hi, lo_open, unit) -> str:
     """``"in (0, 1e+04] m^2"`` style text of a field's bounds."""
     def num(x):
         return str(x) if isinstance(x, int) else f"{x:g}"
@@ -334,7 +336,7 @@ def _check_number(v, meta: dict, col: int | None, key: str, source: str, what: s
         hi = hi[col or 0]
     lo_open = meta.get("lo_open")
     if (lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi):
-        rng = _bounds_text(lo, hi, lo_open, unit)
+        rng = bounds_text(lo, hi, lo_open, unit)
         raise InputError(f"{what}expected a value {rng}, got {v!r}", source=source, key=key)
 
 
