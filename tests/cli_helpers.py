@@ -1,15 +1,29 @@
-"""Running ``isjc-cosim`` in a subprocess, and its one-line-error contract."""
+"""Running ``isjc-cosim`` (or any Python child) in a subprocess, and its one-line-error
+contract.  The suite's one ``cli`` helper: a test file imports it, never defines its own."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+from pathlib import Path
+
+#: the checkout's root, the folder the ``tests`` package sits in
+REPO = Path(__file__).resolve().parents[1]
 
 
 def cli(*args, timeout=300, cwd=None):
     """``python3 -m isjc_cosim.cli ARGS`` with its output captured as text."""
     return subprocess.run([sys.executable, "-m", "isjc_cosim.cli", *args], capture_output=True,
                           text=True, timeout=timeout, cwd=cwd)
+
+
+def child_env() -> dict:
+    """The environment of a child Python process that imports the suite's helpers by name
+    (``from tests.integration import sweep_helpers``): the checkout's root first on its
+    ``PYTHONPATH``, as pytest puts it first on this process's ``sys.path``."""
+    extra = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO), *extra])}
 
 
 def one_line_error(p, *needles):

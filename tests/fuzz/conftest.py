@@ -4,7 +4,7 @@ from __future__ import annotations
 
 
 def pytest_terminal_summary(terminalreporter):
-    from fuzz_harness import COUNTS
+    from tests.fuzz.fuzz_harness import COUNTS
     if not COUNTS:
         return
     terminalreporter.section("input fuzz: cases per class")

@@ -17,7 +17,7 @@ import pandas as pd
 import pytest
 
 import isjc_cosim as ic
-from fuzz_harness import count
+from tests.fuzz.fuzz_harness import count
 from isjc_cosim.errors import InputError
 
 hypothesis = pytest.importorskip("hypothesis")

@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fuzz_harness import count
+from tests.fuzz.fuzz_harness import count
 from isjc_cosim.app import staging
 from isjc_cosim.app.store import Store
 from isjc_cosim.app.sweep import run_sweep
@@ -40,10 +40,8 @@ from isjc_cosim.mavlink.live import check_wait, listening_address
 from isjc_cosim.study import study_from_dict
 from isjc_cosim.synthetic import trajectories
 
-HERE = Path(__file__).resolve().parent
-SWEEP_HELPERS = HERE.parent / "integration"
-sys.path.insert(0, str(SWEEP_HELPERS))
-import sweep_helpers  # noqa: E402
+from tests.cli_helpers import child_env
+from tests.integration import sweep_helpers
 
 STUDY = {"study": {"name": "tiny", "seeds": 2, "slots": 4, "figures": []},
          "grid": {"allocation.mse_max": [8, 14, 20], "allocation.scheme": ["isjc", "separate"]}}
@@ -228,8 +226,7 @@ def test_one_writer_per_output_and_a_dead_holder_is_taken_over(tmp_path):
 
 _SWEEP = textwrap.dedent("""
     import sys
-    sys.path.insert(0, {helpers!r})
-    import sweep_helpers
+    from tests.integration import sweep_helpers
     from isjc_cosim import cli
     from isjc_cosim.app.sweep import run_sweep
     from isjc_cosim.study import study_from_dict
@@ -277,9 +274,9 @@ def _alive(pids) -> set[int]:
 def test_a_signalled_sweep_leaves_no_process_and_resumes_each_run_once(how, tmp_path):
     out = tmp_path / "o"
     proc = subprocess.Popen(
-        [sys.executable, "-c", _SWEEP.format(helpers=str(SWEEP_HELPERS), study=STUDY,
-                                             out=str(out))],
-        start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        [sys.executable, "-c", _SWEEP.format(study=STUDY, out=str(out))],
+        start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+        env=child_env())
     try:
         deadline = time.monotonic() + 60
         while not list((out / "runs").glob("*.parquet")) and time.monotonic() < deadline:

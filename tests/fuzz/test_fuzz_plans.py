@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fuzz_harness import expect_clean, run_cli, time_bound, undecodable_variants
+from tests.fuzz.fuzz_harness import expect_clean, run_cli, time_bound, undecodable_variants
 from isjc_cosim.errors import InputError
 from isjc_cosim.flight.mission import (CMD_DO_CHANGE_SPEED, CMD_DO_JUMP, MAX_RADIUS_M, MAX_ROWS,
                                        MissionExecutor, load_mission)

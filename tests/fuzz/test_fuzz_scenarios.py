@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fuzz_harness import (HOSTILE_NUMBERS, HOSTILE_OTHER, expect_clean, field_default,
+from tests.fuzz.fuzz_harness import (HOSTILE_NUMBERS, HOSTILE_OTHER, expect_clean, field_default,
                           run_cli, scenario_fields, toml_text, undecodable_variants,
                           within_bounds)
 from isjc_cosim.errors import InputError
@@ -269,7 +269,7 @@ def _check_study_case(tmp_path, data: dict) -> None:
 
 
 def _tv(v):
-    from fuzz_harness import toml_value
+    from tests.fuzz.fuzz_harness import toml_value
     return toml_value(v)
 
 

@@ -15,8 +15,8 @@ import tracemalloc
 
 import pytest
 
-from fuzz_harness import count
-from tlog_mutations import mutate, records
+from tests.fuzz.fuzz_harness import count
+from tests.fuzz.tlog_mutations import mutate, records
 from isjc_cosim.errors import SourceError
 from isjc_cosim.mavlink import tlog
 from isjc_cosim.mavlink.tlog import (FrameStats, _STAMP, _crc_ok, _msgid, _packet_length,

@@ -16,8 +16,8 @@ import warnings
 import numpy as np
 import pytest
 
-from fuzz_harness import expect_clean, run_cli
-from tlog_mutations import mutate, records, retime
+from tests.fuzz.fuzz_harness import expect_clean, run_cli
+from tests.fuzz.tlog_mutations import mutate, records, retime
 from isjc_cosim.app.sources import read_source
 from isjc_cosim.cosim import simulate, slot_times
 from isjc_cosim.errors import InputError

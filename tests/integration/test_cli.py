@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 
-from cli_helpers import cli as _cli, one_line_error as _one_line_error
+from tests.cli_helpers import cli as _cli, one_line_error as _one_line_error
 
 
 def test_bad_study_key_is_one_clear_error(tmp_path):

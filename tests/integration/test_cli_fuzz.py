@@ -33,7 +33,7 @@ from isjc_cosim.app import staging as outputs  # noqa: E402
 from isjc_cosim.cli import main  # noqa: E402
 from isjc_cosim.resources import RECORDED_DIR
 
-import sweep_helpers  # noqa: E402
+from tests.integration import sweep_helpers
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SOURCE = str(RECORDED_DIR / "straight.tlog")

@@ -7,8 +7,6 @@ The loop runs on truth tracks built here or recorded (MAVLink only);
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +16,7 @@ import pytest
 from isjc_cosim import cosim, results
 from isjc_cosim.mavlink import TruthTrack, read_truth
 from isjc_cosim.scenario import Scenario
+from tests.cli_helpers import cli
 
 TIMING = ["solve_s"]
 
@@ -137,15 +136,10 @@ def test_separate_scheme_runs():
     assert np.isfinite(s["sq_err"]).all()
 
 
-def _cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "isjc_cosim.cli", *args], capture_output=True,
-                          text=True, timeout=timeout)
-
-
 def test_run_default_writes_every_output(tmp_path):
     """``isjc-cosim run`` (paper defaults; 8 slots for speed) writes every output of docs/usage.md."""
     out = tmp_path / "run"
-    p = _cli("run", "--slots", "8", "--out", str(out))
+    p = cli("run", "--slots", "8", "--out", str(out))
     assert p.returncode == 0, p.stderr
     assert "MSE_max 14" in p.stdout and "scheduled" in p.stdout
     slots = pd.read_parquet(out / "slots.parquet")
@@ -169,7 +163,7 @@ def test_run_on_a_recorded_tlog(tmp_path, recorded_tlog):
     src = recorded_tlog("synthetic_turn")
     track = read_truth(src, Scenario().geometry.frame())
     out = tmp_path / "r"
-    p = _cli("run", "--eve-source", str(src), "--slots", "4", "--out", str(out), "--seed", "2")
+    p = cli("run", "--eve-source", str(src), "--slots", "4", "--out", str(out), "--seed", "2")
     assert p.returncode == 0, p.stderr
     slots = pd.read_parquet(out / "slots.parquet")
     assert len(slots) == 4 and (slots["seed"] == 2).all()
@@ -177,7 +171,7 @@ def test_run_on_a_recorded_tlog(tmp_path, recorded_tlog):
     assert (out / "telemetry.tlog").read_bytes() == src.read_bytes()
     too_many = int(track.duration) + 5
     bad = tmp_path / "bad"
-    p = _cli("run", "--eve-source", str(src), "--slots", str(too_many), "--out", str(bad))
+    p = cli("run", "--eve-source", str(src), "--slots", str(too_many), "--out", str(bad))
     assert p.returncode == 2 and "slots" in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
     assert not bad.exists() and sorted(f.name for f in tmp_path.iterdir()) == ["r"]

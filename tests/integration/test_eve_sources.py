@@ -12,7 +12,7 @@ import pytest
 DATA = Path(__file__).resolve().parents[1] / "data"
 
 
-from cli_helpers import cli as _cli, one_line_error as _one_line_error
+from tests.cli_helpers import cli as _cli, one_line_error as _one_line_error
 
 
 @pytest.mark.parametrize("log, km", [("copter_far", "6,074 km"), ("ardupilot_copter", "16,296 km")])

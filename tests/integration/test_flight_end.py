@@ -4,8 +4,6 @@ the end; ``run`` keeps its slot count and says when the plan ends first."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,14 +11,10 @@ import numpy as np
 from isjc_cosim.flight.fly import Flight, plan_sequence
 from isjc_cosim.flight.mission import load_mission
 from isjc_cosim.scenario import Scenario
+from tests.cli_helpers import cli
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 HEX = DATA / "hexagon_loiter.waypoints"
-
-
-def _cli(*args, timeout=300, cwd=None):
-    return subprocess.run([sys.executable, "-m", "isjc_cosim.cli", *args], capture_output=True,
-                          text=True, timeout=timeout, cwd=cwd)
 
 
 def _plan(tmp_path, extra_rows, name="p.waypoints", base=HEX):
@@ -40,7 +34,7 @@ def _messages(path, kind):
 
 def test_hexagon_plan_is_flown_to_its_end_by_default(tmp_path):
     out = tmp_path / "hex.tlog"
-    p = _cli("fly", str(HEX), "--out", str(out))
+    p = cli("fly", str(HEX), "--out", str(out))
     assert p.returncode == 0, p.stderr
     assert "warning" not in p.stderr.lower(), p.stderr
     line = next(x for x in p.stdout.splitlines() if x.startswith("mission complete at t = "))
@@ -60,15 +54,15 @@ def test_hexagon_plan_is_flown_to_its_end_by_default(tmp_path):
 def test_plans_that_never_end_are_refused_before_flying(tmp_path):
     jump = _plan(tmp_path, ["2\t177\t2.000000\t-1.000000\t0\t0\t0\t0\t0\t1"], "jump.waypoints")
     out = tmp_path / "j.tlog"
-    p = _cli("fly", str(jump), "--out", str(out))
+    p = cli("fly", str(jump), "--out", str(out))
     assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1, p.stderr
     assert "jump.waypoints:12" in p.stderr and "never ends" in p.stderr and "DO_JUMP" in p.stderr
     assert "--duration" in p.stderr and not out.exists()
     unlim = _plan(tmp_path, ["3\t17\t0\t0\t80\t0\t49.575\t11.027\t110\t1"], "unlim.waypoints")
-    p = _cli("fly", str(unlim), "--out", str(out))
+    p = cli("fly", str(unlim), "--out", str(out))
     assert p.returncode == 2 and "NAV_LOITER_UNLIM never completes" in p.stderr, p.stderr
     # with a stated duration both fly
-    p = _cli("fly", str(jump), "--out", str(out), "--duration", "3")
+    p = cli("fly", str(jump), "--out", str(out), "--duration", "3")
     assert p.returncode == 0 and out.exists(), p.stderr
 
 
@@ -85,7 +79,7 @@ def test_repeated_jump_is_flown_repeat_plus_one_times(tmp_path):
 
 
 def test_short_duration_warns_with_the_items_not_reached(tmp_path):
-    p = _cli("fly", str(HEX), "--out", str(tmp_path / "s.tlog"), "--duration", "30")
+    p = cli("fly", str(HEX), "--out", str(tmp_path / "s.tlog"), "--duration", "30")
     assert p.returncode == 0, p.stderr
     err = p.stderr.strip()
     assert len(err.splitlines()) == 1 and "--duration 30 s ends before the plan" in err, err
@@ -110,7 +104,7 @@ def test_after_the_last_item_it_loiters_about_it(tmp_path):
     r = np.hypot(*(after[:, :2] - last[:2]).T)
     assert np.all(r < 2.5 * 80.0)                   # circling it, not flying away
     # run keeps its slot count and says that the plan ended first
-    p = _cli("run", "--flightplan", str(short), "--slots", "25", "--out", str(tmp_path / "o"))
+    p = cli("run", "--flightplan", str(short), "--slots", "25", "--out", str(tmp_path / "o"))
     assert p.returncode == 0, p.stderr
     assert "the plan ends at t = " in p.stderr and "loiters about its last item" in p.stderr
     import pandas as pd

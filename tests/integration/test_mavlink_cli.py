@@ -4,19 +4,18 @@ one clear line on stderr, a non-zero exit status, no traceback, well within 30 s
 from __future__ import annotations
 
 import socket
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
 
-READER = [sys.executable, "-m", "isjc_cosim.cli", "inspect"]
+from tests.cli_helpers import cli
 
 
 def _run(*args, timeout=30):
+    """``isjc-cosim inspect ARGS`` and its wall time."""
     t0 = time.monotonic()
-    p = subprocess.run([*READER, *map(str, args)], capture_output=True, text=True, timeout=timeout)
+    p = cli("inspect", *map(str, args), timeout=timeout)
     return p, time.monotonic() - t0
 
 

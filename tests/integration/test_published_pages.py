@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+
+from tests.cli_helpers import cli
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "results"
@@ -45,9 +45,7 @@ def test_page_equals_its_regeneration_from_the_committed_tables(study, tmp_path)
     work = tmp_path / "checkout"
     (work / rel_study).parent.mkdir(parents=True)
     (work / rel_study).symlink_to(study, target_is_directory=True)
-    p = subprocess.run([sys.executable, "-m", "isjc_cosim.cli", "report", rel_study,
-                        "--out", rel_page], cwd=work, capture_output=True, text=True,
-                       timeout=600)
+    p = cli("report", rel_study, "--out", rel_page, cwd=work, timeout=600)
     assert p.returncode == 0, p.stderr
     got, want = _page_files(work / rel_page), _page_files(page)
     assert sorted(got) == sorted(want)

@@ -20,8 +20,8 @@ import json
 
 import pandas as pd
 import pytest
-from make_reference_slots import FINGERPRINT, REFERENCE, fingerprint, run_reference
-from tolerances import REFERENCE_FLIPS, REFERENCE_RTOL, decision_flips, scaled_close
+from tests.data.make_reference_slots import FINGERPRINT, REFERENCE, fingerprint, run_reference
+from tests.tolerances import REFERENCE_FLIPS, REFERENCE_RTOL, decision_flips, scaled_close
 
 
 @pytest.fixture(scope="module")

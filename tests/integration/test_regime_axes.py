@@ -16,7 +16,7 @@ from isjc_cosim.cosim import simulate
 from isjc_cosim.resources import RECORDED_DIR
 from isjc_cosim.scenario import Scenario
 
-from tolerances import AXES_POWER_RTOL, AXES_TRACK_RTOL
+from tests.tolerances import AXES_POWER_RTOL, AXES_TRACK_RTOL
 
 #: the two runs see the same problem scaled differently: the tracker's columns and the
 #: allocation's powers agree to the measured spread of tests/tolerances.py, which keeps

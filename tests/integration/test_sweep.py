@@ -27,8 +27,8 @@ from isjc_cosim.results import read_run_file
 from isjc_cosim.app.store import Store
 from isjc_cosim.app.sweep import run_sweep
 from isjc_cosim.study import study_from_dict
-
-import sweep_helpers
+from tests.cli_helpers import child_env
+from tests.integration import sweep_helpers
 
 TIMING = ["wall_s", "median_solve_s", "p95_solve_s"]
 
@@ -70,7 +70,7 @@ def test_pool_and_dask_give_identical_rows(tmp_path):
 
 
 _CHILD = """
-import sweep_helpers
+from tests.integration import sweep_helpers
 from isjc_cosim.app.sweep import run_sweep
 from isjc_cosim.study import study_from_dict
 st = study_from_dict({study!r}, source="tiny.toml")
@@ -81,16 +81,10 @@ run_sweep(st, {out!r}, sweep_helpers.{fn}, workers={workers}, resume={resume},
 
 def _child(data, out, fn="slow_fake_run", workers=1, resume=False):
     """A sweep in a child process of its own process group (so a kill takes its pool too)."""
-    code = _CHILD.format(helpers=str(Path(__file__).parent), study=data, out=str(out), fn=fn,
+    code = _CHILD.format(study=data, out=str(out), fn=fn,
                          workers=workers, resume=resume)
     return subprocess.Popen([sys.executable, "-c", code], start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_child_env())
-
-
-def _child_env() -> dict:
-    """The child imports sweep_helpers as pytest's ``pythonpath`` lets this process do."""
-    extra = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
-    return {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).parent), *extra])}
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=child_env())
 
 
 def _kill(proc):
@@ -302,7 +296,7 @@ def test_a_cluster_without_workers_times_out_after_the_stated_wait(tmp_path):
 
 _DASK_CHILD = """
 import sys
-import sweep_helpers
+from tests.integration import sweep_helpers
 from isjc_cosim.app.sweep import RunsFailed, run_sweep
 from isjc_cosim.study import study_from_dict
 st = study_from_dict({study!r}, source="tiny.toml")
@@ -323,7 +317,7 @@ def test_a_lost_scheduler_is_one_line_and_the_folder_resumes(tmp_path):
         so.bind(("127.0.0.1", 0))
         port = so.getsockname()[1]
     address = f"tcp://127.0.0.1:{port}"
-    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_child_env(),
+    quiet = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=child_env(),
                  start_new_session=True)
     sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
                               "127.0.0.1", "--port", str(port), "--no-dashboard"], **quiet)
@@ -334,8 +328,8 @@ def test_a_lost_scheduler_is_one_line_and_the_folder_resumes(tmp_path):
     out = tmp_path / "o"
     try:
         child = subprocess.Popen([sys.executable, "-c", _DASK_CHILD.format(
-            helpers=str(Path(__file__).parent), study=data, out=str(out), address=address)],
-            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=_child_env())
+            study=data, out=str(out), address=address)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=child_env())
         deadline = time.monotonic() + 90
         while len(list((out / "runs").glob("*.parquet"))) < 2:
             assert child.poll() is None and time.monotonic() < deadline, child.stderr.read()

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from allocation_cases import make_slot_problems
+from tests.allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation.baseline import (allocate_separate, communication_problem,
                                                  probe_beam, probe_snr, sensing_share)
 from isjc_cosim.isjc.allocation.scoring import score

@@ -12,7 +12,7 @@ import functools
 import numpy as np
 import pytest
 
-from allocation_cases import make_slot_problems
+from tests.allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation.allocator import SlotAllocator, deadline_seconds
 from isjc_cosim.isjc.allocation.deadline import Deadline
 from isjc_cosim.isjc.allocation.fast import solve_feasibility_fast

@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from allocation_cases import make_slot_problems
+from tests.allocation_cases import make_slot_problems
 
 from isjc_cosim.isjc.allocation import conic, fast, reduction, solvers
 from isjc_cosim.isjc.allocation.verify import verify_allocation, VERIFY_TOL, predicted_mse, sdr_residuals

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from allocation_cases import make_slot_problems
+from tests.allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation.recovery import recover_beamformers
 from isjc_cosim.isjc.allocation.reference import solve_feasibility_reference
 from isjc_cosim.isjc.allocation.verify import (_trs_max, predicted_mse,

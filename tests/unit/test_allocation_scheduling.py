@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from allocation_cases import make_slot_problems
+from tests.allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation.problem import FeasibilityResult
 from isjc_cosim.isjc.allocation.allocator import allocate
 from isjc_cosim.isjc.allocation.scheduling import correlation_order, mrt_an

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from allocation_cases import make_slot_problems
+from tests.allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation.allocator import allocate
 from isjc_cosim.isjc.allocation.scheduling import Allocation
 from isjc_cosim.isjc.allocation.scoring import score

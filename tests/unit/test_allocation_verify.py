@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from allocation_cases import make_slot_problems
+from tests.allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation.verify import (_trs_max, _trs_max_batch, c3_excess, leakage_sinr,
                                                predicted_mse, verify_allocation,
                                                worst_case_leakage_sinr, worst_case_leakage_sinrs)

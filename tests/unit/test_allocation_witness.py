@@ -13,7 +13,7 @@ import functools
 import numpy as np
 import pytest
 
-from allocation_cases import make_slot_problems
+from tests.allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation import witness as wit
 from isjc_cosim.isjc.allocation.allocator import SlotAllocator, allocate
 from isjc_cosim.isjc.allocation.fast import solve_feasibility_fast

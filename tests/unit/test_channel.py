@@ -11,7 +11,7 @@ from isjc_cosim.isjc.array import angles, upa_steering
 from isjc_cosim.isjc.channel import (channel_vector, leakage_rate, reflection_coefficient,
                                      round_trip_channel, sinr_leakage, sinr_user, user_rate)
 from isjc_cosim.scenario import Scenario
-from signal_model import echo, mf_snr, received_signal_eve, received_signal_user
+from tests.signal_model import echo, mf_snr, received_signal_eve, received_signal_user
 
 SC = Scenario()
 QB = np.array(SC.geometry.iuav_enu)

@@ -22,7 +22,7 @@ from isjc_cosim.isjc.echo import (EchoWaveform, Gate, direction_cosine_crb,
 from isjc_cosim.isjc.sensing import (GATE_FLOOR_CELLS, SPEED_OF_LIGHT, RadarSensor,
                                      SensingConstants, measurement_function)
 from isjc_cosim.scenario import Scenario
-from signal_model import echo as channel_echo
+from tests.signal_model import echo as channel_echo
 
 SC = Scenario()
 TARGET = {"tau": 2 * 250.0 / SPEED_OF_LIGHT, "nu": 600.0,
