@@ -21,7 +21,10 @@ Each step is a function of its own: :func:`init_slot`, then per slot :func:`pred
 and :func:`isjc_cosim.results.slot_row` lays out each row.
 
 The truth (a :class:`~isjc_cosim.mavlink.TruthTrack` read from MAVLink) enters only
-steps 4 and 5.  Nothing in :func:`simulate` imports the flight side: the run command
+steps 4 and 5, except for an analysis oracle (``tracker.model`` = ``matched`` or
+``genie``, :mod:`isjc_cosim.isjc.oracles`): a tracker with an ``oracle`` name is told the
+true states alpha_e[n-1], alpha_e[n] before slot n's prediction (:func:`reveal`), and
+``summary.json`` names it (key ``oracle``).  Nothing in :func:`simulate` imports the flight side: the run command
 flies the E-UAV first (:func:`isjc_cosim.app.flights.record_flight`, lockstep JSBSim ->
 MAVLink tlog) and the
 loop reads the truth back from that tlog, exactly as it reads any other source.
@@ -133,6 +136,7 @@ class _Run:
     rng_alloc: np.random.Generator
     side: ChannelSide             # completes a tracker's Prediction(x, c_pred)
     calibrator: CalibratedBound | None = None   # tracker.uncertainty_bound = "calibrated"
+    truth_prev: np.ndarray | None = None        # alpha_e[n-1], for an oracle's reveal()
 
 
 @dataclass
@@ -176,6 +180,22 @@ def _start(sc: Scenario, *, realtime: bool, allocator=None, tracker=None) -> _Ru
                 allocator, rng_cue, rng_radar, rng_alloc, side, calibrator)
 
 
+def oracle_name(tracker) -> str | None:
+    """The oracle a tracker is (``matched``, ``genie``), None for a deployable one."""
+    name = getattr(tracker, "oracle", None)
+    return str(name) if name else None
+
+
+def reveal(run: _Run, truth) -> None:
+    """Before slot n's prediction, an oracle tracker is told alpha_e[n-1] (None in slot
+    1) and alpha_e[n]; a deployable tracker is told nothing."""
+    state = np.array(truth.state, float)
+    if oracle_name(run.tracker) is not None:
+        run.tracker.reveal(None if run.truth_prev is None else run.truth_prev.copy(),
+                           state.copy())
+    run.truth_prev = state
+
+
 def _calibration_state(run: _Run) -> dict:
     return {} if run.calibrator is None else run.calibrator.empty_state()
 
@@ -184,6 +204,7 @@ def init_slot(run: _Run, truth) -> _Slot:
     """Slot 1: AN-only MRT towards an external cue; its echo initialises the tracker."""
     sc, s = run.sc, run.sc.system
     alpha = truth.state
+    reveal(run, truth)
     cue = alpha[:3] + run.rng_cue.normal(0.0, sc.tracker.init_pos_std_m, 3)
     th, ph, _ = angles(run.q_b, cue)
     a = upa_steering(th, ph, *s.tx_array)
@@ -267,7 +288,8 @@ def score_slot(run: _Run, truth, pred, problem, alloc, post, snr) -> _Slot:
 
 def slot(run: _Run, n: int, truth) -> _Slot:
     """Slot n >= 2 (paper Fig. 2): predict -> build problem -> allocate -> sense ->
-    update -> score."""
+    update -> score (an oracle told the truth first, :func:`reveal`)."""
+    reveal(run, truth)
     pred = predict(run)
     problem = build_problem(run, pred, n)
     alloc = allocate(run, problem)
@@ -355,6 +377,9 @@ def simulate(sc: Scenario, track, *, n_slots: int | None = None, flightplan: str
             bar.close()
     slots = results.slots_frame(rows)
     summary = results.summarise(slots, n_leaking=leaking, wall_s=time.perf_counter() - t_wall)
+    if oracle_name(run.tracker) is not None:
+        # an analysis reference, never a deployable tracker: said so in the summary
+        summary[results.ORACLE_KEY] = oracle_name(run.tracker)
     return slots, summary
 
 

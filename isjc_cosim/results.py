@@ -5,7 +5,8 @@ The column and key names are the interface contract of docs/usage.md:
 * ``slots.parquet`` -- one row per slot, columns :data:`SLOT_COLUMNS` in that order;
   ``scheduled`` is a string of the 1-based indices of the scheduled ground users in
   the paper's numbering (``"1,4,7"``; ``""`` when none is scheduled).
-* ``summary.json`` -- the keys :data:`SUMMARY_KEYS` (:func:`summarise`).
+* ``summary.json`` -- the keys :data:`SUMMARY_KEYS` (:func:`summarise`), and for an
+  analysis oracle's run the key ``oracle`` (:data:`ORACLE_KEY`) after them.
 * ``runs.parquet`` (sweeps) -- the summary keys plus ``flightplan``, ``seed`` and the
   study's grid parameters.
 
@@ -72,6 +73,10 @@ SUMMARY_KEYS: tuple[str, ...] = (
     "deadline_misses", "ball_coverage",
     "tracker_model",
 )
+
+#: The summary key (and runs-table column) naming an analysis oracle's run (``matched``,
+#: ``genie``); absent from a deployable tracker's summary, null in its runs-table row.
+ORACLE_KEY = "oracle"
 
 #: Allowed values of the ``status`` column.
 STATUSES: tuple[str, ...] = ("optimal", "an_only", "solver_failed", "deadline")

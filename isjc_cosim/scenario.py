@@ -181,14 +181,21 @@ class SensingParams:
 class TrackerParams:
     """E-UAV tracker of paper Sec. 3.3: motion model, filter, process noise (calibration.md)."""
 
-    model: str = _f("cv", choices=("cv", "ct", "ca", "imm"),
+    model: str = _f("cv", choices=("cv", "ct", "ca", "imm", "matched", "genie"),
                     doc="motion model: 'cv' (eq. 10), 'ct' coordinated turn, 'ca' constant "
-                        "acceleration, 'imm' interacting multiple model of imm_models")
+                        "acceleration, 'imm' interacting multiple model of imm_models; "
+                        "analysis oracles, never deployable: 'matched' the cv filter told "
+                        "the truth's mean acceleration per slot, 'genie' told the true state")
     filter: str = _f("ukf", choices=("ekf", "iekf", "ukf", "sukf"),
                      doc="'ekf' the paper's EKF, 'iekf' iterated EKF, 'ukf' unscented (default), "
                          "'sukf' unscented with the position as range, azimuth, elevation")
     accel_psd: float = _f(2.0, lo=0.0, lo_open=True, hi=1e4, unit="m^2/s^3",
                           doc="q, white-acceleration PSD of Q_alpha [m^2/s^3]")
+    matched_accel_psd: float = _f(0.2, lo=0.0, lo_open=True, hi=1e4, unit="m^2/s^3",
+                                  seeded=False,
+                                  doc="'matched' and 'genie': white-acceleration PSD left "
+                                      "beside the known acceleration [m^2/s^3] (the "
+                                      "straight flight's level)")
     init_pos_std_m: float = _f(10.0, lo=0.0, lo_open=True, hi=1e4, unit="m", doc="initial position std [m]")
     init_vel_std_mps: float = _f(30.0, lo=0.0, lo_open=True, hi=1e3, unit="m/s",
                                  doc="initial cross-range velocity std [m/s] (unobserved by nu)")

@@ -58,6 +58,10 @@ MAX_RUNS = 100_000
 #: runs.parquet columns before the summary keys
 RUN_ID_COLUMNS = ("run_id", "replicate", "seed", "flightplan")
 
+#: ``tracker.model`` values of the analysis oracles, seeded as the deployable model
+#: they reference (:func:`run_seed`)
+ORACLE_MODELS, ORACLE_SEED_TWIN = ("matched", "genie"), "cv"
+
 
 # --------------------------------------------------------------------------- model
 
@@ -189,10 +193,16 @@ def run_seed(master_seed: int, replicate: int, scenario: dict) -> int:
     only in MSE_max, scheme or solver share flights and noise (common random numbers).
     So is every key added after the seeds were fixed while it holds its default
     (:func:`~isjc_cosim.scenario.unseeded_defaults`): a new key re-seeds no published run.
+    An analysis oracle (``tracker.model`` = ``matched`` or ``genie``) is seeded as the
+    ``cv`` run it references, so the two fly one flight with one cue and one radar noise
+    (the paired costs of :mod:`isjc_cosim.evaluation.costs`).
     Returns a non-negative 31-bit integer (valid for every seeded library in the tree).
     """
     d = {k: v for k, v in scenario.items() if k not in ("allocation", "seed")}
     d = _without_unseeded_defaults(d)
+    tracker = d.get("tracker")
+    if isinstance(tracker, dict) and tracker.get("model") in ORACLE_MODELS:
+        tracker["model"] = ORACLE_SEED_TWIN
     h = hashlib.sha256(_canonical({"master": master_seed, "replicate": replicate,
                                    "scenario": d}).encode())
     return int.from_bytes(h.digest()[:4], "big") >> 1

@@ -116,7 +116,8 @@ def format_study_table(runs: pd.DataFrame) -> str:
         return "(no runs)"
     keys = [c for c in ("flightplan", "scheme", "mse_max") if runs[c].nunique() > 1] or ["scheme"]
     extra = [c for c in runs.columns if c not in results.SUMMARY_KEYS
-             and c not in RUN_ID_COLUMNS and runs[c].nunique() > 1]
+             and c not in RUN_ID_COLUMNS and c != results.ORACLE_KEY
+             and runs[c].nunique() > 1]
     g = runs.groupby(keys + extra, sort=True)
     table = g.agg(runs=("run_id", "count"), avg_scheduled=("avg_scheduled", "mean"),
                   avg_secure_true=("avg_secure_true", "mean"),

@@ -9,6 +9,10 @@ states follow and stay inside the tracker:
         acceleration of PSD ``tracker.ct_accel_psd`` (0: ``tracker.accel_psd``, so an
         IMM's quiet cv mode and its maneuvering ct mode can differ) plus a turn-rate
         random walk of PSD ``tracker.turn_rate_psd``.
+``matched`` [q; qdot] (6): eq. (10) with the acceleration a known input,
+        x[n|n-1] = F x[n-1] + B a_bar, B = [delta^2/2 I_3; delta I_3]; white acceleration
+        of PSD ``tracker.matched_accel_psd`` beside it.  The analysis oracle
+        ``tracker.model = "matched"`` sets a_bar each slot (:mod:`isjc_cosim.isjc.oracles`).
 ``ca``  [q; qdot; a] (9): constant acceleration, white jerk of PSD ``tracker.jerk_psd``
         (filterpy's ``Q_discrete_white_noise(dim=3, order_by_dim=False)``: order
         [q; qdot; a], not [x, xdot, xddot, ...]).
@@ -97,6 +101,25 @@ class ConstantVelocity(MotionModel):
         return self.F
 
 
+class KnownAcceleration(ConstantVelocity):
+    """Eq. (10) with a known mean acceleration a_bar over the step (a control input):
+    q += qdot delta + a_bar delta^2 / 2, qdot += a_bar delta, exact for a constant
+    acceleration; F and the Jacobian are eq. (10)'s, Q that of
+    ``tracker.matched_accel_psd``.  ``accel`` is zero until set (then it is ``cv``)."""
+
+    name = "matched"
+
+    def _q(self, params):
+        super()._q(params)
+        d = self.delta
+        self.B = np.vstack([0.5 * d * d * np.eye(3), d * np.eye(3)])
+        self.accel = np.zeros(3)
+        return process_covariance(d, params.matched_accel_psd)
+
+    def f(self, x):
+        return super().f(x) + self.B @ self.accel
+
+
 class CoordinatedTurn(MotionModel):
     """Horizontal coordinated turn with the turn rate omega in the state (Bar-Shalom 11.7)."""
 
@@ -183,9 +206,10 @@ class ConstantAcceleration(MotionModel):
         return self.F
 
 
-MODELS = {"cv": ConstantVelocity, "ct": CoordinatedTurn, "ca": ConstantAcceleration}
+MODELS = {"cv": ConstantVelocity, "ct": CoordinatedTurn, "ca": ConstantAcceleration,
+          "matched": KnownAcceleration}
 
 
 def make_model(name: str, delta: float, params) -> MotionModel:
-    """The motion model called ``name`` (``cv``, ``ct``, ``ca``)."""
+    """The motion model called ``name`` (``cv``, ``ct``, ``ca``, ``matched``)."""
     return MODELS[name](delta, params)

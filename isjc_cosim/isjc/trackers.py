@@ -2,8 +2,9 @@
 
 ``tracker.model`` in cv, ct, ca (one motion model, :class:`~.tracker.EUAVTracker`) or imm
 (the interacting multiple model of ``tracker.imm_models``, :class:`~.imm.IMMTracker`),
-each under the filter of ``tracker.filter``.  Both implement
-:class:`~.interfaces.Tracker`; the slot loop builds its default tracker here.
+each under the filter of ``tracker.filter``; or one of the two analysis oracles,
+``matched`` and ``genie`` (:mod:`~.oracles`: told part of the truth, never deployable).
+All implement :class:`~.interfaces.Tracker`; the slot loop builds its default tracker here.
 """
 
 from __future__ import annotations
@@ -11,15 +12,16 @@ from __future__ import annotations
 import numpy as np
 
 from .imm import IMMTracker
+from .oracles import GenieTracker, MatchedTracker
 from .sensing import SensingConstants
 from .tracker import EUAVTracker
 
 
 def build_tracker(scenario, consts: SensingConstants | None = None,
                   rng: np.random.Generator | None = None):
-    """The tracker named by the scenario's ``tracker`` section (IMM or one model)."""
+    """The tracker named by the scenario's ``tracker`` section (IMM, one model or an
+    oracle)."""
     from ..arguments import check_model_args
     check_model_args(scenario, consts, rng)
-    if scenario.tracker.model == "imm":
-        return IMMTracker(scenario, consts, rng)
-    return EUAVTracker(scenario, consts, rng)
+    kind = {"imm": IMMTracker, "matched": MatchedTracker, "genie": GenieTracker}
+    return kind.get(scenario.tracker.model, EUAVTracker)(scenario, consts, rng)
