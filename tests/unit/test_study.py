@@ -118,6 +118,20 @@ def test_seeds_depend_on_parameters_not_order():
     assert not set(r.seed for r in c.runs()) & set(sa.values())
 
 
+def test_oracle_runs_share_the_cv_runs_flights_and_noise():
+    """matched and genie are seeded as the cv run of their grid point and replicate
+    (paired costs on common random numbers); imm keeps its own seeds."""
+    st = study_from_dict(_study(**{"tracker.model": ["cv", "imm", "matched", "genie"],
+                                   "eve.flightplan": ["straight", "s_turns"]}))
+    seed = {(r.params["tracker.model"], r.params["eve.flightplan"], r.replicate): r.seed
+            for r in st.runs()}
+    for plan, rep in itertools.product(("straight", "s_turns"), (0, 1)):
+        assert seed[("matched", plan, rep)] == seed[("genie", plan, rep)] \
+            == seed[("cv", plan, rep)] != seed[("imm", plan, rep)]
+    assert seed[("matched", "straight", 0)] != seed[("matched", "straight", 1)]
+    assert seed[("matched", "straight", 0)] != seed[("matched", "s_turns", 0)]
+
+
 def test_run_id_and_seed_are_pure_functions():
     assert run_id({"a": 1, "b": "x"}, 0) == run_id({"b": "x", "a": 1}, 0)
     assert run_id({"a": 1}, 0) != run_id({"a": 1}, 1)
