@@ -21,12 +21,11 @@ and on the replicate (the seed where the table has no replicate), and differ in 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pandas as pd
 
 from .. import results
+from ..regimes import paired_stats
 
 #: the runs-table metrics a cost is given for (``ball_exit_rate`` = 1 - ``ball_coverage``)
 COST_METRICS = ("avg_scheduled", "avg_secure_true", "secrecy_outage_rate", "ball_exit_rate")
@@ -90,18 +89,10 @@ def _pairs(runs: pd.DataFrame, keys: list[str], col: str, a: str, b: str) -> pd.
 
 def paired_interval(d) -> tuple[float, float, float]:
     """Mean of the paired differences ``d`` (NaNs dropped) and its two-sided
-    :data:`CONFIDENCE` Student-t interval; the interval is NaN below two differences."""
-    d = np.asarray(d, float)
-    d = d[np.isfinite(d)]
-    n = d.size
-    if n == 0:
-        return math.nan, math.nan, math.nan
-    mean = float(d.mean())
-    if n < 2:
-        return mean, math.nan, math.nan
-    from scipy.stats import t        # imported here: scipy.stats costs ~0.7 s of start-up
-    half = float(t.ppf(0.5 + CONFIDENCE / 2, n - 1)) * float(d.std(ddof=1)) / math.sqrt(n)
-    return mean, mean - half, mean + half
+    :data:`CONFIDENCE` Student-t interval (:func:`isjc_cosim.regimes.paired_stats`); the
+    interval is NaN below two differences."""
+    s = paired_stats(d, alpha=1.0 - CONFIDENCE)
+    return s["mean"], s["lo"], s["hi"]
 
 
 def paired_costs(runs: pd.DataFrame, by: list[str], tracker: str) -> pd.DataFrame:
