@@ -84,6 +84,8 @@ def format_summary(summary: dict, out: Path, figures: bool = True) -> str:
         f"{s['vel_rmse_mps']:.2f} m/s   ANEES {s['anees']:.2f}",
         f"  allocation time per slot   median {s['median_solve_s'] * 1e3:.1f} ms   "
         f"p95 {s['p95_solve_s'] * 1e3:.1f} ms   deadline misses {s['deadline_misses']}",
+        *([f"  tracker {s['oracle']}: an analysis oracle told the truth, not a deployable "
+           "tracker"] if s.get("oracle") else []),
         f"  wrote {out}/slots.parquet, summary.json, telemetry.tlog" + (", figures/" if figures
                                                                      else ""),
     ])

@@ -88,7 +88,10 @@ class Tracker(Protocol):
 
     ``model`` labels the ``tracker_model`` column.  Slot 1 calls :meth:`initialise`
     with the first echo; every later slot calls :meth:`predict`, then (after the
-    allocation and the echo) :meth:`update`.
+    allocation and the echo) :meth:`update`.  An analysis oracle (not a deployable
+    tracker: :mod:`isjc_cosim.isjc.oracles`) also has a non-empty ``oracle`` name and
+    ``reveal(state_prev, state)``, which the loop calls with the true alpha_e[n-1]
+    (None in slot 1) and alpha_e[n] before each slot's first call.
     """
 
     model: str

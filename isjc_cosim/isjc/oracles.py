@@ -26,9 +26,9 @@ states alpha_e[n-1], alpha_e[n] at the slot instants, as it does to the scorer.
         P[1]     = (P0^-1 + SNR_1 J(alpha[1]))^-1,  P0 = the cue's prior (init_pos_std_m,
                    init_vel_std_mps per axis, as the slot loop's cue),
         P[n|n-1] = F P[n-1] F^T + Q,                 (eq. 11 with eq. 10's F)
-        P[n]     = (P[n|n-1]^-1 + SNR_n J(alpha[n]))^-1   (eq. 14 at the true state)
+        P[n]     = (P[n|n-1]^-1 + SNR_n J(alpha[n]))^-1   (eq. 18 at the true state)
 
-    with J the Fisher information per unit SNR of eq. (14) and SNR_n the echo's.  No
+    with J the Fisher information per unit SNR of eq. (18) and SNR_n the echo's.  No
     estimator of the state from these echoes and this motion prior has a smaller error
     covariance, so the ball of C3 it draws (centred on the true channel, radius from
     P[n|n-1]) and C4's trace are the least any tracker could honestly claim.  Its error is
@@ -103,7 +103,7 @@ class GenieTracker:
         return self.state.copy()
 
     def _absorb(self, P_prior, snr) -> Posterior:
-        """P = (P_prior^-1 + SNR J(alpha))^-1, eq. (14) at the true state; no echo
+        """P = (P_prior^-1 + SNR J(alpha))^-1, eq. (18) at the true state; no echo
         (NaN, snr <= 0 or None): P = P_prior."""
         x = self._truth()
         if snr is not None and np.isfinite(snr) and snr > 0:
