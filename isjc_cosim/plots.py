@@ -13,7 +13,7 @@
 * :func:`maneuver_figure` -- one column per flight plan: tracking error, NEES and
   securely served users per slot, for each scheme.
 
-Maneuver segments are the slots of :func:`isjc_cosim.evaluation.maneuvers.maneuver_mask`
+Maneuver segments are the slots of :func:`isjc_cosim.regimes.maneuver_mask`
 (true horizontal acceleration above 2 m/s^2): where the EKF's constant-velocity model is
 violated.
 """
@@ -32,8 +32,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
-# the report reads the maneuver threshold and mask through this module
-from .evaluation.maneuvers import MANEUVER_ACCEL_MPS2, maneuver_mask  # noqa: E402,F401
+from .regimes import MANEUVER_ACCEL_MPS2, maneuver_mask  # noqa: E402
 from .isjc.consistency import chi2_band  # noqa: E402
 
 FORMATS = ("png", "svg")

@@ -22,6 +22,12 @@ The claims (Wei, Liu, Ng, Schober, ICASSP 2022, Sec. 5):
 
 :func:`c4_binding_share` gives, per cell, the share of slots where C4 needs more AN
 power than jamming alone (``c4_binds``, :mod:`isjc_cosim.isjc.allocation.binding`).
+
+A slot is in a maneuver (:func:`maneuver_mask`) when the TRUE horizontal acceleration,
+from the finite difference of the true velocities between slots, exceeds a threshold
+(default :data:`MANEUVER_ACCEL_MPS2` = 2 m/s^2): where a constant-velocity model is
+violated.  The turn-peak claim compares the tracking error inside those slots with the
+rest; the figures shade them.
 """
 
 from __future__ import annotations
@@ -32,13 +38,30 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from .evaluation.maneuvers import maneuver_mask
-
 #: significance level of every interval and test here
 ALPHA = 0.05
 PAIR_KEY = "replicate"
 X_KEY = "mse_max"
 
+
+
+MANEUVER_ACCEL_MPS2 = 2.0
+
+
+def horizontal_accel(slots: pd.DataFrame) -> np.ndarray:
+    """True horizontal acceleration magnitude per slot [m/s^2] (backward difference;
+    the first slot takes the second's value)."""
+    v = slots[["true_vx", "true_vy"]].to_numpy(float)
+    t = slots["t_s"].to_numpy(float)
+    if len(t) < 2:
+        return np.zeros(len(t))
+    a = np.linalg.norm(np.diff(v, axis=0), axis=1) / np.diff(t)
+    return np.concatenate([a[:1], a])
+
+
+def maneuver_mask(slots: pd.DataFrame, threshold: float = MANEUVER_ACCEL_MPS2) -> np.ndarray:
+    """Slots whose true horizontal acceleration exceeds ``threshold`` [m/s^2]."""
+    return horizontal_accel(slots) > threshold
 
 def paired_stats(d, alpha: float = ALPHA) -> dict:
     """Mean of paired differences, its 1 - alpha Student-t interval and the two-sided
@@ -163,7 +186,7 @@ def _converged(run_slots: pd.DataFrame) -> pd.DataFrame:
 def turn_peak(slots: pd.DataFrame, keys: list[str], scheme: str = "isjc") -> pd.DataFrame:
     """Per regime: log10 of mean sq_err over turn slots over that of the other slots, per
     replicate (mean over its MSE_max runs), from the first converged slot of each run on
-    (:func:`_converged`); turn slots as :func:`isjc_cosim.evaluation.maneuvers.maneuver_mask`.  "yes"
+    (:func:`_converged`); turn slots as :func:`maneuver_mask`.  "yes"
     when the 95 % interval of the log ratio lies above 0."""
     rows = []
     for cell, g in _groups(slots[slots["scheme"] == scheme], keys):

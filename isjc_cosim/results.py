@@ -5,7 +5,8 @@ The column and key names are the interface contract of docs/usage.md:
 * ``slots.parquet`` -- one row per slot, columns :data:`SLOT_COLUMNS` in that order;
   ``scheduled`` is a string of the 1-based indices of the scheduled ground users in
   the paper's numbering (``"1,4,7"``; ``""`` when none is scheduled).
-* ``summary.json`` -- the keys :data:`SUMMARY_KEYS` (:func:`summarise`).
+* ``summary.json`` -- the keys :data:`SUMMARY_KEYS` (:func:`summarise`), and for an
+  analysis oracle's run the key ``oracle`` (:data:`ORACLE_KEY`) after them.
 * ``runs.parquet`` (sweeps) -- the summary keys plus ``flightplan``, ``seed`` and the
   study's grid parameters.
 
@@ -31,7 +32,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .errors import InputError
-from .evaluation.secrecy import secrecy_outage_rate
+from .isjc.allocation.scoring import secrecy_outage_rate
 from .isjc.coverage import CALIBRATION_COLUMNS as COVERAGE_STATE
 from .isjc.interfaces import STATUSES  # noqa: F401 -- the status column says the allocator's
 from .tempfiles import temp_prefix
@@ -69,7 +70,7 @@ C4_COLUMNS: tuple[str, ...] = ("s_min", "an_c4_w", "an_jam_w", "c4_binds")
 
 #: The secrecy column, last (after any ``mode_prob_<name>``; written by the slot loop):
 #: the scheduled users whose TRUE leakage exceeds R_Leakage, the count the secrecy outage
-#: is defined by (:mod:`isjc_cosim.evaluation.secrecy`).
+#: is defined by (:mod:`isjc_cosim.isjc.allocation.scoring`).
 SECRECY_COLUMNS: tuple[str, ...] = ("n_leaking",)
 
 #: The interface contract (docs/usage.md), ``summary.json`` keys, in order (``tracker_model`` last).
@@ -79,6 +80,10 @@ SUMMARY_KEYS: tuple[str, ...] = (
     "deadline_misses", "ball_coverage",
     "tracker_model",
 )
+
+#: The summary key (and runs-table column) naming an analysis oracle's run (``matched``,
+#: ``genie``); absent from a deployable tracker's summary, null in its runs-table row.
+ORACLE_KEY = "oracle"
 
 _STR_COLS = ("scheme", "flightplan", "scheduled", "status", "tracker_model")
 _INT_COLS = ("seed", "slot", "n_scheduled", "n_secure_true", "n_leaking")
@@ -199,7 +204,7 @@ def summarise(slots: pd.DataFrame, *, wall_s: float = float("nan"),
     ----------
     slots : DataFrame
         One run's rows (:data:`SLOT_COLUMNS` and :data:`SECRECY_COLUMNS`).
-        ``secrecy_outage_rate`` is :func:`isjc_cosim.evaluation.secrecy.secrecy_outage_rate`,
+        ``secrecy_outage_rate`` is :func:`isjc_cosim.isjc.allocation.scoring.secrecy_outage_rate`,
         sum(n_leaking) / sum(n_scheduled), NaN when no user was ever scheduled.
     wall_s : float
         Wall-clock time of the run.

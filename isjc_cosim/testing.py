@@ -206,16 +206,16 @@ def assert_secure(slots, max_outage: float = 0.0, *, max_insecure: float | None 
     """Assert the true secrecy outage rate is at most ``max_outage``.
 
     The secrecy outage rate is the summary's ``secrecy_outage_rate``
-    (:func:`isjc_cosim.evaluation.secrecy.secrecy_outage_rate`): the share of scheduled
+    (:func:`isjc_cosim.isjc.allocation.scoring.secrecy_outage_rate`): the share of scheduled
     users whose leakage under the TRUE E-UAV channel exceeds R_Leakage,
     sum_n n_leaking / sum_n n_scheduled.  With ``max_insecure``, the insecure-service rate
-    (:func:`~isjc_cosim.evaluation.secrecy.insecure_service_rate`, users whose true rate
+    (:func:`~isjc_cosim.isjc.allocation.scoring.insecure_service_rate`, users whose true rate
     is also below R_min counted, 1 - sum_n n_secure_true / sum_n n_scheduled) must be at
     most that too.  A run that schedules nobody fails: its security says nothing of the
     allocator.
     """
     from . import arguments as A
-    from .evaluation.secrecy import insecure_service_rate, secrecy_outage_rate
+    from .isjc.allocation.scoring import insecure_service_rate, secrecy_outage_rate
     need = ("slot", "n_scheduled", "n_leaking", "max_true_leakage", "min_true_rate") + (
         () if max_insecure is None else ("n_secure_true",))
     A.check_slots_table(slots, "slots", need)

@@ -1,6 +1,11 @@
-"""Evaluation: what a run's tables are scored by, apart from how they are drawn.
+"""Evaluation of finished studies: what model mismatch and imperfect sensing cost.
 
-* :mod:`.secrecy` -- the secrecy outage (one definition for the run summary, the
-  assertions and the pages) and the insecure-service rate beside it;
-* :mod:`.maneuvers` -- the slots where the E-UAV maneuvers.
+:func:`~isjc_cosim.evaluation.costs.paired_costs` pairs a deployable tracker's runs with
+the analysis oracles flown on the same flight and replicate (``tracker.model`` =
+``matched`` and ``genie``) and gives the paired differences with 95 % confidence
+intervals.
 """
+
+from .costs import COST_METRICS, paired_costs
+
+__all__ = ["COST_METRICS", "paired_costs"]

@@ -1,7 +1,9 @@
 """The package's import graph: no import cycle, no library module importing the commands.
 
 ``benchmarks/code_shape.py`` prints the graph and exits 1 on either; a cycle hidden in a
-function-level import counts too (the script reads every import statement).
+function-level import counts too (the script reads every import statement), and so does a
+package whose ``__init__`` imports a submodule that imports back (importing ``pkg.sub``
+runs ``pkg/__init__.py`` first).
 """
 
 from __future__ import annotations
