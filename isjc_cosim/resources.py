@@ -1,9 +1,14 @@
 """Where the package's data lives and how names in it are resolved.
 
-The library flight plans, our aircraft, the studies and the recorded truth logs are
-package data under ``isjc_cosim/data/`` and are located with :mod:`importlib.resources`,
-so a wheel or a non-editable install flies ``paper_intercept`` like the checkout does.
-A name that is an existing file is always taken as the user's file, by path.
+The library flight plans and our aircraft live at the checkout's top level,
+``flightplans/`` and ``aircraft/``; the studies and the recorded truth logs are package
+data under ``isjc_cosim/data/``.  A wheel carries the two top-level folders as package
+data too: its build maps them to ``isjc_cosim/data/flightplans`` and
+``isjc_cosim/data/aircraft`` (``setup.py``).  :func:`library_dir` is the one lookup: the
+package's copy where there is one (a wheel, a non-editable install), else the
+checkout's folder (an editable install, the checkout itself), so every install flies
+``paper_intercept`` alike.  A name that is an existing file is always taken as the
+user's file, by path.
 
 JSBSim opens aircraft by folder, so the data must be a real directory.  For a package
 on the file system (a wheel, an editable install, the checkout) ``files()`` is that
@@ -47,8 +52,21 @@ def _data_root() -> Path:
 
 #: The package's data folder (a real directory, see the module docstring).
 DATA_DIR = _data_root()
-AIRCRAFT_DIR = DATA_DIR / "aircraft"
-FLIGHTPLAN_DIR = DATA_DIR / "flightplans"
+#: The checkout a package imported from its source tree sits in.
+CHECKOUT_DIR = Path(__file__).resolve().parents[1]
+#: The library folders kept at the checkout's top level, mapped into the package by the build.
+TOP_LEVEL_LIBRARIES = ("aircraft", "flightplans")
+
+
+def library_dir(name: str) -> Path:
+    """A top-level library folder (:data:`TOP_LEVEL_LIBRARIES`): the package's copy under
+    :data:`DATA_DIR` where the install has one, else the checkout's own."""
+    packaged = DATA_DIR / name
+    return packaged if packaged.is_dir() else CHECKOUT_DIR / name
+
+
+AIRCRAFT_DIR = library_dir("aircraft")
+FLIGHTPLAN_DIR = library_dir("flightplans")
 STUDIES_DIR = DATA_DIR / "studies"
 #: Truth telemetry of each library plan flown by ``isjc-cosim fly`` (``make_recorded.py``).
 RECORDED_DIR = DATA_DIR / "recorded"

@@ -25,7 +25,7 @@ import pandas as pd
 
 from .. import results
 from ..errors import InputError
-from ..resources import DATA_DIR
+from ..resources import DATA_DIR, TOP_LEVEL_LIBRARIES, library_dir
 from ..study import RUN_ID_COLUMNS, RunSpec, Study, _canonical, same_definition
 from . import staging
 
@@ -276,18 +276,41 @@ def short(v) -> str:
 PACKAGE_DATA = "isjc_cosim/data/"
 
 
+def _libraries() -> dict[str, Path]:
+    """Key prefix -> folder of the top-level libraries (``flightplans/x.waypoints``)."""
+    return {f"{name}/": library_dir(name) for name in TOP_LEVEL_LIBRARIES}
+
+
 def input_key(path: Path) -> str:
-    """``study.json``'s name of an input file: ``isjc_cosim/data/...`` for package data,
-    the absolute path for the user's own file."""
+    """``study.json``'s name of an input file: ``flightplans/...`` or ``aircraft/...`` for
+    the top-level libraries, ``isjc_cosim/data/...`` for other package data, the absolute
+    path for the user's own file."""
     p = Path(path).resolve()
-    try:
-        return PACKAGE_DATA + p.relative_to(DATA_DIR.resolve()).as_posix()
-    except ValueError:
-        return str(p)
+    for prefix, folder in (*_libraries().items(), (PACKAGE_DATA, DATA_DIR)):
+        try:
+            return prefix + p.relative_to(folder.resolve()).as_posix()
+        except ValueError:
+            continue
+    return str(p)
+
+
+def canonical_key(key: str) -> str:
+    """A key as :func:`input_key` writes it now: a study folder written while the
+    libraries were package data names them ``isjc_cosim/data/flightplans/...``."""
+    for name in TOP_LEVEL_LIBRARIES:
+        old = f"{PACKAGE_DATA}{name}/"
+        if key.startswith(old):
+            return f"{name}/" + key[len(old):]
+    return key
 
 
 def input_path(key: str) -> Path:
-    """The file an :func:`input_key` names on this machine."""
+    """The file an :func:`input_key` (of now or of an older study folder) names on this
+    machine."""
+    key = canonical_key(key)
+    for prefix, folder in _libraries().items():
+        if key.startswith(prefix):
+            return folder / key[len(prefix):]
     if key.startswith(PACKAGE_DATA):
         return DATA_DIR / key[len(PACKAGE_DATA):]
     return Path(key)
@@ -303,7 +326,7 @@ def check_inputs(recorded, study: Study, root: Path) -> None:
     if not isinstance(recorded, dict):
         return                    # a study folder written before inputs were recorded
     # a folder written when package data was recorded by absolute path names it so
-    recorded = {input_key(Path(k)) if Path(k).is_absolute() else k: v
+    recorded = {input_key(Path(k)) if Path(k).is_absolute() else canonical_key(k): v
                 for k, v in recorded.items()}
     now = {input_key(p) for p in study.input_files()}
     for key, digest in recorded.items():

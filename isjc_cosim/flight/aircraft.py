@@ -1,4 +1,4 @@
-"""Aircraft lookup: ours (package data, ``isjc_cosim/data/aircraft/``) first, then JSBSim's.
+"""Aircraft lookup: ours (``aircraft/`` at the checkout's top level, package data in a wheel) first, then JSBSim's.
 
 ``--aircraft NAME`` names a folder ``aircraft/NAME/NAME.xml`` of this package or of
 JSBSim's data (``jsbsim.get_default_root_dir()/aircraft``).  Our models carry tuned

@@ -24,7 +24,7 @@ The cascade (docs/model.md, "Multirotor"), after ArduCopter's position controlle
   r = -sin(phi) thetadot + cos(phi) cos(theta) psidot.
 
 The body-rate loops, the mixer, the saturation and the motors are the flight control
-system of the JSBSim model (``data/aircraft/quad/quad.xml``, ``make_quad.py``).  Plain
+system of the JSBSim model (``aircraft/quad/quad.xml``, ``make_quad.py``).  Plain
 float arithmetic: this runs at the FDM rate inside the lockstep loop.
 """
 

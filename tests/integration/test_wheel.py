@@ -1,6 +1,7 @@
 """The built wheel is the whole product: installed without the checkout, it flies and runs.
 
-The wheel is built from a copy of the package (not in the checkout, which a build would
+The wheel is built from a copy of the package and of the top-level ``aircraft/`` and
+``flightplans/`` that its build maps into it (not in the checkout, which a build would
 litter) and installed into a fresh venv that inherits nothing: no system site packages,
 none of the running environment's.  Its dependencies come from the package index pip is
 configured with, pinned to the versions of the environment that runs this suite, so the
@@ -37,10 +38,12 @@ def wheel(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("wheel")
     src = tmp / "src"
     src.mkdir()
-    for name in ("pyproject.toml", "README.md"):
+    for name in ("pyproject.toml", "setup.py", "MANIFEST.in", "README.md"):
         shutil.copy2(ROOT / name, src / name)
-    shutil.copytree(ROOT / "isjc_cosim", src / "isjc_cosim",
-                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    # the package and the top-level libraries its build maps into it (setup.py)
+    for name in ("isjc_cosim", "aircraft", "flightplans"):
+        shutil.copytree(ROOT / name, src / name,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
     env["MPLBACKEND"] = "Agg"
     _sh([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
@@ -83,7 +86,9 @@ def test_wheel_holds_the_data_and_no_generator(wheel):
 def test_installed_wheel_flies_and_runs_from_an_empty_folder(venv):
     env, cwd, venv_dir = venv["env"], venv["cwd"], venv["venv"].resolve()
     where = _sh([venv["py"], "-c", "import isjc_cosim, isjc_cosim.resources as r; "
-                 "print(isjc_cosim.__file__); print(r.DATA_DIR)"], cwd, env).split()
+                 "print(isjc_cosim.__file__); print(r.DATA_DIR); print(r.FLIGHTPLAN_DIR); "
+                 "print(r.AIRCRAFT_DIR)"], cwd, env).split()
+    assert len(where) == 4
     for p in where:
         assert Path(p).resolve().is_relative_to(venv_dir), f"imported from {p}, not the venv"
     exe = venv["venv"] / "bin" / "isjc-cosim"

@@ -1,4 +1,7 @@
-"""Package data: found by name, a user's file by path, and a real folder even from a zip."""
+"""Package data: found by name, a user's file by path, and a real folder even from a zip.
+
+``aircraft/`` and ``flightplans/`` sit at the checkout's top level; a wheel carries them
+inside the package (``isjc_cosim/data/``), and :func:`library_dir` finds either."""
 
 from __future__ import annotations
 
@@ -11,14 +14,17 @@ from pathlib import Path
 import pytest
 
 from isjc_cosim.errors import InputError
-from isjc_cosim.resources import (AIRCRAFT_DIR, DATA_DIR, FLIGHTPLAN_DIR, resolve_flightplan,
-                                  resolve_recorded, resolve_study)
+from isjc_cosim.resources import (AIRCRAFT_DIR, DATA_DIR, FLIGHTPLAN_DIR, TOP_LEVEL_LIBRARIES,
+                                  resolve_flightplan, resolve_recorded, resolve_study)
 
 PKG = Path(__file__).resolve().parents[2] / "isjc_cosim"
 
 
-def test_library_names_resolve_inside_the_package():
+def test_library_names_resolve_inside_the_checkout():
     assert DATA_DIR == PKG / "data"
+    # the checkout is the source of truth: no second copy inside the package
+    assert FLIGHTPLAN_DIR == PKG.parent / "flightplans" and AIRCRAFT_DIR == PKG.parent / "aircraft"
+    assert not any((DATA_DIR / name).exists() for name in TOP_LEVEL_LIBRARIES)
     assert resolve_flightplan("s_turns") == FLIGHTPLAN_DIR / "s_turns.waypoints"
     assert resolve_study("paper_fig4").parent.name == "studies"
     assert resolve_recorded("straight").name == "straight.tlog"
@@ -36,9 +42,14 @@ def test_a_users_file_wins_over_the_library_name(tmp_path, monkeypatch):
 def test_a_zip_import_gets_a_real_data_folder_removed_at_exit(tmp_path):
     archive = tmp_path / "isjc.zip"
     with zipfile.ZipFile(archive, "w") as z:
+        # the wheel's layout: the top-level libraries mapped into isjc_cosim/data/
         for f in PKG.rglob("*"):
             if f.is_file() and "__pycache__" not in f.parts:
                 z.write(f, f.relative_to(PKG.parent).as_posix())
+        for name in TOP_LEVEL_LIBRARIES:
+            for f in (PKG.parent / name).rglob("*"):
+                if f.is_file() and f.suffix in (".xml", ".waypoints"):
+                    z.write(f, f"isjc_cosim/data/{f.relative_to(PKG.parent).as_posix()}")
     code = ("import isjc_cosim.resources as r, isjc_cosim.flight.aircraft as a; "
             "print(r.__file__); print(r.DATA_DIR); "
             "print(a.resolve_aircraft('aerosonde').aircraft_path); "

@@ -1,8 +1,12 @@
-"""A study folder names its package-data inputs by package path, never by this machine's.
+"""A study folder names its library inputs by their place in the project, never by this
+machine's path.
 
 ``study.json`` records a digest per input file so that ``--resume`` can refuse a changed
-one; package data is named ``isjc_cosim/data/...`` so that a study folder (and the
-committed ones under docs/results/studies/) resumes and reads the same on any machine.
+one; a library plan is named ``flightplans/...``, an aircraft file ``aircraft/...``, other
+package data ``isjc_cosim/data/...``, so that a study folder resumes and reads the same on
+any machine and in any install.  Folders written while the plans were package data name
+them ``isjc_cosim/data/flightplans/...`` (the committed ones under docs/results/studies/):
+those keys still resolve, and such a folder still resumes.
 """
 
 from __future__ import annotations
@@ -10,8 +14,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from isjc_cosim.app.store import PACKAGE_DATA, input_digests, input_key, input_path
-from isjc_cosim.resources import DATA_DIR, FLIGHTPLAN_DIR
+from isjc_cosim.app.store import (PACKAGE_DATA, canonical_key, check_inputs, input_digests,
+                                  input_key, input_path)
+from isjc_cosim.resources import DATA_DIR, FLIGHTPLAN_DIR, STUDIES_DIR
 from isjc_cosim.study import load_study
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -20,8 +25,11 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_package_data_is_named_by_package_path_and_found_again(tmp_path):
     plan = FLIGHTPLAN_DIR / "straight.waypoints"
     key = input_key(plan)
-    assert key == PACKAGE_DATA + "flightplans/straight.waypoints"
+    assert key == "flightplans/straight.waypoints"
     assert input_path(key).resolve() == plan.resolve()
+    old = PACKAGE_DATA + "flightplans/straight.waypoints"     # a folder's key of before
+    assert canonical_key(old) == key and input_path(old).resolve() == plan.resolve()
+    assert input_key(STUDIES_DIR / "paper_fig4.toml") == PACKAGE_DATA + "studies/paper_fig4.toml"
     mine = tmp_path / "mine.waypoints"
     mine.write_text("QGC WPL 110\n")
     assert input_key(mine) == str(mine.resolve())      # the user's own file, by path
@@ -29,7 +37,8 @@ def test_package_data_is_named_by_package_path_and_found_again(tmp_path):
 
 def test_a_library_study_records_no_machine_path():
     keys = input_digests(load_study("regimes_crb"))
-    assert keys and all(k.startswith(PACKAGE_DATA) for k in keys), keys
+    assert keys and all(k.startswith((PACKAGE_DATA, "flightplans/", "aircraft/"))
+                        for k in keys), keys
     assert all(input_path(k).is_file() for k in keys)
     assert str(DATA_DIR) not in json.dumps(keys)
 
@@ -39,3 +48,14 @@ def test_committed_studies_carry_no_absolute_path():
         for k in json.loads(f.read_text()).get("inputs", {}):
             assert not Path(k).is_absolute(), (f, k)
             assert input_path(k).is_file(), (f, k)
+
+
+def test_a_folder_with_the_old_keys_resumes(tmp_path):
+    """study.json written while the plans were package data: the same files, so no refusal."""
+    study = load_study("regimes_crb")
+    now = input_digests(study)
+    old = {(PACKAGE_DATA + k if k.startswith(("flightplans/", "aircraft/")) else k): v
+           for k, v in now.items()}
+    assert old != now
+    check_inputs(old, study, tmp_path)          # raises on a changed or unknown input
+

@@ -2,7 +2,7 @@
 
 QGC WPL 110, frame 3 (relative altitude), home at the default scenario origin.
 The geometry and its reasoning are in docs/calibration.md.  Usage:
-``python3 isjc_cosim/data/flightplans/make_library.py [NAME ...]``.
+``python3 flightplans/make_library.py [NAME ...]``.
 """
 import sys
 from pathlib import Path

@@ -1,6 +1,6 @@
 """Write ``quad.xml``, the JSBSim model of a 3DR Iris-class quadrotor, from its published figures.
 
-    python3 isjc_cosim/data/aircraft/quad/make_quad.py
+    python3 aircraft/quad/make_quad.py
 
 The Iris is the reference airframe of ArduCopter's and PX4's simulators; its figures are
 those of the PX4 SITL Gazebo model (``iris.sdf``, PX4-SITL_gazebo; the same numbers in
