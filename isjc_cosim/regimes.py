@@ -16,7 +16,8 @@ The claims (Wei, Liu, Ng, Schober, ICASSP 2022, Sec. 5):
    (:func:`interior_optimum`).
 3. **turn peak**: the tracking MSE peaks where the E-UAV turns: the mean squared error
    over turn slots against the other slots once the tracker has converged
-   (:func:`turn_peak`).
+   (:func:`turn_peak`).  A run whose tracker diverged (:func:`diverged_runs`) cannot test
+   it: its error measures the lost track, not the turns.
 4. **bound**: the predicted MSE stays below MSE_max in every slot that serves somebody
    (:func:`bound_held`).
 
@@ -158,16 +159,39 @@ def _converged(run_slots: pd.DataFrame) -> pd.DataFrame:
     return s.iloc[ok[0]:] if ok.size else s.iloc[0:0]
 
 
-def turn_peak(slots: pd.DataFrame, keys: list[str], scheme: str = "isjc") -> pd.DataFrame:
+#: a run's tracker has diverged when its own position standard deviation exceeds the
+#: E-UAV's range from the I-UAV in more than this share of the slots
+DIVERGED_SHARE = 0.5
+
+
+def diverged_runs(slots: pd.DataFrame, iuav=(0.0, 0.0, 100.0)) -> set:
+    """Run ids whose tracker lost the E-UAV: sqrt(Tr C_e[n|n]) (``post_mse``) above the
+    true I-UAV to E-UAV distance in more than ``DIVERGED_SHARE`` of the slots.  A position
+    uncertainty larger than the range leaves no direction to point a beam at, whatever
+    MSE_max the run was given."""
+    q = np.asarray(iuav, float)
+    rng = np.sqrt(((slots[["true_x", "true_y", "true_z"]].to_numpy(float) - q) ** 2).sum(1))
+    lost = np.sqrt(slots["post_mse"].to_numpy(float)) > rng
+    share = pd.Series(lost, index=slots.index).groupby(slots["run_id"]).mean()
+    return set(share[share > DIVERGED_SHARE].index)
+
+
+def turn_peak(slots: pd.DataFrame, keys: list[str], scheme: str = "isjc",
+              iuav=(0.0, 0.0, 100.0)) -> pd.DataFrame:
     """Per regime: log10 of mean sq_err over turn slots over that of the other slots, per
     replicate (mean over its MSE_max runs), from the first converged slot of each run on
     (:func:`_converged`); turn slots as :func:`isjc_cosim.plots.maneuver_mask`.  "yes"
-    when the 95 % interval of the log ratio lies above 0."""
+    when the 95 % interval of the log ratio lies above 0; runs whose tracker diverged
+    (:func:`diverged_runs`) are left out (``diverged``: their number), so a regime where
+    every tracker diverged is untested ("–")."""
     from .plots import maneuver_mask
     rows = []
     for cell, g in _groups(slots[slots["scheme"] == scheme], keys):
         per_rep: dict = {}
-        for _, r in g.groupby("run_id"):
+        lost = diverged_runs(g, iuav)
+        for rid, r in g.groupby("run_id"):
+            if rid in lost:
+                continue
             c = _converged(r)
             if len(c) < 3:
                 continue
@@ -179,7 +203,8 @@ def turn_peak(slots: pd.DataFrame, keys: list[str], scheme: str = "isjc") -> pd.
             per_rep.setdefault(int(r[PAIR_KEY].iloc[0]), []).append(ratio)
         d = [float(np.mean(v)) for v in per_rep.values()]
         s = paired_stats(d)
-        rows.append({**dict(zip(keys, cell)), **s, "verdict": _verdict(s)})
+        rows.append({**dict(zip(keys, cell)), **s, "verdict": _verdict(s),
+                     "diverged": len(lost), "runs": int(g["run_id"].nunique())})
     return pd.DataFrame(rows)
 
 
@@ -247,13 +272,14 @@ def _every(per_m: pd.DataFrame, grid: set) -> str:
     return "no" if (per_m["mean"] <= 0).any() else "n.s."
 
 
-def regime_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+def regime_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
+                 iuav=(0.0, 0.0, 100.0)) -> pd.DataFrame:
     """One row per regime: the interior-optimum test, the paired advantage over MSE_max,
     the turn-peak ratio and the C4 binding share at the middle MSE_max."""
     opt = interior_optimum(runs, keys)
     adv = paired_advantage(runs, keys)
     adv_all = adv[adv[X_KEY].isna()]
-    turn = turn_peak(slots, keys)
+    turn = turn_peak(slots, keys, iuav=iuav)
     ms = sorted(runs[X_KEY].unique())
     mid = ms[len(ms) // 2]
     bind = c4_binding_share(slots, keys)
@@ -275,18 +301,20 @@ def regime_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd
                      "adv at every MSE_max": _every(per_m, grid),
                      "turn log10 ratio": float(t["mean"].iloc[0]) if len(t) else math.nan,
                      "turn": t["verdict"].iloc[0] if len(t) else "–",
+                     "diverged": (f"{int(t['diverged'].iloc[0])} of {int(t['runs'].iloc[0])}"
+                                  if len(t) else "–"),
                      f"C4 binds @{mid:g}": float(b["C4 binds"].iloc[0]) if len(b) else math.nan,
                      f"AN power @{mid:g}": float(b["AN power"].iloc[0]) if len(b) else math.nan})
     return pd.DataFrame(rows)
 
 
 def claims_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
-                 reg: pd.DataFrame | None = None) -> pd.DataFrame:
+                 reg: pd.DataFrame | None = None, iuav=(0.0, 0.0, 100.0)) -> pd.DataFrame:
     """The verdict on each of the paper's four claims across the study's testable regimes:
     reproduced (every one), reproduced except in / only in the regimes named (whichever
     list is shorter), not reproduced, or not testable.  ``reg``: the
     :func:`regime_table` when the caller has it already."""
-    reg = regime_table(runs, slots, keys) if reg is None else reg
+    reg = regime_table(runs, slots, keys, iuav=iuav) if reg is None else reg
     bound = bound_held(slots, keys)
 
     def verdict(col_verdicts, names) -> tuple[str, str]:
@@ -315,6 +343,8 @@ def claims_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
     opt_v, opt_n = verdict(reg["optimum"], names)
     turn_v, turn_n = verdict(reg["turn"], names)
     b_v, b_n = verdict(bound["verdict"], [_name(keys, r) for r in bound.to_dict("records")])
+    isjc = slots[slots["scheme"] == "isjc"]
+    n_lost, n_isjc = len(diverged_runs(isjc, iuav)), int(isjc["run_id"].nunique())
     n_ns = int((reg["adv at every MSE_max"] == "n.s.").sum())
     opt_ns = int((reg["optimum"] == "n.s.").sum())
     rows = [
@@ -330,7 +360,10 @@ def claims_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
         {"claim": "the tracking MSE peaks where the E-UAV turns",
          "verdict": turn_v,
          "numbers": f"log10 of turn-slot over other-slot MSE {rng(reg, 'turn log10 ratio')}; "
-                    f"significant in {turn_n}"},
+                    f"significant in {turn_n}" + (
+                        f"; the tracker diverged (its position standard deviation above the "
+                        f"E-UAV's range) in {n_lost} of {n_isjc} ISJC runs, which cannot test "
+                        f"it" if n_lost else "")},
         {"claim": "the predicted MSE stays below MSE_max",
          "verdict": b_v,
          "numbers": f"share of converged slots predicting more than MSE_max "

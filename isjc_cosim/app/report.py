@@ -62,6 +62,10 @@ TABLE_FORMATS = {
 }
 COST_FORMATS = {"pairs": "{:d}", "secure loss": "{:.3f}", "95 % half-width": "{:.3f}",
                 "served loss": "{:.3f}", "pos RMSE ratio": "{:.2f}"}
+MISMATCH_FORMATS = {"flightplan": None, "model": None, "pairs": "{:d}",
+                    "secure": "{:+.3f}", "secure lo": "{:+.3f}", "secure hi": "{:+.3f}",
+                    "outage": "{:+.4f}", "ball exits": "{:+.3f}"}
+from .store import SWEEP_ARGUMENT  # noqa: E402 - the study as the user named it to sweep
 
 
 # --------------------------------------------------------------------------- tables
@@ -158,7 +162,7 @@ def ci_cells(runs: pd.DataFrame, table: pd.DataFrame, keys: list[str],
     return out, fmts
 
 
-def mismatch_cost(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+def against_reference(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     """Per flight plan: the paired loss against ``straight`` (module docstring)."""
     from ..plots import mean_ci
     if "flightplan" not in keys or REFERENCE_PLAN not in set(runs["flightplan"]):
@@ -355,9 +359,13 @@ def _html_table(df: pd.DataFrame, formats: dict) -> str:
 
 
 def _inline_html(text: str) -> str:
-    """Escape, then render the one markdown span the page uses: `code`."""
+    """Escape, then render the two markdown spans the page uses: `code` and *emphasis*
+    (outside code)."""
+    import re
     parts = html.escape(text).split("`")
-    return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+    return "".join(f"<code>{p}</code>" if i % 2 else
+                   re.sub(r"\*([^*\s](?:[^*]*[^*\s])?)\*", r"<em>\1</em>", p)
+                   for i, p in enumerate(parts))
 
 
 def software_text(timing: dict) -> str:
@@ -379,21 +387,64 @@ def software_text(timing: dict) -> str:
         provenance.software_line(v) for v in seen) + "."
 
 
-def _scheme_sentence(runs: pd.DataFrame) -> str | None:
-    """ISJC against the separate baseline over MSE_max (the paper's Fig. 4 claim)."""
+def _items(names) -> str:
+    """`a`; `a` and `b`; `a`, `b` and `c`."""
+    names = [f"`{n}`" for n in names]
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
+
+
+def _span(lo: float, hi: float, fmt: str = "{:.0f}") -> str:
+    """``lo-hi``, or the one value where both print alike."""
+    a, b = fmt.format(lo), fmt.format(hi)
+    return a if a == b else f"{a}-{b}"
+
+
+def _config(row, keys: list[str]) -> str:
+    """A configuration in words: its values, the plan as ``on `plan```."""
+    parts = []
+    for k in keys:
+        v = row[k]
+        if k == "flightplan":
+            continue
+        parts.append(f"{k} = {v:g}" if isinstance(v, (int, float, np.floating, np.integer))
+                     and not isinstance(v, bool) else f"`{v}`")
+    if "flightplan" in keys:
+        parts.append(f"on `{row['flightplan']}`")
+    return " ".join(parts) if parts else "all runs"
+
+
+def _scheme_sentence(runs: pd.DataFrame, keys: list[str] | None = None) -> str | None:
+    """ISJC against the separate baseline over MSE_max (the paper's Fig. 4 claim), with
+    the regime of the largest and of the smallest paired difference."""
     if not {"scheme", "mse_max"} <= set(runs.columns) or runs["scheme"].nunique() < 2:
         return None
     tab = runs.groupby(["mse_max", "scheme"])["avg_secure_true"].mean().unstack("scheme")
     if not {"isjc", "separate"} <= set(tab.columns) or len(tab) < 2:
         return None
+    other = [k for k in (keys or []) if k not in ("mse_max", "scheme")
+             and runs[k].nunique() > 1]
     more = int((tab["isjc"] > tab["separate"]).sum())
     best = float(tab["isjc"].idxmax())
     lo, hi = tab.index.min(), tab.index.max()
-    return (f"The proposed scheme securely serves more users per slot than the separate-"
+    text = (f"The proposed scheme securely serves more users per slot than the separate-"
             f"sensing baseline at {more} of {len(tab)} MSE_max values (from "
             f"{tab.loc[lo, 'isjc']:.2f} against {tab.loc[lo, 'separate']:.2f} at MSE_max = "
             f"{lo:g} to {tab.loc[hi, 'isjc']:.2f} against {tab.loc[hi, 'separate']:.2f} at "
-            f"{hi:g}); its curve is highest at MSE_max = {best:g}.")
+            f"{hi:g}")
+    text += (f"; means over the runs of every {_items(other)})" if other else ")")
+    text += f"; its curve is highest at MSE_max = {best:g}."
+    if other:
+        d = (runs.groupby([*other, "mse_max", "scheme"])["avg_secure_true"].mean()
+             .unstack("scheme"))
+        d = (d["isjc"] - d["separate"]).dropna()
+        if len(d):
+            kmax, kmin = d.idxmax(), d.idxmin()
+            name = [*other, "mse_max"]
+            cfg = lambda k: ", ".join(f"{n} = {v:g}" if isinstance(v, (int, float)) else
+                                      f"{n} `{v}`" for n, v in zip(name, k))
+            text += (f" Per configuration the difference ranges from {d.min():+.2f} "
+                     f"({cfg(kmin)}) to {d.max():+.2f} ({cfg(kmax)}).")
+    return text
 
 
 def _ranges(slots: pd.DataFrame, iuav) -> pd.Series:
@@ -404,37 +455,84 @@ def _ranges(slots: pd.DataFrame, iuav) -> pd.Series:
 
 
 def _cost_sentence(cost: pd.DataFrame, slots: pd.DataFrame, iuav) -> str:
+    """The paired difference of each plan against ``straight``, in one sentence."""
     worst = cost.loc[cost["secure loss"].idxmax()]
     best = cost.loc[cost["secure loss"].idxmin()]
     if worst["secure loss"] < 0 and "flightplan" in slots:
         rng = _ranges(slots, iuav)
         others = rng.drop(REFERENCE_PLAN, errors="ignore")
-        return (f"No maneuver cost securely served users against `{REFERENCE_PLAN}`: every "
-                f"plan served more per slot (from {-worst['secure loss']:.2f} more on "
-                f"`{worst['flightplan']}` to {-best['secure loss']:.2f} on "
-                f"`{best['flightplan']}`), because `{REFERENCE_PLAN}` flies farther from the "
-                f"I-UAV (median range {rng.get(REFERENCE_PLAN, float('nan')):.0f} m against "
-                f"{others.min():.0f}-{others.max():.0f} m), so at this geometry the served "
-                f"users measure range, not model mismatch.")
+        if len(cost) == 1:
+            head = (f"`{best['flightplan']}` securely served {-best['secure loss']:.2f} more "
+                    f"users per slot than `{REFERENCE_PLAN}`")
+        else:
+            head = (f"Every plan securely served more users per slot than `{REFERENCE_PLAN}` "
+                    f"(from {-worst['secure loss']:.2f} more on `{worst['flightplan']}` to "
+                    f"{-best['secure loss']:.2f} more on `{best['flightplan']}`)")
+        return (head + f", because `{REFERENCE_PLAN}` flies farther from the I-UAV (median "
+                f"range {rng.get(REFERENCE_PLAN, float('nan')):.0f} m against "
+                f"{_span(others.min(), others.max())} m): at this geometry the served users "
+                "measure range, not model mismatch.")
     text = (f"Against the constant-velocity reference `{REFERENCE_PLAN}`, "
             f"`{worst['flightplan']}` costs the most: "
-            f"{worst['secure loss']:.3f} ± {worst['95 % half-width']:.3f} securely "
-            f"served users per slot (95 % interval over {int(worst['pairs'])} paired runs)")
+            if len(cost) > 1 else f"Against `{REFERENCE_PLAN}`, `{worst['flightplan']}` costs ")
+    text += (f"{worst['secure loss']:.3f} ± {worst['95 % half-width']:.3f} securely "
+             f"served users per slot (95 % interval over {int(worst['pairs'])} paired runs)")
     if len(cost) > 1:
         text += (f", and `{best['flightplan']}` the least "
                  f"({best['secure loss']:.3f} ± {best['95 % half-width']:.3f})")
     return text + "."
 
 
-def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float) -> str:
-    """Whether any scheduled user's true leakage exceeded R_Leakage, per scheme, with the
-    plan of the highest true secrecy outage rate.  A grid over ``system.r_leakage``
-    compares each slot with its own run's bound."""
+def _compare_sentence(runs: pd.DataFrame, table: pd.DataFrame, keys: list[str],
+                      axes) -> str | None:
+    """The compared configurations (tracker model first, :func:`plots.split_keys`) side
+    by side: means over runs of outage, ball exits and securely served users, and the
+    configuration (plan included) with the largest outage and the most ball exits."""
+    from .. import plots
+    if "model" not in runs or runs["model"].nunique() < 2:
+        return None
+    drawn, averaged = plots.split_keys(runs, axes, skip=("flightplan", "mse_max", "family",
+                                                         "intensity_g"))
+    met = plots.run_metrics(runs)
+    combos = plots._combos(runs, drawn)
+    per = []
+    for c in combos:
+        g = plots._select(met.join(runs[drawn]), drawn, c)
+        per.append((plots.combo_label(drawn, c), _finite_mean(g["outage"]),
+                    _finite_mean(g["ball exits"]), _finite_mean(g["secure"])))
+    plans = sorted(runs["flightplan"].unique()) if "flightplan" in runs else []
+    where = (f"on `{plans[0]}`" if len(plans) == 1 else f"over {len(plans)} plans")
+    avg = f", and over {_items(averaged)}" if averaged else ""
+    text = (f"Side by side {where} ({runs['replicate'].nunique()} seeds each; means over "
+            f"runs{avg}): true secrecy outage "
+            + ", ".join(f"{o:.2f} % for `{n}`" for n, o, _, _ in per)
+            + " of the scheduled user-slots; ball exits "
+            + ", ".join(f"{b:.1f} % for `{n}`" for n, _, b, _ in per)
+            + " of the slots; securely served users per slot "
+            + ", ".join(f"{s:.2f} for `{n}`" for n, _, _, s in per) + ".")
+    t = table[np.isfinite(table["outage"].astype(float))]
+    if len(t):
+        wo = t.loc[t["outage"].astype(float).idxmax()]
+        wb = table.loc[table["outside ball"].astype(float).idxmax()]
+        text += (f" Per configuration (mean over its seeds) the largest outage is "
+                 f"{100 * wo['outage']:.2f} % ({_config(wo, keys)}) and the most ball exits "
+                 f"{100 * wb['outside ball']:.1f} % ({_config(wb, keys)}).")
+    return text
+
+
+def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float,
+                   keys: list[str] | None = None) -> str:
+    """Whether any scheduled user's true leakage exceeded R_Leakage, per scheme (or
+    tracker model), with the configuration of the highest true secrecy outage rate (mean
+    over its seeds).  A grid over ``system.r_leakage`` compares each slot with its own
+    run's bound."""
     parts, broke = [], False
     varying = "r_leakage" in slots and slots["r_leakage"].nunique() > 1
     by = next((c for c in ("scheme", "model") if c in slots and slots[c].nunique() > 1),
               "scheme" if "scheme" in slots else None)
     groups = slots.groupby(by) if by else [("all", slots)]
+    cfg_keys = [k for k in (keys or ["flightplan"]) if k in runs and k != by
+                and runs[k].nunique() > 1]
     for name, g in groups:
         leak = g["max_true_leakage"].to_numpy(float)
         bound = g["r_leakage"].to_numpy(float) if varying else np.full(len(g), r_leak)
@@ -449,13 +547,16 @@ def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float) -> st
                          f"{margin:.4f})")
             continue
         broke = True
-        text = (f"`{name}`: in {len(over)} slots of {over['run_id'].nunique()} runs "
-                f"(largest {leak[ok].max():.4g} bit/s/Hz")
+        n_slots, n_runs = len(over), over["run_id"].nunique()
+        text = (f"`{name}`: in {n_slots} slot{'s' if n_slots != 1 else ''} of {n_runs} "
+                f"run{'s' if n_runs != 1 else ''} (largest {leak[ok].max():.4g} bit/s/Hz")
         r = runs[runs[by] == name] if by in runs else runs
-        if "flightplan" in r and r["flightplan"].nunique() > 1:
-            out = r.groupby("flightplan")["secrecy_outage_rate"].mean()
-            text += (f"; true secrecy outage rate up to {out.max():.4f}, on "
-                     f"`{out.idxmax()}`")
+        if cfg_keys:
+            out = r.groupby(cfg_keys)["secrecy_outage_rate"].mean()
+            k = out.idxmax()
+            k = k if isinstance(k, tuple) else (k,)
+            text += (f"; true secrecy outage rate up to {out.max():.4f} per configuration, "
+                     f"{_config(dict(zip(cfg_keys, k)), cfg_keys)}")
         parts.append(text + ")")
     head = ("The secrecy guarantee broke: a" if broke else "The secrecy guarantee held: no")
     what = "its run's R_Leakage" if varying else f"R_Leakage = {r_leak:g} bit/s/Hz"
@@ -474,26 +575,47 @@ def _ball_sentence(slots: pd.DataFrame) -> str | None:
             f"{100 * outside:.1f} % of the slots")
     if "flightplan" in s and s["flightplan"].nunique() > 1:
         per = 1.0 - s.groupby("flightplan")["inside_bound"].apply(lambda x: x.astype(bool).mean())
-        text += (f" (from {100 * per.min():.1f} % on `{per.idxmin()}` to "
+        text += (f" (per plan from {100 * per.min():.1f} % on `{per.idxmin()}` to "
                  f"{100 * per.max():.1f} % on `{per.idxmax()}`)")
     return (text + f"; its largest squared norm was {ratio.max():.2f} × sigma_h^2 (median "
             f"{np.median(ratio):.3f}).")
 
 
 def headline(runs: pd.DataFrame, slots: pd.DataFrame, cost: pd.DataFrame, r_leak: float,
-             iuav=(0.0, 0.0, 100.0)) -> str:
-    """The page's three sentences, from the tables."""
+             iuav=(0.0, 0.0, 100.0), keys: list[str] | None = None,
+             table: pd.DataFrame | None = None, axes=None) -> str:
+    """The page's opening sentences, from the tables: what the study compares (tracker
+    models side by side; else the plans against ``straight``; else the schemes), then
+    the secrecy check and the uncertainty ball."""
+    keys = keys or ["flightplan"]
     s = []
-    if len(cost):
+    lead = (_compare_sentence(runs, table, keys, axes or keys)
+            if table is not None else None)
+    if lead:
+        s.append(lead)
+    elif len(cost):
         s.append(_cost_sentence(cost, slots, iuav))
     else:
-        s.append(_scheme_sentence(runs) or f"{len(runs)} runs; the study has no "
-                 f"`{REFERENCE_PLAN}` reference plan, so no mismatch cost is computed.")
-    s.append(_leak_sentence(runs, slots, r_leak))
+        s.append(_scheme_sentence(runs, keys) or _runs_sentence(runs))
+    s.append(_leak_sentence(runs, slots, r_leak, keys))
     ball = _ball_sentence(slots)
     if ball:
         s.append(ball)
     return " ".join(s)
+
+
+def _runs_sentence(runs: pd.DataFrame) -> str:
+    """What a study with nothing to compare ran, with its served users' extremes."""
+    n = len(runs)
+    plans = sorted(runs["flightplan"].unique())
+    where = f"on `{plans[0]}`" if len(plans) == 1 else f"on {len(plans)} plans"
+    srv = runs["avg_secure_true"].astype(float)
+    text = (f"{n} run{'s' if n != 1 else ''} {where}: {srv.mean():.2f} securely served "
+            "users per slot on average")
+    if n > 1:
+        text += (f" (runs from {srv.min():.2f}, seed {int(runs.loc[srv.idxmin(), 'seed'])}, "
+                 f"to {srv.max():.2f}, seed {int(runs.loc[srv.idxmax(), 'seed'])})")
+    return text + "."
 
 
 #: columns of runs.parquet (and slots.parquet) a page is computed from
@@ -564,7 +686,8 @@ def _read_timing(path: Path) -> dict:
 
 def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
     """Read the study folder, write the figures into ``figures``, return the page
-    (``page_dir``: the page folder as the command names it)."""
+    (``page_dir``: the page folder as the command names it).  The page opens with the
+    figure that answers the study's question (:func:`_figures_for`)."""
     from .. import plots
     from ..scenario import Scenario
     runs_p, slots_p = study_dir / "runs.parquet", study_dir / "slots.parquet"
@@ -574,7 +697,8 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
                              f"{p.name}; run `isjc-cosim sweep` first)", source=str(study_dir))
     runs, slots, definition = read_study_tables(study_dir)
     name = definition.get("name", study_dir.name)
-    keys = [k.rsplit(".", 1)[-1] for k in definition.get("axes", {})]
+    axes = list(definition.get("axes", {}))
+    keys = [k.rsplit(".", 1)[-1] for k in axes]
     keys = [k for k in keys if k in runs.columns] or ["flightplan"]
     base = Scenario()
     r_leak = float(definition.get("base", {}).get("system", {}).get("r_leakage",
@@ -583,27 +707,29 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
                                                               base.geometry.iuav_enu)
     timing = _read_timing(study_dir / "timing.json")
     table = config_table(runs, slots, keys)
-    cost = mismatch_cost(runs, keys)
-    figs = []
-    study = _StudyFigures(definition.get("figures") or _figures_for(keys),
-                          list(definition.get("axes", {})))
-    for p in plots.study_figures(study, runs, slots, figures):
+    cost = against_reference(runs, keys)
+    figs, notes = [], {}
+    study = _StudyFigures(_figures_for(keys, runs), axes or keys)
+    for p in plots.study_figures(study, runs, slots, figures, notes=notes):
         if p.suffix == ".png":
             figs.append(p.stem)
-    if len(cost):
-        plots.mismatch_figure(cost, figures)
-        figs.append("mismatch_cost")
-    tested = claims_of(runs, slots, keys) if "regimes" in study.figures else None
-    # a study of flight plans keeps its mismatch-cost headline; the claims follow it
-    text = regime_headline(runs, slots, tested, r_leak) if tested and not len(cost) else \
-        headline(runs, slots, cost, r_leak, iuav)
+    tested = claims_of(runs, slots, keys, iuav) if "regimes" in study.figures else None
+    # a study of trackers or plans leads with them; the claims follow
+    compares = "model" in runs and runs["model"].nunique() > 1
+    text = (regime_headline(runs, slots, tested, r_leak)
+            if tested and not len(cost) and not compares else
+            headline(runs, slots, cost, r_leak, iuav, keys=keys, table=table, axes=axes))
     blocks = [("h1", f"Study `{name}`: results"), ("p", text)]
+    if figs:
+        blocks.append(("figure", figs[0], notes.get(figs[0], figs[0])))
     if tested:
         blocks += regime_blocks(runs, tested)
+    given = definition.get(SWEEP_ARGUMENT)
     blocks += [
               ("h2", "How this page was made"),
-              ("code", f"isjc-cosim sweep {name} --out {study_dir} --workers "
-                       f"{_workers(timing)}\nisjc-cosim report {study_dir} --out {page_dir}"),
+              ("code", f"isjc-cosim sweep {given if isinstance(given, str) and given else name}"
+                       f" --out {study_dir} --workers {_workers(timing)}\n"
+                       f"isjc-cosim report {study_dir} --out {page_dir}"),
               ("p", "The second command alone redraws this page from the study's tables "
                     "(`runs.parquet`, `slots.parquet`, `study.json`, `timing.json`)."),
               ("p", software_text(timing)),
@@ -615,11 +741,24 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
                     "W, dB, bit/s/Hz. Each mean over runs carries the digits that its own 95 % "
                     "interval over the row's runs supports."),
               ("table", *ci_cells(runs, table, keys, TABLE_FORMATS))]
+    mm = plots.mismatch_costs(runs, [k for k in ("flightplan",) if k in keys]
+                              or ["flightplan"]) if "model" in keys else pd.DataFrame()
+    if len(mm):
+        blocks += [("h2", "Mismatch cost"),
+                   ("p", "Per plan and deployable tracker: `matched` minus the tracker, paired "
+                         "by seed and every other grid value, mean over the pairs with the "
+                         "paired 95 % Student-t interval (securely served users per slot; "
+                         "true secrecy outage and ball exits as shares)."),
+                   ("table", _mismatch_table(mm), MISMATCH_FORMATS)]
     if len(cost):
-        blocks += [("h2", f"Mismatch cost against `{REFERENCE_PLAN}`"),
-                   ("p", "Loss in securely served users per slot (straight minus plan), "
-                         "paired by the other grid values and the replicate; served loss "
-                         "the same for scheduled users; position RMSE ratio plan / straight."),
+        blocks += [("h2", f"Against `{REFERENCE_PLAN}`"),
+                   ("p", "Each plan's loss in securely served users per slot against "
+                         f"`{REFERENCE_PLAN}` ({REFERENCE_PLAN} minus plan), paired by the "
+                         "other grid values and the replicate; served loss the same for "
+                         "scheduled users; position RMSE ratio plan / straight. The plans fly "
+                         "at different ranges from the I-UAV, so this difference mixes range "
+                         "with maneuver; the mismatch cost above (where the study has "
+                         "`matched` runs) does not."),
                    ("table", cost, COST_FORMATS)]
     if "uncertainty_bound" in keys:
         target = float(definition.get("base", {}).get("tracker", {}).get(
@@ -641,18 +780,25 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
                              "mc ratios of the mean served and securely served users per "
                              "slot and of the median sigma_h^2."),
                        ("table", pairs, PAIR_FORMATS)]
-    blocks += [("h2", "Figures")]
-    captions = {"fig4": "The paper's Fig. 4: tracking MSE per slot and average scheduled "
-                        "users against MSE_max",
-                "maneuvers": "Per plan: tracking error, NEES and securely served users per slot",
-                "mismatch_cost": "Mismatch cost per plan with 95 % intervals over paired runs",
-                "regimes": "Regime map: interior optimum, paired ISJC advantage, share of "
-                           "slots where C4 binds"}
-    blocks += [("figure", f, captions.get(f, f)) for f in figs]
+    if len(figs) > 1:
+        blocks += [("h2", "More figures")]
+        blocks += [("figure", f, notes.get(f, f)) for f in figs[1:]]
     return Page(blocks)
 
 
-REGIME_FORMATS = {"optimum": None, "peak": "{:g}", "margin at": "{:g}", "margin": "{:+.3f}",
+def _mismatch_table(mm: pd.DataFrame) -> pd.DataFrame:
+    """The mismatch-cost table from :func:`isjc_cosim.plots.mismatch_costs`."""
+    return pd.DataFrame({
+        "flightplan": mm["flightplan"], "model": mm["model"],
+        "pairs": mm["n_pairs"].astype(int),
+        "secure": mm["mismatch_avg_secure_true"],
+        "secure lo": mm["mismatch_avg_secure_true_lo"],
+        "secure hi": mm["mismatch_avg_secure_true_hi"],
+        "outage": mm["mismatch_secrecy_outage_rate"],
+        "ball exits": mm["mismatch_ball_exit_rate"]})
+
+
+REGIME_FORMATS = {"optimum": None, "diverged": None, "peak": "{:g}", "margin at": "{:g}", "margin": "{:+.3f}",
                   "margin p": "{:.3f}",
                   "advantage": "{:+.3f}", "adv lo": "{:+.3f}", "adv hi": "{:+.3f}",
                   "adv p": "{:.3f}", "adv at every MSE_max": None,
@@ -661,15 +807,16 @@ ADVANTAGE_FORMATS = {"mse_max": "{:g}", "n": "{:d}", "mean": "{:+.3f}", "lo": "{
                      "hi": "{:+.3f}", "p": "{:.3f}", "verdict": None}
 
 
-def claims_of(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> dict:
+def claims_of(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
+              iuav=(0.0, 0.0, 100.0)) -> dict:
     """The regime analysis of a study, computed once: its regime keys, the per-regime
     table, the claims and the per-MSE_max paired advantage (:mod:`isjc_cosim.regimes`)."""
     from .. import regimes
     rk = regimes.regime_keys(runs, keys)
-    table = regimes.regime_table(runs, slots, rk)
+    table = regimes.regime_table(runs, slots, rk, iuav=iuav)
     adv = regimes.paired_advantage(runs, rk)
     return {"keys": rk, "table": table,
-            "claims": regimes.claims_table(runs, slots, rk, reg=table),
+            "claims": regimes.claims_table(runs, slots, rk, reg=table, iuav=iuav),
             "advantage": adv[adv["mse_max"].notna()].drop(columns=["alpha"], errors="ignore")}
 
 
@@ -737,12 +884,26 @@ class _StudyFigures:
     axes: list
 
 
-def _figures_for(keys: list[str]) -> list[str]:
-    """The study figures a grid calls for (``study.json`` does not keep the list)."""
-    out = ["maneuvers"] if "flightplan" in keys else []
-    out += ["fig4"] if "mse_max" in keys else []
+def _figures_for(keys: list[str], runs: pd.DataFrame) -> list[str]:
+    """The figures a grid calls for, the one that answers the study's question first:
+    dose-response for a grid over maneuver family and intensity, the trackers side by
+    side for a grid over ``tracker.model``, per-plan bars for several plans, the regime
+    map for a grid over MSE_max, the scheme and a calibration, the paper's Fig. 4 for one
+    over MSE_max; then the per-slot maneuver curves of a plan study."""
+    out = []
+    several = lambda k: k in keys and k in runs and runs[k].nunique() > 1
+    if several("family") and several("intensity_g"):
+        out.append("dose")
+    if "flightplan" in runs and several("model"):
+        out.append("trackers")
+    elif several("flightplan"):
+        out.append("plans")
     if "mse_max" in keys and "scheme" in keys:
         out.append("regimes")
+    if "mse_max" in keys:
+        out.append("fig4")
+    if "flightplan" in keys:
+        out.append("maneuvers")
     return out
 
 

@@ -12,6 +12,9 @@ the stored ones and first deletes the temporary files a kill left
 ``study.json`` also records the SHA-256 of every input file the runs read (flight
 plans, aircraft, the base scenario file) under ``inputs``; a resume whose inputs
 changed is refused, naming the file, so one study never mixes two versions of a plan.
+It records, under ``sweep_argument``, the study as the user named it to ``sweep`` (a
+library study's name or the path of a file, as typed), which the results page's
+reproduction command repeats; neither key takes part in a resume's comparison.
 A stored run file is counted only when the run id and parameters inside it are those
 of the run its name says.
 """
@@ -28,6 +31,10 @@ from ..errors import InputError
 from ..resources import DATA_DIR
 from ..study import RUN_ID_COLUMNS, RunSpec, Study, _canonical, same_definition
 from . import staging
+
+
+#: the key of ``study.json`` naming the study as the user gave it to ``sweep``
+SWEEP_ARGUMENT = "sweep_argument"
 
 
 class Store:
@@ -55,6 +62,8 @@ class Store:
             except (OSError, UnicodeError, json.JSONDecodeError):
                 old = None
             inputs = old.pop("inputs", None) if isinstance(old, dict) else None
+            if isinstance(old, dict):
+                old.pop(SWEEP_ARGUMENT, None)
             if not isinstance(old, dict) or not same_definition(old, study.definition()):
                 raise InputError("holds the results of a different study definition; "
                                  "choose another --out", source=str(self.root))
@@ -126,13 +135,14 @@ class Store:
     WRITES = ("runs", "flights", "figures", "runs.parquet", "slots.parquet", "study.json",
               "timing.json")
 
-    def open(self, study: Study, *, resume: bool) -> None:
+    def open(self, study: Study, *, resume: bool, given: str | None = None) -> None:
         """Create the folder, or check that it holds this study (``--resume``).
 
         Order on creation: the marker, then ``study.json``, then ``runs/`` and
         ``flights/``, so a kill at any point leaves a folder a resume accepts.  Stale
         temporary files of a killed sweep are removed; the folder is locked against a
-        second sweep into it while this one runs."""
+        second sweep into it while this one runs.  ``given``: the study as the user named
+        it (recorded in a new folder's ``study.json``)."""
         meta = self.root / "study.json"
         self.check(study, resume=resume)
         self.root.mkdir(parents=True, exist_ok=True)
@@ -153,6 +163,8 @@ class Store:
             if state == "new":
                 definition = json.loads(_canonical(study.definition()))
                 definition["inputs"] = input_digests(study)
+                if given is not None:
+                    definition[SWEEP_ARGUMENT] = str(given)
                 results.write_json(meta, definition)
             self.runs_dir.mkdir(exist_ok=True)
             self.flights_dir.mkdir(exist_ok=True)

@@ -24,8 +24,10 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
               workers: int | None = None, dask_address: str | None = None,
               resume: bool = False, progress: bool = False,
               rebuild_every_s: float = 30.0,
-              dask_wait_s: float = DASK_WORKER_WAIT_S) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Run a study into ``out`` and return (runs, slots) tables.
+              dask_wait_s: float = DASK_WORKER_WAIT_S,
+              given: str | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Run a study into ``out`` and return (runs, slots) tables (``given``: the study as
+    the user named it, recorded in ``study.json`` for the results page).
 
     ``run_fn`` defaults to :func:`isjc_cosim.app.flights.run_spec`; tests inject their own.
     The output is checked and the Dask cluster (if any) reached before the folder is
@@ -39,7 +41,7 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
         # the client's event loop logs reconnection attempts from its own thread
         client = connect_dask(dask_address, dask_wait_s) if dask_address is not None else None
         try:
-            store.open(study, resume=resume)
+            store.open(study, resume=resume, given=given)
             return _sweep_into(store, study, run_fn, workers=workers, client=client,
                                resume=resume, progress=progress,
                                rebuild_every_s=rebuild_every_s, dask_wait_s=dask_wait_s)
@@ -165,7 +167,7 @@ def sweep_command(args) -> int:
         runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
                                 resume=args.resume, progress=progress,
                                 dask_wait_s=getattr(args, "dask_wait", None)
-                                or DASK_WORKER_WAIT_S)
+                                or DASK_WORKER_WAIT_S, given=str(args.study))
     except RunsFailed as exc:
         failed = exc
         runs, slots = exc.tables
