@@ -322,6 +322,10 @@ def _averaged_text(averaged: list[str], runs: pd.DataFrame) -> str:
                    for k in averaged)
 
 
+def _plans_text(plans: list) -> str:
+    return f"On `{plans[0]}`" if len(plans) == 1 else f"Per plan (all {len(plans)})"
+
+
 def _grid(n: int, width: float, height: float, per_row: int = PER_ROW):
     cols = min(per_row, max(n, 1))
     rows = max(1, -(-n // cols))
@@ -472,7 +476,7 @@ def maneuver_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir,
     if notes is not None:
         curves = (f"one curve per {' x '.join(f'`{k}`' for k in drawn)}" if drawn
                   else "one curve")
-        notes[name] = (f"Per plan (all {len(plans)}): tracking error, NEES and securely served "
+        notes[name] = (f"{_plans_text(plans)}: tracking error, NEES and securely served "
                        f"users per slot at MSE_max = {m_mid:g}, {curves}; each curve the mean "
                        f"over seeds" + (f" and over {avg[2:]}" if avg else "")
                        + ". Grey: the slots where the plan's first run maneuvers.")
@@ -571,7 +575,7 @@ def plan_bars_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str
     fig.tight_layout()
     if notes is not None:
         side = (f"one bar per {' x '.join(f'`{k}`' for k in drawn)}" if drawn else "one bar")
-        notes[name] = (f"Per plan (all {len(plans)}), {side} side by side: true secrecy outage "
+        notes[name] = (f"{_plans_text(plans)}, {side} side by side: true secrecy outage "
                        "(share of scheduled user-slots leaking above R_Leakage), ball exits "
                        "(share of slots whose true E-UAV channel left the allocator's "
                        "uncertainty ball, 1 − `ball_coverage`), securely served users per slot"

@@ -558,6 +558,9 @@ def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float,
             text += (f"; true secrecy outage rate up to {out.max():.4f} per configuration, "
                      f"{_config(dict(zip(cfg_keys, k)), cfg_keys)}")
         parts.append(text + ")")
+    if parts and all(p.endswith("scheduled nobody") for p in parts):
+        return ("Nobody was scheduled, so the secrecy guarantee was never put to the test -- "
+                + "; ".join(parts) + ".")
     head = ("The secrecy guarantee broke: a" if broke else "The secrecy guarantee held: no")
     what = "its run's R_Leakage" if varying else f"R_Leakage = {r_leak:g} bit/s/Hz"
     return (f"{head} scheduled user's true leakage exceeded {what}"
@@ -612,7 +615,9 @@ def _runs_sentence(runs: pd.DataFrame) -> str:
     srv = runs["avg_secure_true"].astype(float)
     text = (f"{n} run{'s' if n != 1 else ''} {where}: {srv.mean():.2f} securely served "
             "users per slot on average")
-    if n > 1:
+    if n > 1 and f"{srv.min():.2f}" == f"{srv.max():.2f}":
+        text += " (every run alike)"
+    elif n > 1:
         text += (f" (runs from {srv.min():.2f}, seed {int(runs.loc[srv.idxmin(), 'seed'])}, "
                  f"to {srv.max():.2f}, seed {int(runs.loc[srv.idxmax(), 'seed'])})")
     return text + "."
@@ -716,7 +721,7 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
     tested = claims_of(runs, slots, keys, iuav) if "regimes" in study.figures else None
     # a study of trackers or plans leads with them; the claims follow
     compares = "model" in runs and runs["model"].nunique() > 1
-    text = (regime_headline(runs, slots, tested, r_leak)
+    text = (regime_headline(runs, slots, tested, r_leak, keys, iuav)
             if tested and not len(cost) and not compares else
             headline(runs, slots, cost, r_leak, iuav, keys=keys, table=table, axes=axes))
     blocks = [("h1", f"Study `{name}`: results"), ("p", text)]
@@ -728,7 +733,7 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
     blocks += [
               ("h2", "How this page was made"),
               ("code", f"isjc-cosim sweep {given if isinstance(given, str) and given else name}"
-                       f" --out {study_dir} --workers {_workers(timing)}\n"
+                       f" --out {study_dir}{_workers(timing)}\n"
                        f"isjc-cosim report {study_dir} --out {page_dir}"),
               ("p", "The second command alone redraws this page from the study's tables "
                     "(`runs.parquet`, `slots.parquet`, `study.json`, `timing.json`)."),
@@ -821,14 +826,29 @@ def claims_of(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
 
 
 def regime_headline(runs: pd.DataFrame, slots: pd.DataFrame, tested: dict,
-                    r_leak: float) -> str:
-    """The regimes page's sentences: each claim's verdict, then the secrecy check."""
+                    r_leak: float, keys: list[str] | None = None,
+                    iuav=(0.0, 0.0, 100.0)) -> str:
+    """The regimes page's sentences: each claim's verdict, the runs whose tracker
+    diverged, ISJC against the baseline with its extremes, then the secrecy check."""
+    from .. import regimes
     rk = tested["keys"]
     reps = runs["replicate"].nunique()
-    parts = [f"Over {len(tested['table'])} regimes ({' x '.join(f'`{k}`' for k in rk)}), "
-             f"{reps} replicates each:" if rk else f"Over the study's {reps} replicates:"]
+    n_reg = len(tested["table"])
+    parts = [f"Over {n_reg} regime{'s' if n_reg != 1 else ''} "
+             f"({' x '.join(f'`{k}`' for k in rk)}), {reps} replicates each:" if rk
+             else f"Over the study's {reps} replicates:"]
     parts += [f"*{c['claim']}*: {c['verdict']}." for c in tested["claims"].to_dict("records")]
-    s = " ".join(parts) + " " + _leak_sentence(runs, slots, r_leak)
+    lost = regimes.diverged_runs(slots, iuav)
+    if lost:
+        served = runs[runs["run_id"].isin(lost)]["avg_scheduled"].astype(float)
+        parts.append(f"The tracker diverged (its position standard deviation above the "
+                     f"E-UAV's range in most slots) in {len(lost)} of {len(runs)} runs, which "
+                     f"served {served.mean():.2f} users per slot on average; there the "
+                     "claims on tracking and serving are not tested by the study.")
+    scheme = _scheme_sentence(runs, keys)
+    if scheme:
+        parts.append(scheme)
+    s = " ".join(parts) + " " + _leak_sentence(runs, slots, r_leak, keys)
     ball = _ball_sentence(slots)
     return s + (" " + ball if ball else "")
 
@@ -908,8 +928,10 @@ def _figures_for(keys: list[str], runs: pd.DataFrame) -> list[str]:
 
 
 def _workers(timing: dict) -> str:
+    """The ``--workers`` option of the last sweep session, as given ("" if none was)."""
     sessions = timing.get("sessions") or [{}]
-    return str(sessions[-1].get("workers") or 2)
+    w = sessions[-1].get("workers")
+    return f" --workers {w}" if w else ""
 
 
 def _timing_text(runs: pd.DataFrame, timing: dict) -> str:
@@ -919,7 +941,8 @@ def _timing_text(runs: pd.DataFrame, timing: dict) -> str:
     sessions = timing.get("sessions") or []
     if sessions:
         wall = sum(float(x.get("wall_s", 0.0)) for x in sessions)
-        workers = ", ".join(str(x.get("workers") or 1) for x in sessions)
+        workers = ", ".join(str(x.get("workers") or "default (one per CPU)")
+                            for x in sessions)
         text += (f" Sweep wall time {wall:.0f} s ({wall / 60:.1f} min) in "
                  f"{len(sessions)} session(s), workers {workers}.")
     return text
