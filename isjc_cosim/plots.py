@@ -288,17 +288,22 @@ def _select(df: pd.DataFrame, keys: list[str], combo: tuple) -> pd.DataFrame:
 
 
 def combo_label(keys: list[str], combo: tuple) -> str:
-    """``scheme``'s values by their long names, a single key by its value alone, several
-    as ``key value`` pairs."""
+    """A configuration's values (``scheme``'s by their long names), comma-separated; the
+    keys go in the legend's title (:func:`keys_title`)."""
     if not keys:
         return "all runs"
-    parts = []
-    for k, v in zip(keys, combo):
-        if k == "scheme" and v in _SCHEME_STYLE:
-            parts.append(_SCHEME_STYLE[v]["label"])
-        else:
-            parts.append(_label(v) if len(keys) == 1 else f"{k} {_label(v)}")
-    return ", ".join(parts)
+    return ", ".join(_SCHEME_STYLE[v]["label"] if k == "scheme" and v in _SCHEME_STYLE
+                     else _label(v) for k, v in zip(keys, combo))
+
+
+def cell_label(keys: list[str], cell: tuple) -> str:
+    """A regime cell as ``key = value`` pairs."""
+    return ", ".join(f"{k} = {_label(v)}" for k, v in zip(keys, cell))
+
+
+def keys_title(keys: list[str]) -> str | None:
+    """The legend title naming what :func:`combo_label` lists."""
+    return ", ".join(keys) if keys and keys != ["scheme"] else None
 
 
 def _curve_style(keys: list[str], combo: tuple, j: int) -> dict:
@@ -385,7 +390,7 @@ def fig4_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str = "f
         for j, m in enumerate(_pick(sub["mse_max"], n_curves)):
             s = sub[sub["mse_max"] == m].groupby("slot")["sq_err"].mean()
             ax1.semilogy(s.index, s.values, lw=1.1, color=f"C{j}", label=f"MSE_max = {m:g}")
-        title = combo_label(keys, cell) if keys else str(runs["flightplan"].iloc[0])
+        title = cell_label(keys, cell) if keys else str(runs["flightplan"].iloc[0])
         ax1.set_title(f"{title}\n{sch_used}: tracking MSE, mean over {n_seeds} seed(s)",
                       fontsize=9)
         ax1.set_xlabel("slot n", fontsize=8)
@@ -409,7 +414,7 @@ def fig4_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str = "f
                  f" One column per regime ({', '.join(f'`{k}`' for k in keys)}): "
                  + ("all " + str(len(cells)) if len(drawn) == len(cells) else
                     f"the first {len(drawn)} of {len(cells)} in sorted order "
-                    f"({'; '.join(combo_label(keys, c) for c in drawn)})") + ".")
+                    f"({'; '.join(cell_label(keys, c) for c in drawn)})") + ".")
         notes[name] = (f"The paper's Fig. 4.{which} Upper: posterior tracking MSE per slot of "
                        f"`{sch_used}`, mean over {n_seeds} seed(s), for "
                        f"{min(n_curves, runs['mse_max'].nunique())} MSE_max values; lower: "
@@ -469,10 +474,10 @@ def maneuver_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir,
             panel[0].set_ylabel("||α̂ − α||²", fontsize=8)
             panel[1].set_ylabel("NEES (band: 95 % χ²(6))", fontsize=8)
             panel[2].set_ylabel("securely served users", fontsize=8)
-    axs[0, 0].legend(fontsize=7)
+    axs[0, 0].legend(fontsize=7, title=keys_title(drawn), title_fontsize=7)
     avg = _averaged_text(averaged, runs)
     fig.suptitle(f"MSE_max = {m_mid:g}; mean over seeds{avg}", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.98))
     if notes is not None:
         curves = (f"one curve per {' x '.join(f'`{k}`' for k in drawn)}" if drawn
                   else "one curve")
@@ -532,7 +537,7 @@ def plan_bars_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str
     met = run_metrics(runs).join(runs[["flightplan", *drawn]])
     cost = mismatch_costs(runs, ["flightplan"])
     panels = ["outage", "ball exits", "secure", "mismatch" if len(cost) else "pos RMSE"]
-    fig, axs = _grid(len(panels), 5.6, 0.42 * len(plans) * max(1, len(combos)) ** 0.5 + 1.4,
+    fig, axs = _grid(len(panels), 5.6, 0.3 * len(plans) * max(1, len(combos)) ** 0.5 + 1.2,
                      per_row=2)
     y = np.arange(len(plans))
     for ax, metric in zip(axs.flat, panels):
@@ -567,12 +572,13 @@ def plan_bars_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str
         ax.set_xlabel(METRIC_LABELS[metric], fontsize=8)
         ax.grid(axis="x", alpha=0.3)
         ax.tick_params(axis="x", labelsize=7)
-    axs.flat[0].legend(fontsize=7, loc="lower right")
+    axs.flat[0].legend(fontsize=7, loc="lower right", title=keys_title(drawn),
+                       title_fontsize=7)
     avg = _averaged_text(averaged + [k for k in ("mse_max",) if k in grid_keys(runs, axes)
                                      and k not in drawn and k not in averaged], runs)
     fig.suptitle("Per plan, mean over runs with 95 % CI" + (f"; averaged over{avg[1:]}"
                                                            if avg else ""), fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     if notes is not None:
         side = (f"one bar per {' x '.join(f'`{k}`' for k in drawn)}" if drawn else "one bar")
         notes[name] = (f"{_plans_text(plans)}, {side} side by side: true secrecy outage "
@@ -633,7 +639,7 @@ def dose_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str = "d
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
         axs[i, 0].set_ylabel(METRIC_LABELS["ball exits"].replace(" [", "\n["), fontsize=8)
-    axs[0, 0].legend(fontsize=7)
+    axs[0, 0].legend(fontsize=7, title=keys_title(drawn), title_fontsize=7)
     if "mismatch" in panels:
         axs[0, panels.index("mismatch")].legend(fontsize=7)
     avg = _averaged_text(averaged, runs)

@@ -410,7 +410,9 @@ def _config(row, keys: list[str]) -> str:
                      and not isinstance(v, bool) else f"`{v}`")
     if "flightplan" in keys:
         parts.append(f"on `{row['flightplan']}`")
-    return " ".join(parts) if parts else "all runs"
+    head = ", ".join(parts[:-1] if "flightplan" in keys else parts)
+    tail = parts[-1] if "flightplan" in keys else ""
+    return " ".join(x for x in (head, tail) if x) or "all runs"
 
 
 def _scheme_sentence(runs: pd.DataFrame, keys: list[str] | None = None) -> str | None:
@@ -504,12 +506,10 @@ def _compare_sentence(runs: pd.DataFrame, table: pd.DataFrame, keys: list[str],
     where = (f"on `{plans[0]}`" if len(plans) == 1 else f"over {len(plans)} plans")
     avg = f", and over {_items(averaged)}" if averaged else ""
     text = (f"Side by side {where} ({runs['replicate'].nunique()} seeds each; means over "
-            f"runs{avg}): true secrecy outage "
-            + ", ".join(f"{o:.2f} % for `{n}`" for n, o, _, _ in per)
-            + " of the scheduled user-slots; ball exits "
-            + ", ".join(f"{b:.1f} % for `{n}`" for n, _, b, _ in per)
-            + " of the slots; securely served users per slot "
-            + ", ".join(f"{s:.2f} for `{n}`" for n, _, _, s in per) + ".")
+            f"runs{avg}), true secrecy outage (of the scheduled user-slots), ball exits "
+            f"(of the slots) and securely served users per slot, per "
+            f"{', '.join(f'`{k}`' for k in drawn)}: "
+            + "; ".join(f"`{n}` {o:.2f} %, {b:.1f} %, {s_:.2f}" for n, o, b, s_ in per) + ".")
     t = table[np.isfinite(table["outage"].astype(float))]
     if len(t):
         wo = t.loc[t["outage"].astype(float).idxmax()]
