@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Iterable
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 matplotlib.rcParams["svg.hashsalt"] = "isjc-cosim"
@@ -275,9 +276,15 @@ def split_keys(runs: pd.DataFrame, axes, skip=()) -> tuple[list[str], list[str]]
 
 
 def _combos(df: pd.DataFrame, keys: list[str]) -> list[tuple]:
+    """The value combinations of ``keys`` in ``df``, sorted; deployable trackers before
+    the oracles."""
     if not keys:
         return [()]
-    return [c if isinstance(c, tuple) else (c,) for c, _ in df.groupby(keys, sort=True)]
+    out = [c if isinstance(c, tuple) else (c,) for c, _ in df.groupby(keys, sort=True)]
+    if "model" in keys:
+        i = keys.index("model")
+        out.sort(key=lambda c: c[i] in ORACLES)
+    return out
 
 
 def _select(df: pd.DataFrame, keys: list[str], combo: tuple) -> pd.DataFrame:
@@ -509,6 +516,10 @@ METRIC_LABELS = {"outage": "true secrecy outage [% of scheduled user-slots]",
                  "mismatch": "mismatch cost: securely served users\nlost per slot (matched − tracker)"}
 
 
+DOSE_UNITS = {"ball exits": "% of slots", "outage": "% of scheduled user-slots",
+              "mismatch": "securely served users per slot", "ANEES": "ANEES"}
+
+
 def mismatch_costs(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
     """The mismatch cost of every deployable tracker of a study with ``matched`` runs
     (:func:`isjc_cosim.evaluation.costs.paired_costs` per tracker, column ``model``
@@ -632,13 +643,15 @@ def dose_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str = "d
                     ax.errorbar(x, mu, yerr=hw, capsize=2, lw=1, ms=3, **st)
                 if metric == "ANEES":
                     ax.set_yscale("log")
+                    ax.yaxis.set_major_formatter(matplotlib.ticker.ScalarFormatter())
+                    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
                     ax.axhline(1.0, color="0.4", lw=0.8, ls=":")
             ax.set_title(f"{fam}: {metric if metric != 'mismatch' else 'mismatch cost'}",
                          fontsize=9)
+            ax.set_ylabel(DOSE_UNITS[metric], fontsize=8)
             ax.set_xlabel("intensity [g]", fontsize=8)
             ax.tick_params(labelsize=7)
             ax.grid(alpha=0.3)
-        axs[i, 0].set_ylabel(METRIC_LABELS["ball exits"].replace(" [", "\n["), fontsize=8)
     axs[0, 0].legend(fontsize=7, title=keys_title(drawn), title_fontsize=7)
     if "mismatch" in panels:
         axs[0, panels.index("mismatch")].legend(fontsize=7)
