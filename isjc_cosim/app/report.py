@@ -304,7 +304,7 @@ class Page:
             elif b[0] == "table":
                 out.append(_md_table(b[1], b[2]) + "\n")
             elif b[0] == "figure":
-                out.append(f"![{b[2]}](figures/{b[1]}.png)\n\n*{b[2]}* "
+                out.append(f"![{b[2].replace('`', '')}](figures/{b[1]}.png)\n\n{b[2]} "
                            f"([SVG](figures/{b[1]}.svg))\n")
         return "\n".join(out)
 
@@ -320,10 +320,10 @@ class Page:
                 body.append(_html_table(b[1], b[2]))
             elif b[0] == "figure":
                 data = base64.b64encode((figures / f"{b[1]}.png").read_bytes()).decode()
-                body.append(f'<figure><img alt="{html.escape(b[2])}" '
+                body.append(f'<figure><img alt="{html.escape(b[2].replace("`", ""))}" '
                             f'src="data:image/png;base64,{data}"/>'
-                            f"<figcaption>{html.escape(b[2])}</figcaption></figure>")
-        title = next((b[1] for b in self.blocks if b[0] == "h1"), "results")
+                            f"<figcaption>{_inline_html(b[2])}</figcaption></figure>")
+        title = next((b[1] for b in self.blocks if b[0] == "h1"), "results").replace("`", "")
         style = ("body{font-family:sans-serif;max-width:70em;margin:2em auto;padding:0 1em}"
                  "table{border-collapse:collapse;font-size:90%}"
                  "td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}"

@@ -8,7 +8,11 @@ plain pandas, not with the report's functions.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -32,10 +36,16 @@ figures = ["maneuvers"]
 
 @pytest.fixture(scope="module")
 def page(tmp_path_factory):
+    """The tiny study swept as a user would, from its folder, by the file's name."""
     root = tmp_path_factory.mktemp("report")
     (root / "tiny.toml").write_text(TINY, encoding="utf-8")
     study = root / "study"
-    assert main(["sweep", str(root / "tiny.toml"), "--out", str(study), "--no-progress"]) == 0
+    cwd = os.getcwd()
+    os.chdir(root)
+    try:
+        assert main(["sweep", "tiny.toml", "--out", "study", "--no-progress"]) == 0
+    finally:
+        os.chdir(cwd)
     assert main(["report", str(study), "--out", str(root / "page")]) == 0
     return root, study, root / "page"
 
@@ -128,7 +138,7 @@ def test_the_page_regenerates_byte_for_byte_and_stands_alone(page):
     again = root / "again"
     assert main(["report", str(study), "--out", str(again)]) == 0
     for rel in ("figures/maneuvers.png", "figures/maneuvers.svg",
-                "figures/mismatch_cost.png", "figures/mismatch_cost.svg"):
+                "figures/plans.png", "figures/plans.svg"):
         assert (pdir / rel).read_bytes() == (again / rel).read_bytes(), rel
 
     def strip(text: str) -> str:       # the lines that carry times or the page's own name
@@ -139,6 +149,49 @@ def test_the_page_regenerates_byte_for_byte_and_stands_alone(page):
         assert strip((pdir / name).read_text("utf-8")) == strip((again / name).read_text("utf-8"))
     html = (pdir / "index.html").read_text("utf-8")
     assert html.count("data:image/png;base64,") == 2 and "src=\"figures/" not in html
+
+
+def _paragraphs(md: str) -> list[str]:
+    return [b for b in md.split("\n\n") if b.strip()]
+
+
+def test_the_page_opens_with_the_answer_and_names_the_study_as_given(page):
+    """The per-plan bars come right after the headline, captioned with what they draw; the
+    reproduction command names the study file as the user typed it."""
+    root, study, pdir = page
+    md = (pdir / "index.md").read_text(encoding="utf-8")
+    blocks = _paragraphs(md)
+    assert blocks[0].startswith("# Study `tiny_report`")
+    assert blocks[2].startswith("![") and "(figures/plans.png)" in blocks[2]
+    caption = blocks[3]
+    assert caption.startswith("Per plan (all 2)") and "side by side" in caption
+    assert json.loads((study / "study.json").read_text())["sweep_argument"] == "tiny.toml"
+    assert f"isjc-cosim sweep tiny.toml --out {study}\n" in md
+    # a sweep given no --workers is repeated without one
+    assert "--workers" not in md.split("isjc-cosim report")[0].split("isjc-cosim sweep")[1]
+
+
+def test_a_one_plan_study_reads_as_one_plan(page, tmp_path):
+    """The tiny study cut to one plan (its tables and definition, as a one-plan sweep
+    writes them): no range of one item, no "from X on a to Y on a"."""
+    _, study, _ = page
+    one = tmp_path / "one"
+    shutil.copytree(study, one, ignore=shutil.ignore_patterns("runs", "flights", "figures"))
+    for name in ("runs.parquet", "slots.parquet"):
+        df = pd.read_parquet(one / name)
+        df[df["flightplan"] == "s_turns"].to_parquet(one / name)
+    d = json.loads((one / "study.json").read_text())
+    d["axes"] = {"eve.flightplan": ["s_turns"]}
+    (one / "study.json").write_text(json.dumps(d))
+    assert main(["report", str(one), "--out", str(tmp_path / "page")]) == 0
+    md = (tmp_path / "page" / "index.md").read_text(encoding="utf-8")
+    head = _paragraphs(md)[1]
+    assert "`s_turns`" in head
+    assert not re.search(r"from [-\d.]+[^()]*? on `s_turns` to [-\d.]+[^()]*? on `s_turns`", md)
+    assert not re.search(r"\b(\d+(?:\.\d+)?)-\1 m\b", md)
+    assert "(all 1)" not in md and _paragraphs(md)[3].startswith("On `s_turns`: ")
+    html_text = (tmp_path / "page" / "index.html").read_text(encoding="utf-8")
+    assert "`" not in re.sub(r"<pre>.*?</pre>", "", html_text, flags=re.S)
 
 
 def test_report_refuses_a_folder_that_is_not_a_study(tmp_path, capsys):
@@ -182,6 +235,10 @@ def test_regimes_page_reports_each_claim_from_the_paired_runs(tmp_path):
     assert all(v in ("reproduced", "not reproduced", "not testable")
                or v.startswith(("reproduced only in", "reproduced except in"))
                for v in claims["verdict"])
+    # the claims render as emphasis in the HTML, never as literal asterisks
+    html_text = (tmp_path / "page" / "index.html").read_text(encoding="utf-8")
+    headline = re.search(r"<h1>.*?</h1>\n<p>(.*?)</p>", html_text, re.S).group(1)
+    assert "<em>" in headline and "*" not in headline
     runs = pd.read_parquet(study / "runs.parquet")
     per = tables[1].set_index("paper_scale")
     for scale, g in runs.groupby("paper_scale"):
