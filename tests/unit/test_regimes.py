@@ -126,7 +126,7 @@ def _slots(scale, err_turn, err_straight, pred_over_slot=None, reps=3):
             rows.append({"paper_scale": scale, "scheme": "isjc", "mse_max": 14.0,
                          "run_id": f"{scale}-{rep}", "replicate": rep, "slot": n,
                          "t_s": float(n), "true_vx": v[0], "true_vy": v[1],
-                         "true_x": 0.0, "true_y": 0.0,
+                         "true_x": 0.0, "true_y": 0.0, "true_z": 0.0,
                          "sq_err": (err_turn if turn else err_straight) * (1 + 0.1 * rep),
                          "post_mse": 1.0 if n > 1 else 100.0,
                          "pred_mse": 20.0 if over else 10.0, "n_scheduled": 0 if over else 5,
@@ -145,6 +145,30 @@ def test_turn_peak_and_bound_on_constructed_slots():
     b = regimes.bound_held(slots, ["paper_scale"]).set_index("paper_scale")
     assert b.loc[2e-6, "verdict"] == "yes" and b.loc[2e-5, "verdict"] == "no"
     assert b.loc[2e-5, "pred over"] == pytest.approx(1 / 29)
+
+
+def test_a_diverged_tracker_leaves_the_turn_claim_untested():
+    """The same 10x turn errors, but the tracker's own position standard deviation (1 km)
+    above the E-UAV's 100 m range from the I-UAV: its error measures the lost track, so the
+    turn claim is "not testable" there, not reproduced; a tracker 1 m sure is kept."""
+    lost = _slots(2e-6, 10.0, 1.0)
+    lost["post_mse"] = 1e6
+    kept = _slots(2e-5, 10.0, 1.0)
+    slots = pd.concat([lost, kept])
+    assert regimes.diverged_runs(slots) == set(lost["run_id"])
+    tp = regimes.turn_peak(slots, ["paper_scale"]).set_index("paper_scale")
+    assert tp.loc[2e-6, "verdict"] == "–" and tp.loc[2e-6, "diverged"] == 3
+    assert tp.loc[2e-5, "verdict"] == "yes" and tp.loc[2e-5, "diverged"] == 0
+    alone = regimes.turn_peak(lost, ["paper_scale"])
+    assert list(alone["verdict"]) == ["–"]
+    runs = pd.DataFrame([{"paper_scale": 2e-6, "scheme": sch, "mse_max": m, "replicate": r,
+                          "run_id": f"{sch}{m}{r}", "avg_scheduled": 0.0}
+                         for sch in ("isjc", "separate") for m in (5.0, 14.0, 26.0)
+                         for r in range(3)])
+    claims = regimes.claims_table(runs, lost, []).set_index("claim")
+    turn = claims.loc["the tracking MSE peaks where the E-UAV turns"]
+    assert turn["verdict"] == "not testable"
+    assert "diverged" in turn["numbers"] and "3 of 3" in turn["numbers"]
 
 
 def test_claims_table_names_the_regimes_where_a_claim_holds():
