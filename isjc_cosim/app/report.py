@@ -510,6 +510,19 @@ def _compare_sentence(runs: pd.DataFrame, table: pd.DataFrame, keys: list[str],
             f"(of the slots) and securely served users per slot, per "
             f"{', '.join(f'`{k}`' for k in drawn)}: "
             + "; ".join(f"`{n}` {o:.2f} %, {b:.1f} %, {s_:.2f}" for n, o, b, s_ in per) + ".")
+    by = ["flightplan"] if "flightplan" in keys else []
+    mm = plots.mismatch_costs(runs, by) if by else pd.DataFrame()
+    if len(mm):
+        col = "mismatch_avg_secure_true"
+        per_model = []
+        for m, g in mm.groupby("model", sort=True):
+            w = g.loc[g[col].idxmax()]
+            per_model.append(f"`{m}` {g[col].mean():+.2f} (largest {w[col]:+.2f} "
+                             f"[{w[col + '_lo']:+.2f}, {w[col + '_hi']:+.2f}] on "
+                             f"`{w['flightplan']}`)")
+        text += (" Mismatch cost (securely served users per slot of `matched` minus the "
+                 "tracker's, paired, mean over plans; the largest per plan with its 95 % "
+                 "interval): " + "; ".join(per_model) + ".")
     t = table[np.isfinite(table["outage"].astype(float))]
     if len(t):
         wo = t.loc[t["outage"].astype(float).idxmax()]
