@@ -450,7 +450,7 @@ def maneuver_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir,
     combos = _combos(slots, drawn)
     cols = min(PER_ROW, len(plans))
     blocks = -(-len(plans) // cols)
-    fig, axs = plt.subplots(3 * blocks, cols, figsize=(3.3 * cols if cols > 1 else 7.0,
+    fig, axs = plt.subplots(3 * blocks, cols, figsize=(3.3 * cols if cols > 1 else 5.0,
                                                        2.3 * 3 * blocks), squeeze=False)
     for ax in axs.flat:
         ax.set_visible(False)

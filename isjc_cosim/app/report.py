@@ -425,6 +425,10 @@ def _scheme_sentence(runs: pd.DataFrame, keys: list[str] | None = None) -> str |
         return None
     other = [k for k in (keys or []) if k not in ("mse_max", "scheme")
              and runs[k].nunique() > 1]
+    if not (runs["avg_secure_true"].astype(float) > 0).any():
+        return (f"Neither scheme securely served anybody at any of the {len(tab)} MSE_max "
+                f"values ({tab.index.min():g} to {tab.index.max():g}), so the two cannot be "
+                "told apart.")
     more = int((tab["isjc"] > tab["separate"]).sum())
     best = float(tab["isjc"].idxmax())
     lo, hi = tab.index.min(), tab.index.max()
