@@ -506,34 +506,46 @@ def _compare_sentence(runs: pd.DataFrame, table: pd.DataFrame, keys: list[str],
         g = plots._select(met.join(runs[drawn]), drawn, c)
         per.append((plots.combo_label(drawn, c), _finite_mean(g["outage"]),
                     _finite_mean(g["ball exits"]), _finite_mean(g["secure"])))
+    dose = {"family", "intensity_g"} <= set(keys) and "family" in runs
     plans = sorted(runs["flightplan"].unique()) if "flightplan" in runs else []
-    where = (f"on `{plans[0]}`" if len(plans) == 1 else f"over {len(plans)} plans")
+    if dose:
+        fams = sorted(runs["family"].unique())
+        g = runs["intensity_g"].astype(float)
+        where = (f"over the families {_items(fams)} at intensities {g.min():g}-{g.max():g} g"
+                 if len(fams) > 1 else f"over `{fams[0]}` at intensities "
+                 f"{g.min():g}-{g.max():g} g")
+    else:
+        where = (f"on `{plans[0]}`" if len(plans) == 1 else f"over {len(plans)} plans")
     avg = f", and over {_items(averaged)}" if averaged else ""
     text = (f"Side by side {where} ({runs['replicate'].nunique()} seeds each; means over "
             f"runs{avg}), true secrecy outage (of the scheduled user-slots), ball exits "
             f"(of the slots) and securely served users per slot, per "
             f"{', '.join(f'`{k}`' for k in drawn)}: "
             + "; ".join(f"`{n}` {o:.2f} %, {b:.1f} %, {s_:.2f}" for n, o, b, s_ in per) + ".")
-    by = ["flightplan"] if "flightplan" in keys else []
+    by = (["family", "intensity_g"] if dose else
+          ["flightplan"] if "flightplan" in keys else [])
     mm = plots.mismatch_costs(runs, by) if by else pd.DataFrame()
     if len(mm):
         col = "mismatch_avg_secure_true"
         per_model = []
         for m, g in mm.groupby("model", sort=True):
             w = g.loc[g[col].idxmax()]
+            at = (f"`{w['family']}` at {w['intensity_g']:g} g" if dose
+                  else f"on `{w['flightplan']}`")
             per_model.append(f"`{m}` {g[col].mean():+.2f} (largest {w[col]:+.2f} "
-                             f"[{w[col + '_lo']:+.2f}, {w[col + '_hi']:+.2f}] on "
-                             f"`{w['flightplan']}`)")
+                             f"[{w[col + '_lo']:+.2f}, {w[col + '_hi']:+.2f}] {at})")
+        over = "families and intensities" if dose else "plans"
         text += (" Mismatch cost (securely served users per slot of `matched` minus the "
-                 "tracker's, paired, mean over plans; the largest per plan with its 95 % "
+                 f"tracker's, paired, mean over {over}; the largest with its 95 % "
                  "interval): " + "; ".join(per_model) + ".")
     t = table[np.isfinite(table["outage"].astype(float))]
     if len(t):
         wo = t.loc[t["outage"].astype(float).idxmax()]
         wb = table.loc[table["outside ball"].astype(float).idxmax()]
-        text += (f" Per configuration (mean over its seeds) the largest outage is "
-                 f"{100 * wo['outage']:.2f} % ({_config(wo, keys)}) and the most ball exits "
-                 f"{100 * wb['outside ball']:.1f} % ({_config(wb, keys)}).")
+        worst = (f"the largest outage is {100 * wo['outage']:.2f} % ({_config(wo, keys)})"
+                 if wo["outage"] > 0 else "no configuration leaked")
+        text += (f" Per configuration (mean over its seeds) {worst} and the most ball exits "
+                 f"are {100 * wb['outside ball']:.1f} % ({_config(wb, keys)}).")
     return text
 
 
@@ -931,7 +943,9 @@ def _figures_for(keys: list[str], runs: pd.DataFrame) -> list[str]:
     several = lambda k: k in keys and k in runs and runs[k].nunique() > 1
     if several("family") and several("intensity_g"):
         out.append("dose")
-    if "flightplan" in runs and several("model"):
+    if out:
+        pass                  # a dose study's plans are its generated ones: no plan bars
+    elif "flightplan" in runs and several("model"):
         out.append("trackers")
     elif several("flightplan"):
         out.append("plans")
@@ -939,7 +953,7 @@ def _figures_for(keys: list[str], runs: pd.DataFrame) -> list[str]:
         out.append("regimes")
     if "mse_max" in keys:
         out.append("fig4")
-    if "flightplan" in keys:
+    if "flightplan" in keys and "dose" not in out:
         out.append("maneuvers")
     return out
 
