@@ -16,7 +16,10 @@ import sys
 
 import pytest
 
-import docnumbers as dn
+try:                                  # the helpers as a package's, or by module name
+    from tests import docnumbers as dn
+except ImportError:
+    import docnumbers as dn
 
 #: README sections whose every percentage is a result (a setting is written "= 95 %")
 RESULT_SECTIONS = ("## What maneuvers cost", "## A bound that keeps its promise",
