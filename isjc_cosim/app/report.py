@@ -871,9 +871,10 @@ def regime_headline(runs: pd.DataFrame, slots: pd.DataFrame, tested: dict,
     if lost:
         served = runs[runs["run_id"].isin(lost)]["avg_scheduled"].astype(float)
         parts.append(f"The tracker diverged (its position standard deviation above the "
-                     f"E-UAV's range in most slots) in {len(lost)} of {len(runs)} runs, which "
-                     f"served {served.mean():.2f} users per slot on average; there the "
-                     "claims on tracking and serving are not tested by the study.")
+                     f"E-UAV's range in most slots) in {len(lost)} of {len(runs)} runs "
+                     f"({served.mean():.2f} users served per slot on average): the turn "
+                     "claim cannot be tested there, and the serving claims there compare "
+                     "runs that lost the E-UAV.")
     scheme = _scheme_sentence(runs, keys)
     if scheme:
         parts.append(scheme)
