@@ -578,6 +578,8 @@ def plan_bars_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str
                         label=st["label"])
             if metric == "pos RMSE":
                 ax.set_xscale("log")
+            else:             # shares and counts: from 0, also where every bar is 0
+                ax.set_xlim(left=0, right=max(ax.get_xlim()[1], 1e-3))
         ax.set_yticks(y, plans, fontsize=8)
         ax.invert_yaxis()
         ax.set_xlabel(METRIC_LABELS[metric], fontsize=8)
