@@ -6,16 +6,23 @@
 * :func:`slot_figure` -- one run slot by slot: posterior tracking MSE, the predicted
   MSE of C4 and MSE_max; NEES with its chi-square band; scheduled and securely served
   users; sensing SNR.  Maneuver segments are shaded.
-* :func:`fig4_figure` -- the paper's Fig. 4: upper half, posterior tracking MSE
-  ||alpha_hat[n] - alpha[n]||^2 per slot for several MSE_max; lower half, average
-  scheduled users against MSE_max for both schemes with 95 % confidence intervals over
-  seeds.
-* :func:`maneuver_figure` -- one column per flight plan: tracking error, NEES and
-  securely served users per slot, for each scheme.
+* :func:`fig4_figure` -- the paper's Fig. 4 per regime: upper, posterior tracking MSE
+  ||alpha_hat[n] - alpha[n]||^2 per slot for several MSE_max; lower, average scheduled
+  users against MSE_max for both schemes with 95 % confidence intervals over seeds (log
+  axis for a log-spaced grid).
+* :func:`maneuver_figure` -- per flight plan, four a row: tracking error, NEES and
+  securely served users per slot, one curve per compared configuration.
+* :func:`plan_bars_figure` -- per plan, the compared configurations (tracker models
+  first) side by side: true outage, ball exits, securely served users, mismatch cost.
+* :func:`dose_figure` -- per maneuver family against ``intensity_g``: ball exits, true
+  outage, mismatch cost and ANEES, one curve per tracker model.
+* :func:`regime_figure` -- the regime map of :mod:`isjc_cosim.regimes`.
 
-Maneuver segments (:func:`maneuver_mask`) are the slots where the TRUE horizontal
-acceleration, from the finite difference of the true velocities between slots, exceeds
-a threshold (default 2 m/s^2): where the EKF's constant-velocity model is violated.
+Curves and bars never average over a compared grid key (:func:`split_keys`); the keys
+they do average over are named in the title and the caption (``notes``).  Maneuver
+segments (:func:`maneuver_mask`) are the slots where the TRUE horizontal acceleration,
+from the finite difference of the true velocities between slots, exceeds a threshold
+(default 2 m/s^2): where a constant-velocity model is violated.
 """
 
 from __future__ import annotations

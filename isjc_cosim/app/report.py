@@ -29,9 +29,18 @@ pooled over slots and its smallest run value, the true secrecy outage pooled ove
 scheduled user-slots, and the median sigma_h^2; per plan and model, ``calibrated``
 against ``mc`` (coverage, served-user ratio, sigma_h^2 ratio).
 
-The *mismatch cost* of a plan is the loss in securely served users per slot against
-``straight``, paired run by run (same other grid values and replicate), with a 95 %
-Student-t interval over the pairs.
+The *mismatch cost* of a deployable tracker is the paired difference of securely served
+users per slot, ``matched`` minus the tracker
+(:func:`isjc_cosim.evaluation.costs.paired_costs`), given per plan where the study has
+``matched`` runs.  Each plan's paired loss against ``straight`` (same other grid values
+and replicate, 95 % Student-t interval over the pairs) is kept beside it; it mixes the
+plans' ranges from the I-UAV with their maneuvers.
+
+The page opens with its headline and the figure that answers the study's question
+(:func:`_figures_for`: dose-response, trackers side by side, per-plan bars, the regime
+map or the paper's Fig. 4), each caption saying what is drawn and averaged; its
+reproduction command names the study as the user gave it to ``sweep``
+(``study.json``'s ``sweep_argument``).
 """
 
 from __future__ import annotations
