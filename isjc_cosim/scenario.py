@@ -47,7 +47,7 @@ MAX_SEED = 2**63 - 1
 
 
 def _f(default, *, lo=None, hi=None, lo_open=False, choices=None, unit=None, doc="",
-       seeded=True):
+       seeded=True, parse=None):
     """A dataclass field with validation metadata.
 
     ``lo``/``hi`` bound every number of the value (each entry of a list); a tuple gives
@@ -55,12 +55,14 @@ def _f(default, *, lo=None, hi=None, lo_open=False, choices=None, unit=None, doc
     ``unit`` ("" for a dimensionless number) is shown in errors and in the bound text
     appended to ``doc``.  ``seeded=False`` marks a key added after the studies' run
     seeds were fixed: it enters a run's seed only when set away from its default
-    (:func:`unseeded_defaults`), so adding it re-seeds no published run.
+    (:func:`unseeded_defaults`), so adding it re-seeds no published run.  ``parse`` is a
+    string key's syntax check, ``parse(value, key)`` raising :class:`InputError`; the key
+    keeps the text as written.
     """
     if unit is not None and (lo is not None or hi is not None):
         doc = f"{doc}; {_bounds_text(lo, hi, lo_open, unit)}" if doc else _bounds_text(lo, hi, lo_open, unit)
     meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "unit": unit, "doc": doc,
-            "seeded": seeded}
+            "seeded": seeded, "parse": parse}
     if isinstance(default, (list, tuple, dict)):
         return field(default_factory=lambda d=default: typing.cast(Any, type(d))(d), metadata=meta)
     return field(default=default, metadata=meta)
@@ -246,6 +248,117 @@ class AllocationParams:
     baseline_leakage: str = _f("time_scaled", choices=("time_scaled", "per_symbol"), doc="separate baseline's leakage: time_scaled, a slot average over its 1 - rho data share (bound 2^(R_Leakage/(1-rho)) - 1); per_symbol, the bound 2^R_Leakage - 1 while it transmits")
 
 
+# --------------------------------------------------------------------------- placement syntax
+# The syntax of the keys that place a recorded track (eve.anchor, eve.alt, eve.window):
+# pure parsing, so a scenario file is checked when it is loaded, whatever the source;
+# the reader (:mod:`isjc_cosim.mavlink.placement`) applies the parsed values.
+
+#: altitudes no MAVLink vehicle reaches [m MSL] (below the Dead Sea shore / above
+#: stratospheric balloons)
+MIN_ALT_MSL_M, MAX_ALT_MSL_M = -1000.0, 50_000.0
+
+
+@dataclass(frozen=True)
+class Anchor:
+    """Where a foreign track is placed (``eve.anchor``; :mod:`isjc_cosim.mavlink.placement`)."""
+
+    mode: str = "none"                   # "none", "first-fix", "point"
+    point: tuple | None = None           # "point": (lat, lon, alt or None)
+    target_enu: tuple | None = None      # "first-fix": (x, y, z or None); None = E-UAV start
+
+    def __str__(self) -> str:
+        if self.mode == "point":
+            return ",".join(f"{v:.10g}" for v in self.point if v is not None)
+        if self.mode == "first-fix" and self.target_enu is not None:
+            return "first-fix:" + ",".join(f"{v:g}" for v in self.target_enu if v is not None)
+        return self.mode
+
+
+def _numbers(text: str, what: str, key: str, n_min: int, n_max: int) -> tuple:
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        raise InputError(f"{what}: expected {n_min}..{n_max} numbers separated by commas, "
+                         f"got {text!r}", key=key) from None
+    if not n_min <= len(vals) <= n_max or not all(map(math.isfinite, vals)):
+        raise InputError(f"{what}: expected {n_min}..{n_max} finite numbers, got {text!r}", key=key)
+    return vals
+
+
+def parse_anchor(value, key: str = "--eve-anchor") -> Anchor:
+    """``none`` | ``first-fix[:X,Y[,Z]]`` | ``LAT,LON[,ALT]`` -> :class:`Anchor`."""
+    if isinstance(value, Anchor):
+        return value
+    text = str(value).strip()
+    low = text.lower()
+    if low in ("", "none"):
+        return Anchor("none")
+    if low.startswith("first-fix"):
+        rest = text[len("first-fix"):]
+        if not rest:
+            return Anchor("first-fix")
+        if not rest.startswith(":"):
+            raise InputError(f"expected first-fix or first-fix:X,Y[,Z], got {text!r}", key=key)
+        v = _numbers(rest[1:], "first-fix target (ENU metres)", key, 2, 3)
+        if math.hypot(v[0], v[1]) > MAX_RANGE_M or (len(v) > 2 and not 0.0 <= v[2] <= MAX_ALT_M):
+            raise InputError(f"first-fix target {text[len('first-fix:'):]} outside the scenario "
+                             f"(horizontal distance <= {MAX_RANGE_M:g} m, 0 <= Z <= {MAX_ALT_M:g} m)",
+                             key=key)
+        return Anchor("first-fix", target_enu=(v[0], v[1], v[2] if len(v) > 2 else None))
+    v = _numbers(text, "anchor (none, first-fix or LAT,LON[,ALT])", key, 2, 3)
+    if not (-90.0 <= v[0] <= 90.0 and -180.0 <= v[1] <= 180.0):
+        raise InputError(f"anchor latitude/longitude ({v[0]:g}, {v[1]:g}) out of range", key=key)
+    if len(v) > 2 and not MIN_ALT_MSL_M <= v[2] <= MAX_ALT_MSL_M:
+        raise InputError(f"anchor altitude {v[2]:g} m outside [{MIN_ALT_MSL_M:g}, "
+                         f"{MAX_ALT_MSL_M:g}] m MSL", key=key)
+    return Anchor("point", point=(v[0], v[1], v[2] if len(v) > 2 else None))
+
+
+def parse_alt(value, key: str = "--eve-alt"):
+    """``anchor`` | ``home`` | a number DZ [m] -> "anchor", "home" or float DZ."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        dz = float(value)
+    else:
+        text = str(value).strip().lower()
+        if text in ("", "anchor"):
+            return "anchor"
+        if text == "home":
+            return "home"
+        try:
+            dz = float(text)
+        except ValueError:
+            raise InputError(f"expected anchor, home or a height offset in metres, got "
+                             f"{value!r}", key=key) from None
+    if not (math.isfinite(dz) and abs(dz) <= 20_000.0):
+        raise InputError(f"height offset {dz:g} m must be finite and within +-20 km", key=key)
+    return dz
+
+
+def parse_window(value, key: str = "--eve-window"):
+    """``auto`` | ``all`` | ``START:END`` (either side may be empty) -> "auto", "all" or
+    (start, end) seconds of the source's clock."""
+    if isinstance(value, tuple):
+        return value
+    text = str(value).strip().lower()
+    if text in ("", "auto"):
+        return "auto"
+    if text == "all":
+        return "all"
+    if ":" not in text:
+        raise InputError(f"expected auto, all or START:END (seconds of the source's clock), "
+                         f"got {value!r}", key=key)
+    a, b = text.split(":", 1)
+    try:
+        start = float(a) if a.strip() else -math.inf
+        end = float(b) if b.strip() else math.inf
+    except ValueError:
+        raise InputError(f"START:END must be numbers of seconds, got {value!r}", key=key) from None
+    if math.isnan(start) or math.isnan(end) or not start < end:
+        raise InputError(f"window start must come before its end, got {value!r}", key=key)
+    return (start, end)
+
+
 @dataclass
 class EveParams:
     """The E-UAV's flight: plan, aircraft, environment, telemetry."""
@@ -259,9 +372,9 @@ class EveParams:
     bank_limit_deg: float = _f(50.0, lo=10.0, hi=70.0, unit="deg", doc="guidance bank-angle limit [deg]")
     l1_period_s: float = _f(12.0, lo=2.0, hi=60.0, unit="s", doc="L1 guidance period [s]")
     fdm_hz: float = _f(100.0, lo=50.0, hi=1000.0, unit="Hz", doc="JSBSim integration rate [Hz]")
-    anchor: str = _f("none", doc="recorded source placement: none | first-fix[:X,Y[,Z]] | LAT,LON[,ALT]")
-    alt: str = _f("anchor", doc="recorded source altitude: anchor | home | offset DZ [m] above home")
-    window: str = _f("auto", doc="recorded source part: auto (the longest airborne gap-free sortie) | all | START:END [s]")
+    anchor: str = _f("none", parse=parse_anchor, doc="recorded source placement: none | first-fix[:X,Y[,Z]] | LAT,LON[,ALT]")
+    alt: str = _f("anchor", parse=parse_alt, doc="recorded source altitude: anchor | home | offset DZ [m] above home")
+    window: str = _f("auto", parse=parse_window, doc="recorded source part: auto (the longest airborne gap-free sortie) | all | START:END [s]")
     strict: bool = _f(False, doc="a recorded source's warnings (jumps, gaps, ...) are errors")
 
 
@@ -356,6 +469,11 @@ def _check_value(value: Any, f: dataclasses.Field, key: str, source: str) -> Any
             raise InputError(f"expected a string, got {value!r}", source=source, key=key)
         if "\0" in value:
             raise InputError("the string holds a NUL character", source=source, key=key)
+        if meta.get("parse") is not None:
+            try:
+                meta["parse"](value, key)
+            except InputError as exc:
+                raise InputError(exc.message, source=source, key=key) from None
     elif tp is list:
         default = f.default_factory()  # type: ignore[misc]
         value = _check_list(value, default, key, source, meta)

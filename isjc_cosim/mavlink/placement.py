@@ -45,20 +45,19 @@ interleaved under one system id, an error.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError, SourceError
-from ..scenario import MAX_ALT_M, MAX_RANGE_M
+from ..errors import SourceError
+# the syntax of the placement keys is part of the scenario's definition (validated when a
+# scenario is loaded, whatever the source); the reader uses the same parsers
+from ..scenario import (MAX_ALT_MSL_M, MIN_ALT_MSL_M, Anchor, parse_alt,  # noqa: F401
+                        parse_anchor, parse_window)
 from .sorties import flying_mask, nearest_windows, usable_windows
 
 #: MAV_MODE_FLAG_SAFETY_ARMED
 ARMED_FLAG = 128
 
-#: altitudes no MAVLink vehicle reaches [m MSL] (below the Dead Sea shore / above
-#: stratospheric balloons)
-MIN_ALT_MSL_M, MAX_ALT_MSL_M = -1000.0, 50_000.0
 #: no MAVLink E-UAV flies supersonic [m/s]
 MAX_SPEED_MPS = 340.0
 #: a step may disagree with the velocities by this much before it is a jump [m]
@@ -92,110 +91,8 @@ def jump_tolerance_m(h_s):
     return JUMP_TOL_M + h ** 3 * JUMP_JERK_MPS3 / 12.0
 
 
-# ------------------------------------------------------------------ options
-@dataclass(frozen=True)
-class Anchor:
-    """Where a foreign track is placed (see the module docstring)."""
-
-    mode: str = "none"                   # "none", "first-fix", "point"
-    point: tuple | None = None           # "point": (lat, lon, alt or None)
-    target_enu: tuple | None = None      # "first-fix": (x, y, z or None); None = E-UAV start
-
-    def __str__(self) -> str:
-        if self.mode == "point":
-            return ",".join(f"{v:.10g}" for v in self.point if v is not None)
-        if self.mode == "first-fix" and self.target_enu is not None:
-            return "first-fix:" + ",".join(f"{v:g}" for v in self.target_enu if v is not None)
-        return self.mode
-
-
 #: the reader's ``origin_from_first_fix``: the origin under the first fix, z above home
 ORIGIN_AT_FIRST_FIX = Anchor("first-fix", target_enu=(0.0, 0.0, None))
-
-
-def _numbers(text: str, what: str, key: str, n_min: int, n_max: int) -> tuple:
-    parts = [p.strip() for p in text.split(",")]
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        raise InputError(f"{what}: expected {n_min}..{n_max} numbers separated by commas, "
-                         f"got {text!r}", key=key) from None
-    if not n_min <= len(vals) <= n_max or not all(map(math.isfinite, vals)):
-        raise InputError(f"{what}: expected {n_min}..{n_max} finite numbers, got {text!r}", key=key)
-    return vals
-
-
-def parse_anchor(value, key: str = "--eve-anchor") -> Anchor:
-    """``none`` | ``first-fix[:X,Y[,Z]]`` | ``LAT,LON[,ALT]`` -> :class:`Anchor`."""
-    if isinstance(value, Anchor):
-        return value
-    text = str(value).strip()
-    low = text.lower()
-    if low in ("", "none"):
-        return Anchor("none")
-    if low.startswith("first-fix"):
-        rest = text[len("first-fix"):]
-        if not rest:
-            return Anchor("first-fix")
-        if not rest.startswith(":"):
-            raise InputError(f"expected first-fix or first-fix:X,Y[,Z], got {text!r}", key=key)
-        v = _numbers(rest[1:], "first-fix target (ENU metres)", key, 2, 3)
-        if math.hypot(v[0], v[1]) > MAX_RANGE_M or (len(v) > 2 and not 0.0 <= v[2] <= MAX_ALT_M):
-            raise InputError(f"first-fix target {text[len('first-fix:'):]} outside the scenario "
-                             f"(horizontal distance <= {MAX_RANGE_M:g} m, 0 <= Z <= {MAX_ALT_M:g} m)",
-                             key=key)
-        return Anchor("first-fix", target_enu=(v[0], v[1], v[2] if len(v) > 2 else None))
-    v = _numbers(text, "anchor (none, first-fix or LAT,LON[,ALT])", key, 2, 3)
-    if not (-90.0 <= v[0] <= 90.0 and -180.0 <= v[1] <= 180.0):
-        raise InputError(f"anchor latitude/longitude ({v[0]:g}, {v[1]:g}) out of range", key=key)
-    if len(v) > 2 and not MIN_ALT_MSL_M <= v[2] <= MAX_ALT_MSL_M:
-        raise InputError(f"anchor altitude {v[2]:g} m outside [{MIN_ALT_MSL_M:g}, "
-                         f"{MAX_ALT_MSL_M:g}] m MSL", key=key)
-    return Anchor("point", point=(v[0], v[1], v[2] if len(v) > 2 else None))
-
-
-def parse_alt(value, key: str = "--eve-alt"):
-    """``anchor`` | ``home`` | a number DZ [m] -> "anchor", "home" or float DZ."""
-    if isinstance(value, (int, float)) and not isinstance(value, bool):
-        dz = float(value)
-    else:
-        text = str(value).strip().lower()
-        if text in ("", "anchor"):
-            return "anchor"
-        if text == "home":
-            return "home"
-        try:
-            dz = float(text)
-        except ValueError:
-            raise InputError(f"expected anchor, home or a height offset in metres, got "
-                             f"{value!r}", key=key) from None
-    if not (math.isfinite(dz) and abs(dz) <= 20_000.0):
-        raise InputError(f"height offset {dz:g} m must be finite and within +-20 km", key=key)
-    return dz
-
-
-def parse_window(value, key: str = "--eve-window"):
-    """``auto`` | ``all`` | ``START:END`` (either side may be empty) -> "auto", "all" or
-    (start, end) seconds of the source's clock."""
-    if isinstance(value, tuple):
-        return value
-    text = str(value).strip().lower()
-    if text in ("", "auto"):
-        return "auto"
-    if text == "all":
-        return "all"
-    if ":" not in text:
-        raise InputError(f"expected auto, all or START:END (seconds of the source's clock), "
-                         f"got {value!r}", key=key)
-    a, b = text.split(":", 1)
-    try:
-        start = float(a) if a.strip() else -math.inf
-        end = float(b) if b.strip() else math.inf
-    except ValueError:
-        raise InputError(f"START:END must be numbers of seconds, got {value!r}", key=key) from None
-    if math.isnan(start) or math.isnan(end) or not start < end:
-        raise InputError(f"window start must come before its end, got {value!r}", key=key)
-    return (start, end)
 
 
 # ------------------------------------------------------------------ the flying part

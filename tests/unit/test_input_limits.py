@@ -145,6 +145,48 @@ def test_flight_names_from_the_scenario_name_file_and_key(tmp_path, capsys):
         assert f"{p}, key '{key}'" in err, err
 
 
+@pytest.mark.parametrize("key, value, words", [
+    ("anchor", "91,0", "latitude"),
+    ("anchor", "first-fix:1", "2..3"),
+    ("anchor", "first-fix:0,0,-5", "outside the scenario"),
+    ("anchor", "somewhere", "none, first-fix or LAT,LON"),
+    ("window", "9:3", "before its end"),
+    ("window", "soon", "START:END"),
+    ("window", "a:b", "numbers of seconds"),
+    ("alt", "high", "anchor, home"),
+    ("alt", "nan", "finite"),
+    ("alt", "-50000", "20 km"),
+])
+def test_placement_keys_are_checked_at_load_without_a_recorded_source(tmp_path, capsys, key,
+                                                                        value, words):
+    """The placement keys of a recorded source are parsed when the scenario is loaded, by
+    the parser the reader uses, whether or not the run reads a recorded log."""
+    p = _write(tmp_path, f'[eve]\n{key} = "{value}"\n')
+    with pytest.raises(InputError) as ei:
+        load_scenario(p)
+    assert ei.value.source == str(p) and ei.value.key == f"eve.{key}", str(ei.value)
+    assert words in ei.value.message, str(ei.value)
+    with pytest.raises(InputError) as ei:
+        Scenario().replace(**{f"eve.{key}": value})
+    assert ei.value.key == f"eve.{key}"
+    with pytest.raises(InputError) as ei:
+        study_from_dict({"grid": {f"eve.{key}": ["", value]}}, source="s.toml")
+    assert ei.value.key == f"grid.eve.{key}[1]", str(ei.value)
+    assert cli.main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"{p}, key 'eve.{key}'" in err and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("text", ['anchor = "first-fix:10,-20,120"', 'anchor = "49.5,11.0,300"',
+                                  'anchor = "none"', 'alt = "home"', 'alt = "-20.5"',
+                                  'window = "12.5:"', 'window = "all"'])
+def test_good_placement_keys_load_as_written(tmp_path, text):
+    key, value = (v.strip().strip('"') for v in text.split("="))
+    sc = load_scenario(_write(tmp_path, f"[eve]\n{text}\n"))
+    assert getattr(sc.eve, key) == value     # kept as written: run seeds are unchanged
+
+
 def test_study_grid_values_use_the_field_bounds():
     with pytest.raises(InputError) as ei:
         study_from_dict({"grid": {"system.sigma_k_dbm": [-99, 500]}}, source="s.toml")
