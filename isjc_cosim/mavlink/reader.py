@@ -19,7 +19,8 @@ Impossible altitudes or speeds and two flights interleaved under one system id a
 errors; a position jump against the reported velocity is a warning.
 
 Problems in the source are never silent: recoverable ones (corrupt bytes, a truncated
-last record, gaps longer than ``max_gap_s``, non-increasing time stamps) are issued as
+last record, gaps longer than ``max_gap_s``, non-increasing time stamps, samples whose
+position or velocity is NaN or inf, dropped and counted) are issued as
 :class:`TelemetryWarning` (Python ``warnings``) and listed in ``track.warnings``;
 ``strict=True`` turns them into SourceError.  A track refuses :meth:`TruthTrack.at`
 inside a gap.  Unreadable sources raise :class:`~isjc_cosim.errors.SourceError`.
@@ -92,6 +93,7 @@ class _Collector:
         self.clock = {}                       # sysid -> latest vehicle time seen [s]
         self.t_span = {}                      # sysid -> [t_min, t_max] of position stamps
         self.last_position_wall = None
+        self.nonfinite = {}                   # (sysid, kind) -> [samples dropped, first t]
         self.n = 0
 
     def add(self, msg, wall=None) -> None:
@@ -124,12 +126,28 @@ class _Collector:
         elif kind in POSITION_MESSAGES:
             if kind != "LOCAL_POSITION_NED" and msg.lat == 0 and msg.lon == 0:
                 return  # no fix yet
+            if not _finite_sample(msg, kind):
+                # a bad sample, dropped and counted (the track is reported, never
+                # computed on NaN: one such fix would place the whole log at NaN)
+                bad = self.nonfinite.setdefault((sysid, kind), [0, _msg_time(msg)])
+                bad[0] += 1
+                return
             msg._isjc_seq = seq
             self.pos[(sysid, compid, kind)].append(msg)
             t = _msg_time(msg)
             span = self.t_span.setdefault((sysid, kind), [t, t])
             span[0], span[1] = min(span[0], t), max(span[1], t)
             self.last_position_wall = wall
+
+    def nonfinite_note(self, sysid: int) -> str | None:
+        """One line counting the position samples of ``sysid`` dropped as not finite."""
+        parts = [f"{n} of {n + sum(len(v) for k, v in self.pos.items() if k[0] == sysid and k[2] == kind)}"
+                 f" {kind} (first at t = {t0:.3f} s)"
+                 for (s, kind), (n, t0) in sorted(self.nonfinite.items()) if s == sysid]
+        if not parts:
+            return None
+        return (f"dropped the samples of sysid {sysid} whose position or velocity is not finite "
+                f"(NaN or inf): {', '.join(parts)}")
 
     def firmware(self, sysid: int) -> Firmware:
         """What the vehicle's HEARTBEAT, STATUSTEXT and AUTOPILOT_VERSION say of its firmware."""
@@ -167,8 +185,24 @@ class _Collector:
         return "; ".join(parts)
 
 
+#: the fields of each position message that the track is computed from; only the float
+#: ones (LOCAL_POSITION_NED) can hold NaN or inf
+_FLOAT_FIELDS = {"LOCAL_POSITION_NED": ("x", "y", "z", "vx", "vy", "vz")}
+
+
+def _finite_sample(msg, kind: str) -> bool:
+    return all(math.isfinite(getattr(msg, f)) for f in _FLOAT_FIELDS.get(kind, ()))
+
+
 def _choose_vehicle(col: _Collector, eve_sysid, source: str) -> int:
     found = col.vehicles()
+    wanted = [eve_sysid] if eve_sysid is not None else sorted({s for s, _ in col.nonfinite})
+    for s in wanted:
+        if s not in found and col.nonfinite_note(s) and not col.is_gcs(s):
+            n = sum(v[0] for k, v in col.nonfinite.items() if k[0] == s)
+            raise SourceError(f"no usable position from sysid {s}: all {n} of its position "
+                              "samples have a non-finite position or velocity (NaN or inf)",
+                              source=source)
     if eve_sysid is not None:
         if eve_sysid not in found:
             ids = ", ".join(map(str, found)) or "none"
@@ -503,6 +537,12 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
     """The vehicle's track in ``frame``, step by step (each a function above)."""
     kind, compid, msgs, local_origin = _position_stream(col, sysid, anchor, source=source,
                                                         problems=problems)
+    dropped = col.nonfinite_note(sysid)
+    if dropped:
+        if len(msgs) < 2:
+            raise SourceError(f"only {len(msgs)} usable {kind} sample(s) from sysid {sysid}, a "
+                              f"track needs at least two; {dropped}", source=source)
+        problems.append(dropped)
     msgs, geo, flying, keep_w, home_alt, home_from, sorties = _flying_part(
         col, sysid, msgs, kind, frame, local_origin, window=window, source=source,
         problems=problems, notes=notes, max_gap_s=max_gap_s)

@@ -275,6 +275,78 @@ def test_duplicate_time_stamps_are_dropped_with_a_warning(tmp_path, recorded_tlo
     assert np.all(np.diff(tr.t) > 0) and len(tr) == 921
 
 
+# ------------------------------------------------------------------ non-finite samples
+def _local_log(path, frame, n=120, nan_at=(), field="x"):
+    """A LOCAL_POSITION_NED-only log at 10 Hz (the float message, as PX4 sends before its
+    EKF converges): the samples ``nan_at`` carry NaN in ``field``."""
+    traj = trajectories.constant_velocity()
+    mav = apm.MAVLink(None, srcSystem=1, srcComponent=1)
+    out = b""
+    for k in range(n):
+        t = 0.1 * k
+        p, v = traj.pos_vel(t)
+        f = dict(x=p[1], y=p[0], z=-p[2], vx=v[1], vy=v[0], vz=-v[2])
+        if k in nan_at:
+            f[field] = float("nan")
+        m = apm.MAVLink_local_position_ned_message(int(round(t * 1e3)), **f)
+        out += struct.pack(">Q", int(t * 1e6)) + bytes(m.pack(mav))
+    path.write_bytes(out)
+    return path
+
+
+@pytest.mark.parametrize("nan_at, field", [((0,), "x"), ((0, 1, 2, 60), "vz"), ((119,), "y")])
+def test_non_finite_samples_are_dropped_with_one_warning(tmp_path, scenario_frame, nan_at, field):
+    """A NaN sample (the first one included) is dropped like any bad sample: the track is
+    the one of the log without those records, and one warning counts them."""
+    bad = _local_log(tmp_path / "nan.tlog", scenario_frame, nan_at=nan_at, field=field)
+    recs = walk(bad.read_bytes())
+    clean = tmp_path / "clean.tlog"
+    clean.write_bytes(b"".join(r[1] for k, r in enumerate(recs) if k not in nan_at))
+    with pytest.warns(TelemetryWarning) as got:
+        tr = read_truth(bad, scenario_frame, window="all")
+    with pytest.warns(TelemetryWarning):
+        ref = read_truth(clean, scenario_frame, window="all")
+    assert np.array_equal(tr.t, ref.t) and np.array_equal(tr.pos, ref.pos)
+    assert np.array_equal(tr.vel, ref.vel) and len(tr) == 120 - len(nan_at)
+    lines = [str(w.message) for w in got if "not finite" in str(w.message)]
+    assert len(lines) == 1, lines
+    assert f"{len(nan_at)} of 120 LOCAL_POSITION_NED" in lines[0]
+    assert f"first at t = {0.1 * nan_at[0]:.3f} s" in lines[0]
+
+
+def test_a_nan_local_position_leaves_our_own_log_unchanged(tmp_path, recorded_tlog, scenario_frame):
+    """In our own log (three position messages) a NaN LOCAL_POSITION_NED sample is dropped:
+    the geodetic track is still refined by the float local positions at the other instants."""
+    recs = walk(recorded_tlog("synthetic_straight").read_bytes())
+    mav = apm.MAVLink(None)
+    mav.robust_parsing = True
+    k = next(i for i, r in enumerate(recs) if r[2] == apm.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+    m = mav.decode(bytearray(recs[k][1][8:]))
+    m.x = float("nan")
+    enc = apm.MAVLink(None, srcSystem=m.get_srcSystem(), srcComponent=m.get_srcComponent())
+    data = [r[1] for r in recs]
+    data[k] = recs[k][1][:8] + bytes(m.pack(enc))
+    (tmp_path / "n.tlog").write_bytes(b"".join(data))
+    ref = _quiet_read(recorded_tlog("synthetic_straight"), scenario_frame)
+    with pytest.warns(TelemetryWarning, match="1 of 921 LOCAL_POSITION_NED"):
+        tr = read_truth(tmp_path / "n.tlog", scenario_frame)
+    assert tr.message == ref.message == "HIL_STATE_QUATERNION+LOCAL_POSITION_NED"
+    assert np.array_equal(tr.t, ref.t)
+    i = int(np.argmin(np.abs(ref.t - m.time_boot_ms * 1e-3)))
+    keep = np.arange(len(ref)) != i       # the instant without its float position
+    assert np.max(np.abs(tr.pos[keep] - ref.pos[keep])) < 1e-6
+    assert np.linalg.norm(tr.pos[i] - ref.pos[i]) < 0.02     # the degE7 fix there
+
+
+@pytest.mark.parametrize("nan_at, match", [(range(120), "all 120 of its position samples"),
+                                           (range(119), "only 1 usable")])
+def test_nothing_usable_left_is_one_clear_error(tmp_path, scenario_frame, nan_at, match):
+    bad = _local_log(tmp_path / "nan.tlog", scenario_frame, nan_at=set(nan_at))
+    with pytest.raises(SourceError, match=match) as ei:
+        read_truth(bad, scenario_frame, window="all")
+    assert "not finite" in str(ei.value) or "non-finite" in str(ei.value)
+
+
 @pytest.mark.parametrize("content, match", [
     (b"", "no MAVLink packet"),
     (bytes(range(256)) * 40, "no MAVLink packet"),
