@@ -46,7 +46,7 @@ from .live import check_wait, is_connection_string, iter_live, open_input
 from .placement import (ARMED_FLAG, MAX_REBOOTS, ORIGIN_AT_FIRST_FIX, REBOOT_BACKSTEP_S, Anchor,
                         check_impossible, check_jumps, choose_window,
                         great_circle_m, parse_alt, parse_anchor, parse_window)
-from .tlog import FrameStats, iter_tlog
+from .tlog import FrameStats, iter_blocks, mavlink_read, new_parser, wire_dtype
 from .sorties import find_sorties, flying_mask
 from .track import TruthTrack, reconcile_positions
 from .velocity import (Firmware, firmware_from, parse_banner, position_rate,
@@ -70,6 +70,105 @@ def _msg_time(msg) -> float:
     return msg.time_boot_ms * 1e-3
 
 
+#: the messages :class:`_Collector` decodes one by one (all rare: events and origins)
+_EVENTS = ("HEARTBEAT", "STATUSTEXT", "AUTOPILOT_VERSION", "EXTENDED_SYS_STATE",
+           "GPS_GLOBAL_ORIGIN", "HOME_POSITION")
+_CLASSES = mavlink_read.mavlink_map
+_MSGNAME = {i: c.msgname for i, c in _CLASSES.items()}
+_POSITION_CLASSES = {k: _CLASSES[getattr(mavlink_read, f"MAVLINK_MSG_ID_{k}")]
+                     for k in POSITION_MESSAGES}
+_TABLE_IDS = np.array(sorted(_CLASSES), dtype=np.int64)
+
+
+def _time_field(cls):
+    """(offset in the payload, bytes, scale to seconds) of the stamp :meth:`_Collector.add`
+    dates a vehicle's clock by, or None: HIL_STATE_QUATERNION's time_usec, else any
+    time_boot_ms."""
+    name = ("time_usec" if cls.msgname == "HIL_STATE_QUATERNION"
+            else "time_boot_ms" if "time_boot_ms" in cls.fieldnames else None)
+    if name is None:
+        return None
+    dt, off = wire_dtype(cls).fields[name]
+    return off, dt.itemsize, 1e-6 if name == "time_usec" else 1e-3
+
+
+_TIMES = [_time_field(_CLASSES[i]) for i in _TABLE_IDS.tolist()]
+_TIME_OFF = np.array([-1 if t is None else t[0] for t in _TIMES], dtype=np.int64)
+_TIME_SIZE = np.array([0 if t is None else t[1] for t in _TIMES], dtype=np.int64)
+_TIME_SCALE = np.array([0.0 if t is None else t[2] for t in _TIMES])
+_EVENT = np.array([_CLASSES[i].msgname in _EVENTS for i in _TABLE_IDS.tolist()])
+_EVENT_IDS = {name: getattr(mavlink_read, f"MAVLINK_MSG_ID_{name}") for name in _EVENTS}
+
+
+def _field_values(block, idx, off, size) -> np.ndarray:
+    """The unsigned little-endian integers of ``size`` bytes at payload offset ``off``
+    of records ``idx`` (zero past a truncated MAVLink 2 payload), as float."""
+    if not len(idx):
+        return np.zeros(0)
+    buf = np.frombuffer(block.data, dtype=np.uint8)
+    start = block.off[idx] + 8 + block.hdr[idx] + off
+    val = np.zeros(len(idx), dtype=np.uint64)
+    for b in range(8):
+        inside = (b < size) & (off + b < block.plen[idx])
+        byte = np.where(inside, buf[np.minimum(start + b, len(buf) - 1)], 0).astype(np.uint64)
+        val |= byte << np.uint64(8 * b)
+    return val.astype(float)
+
+
+class _Sample:
+    """A position message decoded from its payload array: the fields, as pymavlink gives
+    them (Python ints and floats), and the methods the reader asks of a message."""
+
+    __slots__ = ("__dict__",)
+
+    def get_type(self):
+        return self._type
+
+    def get_srcSystem(self):
+        return self._sysid
+
+    def get_srcComponent(self):
+        return self._compid
+
+
+class _Stream:
+    """The samples of one (sysid, compid, position message): decoded messages (a live
+    source) or payload arrays (a .tlog, 28 to 64 bytes a sample), turned into message
+    objects only for the stream a track is built from (:meth:`messages`)."""
+
+    def __init__(self):
+        self.objs: list = []
+        self.chunks: list = []
+        self.count = 0
+
+    def add_rows(self, kind, sysid, compid, rows, seq) -> None:
+        self.chunks.append((kind, sysid, compid, rows, seq))
+        self.count += len(rows)
+
+    def __len__(self) -> int:
+        return len(self.objs) + self.count
+
+    def __bool__(self) -> bool:
+        return len(self) > 0
+
+    def __getitem__(self, i):
+        return self.messages()[i]
+
+    def messages(self) -> list:
+        if self.chunks:
+            for kind, sysid, compid, rows, seq in self.chunks:
+                names = rows.dtype.names
+                cols = [rows[f].tolist() for f in names]
+                for vals, q in zip(zip(*cols), seq.tolist()):
+                    o = _Sample()
+                    d = o.__dict__
+                    d.update(zip(names, vals))
+                    d["_type"], d["_sysid"], d["_compid"], d["_isjc_seq"] = kind, sysid, compid, q
+                    self.objs.append(o)
+            self.chunks, self.count = [], 0
+        return self.objs
+
+
 class _Collector:
     """Sorts incoming messages by vehicle; keeps position messages for decoding.
 
@@ -80,7 +179,7 @@ class _Collector:
     """
 
     def __init__(self):
-        self.pos = defaultdict(list)          # (sysid, compid, type) -> [msg]
+        self.pos = defaultdict(_Stream)       # (sysid, compid, type) -> its samples
         self.heartbeat = defaultdict(set)     # sysid -> {MAV_TYPE}
         self.heard = defaultdict(lambda: defaultdict(int))  # sysid -> type -> count
         self.origin = {}                      # sysid -> GPS_GLOBAL_ORIGIN msg
@@ -95,8 +194,10 @@ class _Collector:
         self.last_position_wall = None
         self.nonfinite = {}                   # (sysid, kind) -> [samples dropped, first t]
         self.n = 0
+        self._mav = new_parser()
 
     def add(self, msg, wall=None) -> None:
+        """One decoded message (a live source)."""
         kind = msg.get_type()
         sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
         self.heard[sysid][kind] += 1
@@ -106,6 +207,117 @@ class _Collector:
             self.clock[sysid] = msg.time_usec * 1e-6
         elif hasattr(msg, "time_boot_ms"):
             self.clock[sysid] = msg.time_boot_ms * 1e-3
+        self._event(msg, kind, sysid, compid, seq, wall)
+
+    def add_block(self, block) -> None:
+        """The records of one window of a .tlog (:class:`~.tlog.RecordBlock`), as
+        :meth:`add` of each would take them: every record is counted from its header,
+        the time stamp that dates a HEARTBEAT or EXTENDED_SYS_STATE is read from the
+        payload of the vehicle's last timed record before it, the few event messages
+        are decoded one by one, and the position messages as arrays
+        (:meth:`~.tlog.RecordBlock.fields`); nothing else is decoded."""
+        n0, m = self.n, len(block)
+        self.n += m
+        ids, sys = block.msgid, block.sysid
+        key = sys * (1 << 24) + ids
+        uniq, first, counts = np.unique(key, return_index=True, return_counts=True)
+        for u in np.argsort(first, kind="stable"):     # first heard first, as add() counts
+            s, i = divmod(int(uniq[u]), 1 << 24)
+            self.heard[s][_MSGNAME[i]] += int(counts[u])
+        slot = np.searchsorted(_TABLE_IDS, ids)
+        timed = np.flatnonzero(_TIME_OFF[slot] >= 0)
+        t_timed = _field_values(block, timed, _TIME_OFF[slot[timed]], _TIME_SIZE[slot[timed]])
+        t_timed = t_timed * _TIME_SCALE[slot[timed]]
+        events = np.flatnonzero(_EVENT[slot])
+        if len(events):
+            self._add_events(block, events, n0, timed, t_timed)
+        if len(timed):
+            ts = sys[timed]
+            for s in np.unique(ts).tolist():
+                self.clock[s] = float(t_timed[np.flatnonzero(ts == s)[-1]])
+        for kind, cls in _POSITION_CLASSES.items():
+            idx = np.flatnonzero(ids == cls.id)
+            if len(idx):
+                self._add_positions(block, kind, cls, idx, n0)
+
+    def _add_events(self, block, events, n0, timed, t_timed) -> None:
+        """A window's event messages, as :meth:`_event` takes them in order: HEARTBEAT and
+        EXTENDED_SYS_STATE read as arrays and dated by the vehicle's clock before each;
+        of the origins, versions and banners only those that are kept are decoded."""
+        ids, sys = block.msgid[events], block.sysid[events]
+        clock = np.empty(len(events))
+        for s in np.unique(sys).tolist():
+            mine = np.flatnonzero(sys == s)
+            at = timed[block.sysid[timed] == s]
+            k = np.searchsorted(at, events[mine]) - 1
+            tv = t_timed[block.sysid[timed] == s]
+            clock[mine] = np.where(k >= 0, tv[np.maximum(k, 0)] if len(tv) else 0.0,
+                                   self.clock.get(s, -math.inf))
+        seq = (n0 + events + 1).tolist()
+        for name in _EVENTS:
+            cls = _CLASSES[_EVENT_IDS[name]]
+            here = np.flatnonzero(ids == cls.id)
+            if not len(here):
+                continue
+            who = sys[here].tolist()
+            if name in ("HEARTBEAT", "EXTENDED_SYS_STATE"):
+                rows = block.fields(events[here], cls)
+                cl = clock[here].tolist()
+                if name == "HEARTBEAT":
+                    for s, q, c, typ, ap, mode in zip(who, [seq[i] for i in here], cl,
+                                                      rows["type"].tolist(),
+                                                      rows["autopilot"].tolist(),
+                                                      rows["base_mode"].tolist()):
+                        self.heartbeat[s].add(typ)
+                        if typ != MAV_TYPE_GCS:
+                            self.armed[s].append((q, c, bool(mode & ARMED_FLAG)))
+                            self.autopilot.setdefault(s, (int(ap), int(typ)))
+                else:
+                    for s, q, c, st in zip(who, [seq[i] for i in here], cl,
+                                           rows["landed_state"].tolist()):
+                        self.landed[s].append((q, c, int(st)))
+                continue
+            chosen = list(zip(here.tolist(), who))
+            if name == "HOME_POSITION":           # the first one of a vehicle is kept
+                chosen = [(i, s) for s, i in {s: i for i, s in reversed(chosen)}.items()
+                          if s not in self.home]
+            elif name != "STATUSTEXT":            # the last one is kept
+                chosen = [(i, s) for s, i in {s: i for i, s in chosen}.items()]
+            for i, s in sorted(chosen):
+                if name == "STATUSTEXT" and len(self.banners[s]) >= 8:
+                    continue
+                j = int(events[i])
+                self._event(block.decode(j, self._mav), name, s, int(block.compid[j]),
+                            seq[i], None)
+
+    def _add_positions(self, block, kind, cls, idx, n0) -> None:
+        """A window's position messages of one kind as arrays: no-fix samples skipped,
+        non-finite ones counted, the rest stored per (sysid, compid)."""
+        arr = block.fields(idx, cls)
+        t = (arr["time_usec"] * 1e-6 if kind == "HIL_STATE_QUATERNION"
+             else arr["time_boot_ms"] * 1e-3)
+        keep = np.ones(len(idx), dtype=bool)
+        if kind != "LOCAL_POSITION_NED":
+            keep &= ~((arr["lat"] == 0) & (arr["lon"] == 0))      # no fix yet
+        finite = np.ones(len(idx), dtype=bool)
+        for f in _FLOAT_FIELDS.get(kind, ()):
+            finite &= np.isfinite(arr[f])
+        sys, comp = block.sysid[idx], block.compid[idx]
+        for s in np.unique(sys[keep & ~finite]).tolist():
+            mine = np.flatnonzero(keep & ~finite & (sys == s))
+            bad = self.nonfinite.setdefault((s, kind), [0, float(t[mine[0]])])
+            bad[0] += len(mine)
+        keep &= finite
+        seq = n0 + idx + 1
+        pairs = np.unique(sys[keep] * 256 + comp[keep])
+        for pc in pairs.tolist():
+            s, c = divmod(pc, 256)
+            mine = np.flatnonzero(keep & (sys == s) & (comp == c))
+            self.pos[(s, c, kind)].add_rows(kind, s, c, arr[mine], seq[mine])
+            span = self.t_span.setdefault((s, kind), [float(t[mine[0]])] * 2)
+            span[0], span[1] = min(span[0], float(t[mine].min())), max(span[1], float(t[mine].max()))
+
+    def _event(self, msg, kind, sysid, compid, seq, wall) -> None:
         if kind == "HEARTBEAT":
             self.heartbeat[sysid].add(msg.type)
             if msg.type != MAV_TYPE_GCS:
@@ -133,7 +345,7 @@ class _Collector:
                 bad[0] += 1
                 return
             msg._isjc_seq = seq
-            self.pos[(sysid, compid, kind)].append(msg)
+            self.pos[(sysid, compid, kind)].objs.append(msg)
             t = _msg_time(msg)
             span = self.t_span.setdefault((sysid, kind), [t, t])
             span[0], span[1] = min(span[0], t), max(span[1], t)
@@ -329,6 +541,10 @@ def _geodetic(msgs, kind, base: LocalFrame, local_origin) -> np.ndarray:
     return out
 
 
+def _messages(col, key) -> list:
+    return col.pos[key].messages() if key in col.pos else []
+
+
 def _home_alt(col, sysid, kind, local_origin, local_base, geo) -> tuple[float, str]:
     """The log's home altitude [m MSL] and where it came from."""
     if sysid in col.home:
@@ -395,7 +611,7 @@ def _position_stream(col: _Collector, sysid: int, anchor: Anchor, *, source: str
     if len(comps) > 1:
         log.info("%s: sysid %d sends %s from components %s; using compid %d",
                  source, sysid, kind, sorted(comps), compid)
-    msgs = col.pos[(sysid, compid, kind)]
+    msgs = col.pos[(sysid, compid, kind)].messages()
     local_origin = None
     if kind == "LOCAL_POSITION_NED":
         o = col.origin.get(sysid)
@@ -557,10 +773,10 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
     t, pos, vel, extras = _decode(msgs, kind, dec, frame, local_origin, off, sysid=sysid,
                                   source=source)
     if kind != "LOCAL_POSITION_NED":             # step 6: float local positions if ours
-        kind = _refine_with_local(col.pos.get((sysid, compid, "LOCAL_POSITION_NED"), []),
+        kind = _refine_with_local(_messages(col, (sysid, compid, "LOCAL_POSITION_NED")),
                                   t, pos, vel, kind, dec is not frame)
     local = None if kind.startswith("LOCAL") else _local_velocity(
-        col.pos.get((sysid, compid, "LOCAL_POSITION_NED"), []))
+        _messages(col, (sysid, compid, "LOCAL_POSITION_NED")))
     pos, vel = _velocities(t, pos, vel, kind, dec, max_gap_s=max_gap_s, source=source,
                            sysid=sysid, problems=problems, notes=notes,
                            firmware=col.firmware(sysid), local=local)
@@ -650,8 +866,8 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
             raise SourceError("DataFlash/ULog flight logs are not MAVLink telemetry; "
                               "give a telemetry log (.tlog) or a connection string", source=name)
         stats = FrameStats()
-        for _stamp, msg in iter_tlog(path, stats):
-            col.add(msg)
+        for block in iter_blocks(path, stats):
+            col.add_block(block)
         if stats.n_packets == 0:
             raise SourceError("no MAVLink packet found (not a .tlog telemetry log?)", source=name)
         if stats.skipped_bytes:

@@ -10,15 +10,17 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 import struct
 import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink_read
-from pymavlink.generator.mavcrc import x25crc
+from pymavlink.generator.mavcrc import mcrf4xx, x25crc
 
 from ..errors import SourceError
 from ..frames import LocalFrame
@@ -225,7 +227,6 @@ _CHUNK = 1 << 22
 #: Bytes a framing decision looks ahead of a record's start: its stamp, the longest
 #: MAVLink 2 packet (280) and the next record's stamp and first three bytes.
 _LOOKAHEAD = 8 + 280 + 8 + 9
-_MAGICS = (bytes([mavlink_read.PROTOCOL_MARKER_V2]), bytes([mavlink_read.PROTOCOL_MARKER_V1]))
 
 
 def iter_tlog(path, stats: FrameStats | None = None):
@@ -236,8 +237,27 @@ def iter_tlog(path, stats: FrameStats | None = None):
     skipped until the next valid record (resynchronisation: a scan for the next magic
     byte); the counts go to ``stats``.  A record cut off by the end of the file is
     reported in ``stats.truncated`` and dropped.  The file is streamed in blocks of
-    :data:`_CHUNK` bytes: memory stays bounded for a file of any size.
+    :data:`_CHUNK` bytes: memory stays bounded for a file of any size.  Every record is
+    decoded; :func:`iter_blocks` gives the same records undecoded.
     """
+    mav = new_parser()
+    stats = stats if stats is not None else FrameStats()
+    for block in iter_blocks(path, stats):
+        for j in range(len(block)):
+            try:
+                msg = block.decode(j, mav)
+            except Exception:  # noqa: BLE001 - a CRC-valid packet the dialect cannot unpack
+                stats.n_packets -= 1
+                continue
+            yield block.stamp(j), msg
+
+
+def iter_blocks(path, stats: FrameStats | None = None):
+    """Yield the accepted records of a .tlog as :class:`RecordBlock` s, one per window of
+    the file, undecoded: the framing of :func:`iter_tlog` (the same records, the same
+    ``stats``), with the candidate records of a window found and CRC-checked as arrays,
+    so a reader decodes only the messages it needs (:meth:`RecordBlock.decode`,
+    :meth:`RecordBlock.fields`)."""
     stats = stats if stats is not None else FrameStats()
     try:
         fh = open(path, "rb")
@@ -247,24 +267,190 @@ def iter_tlog(path, stats: FrameStats | None = None):
         yield from _frames(fh, stats, str(path))
 
 
+# ------------------------------------------------------------------ message tables
+_V2, _V1 = mavlink_read.PROTOCOL_MARKER_V2, mavlink_read.PROTOCOL_MARKER_V1
+#: the dialect's message ids, sorted, and their CRC_EXTRA
+_IDS = np.array(sorted(mavlink_read.mavlink_map), dtype=np.int64)
+_EXTRA = np.array([mavlink_read.mavlink_map[i].crc_extra for i in _IDS], dtype=np.int64)
+_NP = {"Q": "<u8", "q": "<i8", "I": "<u4", "i": "<i4", "H": "<u2", "h": "<i2", "B": "u1",
+       "b": "i1", "f": "<f4", "d": "<f8", "c": "S1", "s": "S", "?": "u1"}
+
+
+def wire_dtype(cls) -> np.dtype:
+    """The numpy dtype of a message class's payload in wire order (its struct format)."""
+    codes = re.findall(r"(\d*)([a-zA-Z?])", cls.unpacker.format.lstrip("<"))
+    names, lengths = cls.ordered_fieldnames, cls.array_lengths
+    fields, k = [], 0
+    for name, n_arr in zip(names, lengths):
+        count, code = codes[k]
+        k += 1
+        if code == "s":
+            fields.append((name, f"S{count or 1}"))
+        elif n_arr:
+            fields.append((name, _NP[code], (n_arr,)))
+        else:
+            fields.append((name, _NP[code]))
+    dt = np.dtype(fields)
+    assert dt.itemsize == cls.unpacker.size, cls.msgname
+    return dt
+
+
+class RecordBlock:
+    """The accepted records of one window of a .tlog: arrays over its records (in file
+    order) of their offset in ``data`` (the record's stamp), message id, system and
+    component id, header length and payload length."""
+
+    def __init__(self, data: bytes, off, msgid, sysid, compid, hdr, plen):
+        self.data, self.off, self.msgid = data, off, msgid
+        self.sysid, self.compid, self.hdr, self.plen = sysid, compid, hdr, plen
+
+    def __len__(self) -> int:
+        return len(self.off)
+
+    def stamp(self, j: int) -> int:
+        return _STAMP.unpack_from(self.data, int(self.off[j]))[0]
+
+    def packet(self, j: int) -> bytes:
+        a = int(self.off[j]) + 8
+        signed = self.hdr[j] == 10 and self.data[a + 2] & mavlink_read.MAVLINK_IFLAG_SIGNED
+        return self.data[a:a + int(self.hdr[j]) + int(self.plen[j]) + 2 + (13 if signed else 0)]
+
+    def decode(self, j: int, mav):
+        """Record ``j`` as a pymavlink message."""
+        return mav.decode(bytearray(self.packet(j)))
+
+    def fields(self, idx, cls) -> np.ndarray:
+        """The payloads of records ``idx`` (all of message class ``cls``) as a structured
+        array in wire order, zero-padded as pymavlink pads a truncated MAVLink 2 payload."""
+        dt = wire_dtype(cls)
+        idx = np.asarray(idx)
+        buf = np.frombuffer(self.data, dtype=np.uint8)
+        start = self.off[idx] + 8 + self.hdr[idx]
+        col = np.arange(dt.itemsize)
+        at = start[:, None] + col
+        if np.all(self.plen[idx] >= dt.itemsize):
+            out = buf[at]
+        else:
+            take = col < np.minimum(self.plen[idx], dt.itemsize)[:, None]
+            out = np.where(take, buf[np.minimum(at, len(buf) - 1)], 0).astype(np.uint8)
+        return np.ascontiguousarray(out).view(dt).reshape(len(idx))
+
+
+def _x25(data: bytes, start: np.ndarray, length: np.ndarray, extra: np.ndarray) -> np.ndarray:
+    """CRC-16/MCRF4XX (MAVLink's X.25) of ``data[start:start+length]`` and then the byte
+    ``extra``, for many packets: the bytes by the C CRC pymavlink uses, the last byte
+    as one numpy step for all."""
+    cuts = map(slice, start.tolist(), (start + length).tolist())   # no Python frame per packet
+    crc = np.fromiter(map(mcrf4xx, map(data.__getitem__, cuts)), dtype=np.int64, count=len(start))
+    tmp = extra ^ (crc & 0xFF)
+    tmp = (tmp ^ (tmp << 4)) & 0xFF
+    return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+
+
+#: bytes searched for magic bytes at a time (the search's temporaries stay small)
+_SEARCH = 1 << 20
+
+
+def _magic_offsets(buf: np.ndarray) -> np.ndarray:
+    """The offsets ``c`` whose byte ``c + 8`` is a MAVLink magic byte (0xFD or 0xFE)."""
+    parts = [np.flatnonzero((buf[a:a + _SEARCH] - np.uint8(_V2)) < 2) + (a - 8)
+             for a in range(8, len(buf), _SEARCH)]
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+
+
+class _Window:
+    """The candidate records of a window: every offset whose byte 8 is a magic byte, with
+    its packet length, whether it is a complete valid record (known id and good CRC, or
+    an unknown id followed by another record), and the index of the candidate its
+    record is followed by when that one is valid too (-1 else: the walk stops there)."""
+
+    def __init__(self, data: bytes, limit: int):
+        n = len(data)
+        self.buf = buf = np.frombuffer(data, dtype=np.uint8)
+        c = _magic_offsets(buf)
+        self.off = c
+        v2 = buf[c + 8] == _V2
+        room = n - (c + 8)
+        plen = np.where(room >= 2, buf[np.minimum(c + 9, n - 1)], 0).astype(np.int64)
+        flags = np.where(room >= 3, buf[np.minimum(c + 10, n - 1)], 0)
+        signed = v2 & ((flags & mavlink_read.MAVLINK_IFLAG_SIGNED) != 0)
+        length = np.where(v2, 12 + plen + np.where(signed, 13, 0), 8 + plen)
+        length = np.where(v2 & (room < 3) | ~v2 & (room < 2), -1, length)
+        self.length = length
+        fits = (length > 0) & (c + 8 + length <= n)
+        self.fits = fits
+        hdr = np.where(v2, 10, 6)
+        safe = lambda k: np.minimum(k, n - 1)   # noqa: E731 - masked out where unfit
+        mid_v2 = (buf[safe(c + 15)].astype(np.int64) | buf[safe(c + 16)].astype(np.int64) << 8
+                  | buf[safe(c + 17)].astype(np.int64) << 16)
+        msgid = np.where(v2, mid_v2, buf[safe(c + 13)].astype(np.int64))
+        pos = np.searchsorted(_IDS, msgid)
+        known = fits & (pos < len(_IDS)) & (_IDS[np.minimum(pos, len(_IDS) - 1)] == msgid)
+        self.known = known
+        self.msgid, self.hdr, self.plen = msgid, hdr, plen
+        self.sysid = np.where(v2, buf[safe(c + 13)], buf[safe(c + 11)]).astype(np.int64)
+        self.compid = np.where(v2, buf[safe(c + 14)], buf[safe(c + 12)]).astype(np.int64)
+        crc_ok = np.zeros(len(c), dtype=bool)
+        check = np.flatnonzero(known & (c <= limit))
+        if len(check):
+            k = check
+            got = _x25(data, c[k] + 9, hdr[k] - 1 + plen[k], _EXTRA[pos[k]])
+            at = c[k] + 8 + hdr[k] + plen[k]
+            want = buf[at].astype(np.int64) | buf[at + 1].astype(np.int64) << 8
+            crc_ok[k] = got == want
+        self.crc_ok = crc_ok
+        nxt = c + 8 + length
+        follows = (nxt == n) | ((nxt + 8 < n) & ((buf[safe(nxt + 8)] - np.uint8(_V2)) < 2))
+        self.unknown_ok = fits & ~known & follows
+        valid = (known & crc_ok) | self.unknown_ok
+        self.valid = valid
+        j = np.searchsorted(c, nxt)
+        jj = np.minimum(j, max(len(c) - 1, 0))
+        chain = valid & (j < len(c)) & (c[jj] == nxt) & (nxt <= limit)
+        chain &= valid[jj] if len(c) else chain
+        self.next_np = np.where(chain, jj, -1)
+        self.kind = np.where(known & crc_ok, 1, np.where(self.unknown_ok, 2, 0))
+        #: the candidates some valid candidate chains to, in order (see :meth:`run`)
+        self.targets = np.flatnonzero(np.bincount(self.next_np[chain], minlength=len(c)) > 0)
+
+    def run(self, k: int, taken: list, parts: list) -> int:
+        """Append to ``taken`` (single candidates) and ``parts`` (arrays of them) the run
+        of valid records that starts at candidate ``k`` (each followed directly by the
+        next), and return its last candidate.
+
+        A run is followed in Python for a few records, then in spans of the sorted
+        chain targets: within a span the run is those targets for as long as each is
+        the successor of the one before (a target of a stray magic byte breaks the
+        agreement, and the walk goes on from the true successor)."""
+        nxt = self.next_np
+        for _ in range(8):
+            taken.append(k)
+            if nxt[k] < 0:
+                return k
+            k = int(nxt[k])
+        span = 64
+        while True:
+            taken.append(k)
+            if nxt[k] < 0:
+                return k
+            p = int(np.searchsorted(self.targets, k, side="right"))
+            cand = self.targets[p:p + span]
+            prev = np.concatenate(([k], cand[:-1]))
+            bad = np.flatnonzero(self.next_np[prev] != cand)
+            f = int(bad[0]) if len(bad) else len(cand)
+            if f:
+                parts.append(cand[:f - 1])
+                k = int(cand[f - 1])
+            else:
+                k = int(nxt[k])
+                span = 64
+                continue
+            span = min(span * 2, 1 << 14) if f == len(cand) else 64
+
+
 def _frames(fh, stats: FrameStats, name: str):
-    mav = new_parser()
     data, base, i, eof = b"", 0, 0, False
     bad_start = None                  # absolute offset where a corrupt stretch began
-    # next offset of each magic byte in the window at or after the last search (-1:
-    # none left; -2: not searched): bytes.find per magic is a memchr, and the cache keeps
-    # a window where one magic is frequent and the other absent linear
-    found = [-2, -2]
-
-    def _next_magic(start: int) -> int:
-        best = -1
-        for k, magic in enumerate(_MAGICS):
-            at = found[k]
-            if at == -2 or -1 < at < start:
-                at = found[k] = data.find(magic, start)
-            if at != -1 and (best == -1 or at < best):
-                best = at
-        return best
 
     def _bad(at):
         nonlocal bad_start
@@ -279,7 +465,7 @@ def _frames(fh, stats: FrameStats, name: str):
             stats.skipped_bytes += base + at - bad_start
             bad_start = None
 
-    def _tail(at: int) -> None:
+    def _tail(at: int, n: int) -> None:
         """The data ends inside a record at ``at``: truncated after good records,
         otherwise the end of a corrupt stretch."""
         nonlocal bad_start
@@ -296,52 +482,65 @@ def _frames(fh, stats: FrameStats, name: str):
             except OSError as exc:
                 raise SourceError(f"cannot read: {exc.strerror}", source=name) from None
             data, base, i, eof = data[i:] + chunk, base + i, 0, not chunk
-            found[:] = [-2, -2]
             continue
-        # Away from the end of the file the window holds _LOOKAHEAD bytes past i, so
-        # none of the end-of-data tests below can fire before the file really ends.
+        # Away from the end of the file the window holds _LOOKAHEAD bytes past a
+        # position the walk handles, so no end-of-data test can fire before the file
+        # really ends; positions past ``limit`` wait for the next window.
         n = len(data)
-        if i >= n:
-            break
-        if i + 8 >= n:
-            _tail(i)
-            break
-        length = _packet_length(data, i + 8)
-        if length is None:
-            _bad(i)
-            j = _next_magic(i + 9)          # the next offset whose byte 8 is a magic
-            i = j - 8 if j != -1 else n - 8
-            continue
-        if length < 0 or i + 8 + length > n:
-            _tail(i)  # cut off by the end of the file
-            break
-        pkt = data[i + 8:i + 8 + length]
-        msgid = _msgid(pkt)
-        cls = mavlink_read.mavlink_map.get(msgid)
-        if cls is None:
-            # cannot check its CRC; accept its length only if another record follows
-            nxt = i + 8 + length
-            if nxt == n or (nxt + 8 < n and _packet_length(data, nxt + 8) is not None):
-                _good(i)
-                stats.unknown_ids[msgid] = stats.unknown_ids.get(msgid, 0) + 1
-                i = nxt
+        limit = n if eof else n - _LOOKAHEAD
+        w = _Window(data, limit)
+        offs, n_c = w.off, len(w.off)
+        # the walk's per-candidate facts, as numpy arrays while the walk rarely leaves its
+        # runs, as lists once it steps through many bad candidates (random bytes)
+        facts = (offs, w.length, w.fits, w.known, w.kind)
+        steps, kp = 0, -1
+        taken: list[int] = []
+        parts: list = []
+        ended = False
+        while i <= limit:
+            if i >= n:
+                ended = True
+                break
+            if i + 8 >= n:
+                _tail(i, n)
+                ended = True
+                break
+            steps += 1
+            if steps == 256:
+                facts = tuple(a.tolist() for a in facts)
+            offl, length, fits, known, kind = facts
+            if kp < 0:
+                kp = int(np.searchsorted(offs, i))   # the first candidate at or after i
+            if kp == n_c or offl[kp] != i:            # no magic byte at i + 8
+                _bad(i)
+                i = int(offl[kp]) if kp < n_c else n - 8
                 continue
-            _bad(i)
-            i += 1
-            continue
-        if not _crc_ok(pkt, cls.crc_extra):
-            if bad_start is None:  # a record where one was due, not a stray magic byte
-                stats.bad_crc += 1
-            _bad(i)
-            i += 1
-            continue
-        try:
-            msg = mav.decode(bytearray(pkt))
-        except Exception:  # noqa: BLE001 - a CRC-valid packet the dialect cannot unpack
-            _bad(i)
-            i += 1
-            continue
-        _good(i)
-        stats.n_packets += 1
-        yield _STAMP.unpack_from(data, i)[0], msg
-        i += 8 + length
+            k, kp = kp, -1
+            if length[k] < 0 or not fits[k]:
+                _tail(i, n)  # cut off by the end of the file
+                ended = True
+                break
+            if kind[k] == 0:                          # a bad CRC, or an unknown id alone
+                if known[k] and bad_start is None:    # a record where one was due
+                    stats.bad_crc += 1
+                _bad(i)
+                # the next byte holds no magic unless it is the next candidate: go there
+                kp = k + 1
+                i = int(offl[kp]) if kp < n_c else n - 8
+                continue
+            _good(i)
+            k = w.run(k, taken, parts)                # a run of valid records back to back
+            i = int(offl[k]) + 8 + int(length[k])
+        t = np.sort(np.concatenate([np.array(taken, dtype=np.int64), *parts]))
+        if len(t):
+            for m in w.msgid[t[~w.known[t]]].tolist():
+                stats.unknown_ids[m] = stats.unknown_ids.get(m, 0) + 1
+            t = t[w.known[t]]
+            stats.n_packets += len(t)
+            if len(t):
+                yield RecordBlock(data, w.off[t], w.msgid[t], w.sysid[t], w.compid[t],
+                                  w.hdr[t], w.plen[t])
+        if ended or (eof and i >= n):
+            break
+        if eof and i > limit:
+            break
