@@ -101,18 +101,16 @@ _EVENT_IDS = {name: getattr(mavlink_read, f"MAVLINK_MSG_ID_{name}") for name in 
 
 
 def _field_values(block, idx, off, size) -> np.ndarray:
-    """The unsigned little-endian integers of ``size`` bytes at payload offset ``off``
-    of records ``idx`` (zero past a truncated MAVLink 2 payload), as float."""
+    """The unsigned little-endian integers of ``size`` (4 or 8) bytes at payload offset
+    ``off`` of records ``idx`` (zero past a truncated MAVLink 2 payload), as float."""
     if not len(idx):
         return np.zeros(0)
     buf = np.frombuffer(block.data, dtype=np.uint8)
     start = block.off[idx] + 8 + block.hdr[idx] + off
-    val = np.zeros(len(idx), dtype=np.uint64)
-    for b in range(8):
-        inside = (b < size) & (off + b < block.plen[idx])
-        byte = np.where(inside, buf[np.minimum(start + b, len(buf) - 1)], 0).astype(np.uint64)
-        val |= byte << np.uint64(8 * b)
-    return val.astype(float)
+    col = np.arange(8)
+    inside = (col < size[:, None]) & (off[:, None] + col < block.plen[idx][:, None])
+    raw = np.where(inside, buf[np.minimum(start[:, None] + col, len(buf) - 1)], 0)
+    return np.ascontiguousarray(raw.astype(np.uint8)).view("<u8").reshape(len(idx)).astype(float)
 
 
 class _Sample:
@@ -169,8 +167,18 @@ class _Stream:
         return self.objs
 
 
+#: position samples one reading keeps, all vehicles and messages together: memory stays
+#: bounded (about 40 to 80 bytes each, a few hundred MB at most) whatever the source's
+#: size; 5 million are 9 hours of our own logs at 50 Hz (three position messages a
+#: sample), far beyond the longest run (``scenario.MAX_FLIGHT_S``)
+MAX_POSITION_SAMPLES = 5_000_000
+
+
 class _Collector:
     """Sorts incoming messages by vehicle; keeps position messages for decoding.
+
+    A .tlog arrives as windows of undecoded records (:meth:`add_block`), a live source
+    as decoded messages (:meth:`add`); both give the same collection.
 
     HEARTBEAT (armed flag) and EXTENDED_SYS_STATE (landed state) carry no time stamp:
     they are stamped with the vehicle's clock as last seen before them (any message of
@@ -178,7 +186,9 @@ class _Collector:
     ``seq`` so that a reboot's events stay with its own boot.
     """
 
-    def __init__(self):
+    def __init__(self, source: str | None = None):
+        self.source = source
+        self.n_pos = 0                        # position samples kept, all streams
         self.pos = defaultdict(_Stream)       # (sysid, compid, type) -> its samples
         self.heartbeat = defaultdict(set)     # sysid -> {MAV_TYPE}
         self.heard = defaultdict(lambda: defaultdict(int))  # sysid -> type -> count
@@ -308,6 +318,8 @@ class _Collector:
             bad = self.nonfinite.setdefault((s, kind), [0, float(t[mine[0]])])
             bad[0] += len(mine)
         keep &= finite
+        if keep.any():
+            self._count_positions(int(keep.sum()), float(t[keep][-1]), int(sys[keep][-1]))
         seq = n0 + idx + 1
         pairs = np.unique(sys[keep] * 256 + comp[keep])
         for pc in pairs.tolist():
@@ -316,6 +328,15 @@ class _Collector:
             self.pos[(s, c, kind)].add_rows(kind, s, c, arr[mine], seq[mine])
             span = self.t_span.setdefault((s, kind), [float(t[mine[0]])] * 2)
             span[0], span[1] = min(span[0], float(t[mine].min())), max(span[1], float(t[mine].max()))
+
+    def _count_positions(self, n: int, t: float, sysid: int) -> None:
+        """Memory stays bounded: more than :data:`MAX_POSITION_SAMPLES` kept is an error."""
+        self.n_pos += n
+        if self.n_pos > MAX_POSITION_SAMPLES:
+            raise SourceError(f"more than {MAX_POSITION_SAMPLES:,} position samples (the limit "
+                              f"was passed at t = {t:.1f} s of sysid {sysid}): longer than any "
+                              "run reads -- cut the log to the flight you need",
+                              source=self.source)
 
     def _event(self, msg, kind, sysid, compid, seq, wall) -> None:
         if kind == "HEARTBEAT":
@@ -345,6 +366,7 @@ class _Collector:
                 bad[0] += 1
                 return
             msg._isjc_seq = seq
+            self._count_positions(1, _msg_time(msg), sysid)
             self.pos[(sysid, compid, kind)].objs.append(msg)
             t = _msg_time(msg)
             span = self.t_span.setdefault((sysid, kind), [t, t])
@@ -859,7 +881,7 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
     window = parse_window(window, "window")
     problems: list[str] = []
     notes: list[str] = []
-    col = _Collector()
+    col = _Collector(name)
     path = Path(name)
     if not is_connection_string(name) and path.is_file():
         if path.suffix.lower() in (".bin", ".px4log", ".ulg", ".log"):

@@ -56,3 +56,36 @@ def test_lazy_decoding_gives_the_truth_of_decoding_every_message(name, recorded_
     ref, ref_warned = _read(path, scenario_frame, **kw)
     _same(fast, ref)
     assert fast_warned == ref_warned
+
+
+def test_the_collection_keeps_a_few_bytes_a_position_sample(recorded_tlog):
+    """Memory in proportion to the positions alone: the payload arrays kept, not a
+    message object each (about 4 kB a sample when every record is decoded)."""
+    import tracemalloc
+
+    from isjc_cosim.mavlink.tlog import iter_blocks
+    path = recorded_tlog("straight")
+
+    def collect():
+        col = reader._Collector(str(path))
+        for block in iter_blocks(path):
+            col.add_block(block)
+        return col
+
+    collect()                       # once before: the one-time caches are not the samples'
+    tracemalloc.start()
+    base = tracemalloc.get_traced_memory()[0]
+    col = collect()
+    kept = tracemalloc.get_traced_memory()[0] - base
+    tracemalloc.stop()
+    assert col.n_pos == 3 * 921                   # three position messages a sample
+    # 28 to 64 payload bytes and an 8-byte arrival number a sample, and the event lists
+    assert kept / col.n_pos < 100, kept / col.n_pos
+
+
+def test_more_positions_than_the_limit_is_one_error(recorded_tlog, scenario_frame, monkeypatch):
+    monkeypatch.setattr(reader, "MAX_POSITION_SAMPLES", 1000)
+    path = recorded_tlog("straight")
+    with pytest.raises(reader.SourceError, match="more than 1,000 position samples") as ei:
+        reader.read_truth(path, scenario_frame)
+    assert str(path) in str(ei.value)
