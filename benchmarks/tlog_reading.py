@@ -63,12 +63,14 @@ def timed(fn, *args) -> float:
     return time.perf_counter() - t0
 
 
-def peak(fn, *args) -> int:
+def peak(fn, *args) -> tuple[int, int]:
+    """(bytes still held by what ``fn`` returns, peak bytes while it ran)."""
     tracemalloc.start()
-    fn(*args)
-    top = tracemalloc.get_traced_memory()[1]
+    kept = fn(*args)
+    held, top = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    return top
+    del kept
+    return held, top
 
 
 def main() -> None:
@@ -119,11 +121,12 @@ def main() -> None:
         print(f"read_truth of the 50 Hz flight ({n} samples, {size:.1f} MB): lazy "
               f"{size / t_lazy:.1f} MB/s, reference {size / t_ref:.1f} MB/s, ratio "
               f"{t_ref / t_lazy:.1f} (the track build after the collection is common)")
-        m_lazy, m_ref = peak(lazy, flight), peak(reference, flight)
-        print(f"peak Python allocation collecting the flight: lazy {m_lazy / 1e6:.1f} MB, "
-              f"reference {m_ref / 1e6:.1f} MB ({m_lazy / n:.0f} and {m_ref / n:.0f} bytes per "
-              "sample)")
-        m = peak(lambda q: [None for _ in tlog.iter_blocks(q)], files["zeros (sparse)"])
+        lazy(flight)                      # the one-time caches are not the samples'
+        (h_lazy, m_lazy), (h_ref, m_ref) = peak(lazy, flight), peak(reference, flight)
+        print(f"collecting the flight, Python allocation kept: lazy {h_lazy / 1e6:.1f} MB, "
+              f"reference {h_ref / 1e6:.1f} MB ({h_lazy / n:.0f} and {h_ref / n:.0f} bytes per "
+              f"sample); peak: lazy {m_lazy / 1e6:.1f} MB, reference {m_ref / 1e6:.1f} MB")
+        _, m = peak(lambda q: [None for _ in tlog.iter_blocks(q)], files["zeros (sparse)"])
         print(f"peak Python allocation framing the {args.mb} MiB of zeros: {m / 1e6:.1f} MB "
               f"(window {tlog._CHUNK / 1e6:.1f} MB)")
 
