@@ -34,7 +34,8 @@ import logging
 import math
 import time
 import warnings
-from collections import defaultdict
+from collections import defaultdict, namedtuple
+from itertools import repeat
 from pathlib import Path
 
 import numpy as np
@@ -113,26 +114,38 @@ def _field_values(block, idx, off, size) -> np.ndarray:
     return np.ascontiguousarray(raw.astype(np.uint8)).view("<u8").reshape(len(idx)).astype(float)
 
 
-class _Sample:
-    """A position message decoded from its payload array: the fields, as pymavlink gives
-    them (Python ints and floats), and the methods the reader asks of a message."""
+def _sample_class(kind: str, names):
+    """A compact message-like record of one position message: its fields, as pymavlink
+    gives them (Python ints and floats), and the methods the reader asks of a message."""
+    base = namedtuple(f"{kind.title().replace('_', '')}Sample",
+                      [*names, "src_system", "src_component", "isjc_seq"])
 
-    __slots__ = ("__dict__",)
+    class Sample(base):
+        __slots__ = ()
 
-    def get_type(self):
-        return self._type
+        def get_type(self):
+            return kind
 
-    def get_srcSystem(self):
-        return self._sysid
+        def get_srcSystem(self):
+            return self.src_system
 
-    def get_srcComponent(self):
-        return self._compid
+        def get_srcComponent(self):
+            return self.src_component
+
+        @property
+        def _isjc_seq(self):
+            return self.isjc_seq
+
+    return Sample
+
+
+_SAMPLES = {k: _sample_class(k, wire_dtype(c).names) for k, c in _POSITION_CLASSES.items()}
 
 
 class _Stream:
     """The samples of one (sysid, compid, position message): decoded messages (a live
-    source) or payload arrays (a .tlog, 28 to 64 bytes a sample), turned into message
-    objects only for the stream a track is built from (:meth:`messages`)."""
+    source) or payload arrays (a .tlog, 28 to 64 bytes a sample), turned into compact
+    message-like records only for the streams a track is built from (:meth:`messages`)."""
 
     def __init__(self):
         self.objs: list = []
@@ -155,14 +168,9 @@ class _Stream:
     def messages(self) -> list:
         if self.chunks:
             for kind, sysid, compid, rows, seq in self.chunks:
-                names = rows.dtype.names
-                cols = [rows[f].tolist() for f in names]
-                for vals, q in zip(zip(*cols), seq.tolist()):
-                    o = _Sample()
-                    d = o.__dict__
-                    d.update(zip(names, vals))
-                    d["_type"], d["_sysid"], d["_compid"], d["_isjc_seq"] = kind, sysid, compid, q
-                    self.objs.append(o)
+                cols = [rows[f].tolist() for f in rows.dtype.names]
+                self.objs.extend(map(_SAMPLES[kind]._make,
+                                     zip(*cols, repeat(sysid), repeat(compid), seq.tolist())))
             self.chunks, self.count = [], 0
         return self.objs
 
