@@ -96,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_parser(sub)
     from .app.replay import add_parser as add_replay
     add_replay(sub)
+    from .app.plan import add_parser as add_plan
+    add_plan(sub)
     return ap
 
 
@@ -249,6 +251,9 @@ def _main(argv: list[str] | None, handlers: dict) -> int:
         if args.command == "replay":
             from .app.replay import replay_command
             return replay_command(args)
+        if args.command == "plan":
+            from .app.plan import plan_command
+            return plan_command(args)
     except KeyboardInterrupt as exc:
         import signal
         signum = getattr(exc, "signum", int(signal.SIGINT))

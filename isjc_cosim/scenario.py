@@ -263,6 +263,12 @@ class EveParams:
     alt: str = _f("anchor", doc="recorded source altitude: anchor | home | offset DZ [m] above home")
     window: str = _f("auto", doc="recorded source part: auto (the longest airborne gap-free sortie) | all | START:END [s]")
     strict: bool = _f(False, doc="a recorded source's warnings (jumps, gaps, ...) are errors")
+    family: str = _f("", choices=("", "weave", "turn", "jink", "speed"), seeded=False,
+                     doc="generated plan family flown instead of eve.flightplan ('' = fly eve.flightplan); isjc_cosim.flight.maneuvers")
+    intensity_g: float = _f(0.0, lo=0.0, hi=10.0, unit="g", seeded=False,
+                            doc="the generated plan's peak lateral acceleration (speed: longitudinal) [g], within the aircraft's envelope")
+    maneuver_hold: str = _f("centre", choices=("centre", "range"), seeded=False,
+                            doc="what a generated plan holds as the intensity varies besides its altitude: its centreline ('centre') or the mean range to the I-UAV ('range': the centreline's offset is solved for it)")
 
 
 @dataclass
@@ -438,6 +444,12 @@ def _cross_checks(sc: Scenario, source: str) -> None:
         raise InputError(f"{sc.system.n_slots} slots of {sc.system.slot_s:g} s need a "
                          f"{flight_s:g} s flight, longer than the longest flight "
                          f"({MAX_FLIGHT_S:g} s)", source=source, key="system.n_slots")
+    if sc.eve.family:
+        from .flight.maneuvers import check_intensity   # the envelope is the aircraft's
+        check_intensity(sc, source=source)
+    elif sc.eve.intensity_g != 0.0:
+        raise InputError("sets the intensity of a generated plan: it needs eve.family "
+                         "(weave, turn, jink or speed)", source=source, key="eve.intensity_g")
 
 
 def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:

@@ -16,6 +16,7 @@ import pandas as pd
 
 from ..cosim import simulate
 from ..flight.fly import Flight
+from ..flight.maneuvers import plan_name, scenario_plan
 from ..mavlink import TelemetryRecorder
 from ..errors import InputError
 from ..resources import FLIGHTPLAN_DIR, resolve_flightplan
@@ -25,15 +26,20 @@ from .sources import read_own_flight
 
 def flight_key(sc: Scenario, duration_s: float) -> str:
     """Cache key of a flight: plan contents, aircraft, wind, turbulence, seed, duration,
-    telemetry rate and origin (what determines the tlog byte for byte)."""
-    plan = resolve_flightplan(sc.eve.flightplan)
+    telemetry rate and origin (what determines the tlog byte for byte); for a generated
+    plan also its family and intensity (a key without them is a library or user plan's,
+    as before generated plans existed)."""
+    plan = scenario_plan(sc)
     d = {"plan": hashlib.sha256(plan.read_bytes()).hexdigest(), "aircraft": sc.eve.aircraft,
          "wind": sc.eve.wind_ned_mps, "turbulence": sc.eve.turbulence, "seed": sc.seed,
          "duration": duration_s, "rate": sc.eve.telemetry_hz,
          "origin": [sc.geometry.origin_lat_deg, sc.geometry.origin_lon_deg,
                     sc.geometry.origin_alt_m]}
+    if sc.eve.family:
+        d.update(family=sc.eve.family, intensity_g=sc.eve.intensity_g)
     h = hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
-    return f"{plan.stem}-{h}"
+    stem = plan_name(sc.eve.family, sc.eve.intensity_g) if sc.eve.family else plan.stem
+    return f"{stem}-{h}"
 
 
 def record_flight(sc: Scenario, tlog_path: str | Path, *, duration_s: float,
@@ -45,7 +51,7 @@ def record_flight(sc: Scenario, tlog_path: str | Path, *, duration_s: float,
     The flight lasts ``duration_s`` whatever the plan; if the plan ends earlier,
     ``on_plan_end`` (if given) is called with one line saying so.
     """
-    flight = Flight(sc.eve.flightplan, scenario=sc, duration_s=duration_s)
+    flight = Flight(scenario_plan(sc), scenario=sc, duration_s=duration_s)
     states = []
     with TelemetryRecorder(sc.geometry.frame(), tlog_path=tlog_path, mavlink_out=mavlink_out,
                            home=flight.home_geodetic, mav_type=flight.spec.mav_type) as rec:
@@ -89,7 +95,16 @@ def run_spec(spec) -> tuple[pd.DataFrame, dict]:
             tlog = Path(tmp) / "telemetry.tlog"
             record_flight(sc, tlog, duration_s=dur)
             track = read_own_flight(tlog, sc)
-    return simulate(sc, track, n_slots=n, flightplan=plan_label(sc.eve.flightplan))
+    return simulate(sc, track, n_slots=n, flightplan=scenario_label(sc))
+
+
+def scenario_label(sc: Scenario) -> str:
+    """The ``flightplan`` column of a scenario's own flight: a generated plan's
+    ``family_Gg`` name (:func:`~isjc_cosim.flight.maneuvers.plan_name`), else
+    :func:`plan_label` of ``eve.flightplan``."""
+    if sc.eve.family:
+        return plan_name(sc.eve.family, sc.eve.intensity_g)
+    return plan_label(sc.eve.flightplan)
 
 
 def plan_label(name_or_path: str) -> str:

@@ -23,7 +23,8 @@ from ..mavlink import TelemetryRecorder
 from ..mavlink.live import is_connection_string
 from ..resources import resolve_flightplan
 from ..scenario import Scenario, load_scenario, with_overrides
-from .flights import flight_duration, plan_label, record_flight
+from ..flight.maneuvers import scenario_plan
+from .flights import flight_duration, record_flight, scenario_label
 from .sources import read_own_flight, read_source
 from .staging import staged_dir
 
@@ -34,6 +35,8 @@ def _scenario_from_args(args) -> Scenario:
     if args.flightplan is not None:
         resolve_flightplan(args.flightplan)
         over["eve.flightplan"] = (args.flightplan, "--flightplan")
+        over["eve.family"] = ("", "--flightplan")     # the file, not a generated plan
+        over["eve.intensity_g"] = (0.0, "--flightplan")
     if args.scheme is not None:
         over["allocation.scheme"] = (args.scheme, "--scheme")
     if args.mse_max is not None:
@@ -147,7 +150,7 @@ def _start_replay(args, sc: Scenario, track, states, stop: threading.Event):
         states = track.states()
     home = None
     if not args.eve_source:
-        home = load_mission(resolve_flightplan(sc.eve.flightplan),
+        home = load_mission(scenario_plan(sc),
                             sc.geometry.frame()).home_geodetic
     streamer = threading.Thread(target=_replay, args=(states, sc, args.mavlink_out, stop, home),
                                 daemon=True)
@@ -182,7 +185,7 @@ def run_command(args) -> int:
             track, label = _recorded_truth(args, sc, tlog)
             n_slots = args.slots
         else:
-            label = plan_label(sc.eve.flightplan)
+            label = scenario_label(sc)
             track, states = _flown_truth(args, sc, tlog, label, progress)
             n_slots = sc.system.n_slots
         stop = threading.Event()

@@ -7,14 +7,15 @@ import numpy as np
 from ..flight.mission import load_mission
 from ..mavlink import read_truth
 from ..mavlink.placement import parse_alt, parse_anchor, parse_window
-from ..resources import is_file, resolve_flightplan
+from ..resources import is_file
 from ..scenario import Scenario
 
 
 def eve_start_enu(sc: Scenario) -> np.ndarray:
     """The scenario's E-UAV start: the first navigation row of its flight plan (where the
     JSBSim flight begins), ENU [m]."""
-    return load_mission(resolve_flightplan(sc.eve.flightplan), sc.geometry.frame()).first_leg()[0]
+    from ..flight.maneuvers import scenario_plan
+    return load_mission(scenario_plan(sc), sc.geometry.frame()).first_leg()[0]
 
 
 #: ``run`` refuses a source whose first fix lies farther from the scenario origin [m]

@@ -186,6 +186,28 @@ class Mission:
         return nav[0].enu.copy(), (nav[1] if len(nav) > 1 else nav[0]).enu.copy()
 
 
+# --------------------------------------------------------------------------- writing
+
+
+def plan_text(rows, frame: LocalFrame) -> str:
+    """QGC WPL 110 text of a plan drawn in ENU: home (row 0, frame 0) at ``frame``'s
+    origin, then one row per ``(command, frame, p1, p2, p3, p4, x, y, z)`` with x, y in
+    metres about the origin and z the relative altitude (frame 3), or x = None for a DO
+    row (frame 2, position fields 0).  What :func:`load_mission` reads back."""
+    lat0, lon0, alt0 = frame.lat0_deg, frame.lon0_deg, frame.alt0_m
+    lines = [HEADER,
+             f"0\t1\t0\t16\t0.000000\t0.000000\t0.000000\t0.000000\t{lat0:.8f}\t{lon0:.8f}\t{alt0:.6f}\t1"]
+    for seq, (cmd, fr, p1, p2, p3, p4, x, y, z) in enumerate(rows, start=1):
+        if x is None:
+            lat = lon = alt = 0.0
+        else:
+            lat, lon, _ = frame.enu_to_geodetic([x, y, 0.0])
+            alt = z
+        lines.append(f"{seq}\t0\t{fr}\t{cmd}\t{p1:.6f}\t{p2:.6f}\t{p3:.6f}\t{p4:.6f}\t"
+                     f"{float(lat):.8f}\t{float(lon):.8f}\t{alt:.6f}\t1")
+    return "\n".join(lines) + "\n"
+
+
 # --------------------------------------------------------------------------- loading
 
 

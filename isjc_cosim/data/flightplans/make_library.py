@@ -7,6 +7,7 @@ The geometry and its reasoning are in docs/calibration.md.  Usage:
 import sys
 from pathlib import Path
 
+from isjc_cosim.flight.mission import plan_text
 from isjc_cosim.frames import LocalFrame
 from isjc_cosim.scenario import GeometryParams
 
@@ -29,17 +30,7 @@ def speed(v, kind=0):
     return (178, 2, float(kind), float(v), -1.0, 0.0, None, None, None)
 
 def write(name, rows):
-    lines = ["QGC WPL 110",
-             f"0\t1\t0\t16\t0.000000\t0.000000\t0.000000\t0.000000\t{LAT0:.8f}\t{LON0:.8f}\t{ALT0:.6f}\t1"]
-    for seq, (cmd, frame, p1, p2, p3, p4, x, y, z) in enumerate(rows, start=1):
-        if x is None:
-            lat = lon = alt = 0.0
-        else:
-            lat, lon, _ = F.enu_to_geodetic([x, y, 0.0])
-            alt = z
-        lines.append(f"{seq}\t0\t{frame}\t{cmd}\t{p1:.6f}\t{p2:.6f}\t{p3:.6f}\t{p4:.6f}\t"
-                     f"{float(lat):.8f}\t{float(lon):.8f}\t{alt:.6f}\t1")
-    (OUT / f"{name}.waypoints").write_text("\n".join(lines) + "\n")
+    (OUT / f"{name}.waypoints").write_text(plan_text(rows, F))
 
 PLANS = {}
 PLANS["straight"] = [wp(-1060, 110, 120), wp(1450, 110, 120)]
