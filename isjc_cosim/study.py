@@ -19,6 +19,10 @@ A study file (see the library studies ``isjc_cosim/data/studies/*.toml`` and ``d
     "allocation.scheme" = ["isjc", "separate"]
     "eve.turbulence" = ["none", "moderate"]
     # a numeric axis may be a range, inclusive: {start = 5, stop = 26, step = 3}
+    # a joint axis (any name that is no scenario key) sets several keys together, one
+    # table per value: the runs cross its tables, not the keys' values
+    maneuver = [{"eve.family" = "weave", "eve.intensity_g" = 0.5},
+                {"eve.family" = "speed", "eve.intensity_g" = 0.05}]
 
 Seeding: each run's scenario seed is a hash of the study's master seed, the replicate
 label and the run's parameters other than those under ``allocation.`` -- never of its
@@ -106,6 +110,7 @@ class Study:
     description: str = ""
     figures: list[str] = field(default_factory=list)
     scenario_file: str | None = None   # the base scenario TOML (``study.scenario``)
+    joint: tuple = ()               # names of the joint axes (values: {dotted key: value})
 
     def definition(self) -> dict:
         """Everything that determines the runs' results (stored as ``study.json``)."""
@@ -118,8 +123,8 @@ class Study:
         flight plan and each aircraft definition (ours or JSBSim's)."""
         from .flight.aircraft import resolve_aircraft
         from .resources import resolve_flightplan
-        plans = {self.base["eve"]["flightplan"], *self.axes.get("eve.flightplan", [])}
-        crafts = {self.base["eve"]["aircraft"], *self.axes.get("eve.aircraft", [])}
+        plans = {self.base["eve"]["flightplan"], *self.values_of("eve.flightplan")}
+        crafts = {self.base["eve"]["aircraft"], *self.values_of("eve.aircraft")}
         out = {Path(resolve_flightplan(p)).resolve() for p in plans}
         for name in crafts:
             spec = resolve_aircraft(name)
@@ -140,8 +145,20 @@ class Study:
     def _grid(self):
         keys = list(self.axes)
         for values in itertools.product(*(self.axes[k] for k in keys)):
+            params: dict = {}
+            for k, v in zip(keys, values):
+                if k in self.joint:
+                    params.update(v)
+                else:
+                    params[k] = v
             for rep in self.replicates:
-                yield dict(zip(keys, values)), rep
+                yield dict(params), rep
+
+    def values_of(self, key: str) -> list:
+        """Every value the grid gives the dotted scenario ``key``, plain or joint axes."""
+        if key in self.axes and key not in self.joint:
+            return list(self.axes[key])
+        return [t[key] for k in self.joint for t in self.axes[k] if key in t]
 
     def _seeded(self, params: dict, rep: int) -> tuple[dict, int]:
         """The run's scenario dict (base + params + slots) and its seed."""
@@ -310,9 +327,21 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
     if not isinstance(grid, dict):
         raise InputError("expected a table", source=source, key="grid")
     axes: dict[str, list] = {}
+    joint: list[str] = []
     n_runs = len(replicates)
     for k, v in _flatten_grid(grid).items():
+        if isinstance(v, list) and v and all(isinstance(x, dict) for x in v) \
+                and not _has_dotted(base, k):
+            axes[k] = _joint_axis(base, k, v, source, axes)
+            joint.append(k)
+            n_runs *= len(v)
+            if n_runs > MAX_RUNS:
+                raise InputError(f"the grid so far has {n_runs} runs (with the replicates), "
+                                 f"more than {MAX_RUNS}", source=source, key=f"grid.{k}")
+            continue
         _check_key(base, k, source, "grid")
+        if any(k in t for j in joint for t in axes[j]):
+            raise InputError("is set by a joint axis too", source=source, key=f"grid.{k}")
         values = _axis_values(v, source, f"grid.{k}")
         n_runs *= len(values)
         if n_runs > MAX_RUNS:
@@ -343,20 +372,23 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
         figures = []
         if "allocation.mse_max" in axes:
             figures.append("fig4")
-        if "eve.flightplan" in axes and len(axes["eve.flightplan"]) > 1:
+        plans = axes.get("eve.flightplan", []) + [t["eve.flightplan"] for j in joint
+                                                   for t in axes[j] if "eve.flightplan" in t]
+        if len(plans) > 1:
             figures.append("maneuvers")
     elif not (isinstance(figures, list) and all(f in _FIGURES for f in figures)):
         raise InputError(f"expected a list of {', '.join(map(repr, _FIGURES))}, got {figures!r}",
                          source=source, key="study.figures")
 
     for key in ("eve.flightplan", "eve.aircraft"):
-        if key not in axes:           # a grid axis was checked value by value above
+        if key not in axes and not any(key in t for j in joint for t in axes[j]):
+            # a grid axis was checked value by value above
             where = f"base.{key}" if key in _flatten(inline) else key
             _normalised(key, base["eve"][key.split(".")[1]], source, where)
 
     st = Study(name=name, source=source, base=base, axes=axes, replicates=replicates,
                master_seed=master, slots=slots, description=desc, figures=list(figures),
-               scenario_file=scenario_file)
+               scenario_file=scenario_file, joint=tuple(joint))
     st.runs()  # validates every combination (cross-checks between axes)
     return st
 
@@ -376,6 +408,42 @@ def _normalised(key: str, value: Any, source: str, where: str) -> str:
         except InputError as exc:
             raise InputError(exc.message, source=source, key=where) from None
     return _canonical(value)
+
+
+def _joint_axis(base: dict, name: str, tables: list, source: str, axes: dict) -> list:
+    """A joint axis: tables of dotted keys set together (the same keys in each), every
+    value checked as a plain axis's is, no table repeated."""
+    if len(tables) > MAX_AXIS_VALUES:
+        raise InputError(f"a joint axis has at most {MAX_AXIS_VALUES} tables", source=source,
+                         key=f"grid.{name}")
+    keys = list(tables[0])
+    seen: dict[str, int] = {}
+    out = []
+    for i, t in enumerate(tables):
+        where = f"grid.{name}[{i}]"
+        if not t or list(t) != keys:
+            raise InputError(f"every table of a joint axis sets the same keys in the same "
+                             f"order ({', '.join(keys) or 'none'})", source=source, key=where)
+        row = {}
+        for k, val in t.items():
+            _check_key(base, k, source, where)
+            if k in axes or any(k in u for u in axes.values()
+                                if isinstance(u, list) and u and isinstance(u[0], dict)):
+                raise InputError(f"{k} is set by another axis too", source=source, key=where)
+            row[k] = val
+            _normalised(k, check_key(k, val, source=source, key=f"{where}.{k}"), source,
+                        f"{where}.{k}")
+        norm = _canonical({k: _normalised(k, check_key(k, x), source, where) for k, x in row.items()})
+        if norm in seen:
+            raise InputError(f"tables {seen[norm]} and {i} are the same: the runs would repeat",
+                             source=source, key=f"grid.{name}")
+        seen[norm] = i
+        d = json.loads(json.dumps(base))
+        for k, x in row.items():
+            set_dotted(d, k, x)
+        scenario_from_dict(d, source=f"{source} [{where}]")
+        out.append(row)
+    return out
 
 
 def _flatten_grid(grid: dict, prefix: str = "") -> dict:
