@@ -54,7 +54,7 @@ from .scenario import (MAX_SEED, Scenario, check_key, set_dotted, load_scenario,
 
 _STUDY_KEYS = ("name", "description", "scenario", "seed", "seeds", "slots", "figures")
 _TABLES = ("study", "base", "grid")
-_FIGURES = ("fig4", "maneuvers", "regimes")
+_FIGURES = ("fig4", "maneuvers", "regimes", "dose")
 #: most values of one grid axis, and most runs of a study (axes x replicates): a grid
 #: beyond this is a typo (a range with a tiny step), refused before it is expanded
 MAX_AXIS_VALUES = 10_000

@@ -246,13 +246,36 @@ def _enu_row(row, o):
     return (18, 3, 1.0, 0.0, float(extra), 0.0, o[0] + x, o[1] + y, ALT_M)   # one ccw turn
 
 
-def _shape(family: str, g: float, v: float, t_run: float, sc: Scenario):
+#: the shape parameters of each family a search may set (:func:`design`'s ``shape``),
+#: with their ranges; every other number of a plan is fixed
+SHAPES = {"weave": {"wavelength_m": (250.0, 500.0), "phase_deg": (0.0, 360.0)},
+          "turn": {"at": (0.2, 0.8), "side": (-1.0, 1.0)},
+          "jink": {"leg_m": (80.0, 300.0), "phase": (0.0, 1.0)},
+          "speed": {"period_s": (12.0, 36.0)}}
+
+
+def check_shape(family: str, shape: dict | None) -> dict:
+    """``shape`` checked against :data:`SHAPES` (names and ranges)."""
+    out = {}
+    for k, val in (shape or {}).items():
+        if k not in SHAPES[family]:
+            raise InputError(f"the {family} family has no shape parameter {k!r} (known: "
+                             f"{', '.join(SHAPES[family])})", key="shape")
+        lo, hi = SHAPES[family][k]
+        if not (isinstance(val, (int, float)) and lo <= val <= hi):
+            raise InputError(f"{family} {k} = {val!r} is outside [{lo:g}, {hi:g}]", key="shape")
+        out[k] = float(val)
+    return out
+
+
+def _shape(family: str, g: float, v: float, t_run: float, sc: Scenario, shape: dict | None = None):
     """The pattern in track coordinates (x east along the centreline, y north of it,
     origin = the pattern's centre): (rows as (kind, x, y, extra), dense (t, x, y), params).
 
     The plan starts (t = 0) V t_run / 2 before the centre and ends MARGIN_S past the run.
     """
     a = g * G0
+    shape = shape or {}
     s0, s1 = -0.5 * v * t_run, v * (0.5 * t_run + MARGIN_S)
     t = np.arange(0.0, t_run + 1e-9, 0.1)
     params: dict = {}
@@ -260,14 +283,14 @@ def _shape(family: str, g: float, v: float, t_run: float, sc: Scenario):
         # sinusoidal airspeed V + dv/2 sin(2 pi t / P), continuous with the cruise at t = 0:
         # peak acceleration pi dv / P = a at its crossings of V (a triangle's corners, or a
         # first command away from the cruise, are steps the speed loop overshoots)
-        dv = a / SPEED_LOOP_GAIN * SPEED_PERIOD_S / math.pi if family == "speed" else 0.0
+        period = shape.get("period_s", SPEED_PERIOD_S)
+        dv = a / SPEED_LOOP_GAIN * period / math.pi if family == "speed" else 0.0
         if family == "speed":
-            params.update(speed_amplitude_mps=dv / 2.0, period_s=SPEED_PERIOD_S)
+            params.update(speed_amplitude_mps=dv / 2.0, period_s=period)
         tt = np.arange(0.0, t_run + MARGIN_S + 1e-9, SPEED_STEP_S)
 
         def speed(tq):
-            return v + 0.5 * dv * np.sin(2.0 * math.pi * np.asarray(tq, dtype=float)
-                                         / SPEED_PERIOD_S)
+            return v + 0.5 * dv * np.sin(2.0 * math.pi * np.asarray(tq, dtype=float) / period)
         tf = np.arange(0.0, t_run + MARGIN_S + 1e-9, 0.01)
         x = np.concatenate([[0.0], np.cumsum(speed(tf[:-1] + 0.005) * 0.01)])
         x -= np.interp(0.5 * t_run, tf, x)
@@ -282,12 +305,13 @@ def _shape(family: str, g: float, v: float, t_run: float, sc: Scenario):
         dense = np.column_stack([t, np.interp(t, tf, x), np.zeros_like(t)])
         return rows, dense, params
     if family == "weave":
-        lam = WEAVE_WAVELENGTH_M
+        lam = shape.get("wavelength_m", WEAVE_WAVELENGTH_M)
         k = 2.0 * math.pi / lam
+        ph = math.radians(shape.get("phase_deg", 0.0))
 
         def build(amp):
             xs = np.linspace(s0 - lam, s1 + lam, int((s1 - s0 + 2 * lam) / 0.5) + 1)
-            pts = np.column_stack([xs, amp * np.sin(k * xs)])
+            pts = np.column_stack([xs, amp * np.sin(k * xs + ph)])
             seg = np.hypot(*np.diff(pts, axis=0).T)
             sx = np.concatenate([[0.0], np.cumsum(seg)])
             sx -= np.interp(0.0, xs, sx)                    # arc length from the centre
@@ -295,31 +319,34 @@ def _shape(family: str, g: float, v: float, t_run: float, sc: Scenario):
             step = lam / WEAVE_POINTS
             grid = np.arange(math.ceil(xa / step) * step, xb + 1e-9, step)
             wx = np.concatenate([[xa], grid[grid > xa + 0.25 * step]])
-            rows = [("wp", float(x), float(amp * math.sin(k * x)), DENSE_ACCEPT_M) for x in wx]
+            rows = [("wp", float(x), float(amp * math.sin(k * x + ph)), DENSE_ACCEPT_M) for x in wx]
             xt = np.interp(s0 + v * t, sx, xs)
-            return rows, np.column_stack([t, xt, amp * np.sin(k * xt)])
+            return rows, np.column_stack([t, xt, amp * np.sin(k * xt + ph)])
         amp0 = a / (v * v * k * k)                      # the curve's own peak curvature
         amp = _sized(lambda amp_: build(amp_)[0], a, 0.0, 2.0 * amp0, sc, v, t_run, g)
         rows, dense = build(amp)
         params.update(amplitude_m=amp, wavelength_m=lam, curve_peak_g=amp * k * k * v * v / G0)
         return rows, dense, params
     if family == "jink":
+        leg = shape.get("leg_m", JINK_LEG_M)
+        shift = shape.get("phase", 0.0)
+
         def build(dpsi):
             th = 0.5 * dpsi
-            dx, h = JINK_LEG_M * math.cos(th), JINK_LEG_M * math.sin(th)
-            n = int(math.ceil((s1 - s0) / JINK_LEG_M)) + 4
+            dx, h = leg * math.cos(th), leg * math.sin(th)
+            n = int(math.ceil((s1 - s0) / leg)) + 4
             js = np.arange(-n, n + 1)
-            vert = np.column_stack([js * dx, np.where(js % 2 == 0, 0.5 * h, -0.5 * h)])
-            sv = JINK_LEG_M * (js - js[0]).astype(float)
-            sv -= sv[n]                                  # arc length from the centre vertex
+            vert = np.column_stack([(js + shift) * dx, np.where(js % 2 == 0, 0.5 * h, -0.5 * h)])
+            sv = leg * (js - js[0]).astype(float)
+            sv -= sv[n] + shift * leg                    # arc length from the centre
             start = _resample(vert, np.array([s0 - sv[0]]))[0]
-            keep = (sv > s0 + 0.25 * JINK_LEG_M) & (sv < s1 + JINK_LEG_M)
+            keep = (sv > s0 + 0.25 * leg) & (sv < s1 + leg)
             rows = [("wp", float(start[0]), float(start[1]), None)]
             rows += [("wp", float(x), float(y), None) for x, y in vert[keep]]
             return rows, np.column_stack([t, _resample(vert, s0 - sv[0] + v * t)]), h
         dpsi = _sized(lambda d: build(d)[0], a, 0.0, math.radians(120.0), sc, v, t_run, g)
         rows, dense, h = build(dpsi)
-        params.update(heading_step_deg=math.degrees(dpsi), leg_m=JINK_LEG_M, amplitude_m=0.5 * h)
+        params.update(heading_step_deg=math.degrees(dpsi), leg_m=leg, amplitude_m=0.5 * h)
         return rows, dense, params
     if family == "turn":
         r = v * v / a
@@ -331,8 +358,10 @@ def _shape(family: str, g: float, v: float, t_run: float, sc: Scenario):
                       orbit_s=2.0 * math.pi * r / v)
         # the orbit's middle at the centre, unless the lead-in would be shorter than
         # TURN_LEAD_M (a wide orbit starts TURN_LEAD_M into the plan)
-        s_in = max(-math.pi * r, s0 + TURN_LEAD_M)
-        x_tan = 0.0                                   # tangent point on the centreline
+        side = 1.0 if shape.get("side", 1.0) >= 0.0 else -1.0   # +1: north, ccw
+        s_mid = s0 + shape.get("at", 0.5) * v * t_run
+        s_in = max(s_mid - math.pi * r, s0 + TURN_LEAD_M)
+        x_tan = s_mid                                 # tangent point on the centreline
         s_out = s_in + 2.0 * math.pi * r
 
         def pos(s):
@@ -341,12 +370,12 @@ def _shape(family: str, g: float, v: float, t_run: float, sc: Scenario):
             on = (s >= s_in) & (s <= s_out)
             x = np.where(s < s_in, x_tan + (s - s_in), np.where(on, x_tan + r * np.sin(th),
                                                                x_tan + (s - s_out)))
-            y = np.where(on, r - r * np.cos(th), 0.0)
+            y = np.where(on, side * (r - r * np.cos(th)), 0.0)
             return x, y
         xs, _ = pos(s0)
         xe = x_tan + max(s1 - s_out, 0.0) + 2.0 * JINK_LEG_M
         rows = [("wp", float(xs), 0.0, None), ("wp", x_tan, 0.0, None),
-                ("orbit", x_tan, r, -r), ("wp", float(xe), 0.0, None)]
+                ("orbit", x_tan, side * r, -side * r), ("wp", float(xe), 0.0, None)]
         dx, dy = pos(s0 + v * t)
         return rows, np.column_stack([t, dx, dy]), params
     raise InputError(f"unknown family {family!r} (known: {', '.join(FAMILIES)})",
@@ -357,29 +386,35 @@ def _mean_range(xy: np.ndarray, iuav: np.ndarray) -> float:
     return float(np.mean(np.hypot(xy[:, 0] - iuav[0], xy[:, 1] - iuav[1])))
 
 
-def design(sc: Scenario, family: str | None = None, intensity_g: float | None = None) -> Design:
+def design(sc: Scenario, family: str | None = None, intensity_g: float | None = None,
+           shape: dict | None = None) -> Design:
     """The plan of ``family`` at ``intensity_g`` (default: the scenario's ``eve`` keys)
     for the scenario's I-UAV, slots and aircraft; refused beyond the envelope.  Designs
     are kept per process (sizing flies the guidance, ~1-3 s)."""
     family = sc.eve.family if family is None else family
     g = float(sc.eve.intensity_g if intensity_g is None else intensity_g)
-    key = json.dumps([family, g, dataclasses.asdict(sc.eve), dataclasses.asdict(sc.geometry),
-                      dataclasses.asdict(sc.system)], sort_keys=True, default=str)
-    return copy.deepcopy(_design(key, family, g, sc))
+    if family not in FAMILIES:
+        raise InputError(f"unknown family {family!r} (known: {', '.join(FAMILIES)})",
+                         key="eve.family")
+    shape = check_shape(family, shape)
+    key = json.dumps([family, g, shape, dataclasses.asdict(sc.eve),
+                      dataclasses.asdict(sc.geometry), dataclasses.asdict(sc.system)],
+                     sort_keys=True, default=str)
+    return copy.deepcopy(_design(key, family, g, sc, shape))
 
 
 _DESIGNS: dict = {}
 
 
-def _design(key: str, family: str, g: float, sc: Scenario) -> Design:
+def _design(key: str, family: str, g: float, sc: Scenario, shape: dict) -> Design:
     if key not in _DESIGNS:
         if len(_DESIGNS) > 256:
             _DESIGNS.clear()
-        _DESIGNS[key] = _new_design(sc, family, g)
+        _DESIGNS[key] = _new_design(sc, family, g, shape)
     return _DESIGNS[key]
 
 
-def _new_design(sc: Scenario, family: str, g: float) -> Design:
+def _new_design(sc: Scenario, family: str, g: float, shape: dict) -> Design:
     if family not in FAMILIES:
         raise InputError(f"unknown family {family!r} (known: {', '.join(FAMILIES)})",
                          key="eve.family")
@@ -392,7 +427,7 @@ def _new_design(sc: Scenario, family: str, g: float) -> Design:
     v = env.airspeed_mps
     t_run = sc.system.n_slots * sc.system.slot_s
     iuav = np.asarray(sc.geometry.iuav_enu[:2], dtype=float)
-    rows, dense, params = _shape(family, g, v, t_run, sc)
+    rows, dense, params = _shape(family, g, v, t_run, sc, shape)
     _, ref, _ = _shape(family, 0.0, v, t_run, sc)
     target = _mean_range(ref[:, 1:] + [iuav[0], iuav[1] + OFFSET_M], iuav)
 

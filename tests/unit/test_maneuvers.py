@@ -163,3 +163,36 @@ def test_a_generated_plan_flies_to_its_waypoints_at_its_intensity():
     lat = np.abs(u[:, 0] * a[:, 1] - u[:, 1] * a[:, 0]) / G0
     assert lat.max() == pytest.approx(0.5, rel=0.06)
     assert max(abs(s.roll_rad) for s in st) < math.radians(50.0)
+
+
+def test_the_dose_study_crosses_families_levels_and_trackers():
+    from isjc_cosim.study import load_study
+    st = load_study("maneuver_dose")
+    runs = st.runs()
+    levels: dict = {}
+    for r in runs:
+        levels.setdefault(r.params["eve.family"], set()).add(r.params["eve.intensity_g"])
+    assert set(levels) == set(m.FAMILIES)
+    assert all(len(v) >= 5 and 0.0 in v for v in levels.values())
+    assert {r.params["tracker.model"] for r in runs} == {"cv", "imm", "matched", "genie"}
+    assert len(st.replicates) >= 3 and len(runs) <= 240 and st.figures == ["dose"]
+    sc = runs[0].build_scenario()
+    assert sc.allocation.mse_max == 14 and sc.allocation.scheme == "isjc"
+    # every level lies inside its family's envelope (the study loads: each was checked)
+    env = m.envelope(sc)
+    assert all(max(v) <= env.limit_g(f) for f, v in levels.items())
+
+
+def test_a_joint_axis_refuses_repeats_and_mixed_keys():
+    from isjc_cosim.study import study_from_dict
+    a = {"eve.family": "weave", "eve.intensity_g": 0.5}
+    with pytest.raises(InputError, match="the same"):
+        study_from_dict({"grid": {"maneuver": [a, dict(a)]}})
+    with pytest.raises(InputError, match="same keys"):
+        study_from_dict({"grid": {"maneuver": [a, {"eve.family": "turn"}]}})
+    with pytest.raises(InputError, match="beyond the envelope"):
+        study_from_dict({"grid": {"maneuver": [a, {"eve.family": "speed", "eve.intensity_g": 0.5}]}})
+    st = study_from_dict({"grid": {"maneuver": [a, {"eve.family": "speed", "eve.intensity_g": 0.05}],
+                                   "tracker.model": ["cv", "imm"]}})
+    assert [r.params for r in st.runs()][:2] == [{**a, "tracker.model": "cv"},
+                                                 {**a, "tracker.model": "imm"}]
