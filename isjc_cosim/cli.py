@@ -98,6 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_replay(sub)
     from .app.plan import add_parser as add_plan
     add_plan(sub)
+    from .app.worst_case import add_parser as add_worst
+    add_worst(sub)
     return ap
 
 
@@ -254,6 +256,9 @@ def _main(argv: list[str] | None, handlers: dict) -> int:
         if args.command == "plan":
             from .app.plan import plan_command
             return plan_command(args)
+        if args.command == "worst-case":
+            from .app.worst_case import worst_case_command
+            return worst_case_command(args)
     except KeyboardInterrupt as exc:
         import signal
         signum = getattr(exc, "signum", int(signal.SIGINT))

@@ -59,7 +59,7 @@ from ..tempfiles import TEMP_FILE, is_our_temp, temp_prefix, temp_token  # noqa:
 MARKER = ".isjc-result.json"
 TOOL = "isjc-cosim"
 #: The kinds of result folder, and the command that makes each.
-KINDS = {"run": "run", "report": "page", "sweep": "study"}
+KINDS = {"run": "run", "report": "page", "sweep": "study", "worst-case": "search"}
 _LIST_MAX = 3
 
 
@@ -219,7 +219,8 @@ def _name_list(items: list[str]) -> str:
 
 # --------------------------------------------------------------------------- run folders
 
-_WHAT = {"run": "a run's result", "page": "a results page", "study": "the results of a study"}
+_WHAT = {"run": "a run's result", "page": "a results page", "study": "the results of a study",
+         "search": "a worst-case search"}
 
 
 def check_result_dir(out, *, option: str = "--out", kind: str = "run") -> tuple[Path, str]:
