@@ -353,11 +353,21 @@ def _check_best(root: Path, sc: Scenario, best: dict) -> dict:
              "max_bank_deg": math.degrees(bank),
              "max_load_factor": 1.0 / math.cos(bank),
              "envelope_bank_deg": env.bank_deg, "min_airspeed_mps": min(s.airspeed_mps for s in st),
+             # V / (V_min sqrt(n)) at the slowest airspeed and the steepest bank together
+             "min_stall_margin": _stall_margin(sc, st),
              "reached_all_in_run": all(i in passes for i in
                                        [it.index for it in fl.sequence[:len(fl.sequence) - len(fl.not_reached)]])}
     results.write_json(root / "best.json", {**{k: best[k] for k in ("plan", "score", "intensity_g")},
                                             "check": check})
     return check
+
+
+def _stall_margin(sc: Scenario, states) -> float:
+    from ..flight.aircraft import resolve_aircraft
+    vmin = resolve_aircraft(sc.eve.aircraft).v_min_level_mps
+    if vmin <= 0:
+        return float("nan")
+    return min(s.airspeed_mps * math.sqrt(max(math.cos(s.roll_rad), 1e-6)) / vmin for s in states)
 
 
 def worst_case_command(args) -> int:
@@ -370,8 +380,9 @@ def worst_case_command(args) -> int:
           f"{best['wall_s']:.0f} s ({rate:.0f} runs/hour); flown: "
           f"{best['check']['rows_in_run']} rows reached, bank <= "
           f"{best['check']['max_bank_deg']:.1f} deg")
-    print(f"reproduce: isjc-cosim run{' ' + args.scenario if args.scenario else ''} "
-          f"--flightplan {args.out}/best.waypoints --seed {int(json.loads((Path(args.out) / SETTINGS).read_text())['seed'])}"
-          f"{slots}" + (f" (with tracker.model = {best['tracker_model']})"
-                        if args.tracker else ""))
+    seed = int(json.loads((Path(args.out) / SETTINGS).read_text())["seed"])
+    scen = (f" {args.scenario}" if args.scenario else
+            f" {args.out}/scenario.toml" if (Path(args.out) / "scenario.toml").exists() else "")
+    print(f"reproduce: isjc-cosim run{scen} --flightplan {args.out}/best.waypoints --seed {seed}"
+          f"{slots}")
     return 0

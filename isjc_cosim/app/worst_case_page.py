@@ -82,7 +82,8 @@ def write_page(root: Path, table: pd.DataFrame, best: dict, check: dict, *, sett
               f"the run (worst miss {check['worst_miss_m']:.1f} m), bank at most "
               f"{check['max_bank_deg']:.1f} deg (envelope {check['envelope_bank_deg']:.1f} deg), "
               f"load factor at most {check['max_load_factor']:.2f}, airspeed at least "
-              f"{check['min_airspeed_mps']:.1f} m/s."),
+              f"{check['min_airspeed_mps']:.1f} m/s, stall margin at least "
+              f"{check['min_stall_margin']:.2f}."),
         ("code", f"isjc-cosim run --flightplan best.waypoints --seed {settings['seed']} "
                  f"--slots {settings['slots']}"),
         ("p", "reproduces the best score (with the tracker of the search: `scenario.toml` when "
