@@ -191,9 +191,12 @@ class Store:
 
     def save(self, spec: RunSpec, slots: pd.DataFrame, summary: dict) -> None:
         """Store one finished run atomically."""
+        from ..flight.maneuvers import plan_name
+        ev = spec.scenario["eve"]
+        # a generated plan is named by its family and intensity, as in its slots table
+        plan = plan_name(ev["family"], ev["intensity_g"]) if ev.get("family") else ev["flightplan"]
         meta = {"run_id": spec.run_id, "params": spec.params, "replicate": spec.replicate,
-                "seed": spec.seed, "flightplan": spec.scenario["eve"]["flightplan"],
-                "summary": summary}
+                "seed": spec.seed, "flightplan": plan, "summary": summary}
         results.write_parquet(self.run_path(spec.run_id), slots, metadata=meta)
 
     def rebuild(self, specs: list[RunSpec]) -> tuple[pd.DataFrame, pd.DataFrame]:
