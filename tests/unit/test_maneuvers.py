@@ -196,3 +196,17 @@ def test_a_joint_axis_refuses_repeats_and_mixed_keys():
                                    "tracker.model": ["cv", "imm"]}})
     assert [r.params for r in st.runs()][:2] == [{**a, "tracker.model": "cv"},
                                                  {**a, "tracker.model": "imm"}]
+
+
+def test_a_sweep_names_generated_plans_in_its_tables(tmp_path):
+    """The joint axis's keys are columns, and the runs' flightplan is the plan's name."""
+    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.study import study_from_dict
+    from sweep_helpers import fake_run
+    st = study_from_dict({"study": {"slots": 3}, "grid": {"maneuver": [
+        {"eve.family": "turn", "eve.intensity_g": 0.5},
+        {"eve.family": "speed", "eve.intensity_g": 0.05}]}})
+    runs, _ = run_sweep(st, tmp_path / "s", fake_run, workers=1)
+    assert list(runs["flightplan"]) == ["turn_0.5g", "speed_0.05g"]
+    assert list(runs["family"]) == ["turn", "speed"]
+    assert list(runs["intensity_g"]) == [0.5, 0.05]
