@@ -451,10 +451,9 @@ def _cross_checks(sc: Scenario, source: str) -> None:
         raise InputError(f"{sc.system.n_slots} slots of {sc.system.slot_s:g} s need a "
                          f"{flight_s:g} s flight, longer than the longest flight "
                          f"({MAX_FLIGHT_S:g} s)", source=source, key="system.n_slots")
-    if sc.eve.family:
-        from .flight.maneuvers import check_intensity   # the envelope is the aircraft's
-        check_intensity(sc, source=source)
-    elif sc.eve.intensity_g != 0.0:
+    # the envelope of a generated plan is the aircraft's: the flight side checks it
+    # (isjc_cosim.flight.maneuvers.check_intensity, from the study loader and the commands)
+    if not sc.eve.family and sc.eve.intensity_g != 0.0:
         raise InputError("sets the intensity of a generated plan: it needs eve.family "
                          "(weave, turn, jink or speed)", source=source, key="eve.intensity_g")
 

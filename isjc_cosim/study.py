@@ -399,8 +399,22 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
     st = Study(name=name, source=source, base=base, axes=axes, replicates=replicates,
                master_seed=master, slots=slots, description=desc, figures=list(figures),
                scenario_file=scenario_file, joint=tuple(joint))
-    st.runs()  # validates every combination (cross-checks between axes)
+    for spec in st.runs():  # validates every combination (cross-checks between axes)
+        if spec.scenario["eve"].get("family"):
+            _check_generated(spec, source)
     return st
+
+
+def _check_generated(spec: RunSpec, source: str) -> None:
+    """A run's generated plan lies inside the aircraft's envelope (the flight side's
+    check, made here so a study beyond it is refused before any run)."""
+    from .flight.maneuvers import check_intensity
+    try:
+        check_intensity(spec.build_scenario(), source=source)
+    except InputError as exc:
+        where = ", ".join(f"{k} = {short_repr(v)}" for k, v in spec.params.items())
+        raise InputError(f"{exc.message} (the grid's run {where})", source=source,
+                         key=exc.key) from None
 
 
 def _normalised(key: str, value: Any, source: str, where: str) -> str:

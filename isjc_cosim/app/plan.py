@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..errors import InputError
 from ..flight import maneuvers
 from ..flight.mission import HEADER, plan_text
 from ..scenario import choices, load_scenario, with_overrides
@@ -49,6 +50,11 @@ def plan_command(args) -> int:
     if args.hold is not None:
         over["eve.maneuver_hold"] = (args.hold, "--hold")
     sc = with_overrides(sc, over, base_source=args.scenario and str(args.scenario))
+    try:
+        maneuvers.check_intensity(sc)
+    except InputError as exc:
+        key = {"eve.intensity_g": "--intensity", "eve.family": "FAMILY"}.get(exc.key, exc.key)
+        raise InputError(f"{exc.message} (sets {exc.key})", key=key) from None
     d = maneuvers.design(sc)
     text = plan_text(d.rows, sc.geometry.frame())
     assert text.startswith(HEADER)

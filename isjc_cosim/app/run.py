@@ -62,6 +62,9 @@ def _check_flight_names(sc: Scenario, source) -> None:
         except InputError as exc:
             raise InputError(exc.message, source=None if source is None else str(source),
                              key=key) from None
+    if sc.eve.family:                    # a generated plan inside the aircraft's envelope
+        from ..flight.maneuvers import check_intensity
+        check_intensity(sc, source=None if source is None else str(source))
 
 
 def _replay(states, sc: Scenario, conn: str, stop: threading.Event, home=None) -> None:

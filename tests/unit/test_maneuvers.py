@@ -40,7 +40,10 @@ def test_envelope_from_the_aircraft_and_guidance():
                                              ("speed", 0.2, "slew")])
 def test_beyond_the_envelope_is_refused_naming_the_limit(family, g, needle):
     with pytest.raises(InputError, match=needle) as exc:
-        Scenario().replace(**{"eve.family": family, "eve.intensity_g": g})
+        m.check_intensity(Scenario().replace(**{"eve.family": family, "eve.intensity_g": g}))
+    assert exc.value.key == "eve.intensity_g"
+    with pytest.raises(InputError, match=needle) as exc:
+        m.design(Scenario(), family, g)
     assert exc.value.key == "eve.intensity_g"
 
 
