@@ -5,17 +5,19 @@ intensity G is the peak lateral acceleration the pattern asks of the aircraft, i
 ``speed`` the longitudinal acceleration).  At G = 0 every family is the same straight
 pass.  With V the cruise airspeed and g = 9.80665 m/s^2:
 
-* ``weave``: the centreline bent into y = A sin(2 pi x / lambda); peak curvature
-  A (2 pi / lambda)^2, so A = G g lambda^2 / (4 pi^2 V^2) (waypoints every lambda / 8);
+* ``weave``: the centreline bent into y = A sin(2 pi x / lambda + phase), a waypoint every
+  lambda / 16; A is sized so that the flight's own L1 guidance, flying the plan, commands
+  a peak of G g (:func:`guided_peak_mps2`; the curve's own curvature A (2 pi / lambda)^2
+  is ~0.9 G, the L1 loop's overshoot the rest);
 * ``turn``: one constant-bank orbit (NAV_LOITER_TURNS, one turn) tangent to the
-  centreline, away from the I-UAV, of radius R = V^2 / (G g), its middle at mid-run;
+  centreline, away from the I-UAV, of radius R = V^2 / (G g), its middle at mid-run
+  (L1 is exact on a circle: no sizing);
 * ``jink``: a zigzag of legs of fixed length, each vertex an abrupt heading step
-  Delta psi; the L1 guidance (``guidance.py``, Park eq. 1) answers a step with
-  a = 2 V^2 sin(eta) / L1, eta the angle to its reference point on the new leg when the
-  vertex is accepted; Delta psi is solved so that a = G g;
-* ``speed``: the centreline flown with a triangle-wave airspeed V +- Delta V / 2 of
-  period P, whose ramps accelerate at a = G g (Delta V = a P / 2), commanded as a
-  staircase of DO_CHANGE_SPEED rows one second apart.
+  Delta psi, sized like the weave: the L1 law answers a step with a = 2 V^2 sin(eta) / L1
+  (Park eq. 1), eta the angle to its reference point on the new leg;
+* ``speed``: the centreline flown at the airspeed V + Delta V / 2 sin(2 pi t / P), whose
+  peak acceleration pi Delta V / P is G g divided by the airspeed loop's measured gain
+  :data:`SPEED_LOOP_GAIN`, commanded as a staircase of DO_CHANGE_SPEED rows.
 
 Fixed geometry: the plan flies east at :data:`ALT_M`, its pattern centred at mid-run on
 the point :data:`OFFSET_M` north of the I-UAV, so every level shares the centreline, the
