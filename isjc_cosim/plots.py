@@ -692,8 +692,9 @@ def study_figures(study, runs: pd.DataFrame, slots: pd.DataFrame, out_dir,
     written: list[Path] = []
     if runs.empty:
         return written
+    from .study import axis_keys
     axes = getattr(study, "axes", None)
-    axes = list(axes) if axes is not None else None
+    axes = axis_keys(axes) if isinstance(axes, dict) else list(axes) if axes is not None else None
     for fig_name in study.figures:
         if fig_name == "regimes":
             written += regime_figure(runs, slots, out_dir, axes=axes, notes=notes)

@@ -181,6 +181,18 @@ class Study:
                        seed=seed, scenario=sc.to_dict(), cache_dir=cache_dir)
 
 
+def axis_keys(axes: dict) -> list[str]:
+    """The dotted scenario keys of a grid's axes (``Study.axes`` or ``study.json``'s),
+    in order: a joint axis's keys stand in its place."""
+    out: list[str] = []
+    for k, v in axes.items():
+        if isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            out += [kk for kk in v[0] if kk not in out]
+        elif k not in out:
+            out.append(k)
+    return out
+
+
 def same_definition(a: dict, b: dict) -> bool:
     """Whether two ``study.json`` definitions give the same runs: equal once the keys
     added since (``seeded=False``) are dropped where they hold their default, so a

@@ -57,6 +57,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
+from ..study import axis_keys
 from . import staging
 
 REFERENCE_PLAN = "straight"
@@ -740,7 +741,7 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
                              f"{p.name}; run `isjc-cosim sweep` first)", source=str(study_dir))
     runs, slots, definition = read_study_tables(study_dir)
     name = definition.get("name", study_dir.name)
-    axes = list(definition.get("axes", {}))
+    axes = axis_keys(definition.get("axes", {}))
     keys = [k.rsplit(".", 1)[-1] for k in axes]
     keys = [k for k in keys if k in runs.columns] or ["flightplan"]
     base = Scenario()

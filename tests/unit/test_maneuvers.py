@@ -199,6 +199,8 @@ def test_a_joint_axis_refuses_repeats_and_mixed_keys():
                                    "tracker.model": ["cv", "imm"]}})
     assert [r.params for r in st.runs()][:2] == [{**a, "tracker.model": "cv"},
                                                  {**a, "tracker.model": "imm"}]
+    from isjc_cosim.study import axis_keys   # what the pages and figures read as the grid
+    assert axis_keys(st.axes) == ["eve.family", "eve.intensity_g", "tracker.model"]
 
 
 def test_a_sweep_names_generated_plans_in_its_tables(tmp_path):
