@@ -19,6 +19,10 @@ A study file (see the library studies ``isjc_cosim/data/studies/*.toml`` and ``d
     "allocation.scheme" = ["isjc", "separate"]
     "eve.turbulence" = ["none", "moderate"]
     # a numeric axis may be a range, inclusive: {start = 5, stop = 26, step = 3}
+    # a joint axis (any name that is no scenario key) sets several keys together, one
+    # table per value: the runs cross its tables, not the keys' values
+    maneuver = [{"eve.family" = "weave", "eve.intensity_g" = 0.5},
+                {"eve.family" = "speed", "eve.intensity_g" = 0.05}]
 
 Seeding: each run's scenario seed is a hash of the study's master seed, the replicate
 label and the run's parameters other than those under ``allocation.`` -- never of its
@@ -50,7 +54,7 @@ from .scenario import (MAX_SEED, Scenario, check_key, set_dotted, load_scenario,
 
 _STUDY_KEYS = ("name", "description", "scenario", "seed", "seeds", "slots", "figures")
 _TABLES = ("study", "base", "grid")
-_FIGURES = ("fig4", "maneuvers", "regimes")
+_FIGURES = ("fig4", "maneuvers", "regimes", "trackers", "plans", "dose")
 #: most values of one grid axis, and most runs of a study (axes x replicates): a grid
 #: beyond this is a typo (a range with a tiny step), refused before it is expanded
 MAX_AXIS_VALUES = 10_000
@@ -110,6 +114,7 @@ class Study:
     description: str = ""
     figures: list[str] = field(default_factory=list)
     scenario_file: str | None = None   # the base scenario TOML (``study.scenario``)
+    joint: tuple = ()               # names of the joint axes (values: {dotted key: value})
 
     def definition(self) -> dict:
         """Everything that determines the runs' results (stored as ``study.json``)."""
@@ -122,8 +127,8 @@ class Study:
         flight plan and each aircraft definition (ours or JSBSim's)."""
         from .flight.aircraft import resolve_aircraft
         from .resources import resolve_flightplan
-        plans = {self.base["eve"]["flightplan"], *self.axes.get("eve.flightplan", [])}
-        crafts = {self.base["eve"]["aircraft"], *self.axes.get("eve.aircraft", [])}
+        plans = {self.base["eve"]["flightplan"], *self.values_of("eve.flightplan")}
+        crafts = {self.base["eve"]["aircraft"], *self.values_of("eve.aircraft")}
         out = {Path(resolve_flightplan(p)).resolve() for p in plans}
         for name in crafts:
             spec = resolve_aircraft(name)
@@ -144,8 +149,20 @@ class Study:
     def _grid(self):
         keys = list(self.axes)
         for values in itertools.product(*(self.axes[k] for k in keys)):
+            params: dict = {}
+            for k, v in zip(keys, values):
+                if k in self.joint:
+                    params.update(v)
+                else:
+                    params[k] = v
             for rep in self.replicates:
-                yield dict(zip(keys, values)), rep
+                yield dict(params), rep
+
+    def values_of(self, key: str) -> list:
+        """Every value the grid gives the dotted scenario ``key``, plain or joint axes."""
+        if key in self.axes and key not in self.joint:
+            return list(self.axes[key])
+        return [t[key] for k in self.joint for t in self.axes[k] if key in t]
 
     def _seeded(self, params: dict, rep: int) -> tuple[dict, int]:
         """The run's scenario dict (base + params + slots) and its seed."""
@@ -162,6 +179,18 @@ class Study:
         sc = scenario_from_dict(d, source=f"{self.source} [grid]")
         return RunSpec(run_id=run_id(params, rep), params=dict(params), replicate=rep,
                        seed=seed, scenario=sc.to_dict(), cache_dir=cache_dir)
+
+
+def axis_keys(axes: dict) -> list[str]:
+    """The dotted scenario keys of a grid's axes (``Study.axes`` or ``study.json``'s),
+    in order: a joint axis's keys stand in its place."""
+    out: list[str] = []
+    for k, v in axes.items():
+        if isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+            out += [kk for kk in v[0] if kk not in out]
+        elif k not in out:
+            out.append(k)
+    return out
 
 
 def same_definition(a: dict, b: dict) -> bool:
@@ -320,9 +349,21 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
     if not isinstance(grid, dict):
         raise InputError("expected a table", source=source, key="grid")
     axes: dict[str, list] = {}
+    joint: list[str] = []
     n_runs = len(replicates)
     for k, v in _flatten_grid(grid).items():
+        if isinstance(v, list) and v and all(isinstance(x, dict) for x in v) \
+                and not _has_dotted(base, k):
+            axes[k] = _joint_axis(base, k, v, source, axes)
+            joint.append(k)
+            n_runs *= len(v)
+            if n_runs > MAX_RUNS:
+                raise InputError(f"the grid so far has {n_runs} runs (with the replicates), "
+                                 f"more than {MAX_RUNS}", source=source, key=f"grid.{k}")
+            continue
         _check_key(base, k, source, "grid")
+        if any(k in t for j in joint for t in axes[j]):
+            raise InputError("is set by a joint axis too", source=source, key=f"grid.{k}")
         values = _axis_values(v, source, f"grid.{k}")
         n_runs *= len(values)
         if n_runs > MAX_RUNS:
@@ -353,22 +394,39 @@ def study_from_dict(data: dict, *, source: str = "<study>", base_dir: Path | Non
         figures = []
         if "allocation.mse_max" in axes:
             figures.append("fig4")
-        if "eve.flightplan" in axes and len(axes["eve.flightplan"]) > 1:
+        plans = axes.get("eve.flightplan", []) + [t["eve.flightplan"] for j in joint
+                                                   for t in axes[j] if "eve.flightplan" in t]
+        if len(plans) > 1:
             figures.append("maneuvers")
     elif not (isinstance(figures, list) and all(f in _FIGURES for f in figures)):
         raise InputError(f"expected a list of {', '.join(map(repr, _FIGURES))}, got {figures!r}",
                          source=source, key="study.figures")
 
     for key in ("eve.flightplan", "eve.aircraft"):
-        if key not in axes:           # a grid axis was checked value by value above
+        if key not in axes and not any(key in t for j in joint for t in axes[j]):
+            # a grid axis was checked value by value above
             where = f"base.{key}" if key in _flatten(inline) else key
             _normalised(key, base["eve"][key.split(".")[1]], source, where)
 
     st = Study(name=name, source=source, base=base, axes=axes, replicates=replicates,
                master_seed=master, slots=slots, description=desc, figures=list(figures),
-               scenario_file=scenario_file)
-    st.runs()  # validates every combination (cross-checks between axes)
+               scenario_file=scenario_file, joint=tuple(joint))
+    for spec in st.runs():  # validates every combination (cross-checks between axes)
+        if spec.scenario["eve"].get("family"):
+            _check_generated(spec, source)
     return st
+
+
+def _check_generated(spec: RunSpec, source: str) -> None:
+    """A run's generated plan lies inside the aircraft's envelope (the flight side's
+    check, made here so a study beyond it is refused before any run)."""
+    from .flight.maneuvers import check_intensity
+    try:
+        check_intensity(spec.build_scenario(), source=source)
+    except InputError as exc:
+        where = ", ".join(f"{k} = {short_repr(v)}" for k, v in spec.params.items())
+        raise InputError(f"{exc.message} (the grid's run {where})", source=source,
+                         key=exc.key) from None
 
 
 def _normalised(key: str, value: Any, source: str, where: str) -> str:
@@ -386,6 +444,42 @@ def _normalised(key: str, value: Any, source: str, where: str) -> str:
         except InputError as exc:
             raise InputError(exc.message, source=source, key=where) from None
     return _canonical(value)
+
+
+def _joint_axis(base: dict, name: str, tables: list, source: str, axes: dict) -> list:
+    """A joint axis: tables of dotted keys set together (the same keys in each), every
+    value checked as a plain axis's is, no table repeated."""
+    if len(tables) > MAX_AXIS_VALUES:
+        raise InputError(f"a joint axis has at most {MAX_AXIS_VALUES} tables", source=source,
+                         key=f"grid.{name}")
+    keys = list(tables[0])
+    seen: dict[str, int] = {}
+    out = []
+    for i, t in enumerate(tables):
+        where = f"grid.{name}[{i}]"
+        if not t or list(t) != keys:
+            raise InputError(f"every table of a joint axis sets the same keys in the same "
+                             f"order ({', '.join(keys) or 'none'})", source=source, key=where)
+        row = {}
+        for k, val in t.items():
+            _check_key(base, k, source, where)
+            if k in axes or any(k in u for u in axes.values()
+                                if isinstance(u, list) and u and isinstance(u[0], dict)):
+                raise InputError(f"{k} is set by another axis too", source=source, key=where)
+            row[k] = val
+            _normalised(k, check_key(k, val, source=source, key=f"{where}.{k}"), source,
+                        f"{where}.{k}")
+        norm = _canonical({k: _normalised(k, check_key(k, x), source, where) for k, x in row.items()})
+        if norm in seen:
+            raise InputError(f"tables {seen[norm]} and {i} are the same: the runs would repeat",
+                             source=source, key=f"grid.{name}")
+        seen[norm] = i
+        d = json.loads(json.dumps(base))
+        for k, x in row.items():
+            set_dotted(d, k, x)
+        scenario_from_dict(d, source=f"{source} [{where}]")
+        out.append(row)
+    return out
 
 
 def _flatten_grid(grid: dict, prefix: str = "") -> dict:
