@@ -18,6 +18,15 @@ def cli(*args, timeout=300, cwd=None):
                           text=True, timeout=timeout, cwd=cwd)
 
 
+def run_main(capsys, *args):
+    """``isjc-cosim ARGS`` in this process (``isjc_cosim.cli.main``): its exit status and
+    what it printed, as ``(rc, stdout, stderr)`` from pytest's ``capsys``."""
+    from isjc_cosim.cli import main
+    rc = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
 def child_env() -> dict:
     """The environment of a child Python process that imports the suite's helpers by name
     (``from tests.integration import sweep_helpers``): the checkout's root first on its
