@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from cli_helpers import cli, one_line_error
+from tests.cli_helpers import cli, one_line_error
 from isjc_cosim.errors import InputError
 from isjc_cosim.flight import maneuvers as m
 from isjc_cosim.flight.mission import load_mission, plan_text
@@ -207,7 +207,7 @@ def test_a_sweep_names_generated_plans_in_its_tables(tmp_path):
     """The joint axis's keys are columns, and the runs' flightplan is the plan's name."""
     from isjc_cosim.app.sweep import run_sweep
     from isjc_cosim.study import study_from_dict
-    from sweep_helpers import fake_run
+    from tests.integration.sweep_helpers import fake_run
     st = study_from_dict({"study": {"slots": 3}, "grid": {"maneuver": [
         {"eve.family": "turn", "eve.intensity_g": 0.5},
         {"eve.family": "speed", "eve.intensity_g": 0.05}]}})
