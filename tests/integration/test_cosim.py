@@ -49,7 +49,8 @@ def test_tracker_columns_and_a_users_tracker_in_the_loop():
     a, sa = cosim.simulate(sc, _track(), n_slots=4)
     assert sa["tracker_model"] == "imm" and (a["tracker_model"] == "imm").all()
     modes = [f"mode_prob_{m}" for m in sc.tracker.imm_models.split(",")]
-    assert list(a.columns[-len(modes):]) == modes
+    # the mode probabilities come last but for the secrecy column, appended after them
+    assert list(a.columns[-len(modes) - 1:]) == modes + list(results.SECRECY_COLUMNS)
     assert np.allclose(a[modes].sum(axis=1), 1.0)
     rest = a.iloc[1:]
     assert pd.isna(a["inside_bound"].iloc[0]) and np.isnan(a["sigma_h2"].iloc[0])
@@ -221,7 +222,8 @@ def test_calibrated_bound_is_causal_and_sees_no_truth():
         slots, summary = cosim.simulate(sc, track, n_slots=n, allocator=seeing)
         runs.append((slots, summary, seeing.seen))
     (a, sa, pa), (b, sb, pb) = runs
-    assert list(a.columns[-len(CALIBRATION_COLUMNS):]) == list(CALIBRATION_COLUMNS)
+    tail = list(CALIBRATION_COLUMNS) + list(results.SECRECY_COLUMNS)
+    assert list(a.columns[-len(tail):]) == tail
     assert not np.isclose(a.loc[k - 1, "true_y"], b.loc[k - 1, "true_y"])
     for slot in range(2, k + 1):                   # slot problems 2..k
         for f in dataclasses.fields(pa[slot - 2]):
