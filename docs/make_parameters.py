@@ -69,7 +69,7 @@ def _type(f: dataclasses.Field, default) -> str:
 
 def _bounds(meta: dict) -> str:
     if meta.get("choices"):
-        return "one of " + ", ".join(f"`{c}`" for c in meta["choices"])
+        return "one of " + ", ".join(f"`{c}`" if c != "" else '`""`' for c in meta["choices"])
     lo, hi = meta.get("lo"), meta.get("hi")
     if lo is None and hi is None:
         return ""
