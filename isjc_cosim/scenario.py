@@ -59,16 +59,18 @@ def _f(default, *, lo=None, hi=None, lo_open=False, choices=None, unit=None, doc
     string key's syntax check, ``parse(value, key)`` raising :class:`InputError`; the key
     keeps the text as written.
     """
+    text = doc
     if unit is not None and (lo is not None or hi is not None):
-        doc = f"{doc}; {_bounds_text(lo, hi, lo_open, unit)}" if doc else _bounds_text(lo, hi, lo_open, unit)
+        doc = f"{doc}; {bounds_text(lo, hi, lo_open, unit)}" if doc else bounds_text(lo, hi, lo_open, unit)
+    # "text": the field's own words, without the bounds (docs/parameters.md has a column)
     meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "unit": unit, "doc": doc,
-            "seeded": seeded, "parse": parse}
+            "text": text, "seeded": seeded, "parse": parse}
     if isinstance(default, (list, tuple, dict)):
         return field(default_factory=lambda d=default: typing.cast(Any, type(d))(d), metadata=meta)
     return field(default=default, metadata=meta)
 
 
-def _bounds_text(lo, hi, lo_open, unit) -> str:
+def bounds_text(lo, hi, lo_open, unit) -> str:
     """``"in (0, 1e+04] m^2"`` style text of a field's bounds."""
     def num(x):
         return str(x) if isinstance(x, int) else f"{x:g}"
@@ -460,7 +462,7 @@ def _check_number(v, meta: dict, col: int | None, key: str, source: str, what: s
         hi = hi[col or 0]
     lo_open = meta.get("lo_open")
     if (lo is not None and (v < lo or (lo_open and v == lo))) or (hi is not None and v > hi):
-        rng = _bounds_text(lo, hi, lo_open, unit)
+        rng = bounds_text(lo, hi, lo_open, unit)
         raise InputError(f"{what}expected a value {rng}, got {v!r}", source=source, key=key)
 
 
@@ -694,3 +696,19 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     path = check_path(path, "path")
     data = read_toml(path, "scenario")
     return scenario_from_dict(data, source=str(Path(path)))
+
+
+def check_scenario_arg(value: Any, name: str = "scenario") -> Any:
+    """A Scenario, a scenario TOML path, or None (the paper's defaults)."""
+    if value is None or isinstance(value, Scenario):
+        return value
+    from .arguments import check_path
+    check_path(value, name)
+    return value
+
+
+def check_frame(value: Any, name: str = "frame") -> None:
+    """A LocalFrame, a Scenario (its origin) or None."""
+    if value is not None and not isinstance(value, (LocalFrame, Scenario)):
+        raise InputError(f"expected a LocalFrame, a Scenario or None, got {type(value).__name__}",
+                         key=name)

@@ -41,7 +41,7 @@ import numpy as np
 
 from .interfaces import Posterior, Prediction
 from .motion import process_covariance, transition_matrix
-from .sensing import SensingConstants, fisher_per_snr, posterior_covariance
+from .sensing import SensingConstants, check_model_args, fisher_per_snr, posterior_covariance
 from .tracker import EUAVTracker
 
 #: ``tracker.model`` values of the analysis oracles
@@ -78,7 +78,6 @@ class GenieTracker:
 
     def __init__(self, scenario, consts: SensingConstants | None = None,
                  rng: np.random.Generator | None = None):
-        from ..arguments import check_model_args
         check_model_args(scenario, consts, rng)
         tp = scenario.tracker
         self.consts = consts or SensingConstants.from_scenario(scenario)

@@ -13,7 +13,7 @@ import numpy as np
 
 from .imm import IMMTracker
 from .oracles import GenieTracker, MatchedTracker
-from .sensing import SensingConstants
+from .sensing import SensingConstants, check_model_args
 from .tracker import EUAVTracker
 
 
@@ -21,7 +21,6 @@ def build_tracker(scenario, consts: SensingConstants | None = None,
                   rng: np.random.Generator | None = None):
     """The tracker named by the scenario's ``tracker`` section (IMM, one model or an
     oracle)."""
-    from ..arguments import check_model_args
     check_model_args(scenario, consts, rng)
     kind = {"imm": IMMTracker, "matched": MatchedTracker, "genie": GenieTracker}
     return kind.get(scenario.tracker.model, EUAVTracker)(scenario, consts, rng)

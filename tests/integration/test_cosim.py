@@ -7,8 +7,6 @@ The loop runs on truth tracks built here or recorded (MAVLink only);
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +16,7 @@ import pytest
 from isjc_cosim import cosim, results
 from isjc_cosim.mavlink import TruthTrack, read_truth
 from isjc_cosim.scenario import Scenario
+from tests.cli_helpers import cli
 
 TIMING = ["solve_s"]
 
@@ -50,7 +49,8 @@ def test_tracker_columns_and_a_users_tracker_in_the_loop():
     a, sa = cosim.simulate(sc, _track(), n_slots=4)
     assert sa["tracker_model"] == "imm" and (a["tracker_model"] == "imm").all()
     modes = [f"mode_prob_{m}" for m in sc.tracker.imm_models.split(",")]
-    assert list(a.columns[-len(modes):]) == modes
+    # the mode probabilities come last but for the secrecy column, appended after them
+    assert list(a.columns[-len(modes) - 1:]) == modes + list(results.SECRECY_COLUMNS)
     assert np.allclose(a[modes].sum(axis=1), 1.0)
     rest = a.iloc[1:]
     assert pd.isna(a["inside_bound"].iloc[0]) and np.isnan(a["sigma_h2"].iloc[0])
@@ -109,7 +109,8 @@ def test_loop_is_deterministic_and_meets_c4():
     pd.testing.assert_frame_equal(a.drop(columns=TIMING), b.drop(columns=TIMING))
     c, _ = cosim.simulate(sc.replace(seed=6), _track(), n_slots=2)
     assert not np.allclose(a["est_x"][:2], c["est_x"])          # the seed reaches the noise
-    assert tuple(a.columns) == results.SLOT_COLUMNS + results.TRACKER_COLUMNS + results.C4_COLUMNS
+    assert tuple(a.columns) == (results.SLOT_COLUMNS + results.TRACKER_COLUMNS
+                                  + results.C4_COLUMNS + results.SECRECY_COLUMNS)
     assert tuple(sa) == results.SUMMARY_KEYS and sa["tracker_model"] == "cv"
     assert a["slot"].tolist() == list(range(1, 6))
     assert (a["n_scheduled"] > 0).any()                           # the allocator was exercised
@@ -136,19 +137,15 @@ def test_separate_scheme_runs():
     assert np.isfinite(s["sq_err"]).all()
 
 
-def _cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "isjc_cosim.cli", *args], capture_output=True,
-                          text=True, timeout=timeout)
-
-
 def test_run_default_writes_every_output(tmp_path):
     """``isjc-cosim run`` (paper defaults; 8 slots for speed) writes every output of docs/usage.md."""
     out = tmp_path / "run"
-    p = _cli("run", "--slots", "8", "--out", str(out))
+    p = cli("run", "--slots", "8", "--out", str(out))
     assert p.returncode == 0, p.stderr
     assert "MSE_max 14" in p.stdout and "scheduled" in p.stdout
     slots = pd.read_parquet(out / "slots.parquet")
-    assert tuple(slots.columns) == results.SLOT_COLUMNS + results.TRACKER_COLUMNS + results.C4_COLUMNS
+    assert tuple(slots.columns) == (results.SLOT_COLUMNS + results.TRACKER_COLUMNS
+                                  + results.C4_COLUMNS + results.SECRECY_COLUMNS)
     assert len(slots) == 8
     assert (slots["flightplan"] == "paper_intercept").all() and (slots["scheme"] == "isjc").all()
     summary = json.loads((out / "summary.json").read_text())
@@ -167,7 +164,7 @@ def test_run_on_a_recorded_tlog(tmp_path, recorded_tlog):
     src = recorded_tlog("synthetic_turn")
     track = read_truth(src, Scenario().geometry.frame())
     out = tmp_path / "r"
-    p = _cli("run", "--eve-source", str(src), "--slots", "4", "--out", str(out), "--seed", "2")
+    p = cli("run", "--eve-source", str(src), "--slots", "4", "--out", str(out), "--seed", "2")
     assert p.returncode == 0, p.stderr
     slots = pd.read_parquet(out / "slots.parquet")
     assert len(slots) == 4 and (slots["seed"] == 2).all()
@@ -175,7 +172,7 @@ def test_run_on_a_recorded_tlog(tmp_path, recorded_tlog):
     assert (out / "telemetry.tlog").read_bytes() == src.read_bytes()
     too_many = int(track.duration) + 5
     bad = tmp_path / "bad"
-    p = _cli("run", "--eve-source", str(src), "--slots", str(too_many), "--out", str(bad))
+    p = cli("run", "--eve-source", str(src), "--slots", str(too_many), "--out", str(bad))
     assert p.returncode == 2 and "slots" in p.stderr and "Traceback" not in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
     assert not bad.exists() and sorted(f.name for f in tmp_path.iterdir()) == ["r"]
@@ -225,7 +222,8 @@ def test_calibrated_bound_is_causal_and_sees_no_truth():
         slots, summary = cosim.simulate(sc, track, n_slots=n, allocator=seeing)
         runs.append((slots, summary, seeing.seen))
     (a, sa, pa), (b, sb, pb) = runs
-    assert list(a.columns[-len(CALIBRATION_COLUMNS):]) == list(CALIBRATION_COLUMNS)
+    tail = list(CALIBRATION_COLUMNS) + list(results.SECRECY_COLUMNS)
+    assert list(a.columns[-len(tail):]) == tail
     assert not np.isclose(a.loc[k - 1, "true_y"], b.loc[k - 1, "true_y"])
     for slot in range(2, k + 1):                   # slot problems 2..k
         for f in dataclasses.fields(pa[slot - 2]):

@@ -8,13 +8,7 @@ import json
 import pandas as pd
 import pytest
 
-from isjc_cosim.cli import main
-
-
-def _cli(capsys, *args):
-    rc = main(list(args))
-    out, err = capsys.readouterr()
-    return rc, out, err
+from tests.cli_helpers import run_main as _cli
 
 
 def test_search_resumes_refuses_and_reproduces(tmp_path, capsys):

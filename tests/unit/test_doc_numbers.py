@@ -16,10 +16,7 @@ import sys
 
 import pytest
 
-try:                                  # the helpers as a package's, or by module name
-    from tests import docnumbers as dn
-except ImportError:
-    import docnumbers as dn
+from tests import docnumbers as dn
 
 #: README sections whose every percentage is a result (a setting is written "= 95 %")
 RESULT_SECTIONS = ("## What maneuvers cost", "## A bound that keeps its promise",

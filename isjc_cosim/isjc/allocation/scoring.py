@@ -8,8 +8,24 @@ constraints, see baseline.py); with ``allocation.baseline_leakage = "per_symbol"
 leakage is the rate while it transmits (``Allocation.leakage_share`` = 1).
 
 ``n_secure_true`` counts scheduled users with true rate >= R_min and true leakage
-<= R_Leakage; ``secrecy_outage_rate_slot`` is the share of scheduled users whose true
-leakage exceeds R_Leakage (0 when nobody is scheduled).
+<= R_Leakage; ``n_leaking`` those whose true leakage exceeds R_Leakage, and
+``secrecy_outage_rate_slot`` is their share of the scheduled users (0 when nobody is
+scheduled).
+
+Over a run (its slots table) two shares of the scheduled user-slots follow, defined here
+once for the run summary, the assertions (:func:`isjc_cosim.testing.assert_secure`) and
+the pages; they answer different questions:
+
+* **secrecy outage** -- the E-UAV could decode: the true leakage exceeds R_Leakage.
+  :func:`secrecy_outage_rate` = sum_n n_leaking[n] / sum_n n_scheduled[n], the
+  summary's ``secrecy_outage_rate``.
+* **insecure service** -- the user was not served securely: its true rate fell below
+  R_min *or* its leakage exceeded R_Leakage.  :func:`insecure_service_rate` =
+  1 - sum_n n_secure_true[n] / sum_n n_scheduled[n] = 1 - avg_secure_true /
+  avg_scheduled.  It is never below the secrecy outage rate; the difference is the users
+  the allocator promised R_min that the true channel did not give it.
+
+Both are NaN when nobody was scheduled (the run says nothing of secrecy then).
 """
 
 from __future__ import annotations
@@ -17,6 +33,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 
 from ..channel import leakage_rate, user_rate
 from .problem import SlotProblem
@@ -35,13 +52,13 @@ def score(allocation: Allocation, problem: SlotProblem, h_be_true: np.ndarray,
 
     Returns
     -------
-    dict with n_secure_true, max_true_leakage, min_true_rate (bit/s/Hz; NaN when nobody
-    is scheduled), secrecy_outage_rate_slot, and true_rates / true_leakage per scheduled user.
+    dict with n_secure_true, n_leaking, max_true_leakage, min_true_rate (bit/s/Hz; NaN
+    when nobody is scheduled), secrecy_outage_rate_slot, and true_rates / true_leakage per scheduled user.
     """
     H = problem.h_users if h_users_true is None else h_users_true
     sched = list(allocation.scheduled)
     if not sched:
-        return {"n_secure_true": 0, "max_true_leakage": math.nan, "min_true_rate": math.nan,
+        return {"n_secure_true": 0, "n_leaking": 0, "max_true_leakage": math.nan, "min_true_rate": math.nan,
                 "secrecy_outage_rate_slot": 0.0, "true_rates": [], "true_leakage": []}
     K = H.shape[0]
     u = np.zeros(K)
@@ -55,7 +72,29 @@ def score(allocation: Allocation, problem: SlotProblem, h_be_true: np.ndarray,
     tol = 1e-9
     ok_rate = rates >= problem.r_min * (1 - tol)
     ok_leak = leak <= problem.r_leakage * (1 + tol)
-    return {"n_secure_true": int(np.sum(ok_rate & ok_leak)),
+    return {"n_secure_true": int(np.sum(ok_rate & ok_leak)), "n_leaking": int(np.sum(~ok_leak)),
             "max_true_leakage": float(leak.max()), "min_true_rate": float(rates.min()),
             "secrecy_outage_rate_slot": float(np.mean(~ok_leak)),
             "true_rates": rates.tolist(), "true_leakage": leak.tolist()}
+
+
+#: the slot columns each rate is computed from
+OUTAGE_COLUMNS: tuple[str, ...] = ("n_scheduled", "n_leaking")
+INSECURE_COLUMNS: tuple[str, ...] = ("n_scheduled", "n_secure_true")
+
+
+def _share(count, n_scheduled) -> float:
+    total = float(np.sum(np.asarray(n_scheduled, float)))
+    return float(np.sum(np.asarray(count, float))) / total if total > 0 else float("nan")
+
+
+def secrecy_outage_rate(slots: pd.DataFrame) -> float:
+    """Share of the scheduled user-slots whose true leakage exceeded R_Leakage."""
+    return _share(slots["n_leaking"], slots["n_scheduled"])
+
+
+def insecure_service_rate(slots: pd.DataFrame) -> float:
+    """Share of the scheduled user-slots not served securely (true rate < R_min or true
+    leakage > R_Leakage)."""
+    n = slots["n_scheduled"].to_numpy(float)
+    return _share(n - slots["n_secure_true"].to_numpy(float), n)
