@@ -114,6 +114,20 @@ def _settings(args, sc: Scenario) -> dict:
             "popsize": popsize(len(dimensions(args.family)))}
 
 
+def search_command(args, sc: Scenario, budget: int) -> str:
+    """The ``worst-case`` command line that (re)makes the search in ``args.out``, with the
+    tracker, slots and seed it resolved to, so the page names every setting it ran with."""
+    parts = ["isjc-cosim worst-case", f"--family {args.family}", f"--tracker {sc.tracker.model}",
+             f"--objective {args.objective}", f"--budget {budget}",
+             f"--slots {sc.system.n_slots}", f"--seed {sc.seed}"]
+    if args.scenario:
+        parts.append(f"--scenario {args.scenario}")
+    if args.workers is not None:
+        parts.append(f"--workers {args.workers}")
+    parts.append(f"--out {args.out}")
+    return " ".join(parts)
+
+
 def _open(out: str, settings: dict) -> Path:
     """Create the search folder, or accept one holding a search with these settings."""
     final = staging.check_target(out)
@@ -313,7 +327,8 @@ def _search(root: Path, args, sc: Scenario, env, budget: int, client) -> dict:
     check = _check_best(root, sc, best)
     from .worst_case_page import write_page
     write_page(root, table, best, check, settings=json.loads((root / SETTINGS).read_text()),
-               env=env, timing={"new_runs": new_runs, "wall_s": wall})
+               env=env, timing={"new_runs": new_runs, "wall_s": wall},
+               command=search_command(args, sc, budget))
     staging.write_marker(root, {**staging.read_marker(root), "best": best["plan"]})
     return {**best, "check": check, "new_runs": new_runs, "wall_s": wall}
 

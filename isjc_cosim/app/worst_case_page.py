@@ -54,8 +54,8 @@ def _figures(root: Path, table: pd.DataFrame, best: dict, settings: dict) -> Non
 
 
 def write_page(root: Path, table: pd.DataFrame, best: dict, check: dict, *, settings: dict,
-               env, timing: dict) -> None:
-    """Write the page of the search in ``root``."""
+               env, timing: dict, command: str) -> None:
+    """Write the page of the search in ``root``; ``command`` is the search's command line."""
     _figures(root, table, best, settings)
     dims = settings["dimensions"]
     fam, obj = settings["family"], settings["objective"]
@@ -92,6 +92,10 @@ def write_page(root: Path, table: pd.DataFrame, best: dict, check: dict, *, sett
         ("table", top[cols].reset_index(drop=True), fmts),
         ("figure", "search", "Objective of every candidate in evaluation order, and the best so far"),
         ("figure", "best_plan", "The best plan's rows, the I-UAV and the ground users"),
+        ("h2", "How this page was made"),
+        ("code", command),
+        ("p", "Rerun in the same folder, it continues the search (a larger `--budget` searches "
+              "on) and redraws this page."),
         ("p", f"This session: {timing['new_runs']} new runs in {timing['wall_s']:.0f} s "
               f"({rate:.0f} runs/hour)."),
     ]

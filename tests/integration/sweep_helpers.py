@@ -36,7 +36,9 @@ def fake_run(spec):
 
 
 def slow_fake_run(spec):
-    time.sleep(0.4)
+    # long enough that a signal sent once the first run is stored always finds runs left,
+    # however loaded the machine (the twelve runs of two workers then take 6 s)
+    time.sleep(1.0)
     return fake_run(spec)
 
 

@@ -31,6 +31,9 @@ def test_search_resumes_refuses_and_reproduces(tmp_path, capsys):
     rc, text, err = _cli(capsys, *common, "--budget", "3")
     assert rc == 0, err
     assert "1 new runs" in text
+    # the page names the command that makes it, with the budget it now holds
+    assert (f"isjc-cosim worst-case --family turn --tracker cv --objective exits --budget 3 "
+            f"--slots 6 --seed 0 --workers 1 --out {out}") in (out / "index.md").read_text()
     more = pd.read_parquet(out / "candidates.parquet")
     assert len(more) == 3
     pd.testing.assert_frame_equal(more.iloc[:2].reset_index(drop=True), first)
