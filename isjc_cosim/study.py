@@ -127,7 +127,12 @@ class Study:
         flight plan and each aircraft definition (ours or JSBSim's)."""
         from .flight.aircraft import resolve_aircraft
         from .resources import resolve_flightplan
-        plans = {self.base["eve"]["flightplan"], *self.values_of("eve.flightplan")}
+        # the base plan only where some run flies it: not when an axis sets every run's
+        # plan, nor when every run flies a generated one (eve.family)
+        plans = set(self.values_of("eve.flightplan")) or {self.base["eve"]["flightplan"]}
+        families = self.values_of("eve.family") or [self.base["eve"].get("family", "")]
+        if all(families):
+            plans = set()
         crafts = {self.base["eve"]["aircraft"], *self.values_of("eve.aircraft")}
         out = {Path(resolve_flightplan(p)).resolve() for p in plans}
         for name in crafts:

@@ -74,8 +74,9 @@ COST_FORMATS = {"pairs": "{:d}", "secure loss": "{:.3f}", "95 % half-width": "{:
                 "served loss": "{:.3f}", "pos RMSE ratio": "{:.2f}"}
 MISMATCH_FORMATS = {"flightplan": None, "model": None, "pairs": "{:d}",
                     "secure": "{:+.3f}", "secure lo": "{:+.3f}", "secure hi": "{:+.3f}",
-                    "outage": "{:+.4f}", "ball exits": "{:+.3f}"}
-from .store import SWEEP_ARGUMENT  # noqa: E402 - the study as the user named it to sweep
+                    "outage": "{:+.4f}", "ball exits": "{:+.3f}",
+                    "sensing secure": "{:+.3f}", "sensing lo": "{:+.3f}", "sensing hi": "{:+.3f}"}
+from .store import SWEEP_ARGUMENT, changed_inputs  # noqa: E402 - the study as the user named it to sweep
 
 
 # --------------------------------------------------------------------------- tables
@@ -376,6 +377,25 @@ def _inline_html(text: str) -> str:
     return "".join(f"<code>{p}</code>" if i % 2 else
                    re.sub(r"\*([^*\s](?:[^*]*[^*\s])?)\*", r"<em>\1</em>", p)
                    for i, p in enumerate(parts))
+
+
+def inputs_text(recorded, flown=None) -> str:
+    """The page's warning, where an input file the sweep read has changed since (the first
+    command would then not give these tables again); empty where every input is as swept.
+    ``flown``: the plans the runs flew (the ``flightplan`` column), so that a plan file a
+    folder recorded but no run read (an older sweep recorded the base scenario's plan
+    too) is not counted."""
+    changed = changed_inputs(recorded)
+    if flown is not None:
+        flown = {str(p) for p in flown}
+        changed = {k: v for k, v in changed.items()
+                   if not k.endswith(".waypoints") or Path(k).stem in flown}
+    if not changed:
+        return ""
+    names = ", ".join(f"`{k}` ({why})" for k, why in sorted(changed.items()))
+    return (f" Since the sweep, its input {names} differs from the file in this checkout "
+            "(SHA-256 recorded in `study.json`): the tables are those of the inputs as swept, "
+            "and the first command would now give other runs.")
 
 
 def software_text(timing: dict) -> str:
@@ -775,7 +795,9 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
                        f" --out {study_dir}{_workers(timing)}\n"
                        f"isjc-cosim report {study_dir} --out {page_dir}"),
               ("p", "The second command alone redraws this page from the study's tables "
-                    "(`runs.parquet`, `slots.parquet`, `study.json`, `timing.json`)."),
+                    "(`runs.parquet`, `slots.parquet`, `study.json`, `timing.json`)."
+                    + inputs_text(definition.get("inputs"),
+                                  runs["flightplan"].unique() if "flightplan" in runs else None)),
               ("p", software_text(timing)),
               ("p", _timing_text(runs, timing)),
               ("h2", "Per configuration"),
@@ -792,7 +814,10 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
                    ("p", "Per plan and deployable tracker: `matched` minus the tracker, paired "
                          "by seed and every other grid value, mean over the pairs with the "
                          "paired 95 % Student-t interval (securely served users per slot; "
-                         "true secrecy outage and ball exits as shares)."),
+                         "true secrecy outage and ball exits as shares). Sensing cost: "
+                         "`genie` minus `matched`, securely served users per slot, paired "
+                         "the same way (– without `genie` runs): what knowing the E-UAV's "
+                         "state exactly adds to a tracker whose motion model is right."),
                    ("table", _mismatch_table(mm), MISMATCH_FORMATS)]
     if len(cost):
         blocks += [("h2", f"Against `{REFERENCE_PLAN}`"),
@@ -839,7 +864,10 @@ def _mismatch_table(mm: pd.DataFrame) -> pd.DataFrame:
         "secure lo": mm["mismatch_avg_secure_true_lo"],
         "secure hi": mm["mismatch_avg_secure_true_hi"],
         "outage": mm["mismatch_secrecy_outage_rate"],
-        "ball exits": mm["mismatch_ball_exit_rate"]})
+        "ball exits": mm["mismatch_ball_exit_rate"],
+        "sensing secure": mm["sensing_avg_secure_true"],
+        "sensing lo": mm["sensing_avg_secure_true_lo"],
+        "sensing hi": mm["sensing_avg_secure_true_hi"]})
 
 
 REGIME_FORMATS = {"optimum": None, "diverged": None, "peak": "{:g}", "margin at": "{:g}", "margin": "{:+.3f}",

@@ -336,25 +336,42 @@ def input_digests(study: Study) -> dict:
     return {input_key(p): staging._sha256(p) for p in study.input_files()}
 
 
+def _recorded_inputs(recorded) -> dict:
+    # a folder written when package data was recorded by absolute path names it so
+    return {input_key(Path(k)) if Path(k).is_absolute() else canonical_key(k): v
+            for k, v in recorded.items()}
+
+
+def changed_inputs(recorded) -> dict:
+    """{key: "gone" | "changed"} for each input ``study.json`` recorded whose file on this
+    machine is missing or no longer has the recorded SHA-256 (empty for a folder written
+    before inputs were recorded)."""
+    if not isinstance(recorded, dict):
+        return {}
+    out = {}
+    for key, digest in _recorded_inputs(recorded).items():
+        try:
+            if staging._sha256(input_path(key)) != digest:
+                out[key] = "changed"
+        except OSError:
+            out[key] = "gone"
+    return out
+
+
 def check_inputs(recorded, study: Study, root: Path) -> None:
     """Refuse a resume whose input files changed since ``study.json`` recorded them."""
     if not isinstance(recorded, dict):
         return                    # a study folder written before inputs were recorded
-    # a folder written when package data was recorded by absolute path names it so
-    recorded = {input_key(Path(k)) if Path(k).is_absolute() else canonical_key(k): v
-                for k, v in recorded.items()}
+    recorded = _recorded_inputs(recorded)
     now = {input_key(p) for p in study.input_files()}
-    for key, digest in recorded.items():
-        try:
-            same = staging._sha256(input_path(key)) == digest
-        except OSError:
+    for key, why in changed_inputs(recorded).items():
+        if why == "gone":
             raise InputError(f"an input of the study in {root} is gone (it read this file "
                              "when the study began); restore it, or sweep into a new --out",
-                             source=key) from None
-        if not same:
-            raise InputError(f"changed since the study in {root} began (SHA-256 differs); a "
-                             "resume would mix runs of two versions -- restore it, or sweep "
-                             "into a new --out", source=key)
+                             source=key)
+        raise InputError(f"changed since the study in {root} began (SHA-256 differs); a "
+                         "resume would mix runs of two versions -- restore it, or sweep "
+                         "into a new --out", source=key)
     extra = sorted(now - set(recorded))
     if extra:
         raise InputError(f"is read by this study but was not when the study in {root} "

@@ -59,3 +59,49 @@ def test_a_folder_with_the_old_keys_resumes(tmp_path):
     assert old != now
     check_inputs(old, study, tmp_path)          # raises on a changed or unknown input
 
+
+
+def test_a_page_says_when_an_input_changed_since_the_sweep(tmp_path):
+    """``changed_inputs`` compares each recorded digest with the file now, and the page's
+    text names the changed or missing file; as swept, it says nothing."""
+    from isjc_cosim.app.report import inputs_text
+    from isjc_cosim.app.store import changed_inputs
+    mine = tmp_path / "mine.waypoints"
+    mine.write_text("QGC WPL 110\n")
+    plan = FLIGHTPLAN_DIR / "straight.waypoints"
+    recorded = {input_key(plan): input_digests_of(plan), str(mine): input_digests_of(mine)}
+    assert changed_inputs(recorded) == {} and inputs_text(recorded) == ""
+    assert changed_inputs(None) == {} and inputs_text(None) == ""
+    mine.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t0\t0\t0\t1\n")
+    gone = str(tmp_path / "gone.waypoints")
+    recorded[gone] = "0" * 64
+    assert changed_inputs(recorded) == {str(mine): "changed", gone: "gone"}
+    text = inputs_text(recorded)
+    assert f"`{mine}` (changed)" in text and f"`{gone}` (gone)" in text
+    assert "straight" not in text
+
+
+def input_digests_of(path: Path) -> str:
+    import hashlib
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_only_the_plans_a_run_flies_count_as_inputs(tmp_path):
+    """The base scenario's plan is an input only where some run flies it; a page ignores a
+    recorded plan that no run flew."""
+    from isjc_cosim.app.report import inputs_text
+    from isjc_cosim.study import study_from_dict
+    over_plans = study_from_dict({"study": {"name": "t", "seeds": 1},
+                                  "grid": {"eve.flightplan": ["straight", "s_turns"]}})
+    names = {p.name for p in over_plans.input_files()}
+    assert "straight.waypoints" in names and "s_turns.waypoints" in names
+    assert "paper_intercept.waypoints" not in names          # the base plan, never flown
+    generated = study_from_dict({"study": {"name": "t", "seeds": 1},
+                                 "grid": {"eve.family": ["weave", "jink"]}})
+    assert not [p for p in generated.input_files() if p.suffix == ".waypoints"]
+    plain = study_from_dict({"study": {"name": "t", "seeds": 1},
+                             "grid": {"allocation.mse_max": [8, 14]}})
+    assert "paper_intercept.waypoints" in {p.name for p in plain.input_files()}
+    recorded = {"flightplans/paper_intercept.waypoints": "0" * 64}
+    assert "paper_intercept" in inputs_text(recorded, flown=["paper_intercept"])
+    assert inputs_text(recorded, flown=["hover_dash"]) == ""
