@@ -225,9 +225,13 @@ def test_one_writer_per_output_and_a_dead_holder_is_taken_over(tmp_path):
 # --------------------------------------------------------------------------- signals
 
 _SWEEP = textwrap.dedent("""
+    import signal
     import sys
     from tests.integration import sweep_helpers
     from isjc_cosim import cli
+    # Ctrl-C as a terminal delivers it: a suite started in the background (nohup, `&` in a
+    # script) hands its children SIGINT ignored, and Python then keeps ignoring it
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     from isjc_cosim.app.sweep import run_sweep
     from isjc_cosim.study import study_from_dict
     cli._install_signal_handlers()

@@ -36,9 +36,7 @@ def fake_run(spec):
 
 
 def slow_fake_run(spec):
-    # long enough that a signal sent once the first run is stored always finds runs left,
-    # however loaded the machine (the twelve runs of two workers then take 6 s)
-    time.sleep(1.0)
+    time.sleep(0.4)
     return fake_run(spec)
 
 

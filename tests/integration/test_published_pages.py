@@ -35,7 +35,14 @@ def test_committed_tables_exist_for_a_page():
             assert (study / name).is_file(), f"{study.name}/{name}"
 
 
-@pytest.mark.parametrize("study", STUDIES, ids=[s.name for s in STUDIES])
+#: the pages whose regeneration takes longest (10-30 s each); the default suite regenerates
+#: the others, which draw the same figure kinds (trackers, dose, regime map, Fig. 4), and
+#: ``-m slow`` these as well
+HEAVY = {"maneuvers", "maneuver_trackers", "coverage", "regimes"}
+
+
+@pytest.mark.parametrize("study", [pytest.param(s, marks=pytest.mark.slow) if s.name in HEAVY
+                                   else s for s in STUDIES], ids=[s.name for s in STUDIES])
 def test_page_equals_its_regeneration_from_the_committed_tables(study, tmp_path):
     page = RESULTS / study.name
     md = (page / "index.md").read_text(encoding="utf-8")
