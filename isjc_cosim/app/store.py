@@ -362,7 +362,6 @@ def check_inputs(recorded, study: Study, root: Path) -> None:
     """Refuse a resume whose input files changed since ``study.json`` recorded them."""
     if not isinstance(recorded, dict):
         return                    # a study folder written before inputs were recorded
-    recorded = _recorded_inputs(recorded)
     now = {input_key(p) for p in study.input_files()}
     for key, why in changed_inputs(recorded).items():
         if why == "gone":
@@ -372,7 +371,7 @@ def check_inputs(recorded, study: Study, root: Path) -> None:
         raise InputError(f"changed since the study in {root} began (SHA-256 differs); a "
                          "resume would mix runs of two versions -- restore it, or sweep "
                          "into a new --out", source=key)
-    extra = sorted(now - set(recorded))
+    extra = sorted(now - set(_recorded_inputs(recorded)))
     if extra:
         raise InputError(f"is read by this study but was not when the study in {root} "
                          "began; sweep into a new --out", source=extra[0])

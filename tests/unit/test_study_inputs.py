@@ -65,11 +65,12 @@ def test_a_page_says_when_an_input_changed_since_the_sweep(tmp_path):
     """``changed_inputs`` compares each recorded digest with the file now, and the page's
     text names the changed or missing file; as swept, it says nothing."""
     from isjc_cosim.app.report import inputs_text
+    from isjc_cosim.app.staging import _sha256
     from isjc_cosim.app.store import changed_inputs
     mine = tmp_path / "mine.waypoints"
     mine.write_text("QGC WPL 110\n")
     plan = FLIGHTPLAN_DIR / "straight.waypoints"
-    recorded = {input_key(plan): input_digests_of(plan), str(mine): input_digests_of(mine)}
+    recorded = {input_key(plan): _sha256(plan), str(mine): _sha256(mine)}
     assert changed_inputs(recorded) == {} and inputs_text(recorded) == ""
     assert changed_inputs(None) == {} and inputs_text(None) == ""
     mine.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t0\t0\t0\t1\n")
@@ -80,10 +81,6 @@ def test_a_page_says_when_an_input_changed_since_the_sweep(tmp_path):
     assert f"`{mine}` (changed)" in text and f"`{gone}` (gone)" in text
     assert "straight" not in text
 
-
-def input_digests_of(path: Path) -> str:
-    import hashlib
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def test_only_the_plans_a_run_flies_count_as_inputs(tmp_path):
