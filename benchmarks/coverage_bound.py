@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from isjc_cosim import cosim
-from isjc_cosim.app import flights, sources
+from isjc_cosim.engine import flights, sources
 from isjc_cosim.isjc.channel import channel_vector, mrt_beam
 from isjc_cosim.isjc.coverage import CalibratedBound
 from isjc_cosim.isjc.prediction import ChannelSide

@@ -101,7 +101,7 @@ def timed_run(spec):
     """The sweep's run function with Clarabel's share recorded (one JSON file per run)."""
     import numpy as np
 
-    from isjc_cosim.app import flights
+    from isjc_cosim.engine import flights
     _install_clarabel_timer()
     _clarabel.update(s=0.0, solves=0)
     slots, summary = flights.run_spec(spec)
@@ -124,8 +124,8 @@ def _import_s(code: Path | None) -> float:
 def measure(workers: int) -> dict:
     """This interpreter's tree (first on ``sys.path``): the five figures."""
     import isjc_cosim
-    from isjc_cosim.app import flights
-    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.engine import flights
+    from isjc_cosim.engine.sweep import run_sweep
     from isjc_cosim.scenario import Scenario
     from isjc_cosim.study import load_study
 

@@ -28,7 +28,7 @@ import numpy as np
 
 
 from isjc_cosim import cosim  # noqa: E402
-from isjc_cosim.app import flights, sources  # noqa: E402
+from isjc_cosim.engine import flights, sources  # noqa: E402
 from isjc_cosim.isjc.array import upa_steering, angles  # noqa: E402
 from isjc_cosim.isjc.calibration import track_fixed_beam  # noqa: E402
 from isjc_cosim.isjc.channel import channel_vector, mrt_beam  # noqa: E402

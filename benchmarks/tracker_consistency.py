@@ -28,8 +28,8 @@ import pandas as pd
 
 
 from isjc_cosim import cosim  # noqa: E402
-from isjc_cosim.app import flights, sources  # noqa: E402
-from isjc_cosim.isjc.consistency import chi2_band  # noqa: E402
+from isjc_cosim.engine import flights, sources  # noqa: E402
+from isjc_cosim.evaluation.consistency import chi2_band  # noqa: E402
 from isjc_cosim.isjc.tracker import EUAVTracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 

@@ -203,7 +203,7 @@ def validate(args) -> None:
 
 
 def bench(args) -> None:
-    from isjc_cosim.app.sources import read_source
+    from isjc_cosim.engine.sources import read_source
     from isjc_cosim.cosim import simulate
     from isjc_cosim.isjc.array import angles, upa_steering
     from isjc_cosim.isjc.sensing import RadarSensor

@@ -64,8 +64,8 @@ def fly(plan: str | os.PathLike, *, scenario: Scenario | str | os.PathLike | Non
     ``out`` keeps the ``.tlog`` (otherwise it is written to a temporary folder);
     ``duration_s`` defaults to the scenario's N slots.
     """
-    from .app.flights import flight_duration, record_flight
-    from .app.sources import read_own_flight
+    from .engine.flights import flight_duration, record_flight
+    from .engine.sources import read_own_flight
     from .flight.fly import check_duration
     A.check_path(plan, "plan")
     check_scenario_arg(scenario)
@@ -80,7 +80,7 @@ def fly(plan: str | os.PathLike, *, scenario: Scenario | str | os.PathLike | Non
     sc = sc.replace(**over)
     dur = flight_duration(sc, sc.system.n_slots) if duration_s is None else float(duration_s)
     if out is not None:
-        from .app.staging import check_tlog_target
+        from .engine.staging import check_tlog_target
         check_tlog_target(out, option="out")     # never replaces a file we did not write
         record_flight(sc, out, duration_s=dur)
         return read_own_flight(out, sc)
@@ -103,7 +103,7 @@ def read_truth(source: str | os.PathLike, *,
     ``duration_s``, ``origin_from_first_fix``, ``refuse_far_m=None`` to only warn,
     ...); ``docs/api.md`` lists them.
     """
-    from .app.sources import read_source
+    from .engine.sources import read_source
     from .mavlink import read_truth as _read
     A.check_path(source, "source")
     check_scenario_arg(scenario)
@@ -114,7 +114,7 @@ def read_truth(source: str | os.PathLike, *,
 #: an unplaced truth whose first position lies farther from the scenario origin [m]
 #: is refused by :func:`simulate`, as the CLI refuses such a source
 def _check_placed(sc: Scenario, truth) -> None:
-    from .app.sources import FAR_HINT, MAX_UNANCHORED_M
+    from .engine.sources import FAR_HINT, MAX_UNANCHORED_M
     from .errors import SourceError
     d = float(np.hypot(*np.asarray(truth.pos[0], dtype=float)[:2]))
     if d > MAX_UNANCHORED_M:
@@ -170,7 +170,7 @@ def sweep(study, out: str | os.PathLike, *, workers: int | None = None,
     """Run a study (a :class:`~isjc_cosim.study.Study`, a study TOML path or a library
     study name) into the folder ``out``, as ``isjc-cosim sweep`` does."""
     from .resources import resolve_study
-    from .app.sweep import run_sweep
+    from .engine.sweep import run_sweep
     from .study import Study, load_study
     if not isinstance(study, Study):
         A.check_path(study, "study")

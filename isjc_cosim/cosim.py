@@ -25,7 +25,7 @@ steps 4 and 5, except for an analysis oracle (``tracker.model`` = ``matched`` or
 ``genie``, :mod:`isjc_cosim.isjc.oracles`): a tracker with an ``oracle`` name is told the
 true states alpha_e[n-1], alpha_e[n] before slot n's prediction (:func:`reveal`), and
 ``summary.json`` names it (key ``oracle``).  Nothing in :func:`simulate` imports the flight side: the run command
-flies the E-UAV first (:func:`isjc_cosim.app.flights.record_flight`, lockstep JSBSim ->
+flies the E-UAV first (:func:`isjc_cosim.engine.flights.record_flight`, lockstep JSBSim ->
 MAVLink tlog) and the
 loop reads the truth back from that tlog, exactly as it reads any other source.
 
@@ -65,7 +65,7 @@ from .isjc.allocation.problem import SlotProblem
 from .isjc.allocation.scoring import score
 from .isjc.array import angles, upa_steering
 from .isjc.channel import channel_vector, mrt_beam
-from .isjc.consistency import nees, squared_error
+from .evaluation.consistency import nees, squared_error
 from .isjc.coverage import CalibratedBound
 from .isjc.interfaces import check_allocation
 from .isjc.prediction import ChannelSide

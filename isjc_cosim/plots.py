@@ -16,11 +16,11 @@
   first) side by side: true outage, ball exits, securely served users, mismatch cost.
 * :func:`dose_figure` -- per maneuver family against ``intensity_g``: ball exits, true
   outage, mismatch cost and ANEES, one curve per tracker model.
-* :func:`regime_figure` -- the regime map of :mod:`isjc_cosim.regimes`.
+* :func:`regime_figure` -- the regime map of :mod:`isjc_cosim.evaluation.regimes`.
 
 Curves and bars never average over a compared grid key (:func:`split_keys`); the keys
 they do average over are named in the title and the caption (``notes``).  Maneuver
-segments are the slots of :func:`isjc_cosim.regimes.maneuver_mask` (true horizontal
+segments are the slots of :func:`isjc_cosim.evaluation.regimes.maneuver_mask` (true horizontal
 acceleration above 2 m/s^2): where a constant-velocity model is violated.
 """
 
@@ -39,8 +39,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats  # noqa: E402
 
-from .regimes import MANEUVER_ACCEL_MPS2, maneuver_mask  # noqa: E402
-from .isjc.consistency import chi2_band  # noqa: E402
+from .evaluation.regimes import MANEUVER_ACCEL_MPS2, maneuver_mask  # noqa: E402
+from .evaluation.consistency import chi2_band  # noqa: E402
 
 FORMATS = ("png", "svg")
 _SCHEME_STYLE = {"isjc": dict(color="C0", marker="o", label="proposed ISJC"),
@@ -715,8 +715,8 @@ def regime_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str = 
     """The regime map: per regime cell (the first two grid keys other than MSE_max and
     scheme), the interior-optimum verdict with its margin, the paired ISJC advantage
     (mean over MSE_max) with its verdict, and the share of ISJC slots where C4 binds at
-    the middle MSE_max (:mod:`isjc_cosim.regimes`)."""
-    from . import regimes
+    the middle MSE_max (:mod:`isjc_cosim.evaluation.regimes`)."""
+    from .evaluation import regimes
     keys = regimes.regime_keys(runs, [k.rsplit(".", 1)[-1] for k in (axes or [])])[:2]
     if not keys or "mse_max" not in runs or runs["scheme"].nunique() < 1:
         return []

@@ -13,7 +13,7 @@ The column and key names are the interface contract of docs/usage.md:
 Every file is written atomically (a temporary file in the same folder, then
 :func:`os.replace`), so a reader sees either the old complete file or the new complete
 file, never a partial one.  A whole output folder is assembled next to its final place
-and renamed into it by the application (:func:`isjc_cosim.app.staging.staged_dir`).
+and renamed into it by the application (:func:`isjc_cosim.engine.staging.staged_dir`).
 """
 
 from __future__ import annotations

@@ -32,7 +32,7 @@ cached in ``DIR/flights/``), the same radar-noise stream -- common random number
 the comparison between schemes and MSE_max values is paired.
 
 The executors and the result store of a sweep are the application's
-(:mod:`isjc_cosim.app.executors`, :mod:`isjc_cosim.app.store`); this module defines the
+(:mod:`isjc_cosim.engine.executors`, :mod:`isjc_cosim.engine.store`); this module defines the
 study and its runs.
 """
 

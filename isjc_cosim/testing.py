@@ -97,7 +97,7 @@ def run_recorded(track: Any = "s_turns", *, tracker=None, allocator=None, scenar
     ``allocator=`` are passed to :func:`isjc_cosim.cosim.simulate` only when given.
     """
     from .api import simulate
-    from .app.flights import plan_label
+    from .engine.flights import plan_label
 
     from . import arguments as A
     from .scenario import check_scenario_arg
@@ -126,7 +126,7 @@ def _worst(slots, col: str, idx, largest: bool, k: int, fmt: str = ".3g") -> str
 
 def _mean_test(slots, col: str, dof: int, prob: float, k: int):
     """(ok, message) of the time-averaged ``col`` against the chi2(dof n)/n band."""
-    from .isjc.consistency import chi2_band
+    from .evaluation.consistency import chi2_band
 
     vals = slots[col].to_numpy(float)
     idx = slots.index[np.isfinite(vals)]

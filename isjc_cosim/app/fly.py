@@ -9,7 +9,7 @@ from ..flight.aircraft import resolve_aircraft
 from ..flight.fly import Flight, check_duration, end_of_plan_note
 from ..mavlink import TelemetryRecorder
 from ..scenario import Scenario, load_scenario, with_overrides
-from .staging import check_tlog_target
+from ..engine.staging import check_tlog_target
 
 #: the ``fly`` options and the scenario keys they set
 OPTION_KEYS = (("eve.telemetry_hz", "rate", "--rate"), ("eve.wind_ned_mps", "wind", "--wind"),

@@ -18,8 +18,8 @@ from ..mavlink import read_truth
 from ..mavlink.live import check_wait
 from ..mavlink.placement import parse_anchor
 from ..scenario import load_scenario
-from .sources import eve_start_enu
-from .staging import check_file_target, npz_is_ours, write_npz
+from ..engine.sources import eve_start_enu
+from ..engine.staging import check_file_target, npz_is_ours, write_npz
 
 
 EXIT_CODES = """exit status:

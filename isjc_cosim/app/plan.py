@@ -14,7 +14,7 @@ from ..errors import InputError
 from ..flight import maneuvers
 from ..flight.mission import HEADER, plan_text
 from ..scenario import choices, load_scenario, with_overrides
-from .staging import check_file_target, out_lock
+from ..engine.staging import check_file_target, out_lock
 
 
 def add_parser(sub) -> None:

@@ -58,7 +58,7 @@ import pandas as pd
 
 from ..errors import InputError
 from ..study import axis_keys
-from . import staging
+from ..engine import staging
 
 REFERENCE_PLAN = "straight"
 
@@ -76,7 +76,7 @@ MISMATCH_FORMATS = {"flightplan": None, "model": None, "pairs": "{:d}",
                     "secure": "{:+.3f}", "secure lo": "{:+.3f}", "secure hi": "{:+.3f}",
                     "outage": "{:+.4f}", "ball exits": "{:+.3f}",
                     "sensing secure": "{:+.3f}", "sensing lo": "{:+.3f}", "sensing hi": "{:+.3f}"}
-from .store import SWEEP_ARGUMENT, changed_inputs  # noqa: E402 - the study as the user named it to sweep
+from ..engine.store import SWEEP_ARGUMENT, changed_inputs  # noqa: E402 - the study as the user named it to sweep
 
 
 # --------------------------------------------------------------------------- tables
@@ -882,8 +882,8 @@ ADVANTAGE_FORMATS = {"mse_max": "{:g}", "n": "{:d}", "mean": "{:+.3f}", "lo": "{
 def claims_of(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
               iuav=(0.0, 0.0, 100.0)) -> dict:
     """The regime analysis of a study, computed once: its regime keys, the per-regime
-    table, the claims and the per-MSE_max paired advantage (:mod:`isjc_cosim.regimes`)."""
-    from .. import regimes
+    table, the claims and the per-MSE_max paired advantage (:mod:`isjc_cosim.evaluation.regimes`)."""
+    from ..evaluation import regimes
     rk = regimes.regime_keys(runs, keys)
     table = regimes.regime_table(runs, slots, rk, iuav=iuav)
     adv = regimes.paired_advantage(runs, rk)
@@ -897,7 +897,7 @@ def regime_headline(runs: pd.DataFrame, slots: pd.DataFrame, tested: dict,
                     iuav=(0.0, 0.0, 100.0)) -> str:
     """The regimes page's sentences: each claim's verdict, the runs whose tracker
     diverged, ISJC against the baseline with its extremes, then the secrecy check."""
-    from .. import regimes
+    from ..evaluation import regimes
     rk = tested["keys"]
     reps = runs["replicate"].nunique()
     n_reg = len(tested["table"])

@@ -24,9 +24,9 @@ from ..mavlink.live import is_connection_string
 from ..resources import resolve_flightplan
 from ..scenario import Scenario, load_scenario, with_overrides
 from ..flight.maneuvers import scenario_plan
-from .flights import flight_duration, record_flight, scenario_label
-from .sources import read_own_flight, read_source
-from .staging import staged_dir
+from ..engine.flights import flight_duration, record_flight, scenario_label
+from ..engine.sources import read_own_flight, read_source
+from ..engine.staging import staged_dir
 
 
 def _scenario_from_args(args) -> Scenario:

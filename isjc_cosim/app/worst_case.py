@@ -41,8 +41,8 @@ from ..flight import maneuvers
 from ..flight.mission import plan_text
 from ..scenario import MAX_SLOTS, Scenario, choices, load_scenario, with_overrides
 from ..study import RunSpec
-from . import staging
-from .executors import close_dask, connect_dask, execute, quiet_dask
+from ..engine import staging
+from ..engine.executors import close_dask, connect_dask, execute, quiet_dask
 
 OBJECTIVES = ("outage", "leakage", "exits")
 #: the intensity's range: up to this share of the envelope (the guided sizing reaches
@@ -257,7 +257,7 @@ def run_search(args) -> dict:
 
 
 def _search(root: Path, args, sc: Scenario, env, budget: int, client) -> dict:
-    from . import flights
+    from ..engine import flights
     family, dims = args.family, dimensions(args.family)
     done = _read_candidates(root)
     rows = done.to_dict("records") if len(done) else []

@@ -1,11 +1,10 @@
-"""Evaluation of finished studies: what model mismatch and imperfect sensing cost.
+"""Evaluation: what a run or a study shows, computed from its tables.
 
-:func:`~isjc_cosim.evaluation.costs.paired_costs` pairs a deployable tracker's runs with
-the analysis oracles flown on the same flight and replicate (``tracker.model`` =
-``matched`` and ``genie``) and gives the paired differences with 95 % confidence
-intervals.
+- :mod:`.consistency` -- squared error, NEES, NIS and chi-square bands;
+- :mod:`.regimes` -- the paper's claims tested per regime of a study;
+- :mod:`.costs` -- what model mismatch and imperfect sensing cost, paired.
+
+This package imports nothing itself: ``results`` and the filters import the modules
+they need, and :mod:`.costs` imports ``results``, so an ``__init__`` that pulled
+:mod:`.costs` in would close an import cycle.
 """
-
-from .costs import COST_METRICS, paired_costs
-
-__all__ = ["COST_METRICS", "paired_costs"]

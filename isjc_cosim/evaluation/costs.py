@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from .. import results
-from ..regimes import paired_stats
+from .regimes import paired_stats
 
 #: the runs-table metrics a cost is given for (``ball_exit_rate`` = 1 - ``ball_coverage``)
 COST_METRICS = ("avg_scheduled", "avg_secure_true", "secrecy_outage_rate", "ball_exit_rate")
@@ -89,7 +89,7 @@ def _pairs(runs: pd.DataFrame, keys: list[str], col: str, a: str, b: str) -> pd.
 
 def paired_interval(d) -> tuple[float, float, float]:
     """Mean of the paired differences ``d`` (NaNs dropped) and its two-sided
-    :data:`CONFIDENCE` Student-t interval (:func:`isjc_cosim.regimes.paired_stats`); the
+    :data:`CONFIDENCE` Student-t interval (:func:`isjc_cosim.evaluation.regimes.paired_stats`); the
     interval is NaN below two differences."""
     s = paired_stats(d, alpha=1.0 - CONFIDENCE)
     return s["mean"], s["lo"], s["hi"]

@@ -31,9 +31,9 @@ import pandas as pd
 import pytest
 
 from tests.fuzz.fuzz_harness import count
-from isjc_cosim.app import staging
-from isjc_cosim.app.store import Store
-from isjc_cosim.app.sweep import run_sweep
+from isjc_cosim.engine import staging
+from isjc_cosim.engine.store import Store
+from isjc_cosim.engine.sweep import run_sweep
 from isjc_cosim.errors import InputError
 from isjc_cosim.mavlink import TelemetryRecorder, read_truth
 from isjc_cosim.mavlink.live import check_wait, listening_address
@@ -194,7 +194,7 @@ def test_grids_that_would_mislabel_runs_are_refused(grid, head, match):
 _HOLDER = """
 import sys, time
 from pathlib import Path
-from isjc_cosim.app import staging
+from isjc_cosim.engine import staging
 with staging.out_lock(Path(sys.argv[1])):
     print("locked", flush=True)
     time.sleep(60)
@@ -232,7 +232,7 @@ _SWEEP = textwrap.dedent("""
     # Ctrl-C as a terminal delivers it: a suite started in the background (nohup, `&` in a
     # script) hands its children SIGINT ignored, and Python then keeps ignoring it
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.engine.sweep import run_sweep
     from isjc_cosim.study import study_from_dict
     cli._install_signal_handlers()
     try:

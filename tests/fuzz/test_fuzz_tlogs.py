@@ -18,7 +18,7 @@ import pytest
 
 from tests.fuzz.fuzz_harness import expect_clean, run_cli
 from tests.fuzz.tlog_mutations import mutate, records, retime
-from isjc_cosim.app.sources import read_source
+from isjc_cosim.engine.sources import read_source
 from isjc_cosim.cosim import simulate, slot_times
 from isjc_cosim.errors import InputError
 from isjc_cosim.scenario import MAX_SLOTS, Scenario

@@ -73,11 +73,11 @@ def _synthetic_record_flight(sc, tlog_path, *, duration_s, mavlink_out=None):
 
 def caching_run(spec):
     """``fake_run`` whose rows also carry the truth read back from a flight cached by
-    :func:`isjc_cosim.app.flights.cached_flight` in the sweep's ``flights/`` (a corrupt or
+    :func:`isjc_cosim.engine.flights.cached_flight` in the sweep's ``flights/`` (a corrupt or
     half-written cache would change the rows)."""
     from unittest import mock
 
-    from isjc_cosim.app import flights, sources
+    from isjc_cosim.engine import flights, sources
 
     sc = spec.build_scenario()
     dur = flights.flight_duration(sc, sc.system.n_slots)

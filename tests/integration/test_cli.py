@@ -34,7 +34,7 @@ def test_real_sweep_pool_equals_dask(tmp_path):
     """A real 2-run sweep (3 slots) on the local pool and on a local two-worker Dask
     cluster (worker processes, as on separate machines): the same rows."""
     distributed = pytest.importorskip("dask.distributed")
-    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.engine.sweep import run_sweep
     from isjc_cosim.study import study_from_dict
     data = {"study": {"name": "mini", "seeds": 1, "slots": 3, "figures": ["fig4"]},
             "grid": {"allocation.scheme": ["isjc", "separate"]}}

@@ -29,7 +29,7 @@ from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from isjc_cosim import results  # noqa: E402
-from isjc_cosim.app import staging as outputs  # noqa: E402
+from isjc_cosim.engine import staging as outputs  # noqa: E402
 from isjc_cosim.cli import main  # noqa: E402
 from isjc_cosim.resources import RECORDED_DIR
 
@@ -70,7 +70,7 @@ def _workspace(ws: Path) -> dict[Path, bytes]:
             (stage / "figures" / "scene.png").write_bytes(b"png")
     (ws / "prevx" / "my_notes.md").write_bytes(b"notes")
     files[ws / "prevx" / "my_notes.md"] = b"notes"
-    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.engine.sweep import run_sweep
     from isjc_cosim.study import study_from_dict
     run_sweep(_tiny_study(), ws / "study", sweep_helpers.fake_run, workers=1)
     files.update({p: p.read_bytes() for p in (ws / "study").rglob("*") if p.is_file()
@@ -181,7 +181,7 @@ def _check_case(cmd, out_class, args) -> None:
 def fast_physics(monkeypatch):
     """Stub the figures and the sweep's run function (not what is fuzzed here)."""
     from isjc_cosim import plots
-    from isjc_cosim.app import flights
+    from isjc_cosim.engine import flights
 
     def stub(*a, **kw):
         return []

@@ -24,7 +24,7 @@ def test_far_log_without_anchor_is_refused_in_one_line(tmp_path, log, km):
 
 
 def test_first_fix_anchor_starts_at_the_eve_start_and_skips_the_ground(tmp_path):
-    from isjc_cosim.app.sources import eve_start_enu
+    from isjc_cosim.engine.sources import eve_start_enu
     from isjc_cosim.scenario import Scenario
 
     out = tmp_path / "o"
@@ -50,7 +50,7 @@ def test_shipped_copter_log_runs_with_an_anchor(tmp_path):
 
 
 def test_anchor_from_the_scenario_and_a_window_without_flight(tmp_path):
-    from isjc_cosim.app.sources import eve_start_enu, read_source
+    from isjc_cosim.engine.sources import eve_start_enu, read_source
     from isjc_cosim.scenario import load_scenario
 
     sc_path = tmp_path / "sc.toml"

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from isjc_cosim.app import staging as outputs
+from isjc_cosim.engine import staging as outputs
 from isjc_cosim.cli import EXIT_BUG, main
 from isjc_cosim.resources import RECORDED_DIR
 
@@ -151,7 +151,7 @@ def test_rerun_replaces_a_whole_result_but_never_a_users_file(workspace, capsys,
 
 def test_run_never_replaces_a_study_folder(workspace, capsys, quick_figures):
     from tests.integration import sweep_helpers
-    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.engine.sweep import run_sweep
     from isjc_cosim.study import study_from_dict
     st = study_from_dict({"study": {"name": "s", "seeds": 1, "slots": 2, "figures": []}},
                          source="s.toml")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from isjc_cosim.app.sources import read_source
+from isjc_cosim.engine.sources import read_source
 from isjc_cosim.cosim import simulate
 from isjc_cosim.resources import RECORDED_DIR
 from isjc_cosim.scenario import Scenario

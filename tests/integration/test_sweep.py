@@ -21,11 +21,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from isjc_cosim.app import staging as outputs
+from isjc_cosim.engine import staging as outputs
 from isjc_cosim.errors import InputError
 from isjc_cosim.results import read_run_file
-from isjc_cosim.app.store import Store
-from isjc_cosim.app.sweep import run_sweep
+from isjc_cosim.engine.store import Store
+from isjc_cosim.engine.sweep import run_sweep
 from isjc_cosim.study import study_from_dict
 from tests.cli_helpers import child_env
 from tests.integration import sweep_helpers
@@ -71,7 +71,7 @@ def test_pool_and_dask_give_identical_rows(tmp_path):
 
 _CHILD = """
 from tests.integration import sweep_helpers
-from isjc_cosim.app.sweep import run_sweep
+from isjc_cosim.engine.sweep import run_sweep
 from isjc_cosim.study import study_from_dict
 st = study_from_dict({study!r}, source="tiny.toml")
 run_sweep(st, {out!r}, sweep_helpers.{fn}, workers={workers}, resume={resume},
@@ -297,7 +297,7 @@ def test_a_cluster_without_workers_times_out_after_the_stated_wait(tmp_path):
 _DASK_CHILD = """
 import sys
 from tests.integration import sweep_helpers
-from isjc_cosim.app.sweep import RunsFailed, run_sweep
+from isjc_cosim.engine.sweep import RunsFailed, run_sweep
 from isjc_cosim.study import study_from_dict
 st = study_from_dict({study!r}, source="tiny.toml")
 try:
@@ -373,7 +373,7 @@ def test_study_figures_are_written_as_png_and_svg(tmp_path):
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_failing_run_does_not_stop_the_others(tmp_path, workers):
-    from isjc_cosim.app.sweep import RunsFailed
+    from isjc_cosim.engine.sweep import RunsFailed
     st = _study(seeds=1)
     with pytest.raises(RunsFailed, match="2 of 6 runs failed.*ValueError: boom") as exc:
         run_sweep(st, tmp_path / "o", sweep_helpers.flaky_run, workers=workers)

@@ -15,7 +15,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from isjc_cosim.evaluation import COST_METRICS, paired_costs
+from isjc_cosim.evaluation.costs import COST_METRICS, paired_costs
 
 BASE = ("avg_scheduled", "avg_secure_true", "secrecy_outage_rate", "ball_coverage")
 

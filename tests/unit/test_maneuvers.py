@@ -109,7 +109,7 @@ def test_generated_plan_loads_and_outlasts_the_run(tmp_path):
 
 def test_flight_key_of_a_library_plan_is_unchanged():
     """A key without a family is the one flights were cached under before families existed."""
-    from isjc_cosim.app.flights import flight_key
+    from isjc_cosim.engine.flights import flight_key
     sc = Scenario()
     plan = resolve_flightplan(sc.eve.flightplan)
     d = {"plan": hashlib.sha256(plan.read_bytes()).hexdigest(), "aircraft": sc.eve.aircraft,
@@ -205,7 +205,7 @@ def test_a_joint_axis_refuses_repeats_and_mixed_keys():
 
 def test_a_sweep_names_generated_plans_in_its_tables(tmp_path):
     """The joint axis's keys are columns, and the runs' flightplan is the plan's name."""
-    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.engine.sweep import run_sweep
     from isjc_cosim.study import study_from_dict
     from tests.integration.sweep_helpers import fake_run
     st = study_from_dict({"study": {"slots": 3}, "grid": {"maneuver": [

@@ -58,7 +58,7 @@ def test_first_fix_anchor_puts_the_track_at_the_target_to_centimetres(far, scena
 
 
 def test_first_fix_default_target_is_the_eve_start(far, scenario_frame):
-    from isjc_cosim.app.sources import eve_start_enu
+    from isjc_cosim.engine.sources import eve_start_enu
     from isjc_cosim.scenario import Scenario
     start = eve_start_enu(Scenario())
     tr = _read(far, scenario_frame, anchor="first-fix", start_enu=start)

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from isjc_cosim import regimes
+from isjc_cosim.evaluation import regimes
 
 MSE = (5.0, 14.0, 26.0)
 

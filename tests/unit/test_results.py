@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from isjc_cosim import results
-from isjc_cosim.app import staging as outputs
+from isjc_cosim.engine import staging as outputs
 
 
 def _rows(n, rng, scheme="isjc"):

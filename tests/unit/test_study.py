@@ -244,7 +244,7 @@ def test_published_studies_keep_the_run_seeds_their_pages_were_made_with():
 def test_a_study_folder_from_before_a_new_key_still_resumes(tmp_path):
     """study.json written before a seeded=False key existed describes the same runs; any
     other difference still refuses the folder."""
-    from isjc_cosim.app.store import Store
+    from isjc_cosim.engine.store import Store
     from isjc_cosim.scenario import unseeded_defaults
     from isjc_cosim.study import same_definition
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from isjc_cosim.app.store import (PACKAGE_DATA, canonical_key, check_inputs, input_digests,
+from isjc_cosim.engine.store import (PACKAGE_DATA, canonical_key, check_inputs, input_digests,
                                   input_key, input_path)
 from isjc_cosim.resources import DATA_DIR, FLIGHTPLAN_DIR, STUDIES_DIR
 from isjc_cosim.study import load_study
@@ -65,8 +65,8 @@ def test_a_page_says_when_an_input_changed_since_the_sweep(tmp_path):
     """``changed_inputs`` compares each recorded digest with the file now, and the page's
     text names the changed or missing file; as swept, it says nothing."""
     from isjc_cosim.app.report import inputs_text
-    from isjc_cosim.app.staging import _sha256
-    from isjc_cosim.app.store import changed_inputs
+    from isjc_cosim.engine.staging import _sha256
+    from isjc_cosim.engine.store import changed_inputs
     mine = tmp_path / "mine.waypoints"
     mine.write_text("QGC WPL 110\n")
     plan = FLIGHTPLAN_DIR / "straight.waypoints"

@@ -16,7 +16,7 @@ import pytest
 from scipy.stats import binom, chi2
 
 from isjc_cosim import results
-from isjc_cosim.isjc.consistency import nees, nis
+from isjc_cosim.evaluation.consistency import nees, nis
 from isjc_cosim.testing import assert_c4, assert_consistent, assert_secure
 
 

@@ -9,7 +9,7 @@ import pytest
 from isjc_cosim.isjc.array import angles
 from isjc_cosim.isjc.channel import channel_vector
 from isjc_cosim.isjc.calibration import default_gamma, track_fixed_beam
-from isjc_cosim.isjc.consistency import chi2_band
+from isjc_cosim.evaluation.consistency import chi2_band
 from isjc_cosim.isjc.sensing import (MEASUREMENT_SCALE, RadarSensor, measurement_covariance,
                                      measurement_function, measurement_jacobian)
 from isjc_cosim.isjc.prediction import channel_error_samples

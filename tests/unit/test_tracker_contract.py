@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 
 import isjc_cosim as ic
-from isjc_cosim.app.sources import read_source
+from isjc_cosim.engine.sources import read_source
 from isjc_cosim.resources import RECORDED_DIR
 
 TIMING = ["solve_s"]

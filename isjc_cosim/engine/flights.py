@@ -2,7 +2,7 @@
 
 The flight side of the MAVLink boundary, used by the commands only: the slot loop
 (:func:`isjc_cosim.cosim.simulate`) reads the truth back from the tlog exactly as it
-reads any other source (:func:`isjc_cosim.app.sources.read_source`).
+reads any other source (:func:`isjc_cosim.engine.sources.read_source`).
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ Nothing isjc-cosim did not write is ever deleted or overwritten.
 * A ``.tlog`` output (``fly --out``) may replace only an empty file or a tlog written by
   isjc-cosim (first record stamped at the simulation epoch); anything else is refused.
 * A study folder (``sweep``) is never replaced: it is created, or resumed
-  (:class:`isjc_cosim.app.store.Store`).
+  (:class:`isjc_cosim.engine.store.Store`).
 * Each command replaces only a result of its own kind: a run folder (``run``), a results
   page (``report``) or a study (``sweep``); a marker of another kind is refused.
 * Temporary files carry a random token of the process tree that wrote them

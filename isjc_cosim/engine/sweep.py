@@ -29,7 +29,7 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
     """Run a study into ``out`` and return (runs, slots) tables (``given``: the study as
     the user named it, recorded in ``study.json`` for the results page).
 
-    ``run_fn`` defaults to :func:`isjc_cosim.app.flights.run_spec`; tests inject their own.
+    ``run_fn`` defaults to :func:`isjc_cosim.engine.flights.run_spec`; tests inject their own.
     The output is checked and the Dask cluster (if any) reached before the folder is
     created, so a refused target or an unreachable scheduler leaves nothing behind.
     """

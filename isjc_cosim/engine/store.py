@@ -51,7 +51,7 @@ class Store:
 
     def check(self, study: Study | None = None, *, resume: bool = False) -> str:
         """Refuse, before any work, an ``--out`` that cannot hold a study (see
-        :mod:`isjc_cosim.app.staging`): empty, the working folder or above, a file, a
+        :mod:`isjc_cosim.engine.staging`): empty, the working folder or above, a file, a
         non-empty folder that is neither a study folder nor a sweep's leftovers, and
         (given ``study``) a folder of another study, or of this one without ``resume``.
         Returns ``"new"`` or ``"study"``; writes nothing."""
