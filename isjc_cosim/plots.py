@@ -37,10 +37,11 @@ matplotlib.rcParams["svg.hashsalt"] = "isjc-cosim"
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-from scipy import stats  # noqa: E402
 
 from .evaluation.regimes import MANEUVER_ACCEL_MPS2, maneuver_mask  # noqa: E402
 from .evaluation.consistency import chi2_band  # noqa: E402
+from .evaluation.costs import mismatch_costs  # noqa: E402,F401 - the page draws them
+from .evaluation.tables import mean_ci, run_metrics  # noqa: E402,F401
 
 FORMATS = ("png", "svg")
 _SCHEME_STYLE = {"isjc": dict(color="C0", marker="o", label="proposed ISJC"),
@@ -108,18 +109,6 @@ def shade_maneuvers(ax, slots: pd.DataFrame, threshold: float = MANEUVER_ACCEL_M
     for j, (a, b) in enumerate(_segments(maneuver_mask(slots, threshold))):
         ax.axvspan(n[a] - 0.5, n[b] + 0.5, color="0.85", zorder=0,
                    label=(f"maneuver (|a_h| > {threshold:g} m/s²)" if label and j == 0 else None))
-
-
-def mean_ci(values, p: float = 0.95) -> tuple[float, float]:
-    """Mean and the half-width of its Student-t confidence interval (0 for one value)."""
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return float("nan"), float("nan")
-    if v.size == 1:
-        return float(v[0]), 0.0
-    half = stats.t.ppf((1 + p) / 2, v.size - 1) * v.std(ddof=1) / np.sqrt(v.size)
-    return float(v.mean()), float(half)
 
 
 # --------------------------------------------------------------------------- one run
@@ -485,20 +474,6 @@ def maneuver_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir,
     return save(fig, out_dir, name)
 
 
-def run_metrics(runs: pd.DataFrame) -> pd.DataFrame:
-    """Per run, the quantities the summary figures draw: true secrecy outage [%], ball
-    exits [% of slots] (1 - ``ball_coverage``), securely served users per slot, position
-    RMSE [m] and ANEES."""
-    out = pd.DataFrame(index=runs.index)
-    out["outage"] = 100 * runs["secrecy_outage_rate"].astype(float)
-    out["ball exits"] = (100 * (1 - runs["ball_coverage"].astype(float))
-                         if "ball_coverage" in runs else np.nan)
-    out["secure"] = runs["avg_secure_true"].astype(float)
-    out["pos RMSE"] = runs["pos_rmse_m"].astype(float)
-    out["ANEES"] = runs["anees"].astype(float)
-    return out
-
-
 METRIC_LABELS = {"outage": "true secrecy outage [% of scheduled user-slots]",
                  "ball exits": "ball exits [% of slots]",
                  "secure": "securely served users per slot",
@@ -508,21 +483,6 @@ METRIC_LABELS = {"outage": "true secrecy outage [% of scheduled user-slots]",
 
 DOSE_UNITS = {"ball exits": "% of slots", "outage": "% of scheduled user-slots",
               "mismatch": "securely served users per slot", "ANEES": "ANEES"}
-
-
-def mismatch_costs(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
-    """The mismatch cost of every deployable tracker of a study with ``matched`` runs
-    (:func:`isjc_cosim.evaluation.costs.paired_costs` per tracker, column ``model``
-    added); empty without ``matched`` runs."""
-    if "model" not in runs or "matched" not in set(runs["model"]):
-        return pd.DataFrame()
-    from .evaluation.costs import paired_costs
-    parts = []
-    for m in sorted(set(runs["model"]) - set(ORACLES)):
-        c = paired_costs(runs, by=by, tracker=m)
-        if len(c):
-            parts.append(c.assign(model=m))
-    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
 
 def plan_bars_figure(runs: pd.DataFrame, slots: pd.DataFrame, out_dir, name: str = "plans",

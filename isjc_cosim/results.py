@@ -32,7 +32,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .errors import InputError
-from .isjc.allocation.scoring import secrecy_outage_rate
+from .evaluation.consistency import anees
+from .evaluation.scoring import secrecy_outage_rate
 from .isjc.coverage import CALIBRATION_COLUMNS as COVERAGE_STATE
 from .isjc.interfaces import STATUSES  # noqa: F401 -- the status column says the allocator's
 from .tempfiles import temp_prefix
@@ -70,7 +71,7 @@ C4_COLUMNS: tuple[str, ...] = ("s_min", "an_c4_w", "an_jam_w", "c4_binds")
 
 #: The secrecy column, last (after any ``mode_prob_<name>``; written by the slot loop):
 #: the scheduled users whose TRUE leakage exceeds R_Leakage, the count the secrecy outage
-#: is defined by (:mod:`isjc_cosim.isjc.allocation.scoring`).
+#: is defined by (:mod:`isjc_cosim.evaluation.scoring`).
 SECRECY_COLUMNS: tuple[str, ...] = ("n_leaking",)
 
 #: The interface contract (docs/usage.md), ``summary.json`` keys, in order (``tracker_model`` last).
@@ -204,7 +205,7 @@ def summarise(slots: pd.DataFrame, *, wall_s: float = float("nan"),
     ----------
     slots : DataFrame
         One run's rows (:data:`SLOT_COLUMNS` and :data:`SECRECY_COLUMNS`).
-        ``secrecy_outage_rate`` is :func:`isjc_cosim.isjc.allocation.scoring.secrecy_outage_rate`,
+        ``secrecy_outage_rate`` is :func:`isjc_cosim.evaluation.scoring.secrecy_outage_rate`,
         sum(n_leaking) / sum(n_scheduled), NaN when no user was ever scheduled.
     wall_s : float
         Wall-clock time of the run.
@@ -234,7 +235,7 @@ def summarise(slots: pd.DataFrame, *, wall_s: float = float("nan"),
         "secrecy_outage_rate": secrecy_outage_rate(slots),
         "pos_rmse_m": math.sqrt(_mean(np.sum((est - tru) ** 2, axis=1))),
         "vel_rmse_mps": math.sqrt(_mean(np.sum((estv - truv) ** 2, axis=1))),
-        "anees": _mean(slots["nees"]) / state_dim,
+        "anees": anees(slots["nees"], state_dim),
         "median_solve_s": float(np.median(solve)) if solve.size else float("nan"),
         "p95_solve_s": float(np.percentile(solve, 95)) if solve.size else float("nan"),
         "wall_s": float(wall_s),

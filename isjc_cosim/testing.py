@@ -125,27 +125,25 @@ def _worst(slots, col: str, idx, largest: bool, k: int, fmt: str = ".3g") -> str
 
 
 def _mean_test(slots, col: str, dof: int, prob: float, k: int):
-    """(ok, message) of the time-averaged ``col`` against the chi2(dof n)/n band."""
-    from .evaluation.consistency import chi2_band
+    """(ok, message) of the time-averaged ``col`` against the chi2(dof n)/n band
+    (:func:`isjc_cosim.evaluation.consistency.time_average_test`)."""
+    from .evaluation.consistency import time_average_test
 
     vals = slots[col].to_numpy(float)
     idx = slots.index[np.isfinite(vals)]
-    n = len(idx)
+    t = time_average_test(vals, dof, prob)
+    n = t["n"]
     if n == 0:
         return None, f"no finite {col.upper()} in {len(slots)} slots", math.nan
-    mean = float(slots.loc[idx, col].mean())
-    lo, hi = chi2_band(dof, n, prob)
-    plo, phi = chi2_band(dof, 1, prob)
-    v = slots.loc[idx, col].to_numpy(float)
-    inside = float(np.mean((v >= plo) & (v <= phi)))
+    mean, (lo, hi), (plo, phi), inside = t["mean"], t["band"], t["slot_band"], t["inside"]
     name = col.upper()
-    where = ("inside" if lo <= mean <= hi else
-             "above (overconfident: errors larger than the covariance says)" if mean > hi else
-             "below (pessimistic: covariance larger than the errors)")
+    where = {"inside": "inside",
+             "above": "above (overconfident: errors larger than the covariance says)",
+             "below": "below (pessimistic: covariance larger than the errors)"}[t["verdict"]]
     msg = (f"mean {name} {mean:.3g} over {n} slots is {where} the {prob:g} band "
            f"[{lo:.3g}, {hi:.3g}] of chi2({dof} n)/n (expected {dof}); "
            f"{100 * inside:.0f}% of slots inside the per-slot band [{plo:.3g}, {phi:.3g}]")
-    ok = lo <= mean <= hi
+    ok = t["verdict"] == "inside"
     if not ok:
         msg += (f"; worst slots (slot: {name}): "
                 f"{_worst(slots, col, idx, largest=mean > hi, k=k)}")
@@ -206,16 +204,16 @@ def assert_secure(slots, max_outage: float = 0.0, *, max_insecure: float | None 
     """Assert the true secrecy outage rate is at most ``max_outage``.
 
     The secrecy outage rate is the summary's ``secrecy_outage_rate``
-    (:func:`isjc_cosim.isjc.allocation.scoring.secrecy_outage_rate`): the share of scheduled
+    (:func:`isjc_cosim.evaluation.scoring.secrecy_outage_rate`): the share of scheduled
     users whose leakage under the TRUE E-UAV channel exceeds R_Leakage,
     sum_n n_leaking / sum_n n_scheduled.  With ``max_insecure``, the insecure-service rate
-    (:func:`~isjc_cosim.isjc.allocation.scoring.insecure_service_rate`, users whose true rate
+    (:func:`~isjc_cosim.evaluation.scoring.insecure_service_rate`, users whose true rate
     is also below R_min counted, 1 - sum_n n_secure_true / sum_n n_scheduled) must be at
     most that too.  A run that schedules nobody fails: its security says nothing of the
     allocator.
     """
     from . import arguments as A
-    from .isjc.allocation.scoring import insecure_service_rate, secrecy_outage_rate
+    from .evaluation.scoring import insecure_service_rate, secrecy_outage_rate
     need = ("slot", "n_scheduled", "n_leaking", "max_true_leakage", "min_true_rate") + (
         () if max_insecure is None else ("n_secure_true",))
     A.check_slots_table(slots, "slots", need)

@@ -1,40 +1,18 @@
 """``isjc-cosim report STUDY_DIR --out PAGE_DIR``: a study's results page, from its tables.
 
-Everything on the page is computed here from the study folder's ``runs.parquet`` and
+Everything on the page comes from the study folder's ``runs.parquet`` and
 ``slots.parquet`` (and ``study.json`` / ``timing.json``); nothing is typed by hand.  The
 page folder holds ``index.md``, ``index.html`` (self-contained: the figures embedded as
 PNG) and ``figures/`` (PNG and SVG).  Regenerating from the same study folder gives the
 same bytes apart from the lines that carry times.
 
-Definitions (each column of the tables):
-
-* ``served`` / ``secure``: mean over the group's runs of ``avg_scheduled`` /
-  ``avg_secure_true`` (users per slot; *secure* checks rate and leakage with the TRUE
-  E-UAV channel);
-* ``outage``: mean over runs of ``secrecy_outage_rate`` (runs that never scheduled
-  anybody have none and are left out);
-* ``pos RMSE turn`` / ``straight`` [m] and the velocity pair [m/s]: sqrt of the mean
-  squared posterior error over the group's *turn* slots (true horizontal acceleration
-  above ``plots.MANEUVER_ACCEL_MPS2``, :func:`isjc_cosim.plots.maneuver_mask`) and over
-  the others;
-* ``ANEES``: mean over runs of ``anees``;
-* ``outside ball``: the share of slots with a prediction whose TRUE channel error
-  ||h_be - h_be_hat||^2 exceeded the allocator's sigma_h^2 (``inside_bound`` false);
-* ``AN power`` [W] and ``sensing SNR`` [dB]: means over slots;
-* ``max leakage`` [bit/s/Hz]: the largest true leakage rate of a scheduled user.
-
-A study whose grid has ``tracker.uncertainty_bound`` adds the coverage tables
-(:func:`coverage_table`, :func:`coverage_pairs`): per configuration the ball's coverage
-pooled over slots and its smallest run value, the true secrecy outage pooled over
-scheduled user-slots, and the median sigma_h^2; per plan and model, ``calibrated``
-against ``mc`` (coverage, served-user ratio, sigma_h^2 ratio).
-
-The *mismatch cost* of a deployable tracker is the paired difference of securely served
-users per slot, ``matched`` minus the tracker
-(:func:`isjc_cosim.evaluation.costs.paired_costs`), given per plan where the study has
-``matched`` runs.  Each plan's paired loss against ``straight`` (same other grid values
-and replicate, 95 % Student-t interval over the pairs) is kept beside it; it mixes the
-plans' ranges from the I-UAV with their maneuvers.
+The tables and their definitions (each column) are computed in
+:mod:`isjc_cosim.evaluation.tables` (per configuration, against ``straight``, the
+coverage of the uncertainty ball, the regime claims) and
+:func:`isjc_cosim.evaluation.costs.mismatch_costs` (the *mismatch cost* of a deployable
+tracker, the paired difference of securely served users per slot, ``matched`` minus the
+tracker, per plan where the study has ``matched`` runs); this module renders them:
+the digits each cell carries (its own 95 % interval's), the sentences and the page.
 
 The page opens with its headline and the figure that answers the study's question
 (:func:`_figures_for`: dose-response, trackers side by side, per-plan bars, the regime
@@ -47,7 +25,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import math
 import sys
 from dataclasses import dataclass
@@ -59,8 +36,13 @@ import pandas as pd
 from ..errors import InputError
 from ..study import axis_keys
 from ..engine import staging
+from ..engine.store import SWEEP_ARGUMENT, changed_inputs
+from ..evaluation.costs import mismatch_costs
+from ..evaluation.tables import (COVERAGE_SLACK, OUTAGE_LIMIT, REFERENCE_PLAN, against_reference,
+                                 claims_of, config_table, coverage_pairs, coverage_table,
+                                 finite_mean, mean_ci, median_ranges, read_json_object,
+                                 read_study_tables, run_metrics)
 
-REFERENCE_PLAN = "straight"
 
 #: columns of the per-configuration table: (header, format)
 TABLE_FORMATS = {
@@ -76,67 +58,9 @@ MISMATCH_FORMATS = {"flightplan": None, "model": None, "pairs": "{:d}",
                     "secure": "{:+.3f}", "secure lo": "{:+.3f}", "secure hi": "{:+.3f}",
                     "outage": "{:+.4f}", "ball exits": "{:+.3f}",
                     "sensing secure": "{:+.3f}", "sensing lo": "{:+.3f}", "sensing hi": "{:+.3f}"}
-from ..engine.store import SWEEP_ARGUMENT, changed_inputs  # noqa: E402 - the study as the user named it to sweep
 
 
-# --------------------------------------------------------------------------- tables
-
-def _rmse(err2: np.ndarray) -> float:
-    err2 = err2[np.isfinite(err2)]
-    return math.sqrt(float(err2.mean())) if err2.size else float("nan")
-
-
-def slot_errors(slots: pd.DataFrame) -> pd.DataFrame:
-    """Per slot: squared position / velocity error and the turn flag (per run, by slot)."""
-    from ..plots import maneuver_mask
-    parts = []
-    for _, g in slots.groupby("run_id", sort=False):
-        g = g.sort_values("slot")
-        d = pd.DataFrame(index=g.index)
-        d["pos_err2"] = ((g[["est_x", "est_y", "est_z"]].to_numpy(float)
-                          - g[["true_x", "true_y", "true_z"]].to_numpy(float)) ** 2).sum(1)
-        d["vel_err2"] = ((g[["est_vx", "est_vy", "est_vz"]].to_numpy(float)
-                          - g[["true_vx", "true_vy", "true_vz"]].to_numpy(float)) ** 2).sum(1)
-        d["turn"] = maneuver_mask(g)
-        parts.append(d)
-    return pd.concat(parts).loc[slots.index] if parts else pd.DataFrame(
-        columns=["pos_err2", "vel_err2", "turn"])
-
-
-def _finite_mean(x) -> float:
-    x = np.asarray(x, float)
-    x = x[np.isfinite(x)]
-    return float(x.mean()) if x.size else float("nan")
-
-
-def config_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
-    """The per-configuration table (module docstring), one row per value of ``keys``."""
-    err = slot_errors(slots)
-    s = slots.join(err)
-    rows = []
-    for vals, g in runs.groupby(keys, sort=True):
-        vals = vals if isinstance(vals, tuple) else (vals,)
-        gs = s[s["run_id"].isin(g["run_id"])]
-        turn = gs["turn"].to_numpy(bool)
-        inside = gs["inside_bound"].dropna().astype(bool).to_numpy()
-        leak = gs["max_true_leakage"].to_numpy(float)
-        leak = leak[np.isfinite(leak)]
-        rows.append({**dict(zip(keys, vals)),
-                     "runs": int(len(g)),
-                     "served": float(g["avg_scheduled"].mean()),
-                     "secure": float(g["avg_secure_true"].mean()),
-                     "outage": _finite_mean(g["secrecy_outage_rate"]),
-                     "pos RMSE turn": _rmse(gs["pos_err2"].to_numpy(float)[turn]),
-                     "pos RMSE straight": _rmse(gs["pos_err2"].to_numpy(float)[~turn]),
-                     "vel RMSE turn": _rmse(gs["vel_err2"].to_numpy(float)[turn]),
-                     "vel RMSE straight": _rmse(gs["vel_err2"].to_numpy(float)[~turn]),
-                     "ANEES": _finite_mean(g["anees"]),
-                     "outside ball": (float(1.0 - inside.mean()) if inside.size
-                                      else float("nan")),
-                     "AN power": _finite_mean(gs["p_an_w"]),
-                     "sensing SNR": _finite_mean(gs["sensing_snr_db"]),
-                     "max leakage": float(leak.max()) if leak.size else float("nan")})
-    return pd.DataFrame(rows)
+# --------------------------------------------------------------------------- cells
 
 
 #: per-configuration columns that are means over the group's runs, with the run column
@@ -158,7 +82,6 @@ def ci_cells(runs: pd.DataFrame, table: pd.DataFrame, keys: list[str],
              formats: dict) -> tuple[pd.DataFrame, dict]:
     """``table`` with each run-mean cell (``RUN_MEANS``) printed to the precision its own
     95 % interval over the row's runs supports, and the formats to render it with."""
-    from ..plots import mean_ci
     out, fmts = table.copy(), dict(formats)
     groups = [g for _, g in runs.groupby(keys, sort=True)]
     assert len(groups) == len(table)
@@ -173,26 +96,6 @@ def ci_cells(runs: pd.DataFrame, table: pd.DataFrame, keys: list[str],
     return out, fmts
 
 
-def against_reference(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
-    """Per flight plan: the paired loss against ``straight`` (module docstring)."""
-    from ..plots import mean_ci
-    if "flightplan" not in keys or REFERENCE_PLAN not in set(runs["flightplan"]):
-        return pd.DataFrame()
-    pair = [k for k in keys if k != "flightplan"] + ["replicate"]
-    ref = runs[runs["flightplan"] == REFERENCE_PLAN].set_index(pair)
-    rows = []
-    for plan, g in runs[runs["flightplan"] != REFERENCE_PLAN].groupby("flightplan", sort=True):
-        g = g.set_index(pair)
-        common = g.index.intersection(ref.index)
-        d_sec = (ref.loc[common, "avg_secure_true"] - g.loc[common, "avg_secure_true"]).to_numpy()
-        d_srv = (ref.loc[common, "avg_scheduled"] - g.loc[common, "avg_scheduled"]).to_numpy()
-        mu, hw = mean_ci(d_sec)
-        ratio = (g.loc[common, "pos_rmse_m"] / ref.loc[common, "pos_rmse_m"]).to_numpy(float)
-        rows.append({"flightplan": plan, "pairs": int(len(common)), "secure loss": mu,
-                     "95 % half-width": hw, "served loss": _finite_mean(d_srv),
-                     "pos RMSE ratio": _finite_mean(ratio)})
-    return pd.DataFrame(rows)
-
 
 #: columns of the coverage tables: (header, format)
 COVERAGE_FORMATS = {"runs": "{:d}", "coverage": "{:.3f}", "min run coverage": "{:.3f}",
@@ -202,67 +105,7 @@ COVERAGE_FORMATS = {"runs": "{:d}", "coverage": "{:.3f}", "min run coverage": "{
 PAIR_FORMATS = {"coverage mc": "{:.3f}", "coverage calibrated": "{:.3f}",
                 "served ratio": "{:.3f}", "secure ratio": "{:.3f}",
                 "sigma_h2 ratio": "{:.3g}", "outage calibrated": "{:.4f}"}
-#: the allowance below the coverage target that a configuration may fall
-COVERAGE_SLACK = 0.03
-#: the largest true secrecy outage (of scheduled user-slots) a calibrated run may show
-OUTAGE_LIMIT = 0.002
 
-
-def _leaking_user_slots(runs: pd.DataFrame) -> np.ndarray:
-    """Per run: scheduled user-slots whose true leakage exceeded R_Leakage
-    (``secrecy_outage_rate`` times the scheduled user-slots)."""
-    sched = (runs["avg_scheduled"] * runs["slots"]).to_numpy(float)
-    rate = runs["secrecy_outage_rate"].to_numpy(float)
-    return np.where(sched > 0, np.rint(np.nan_to_num(rate) * sched), 0.0)
-
-
-def coverage_table(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
-    """Per configuration: coverage pooled over slots and its smallest run value, the
-    pooled true secrecy outage, served / secure users and the median sigma_h^2 (and the
-    calibrated bound's median inflation)."""
-    rows = []
-    for vals, g in runs.groupby(keys, sort=True):
-        vals = vals if isinstance(vals, tuple) else (vals,)
-        gs = slots[slots["run_id"].isin(g["run_id"])]
-        inside = gs["inside_bound"].dropna().astype(bool)
-        per_run = gs.dropna(subset=["inside_bound"]).groupby("run_id")["inside_bound"] \
-            .apply(lambda x: x.astype(bool).mean())
-        sched = float((g["avg_scheduled"] * g["slots"]).sum())
-        leak = float(_leaking_user_slots(g).sum())
-        infl = gs["bound_inflation"].to_numpy(float) if "bound_inflation" in gs else np.array([])
-        infl = infl[np.isfinite(infl)]
-        rows.append({**dict(zip(keys, vals)), "runs": int(len(g)),
-                     "coverage": float(inside.mean()) if len(inside) else float("nan"),
-                     "min run coverage": float(per_run.min()) if len(per_run) else float("nan"),
-                     "outage": leak / sched if sched > 0 else float("nan"),
-                     "leaking user-slots": int(leak),
-                     "served": float(g["avg_scheduled"].mean()),
-                     "secure": float(g["avg_secure_true"].mean()),
-                     "median sigma_h2": float(np.nanmedian(gs["sigma_h2"].to_numpy(float))),
-                     "median inflation": float(np.median(infl)) if infl.size else float("nan")})
-    return pd.DataFrame(rows)
-
-
-def coverage_pairs(table: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
-    """Per value of the other keys: ``calibrated`` against ``mc`` from
-    :func:`coverage_table` (ratios calibrated / mc)."""
-    other = [k for k in keys if k != "uncertainty_bound"]
-    rows = []
-    for vals, g in table.groupby(other, sort=True):
-        vals = vals if isinstance(vals, tuple) else (vals,)
-        b = g.set_index("uncertainty_bound")
-        if not {"mc", "calibrated"} <= set(b.index):
-            continue
-        mc, cal = b.loc["mc"], b.loc["calibrated"]
-        rows.append({**dict(zip(other, vals)),
-                     "coverage mc": mc["coverage"], "coverage calibrated": cal["coverage"],
-                     "served ratio": cal["served"] / mc["served"] if mc["served"] > 0
-                     else float("nan"),
-                     "secure ratio": cal["secure"] / mc["secure"] if mc["secure"] > 0
-                     else float("nan"),
-                     "sigma_h2 ratio": cal["median sigma_h2"] / mc["median sigma_h2"],
-                     "outage calibrated": cal["outage"]})
-    return pd.DataFrame(rows)
 
 
 def coverage_sentence(table: pd.DataFrame, pairs: pd.DataFrame, target: float) -> str:
@@ -483,19 +326,13 @@ def _scheme_sentence(runs: pd.DataFrame, keys: list[str] | None = None) -> str |
     return text
 
 
-def _ranges(slots: pd.DataFrame, iuav) -> pd.Series:
-    """Median true I-UAV to E-UAV distance per flight plan [m]."""
-    d = np.sqrt((slots["true_x"] - iuav[0]) ** 2 + (slots["true_y"] - iuav[1]) ** 2
-                + (slots["true_z"] - iuav[2]) ** 2)
-    return d.groupby(slots["flightplan"]).median()
-
 
 def _cost_sentence(cost: pd.DataFrame, slots: pd.DataFrame, iuav) -> str:
     """The paired difference of each plan against ``straight``, in one sentence."""
     worst = cost.loc[cost["secure loss"].idxmax()]
     best = cost.loc[cost["secure loss"].idxmin()]
     if worst["secure loss"] < 0 and "flightplan" in slots:
-        rng = _ranges(slots, iuav)
+        rng = median_ranges(slots, iuav)
         others = rng.drop(REFERENCE_PLAN, errors="ignore")
         if len(cost) == 1:
             head = (f"`{best['flightplan']}` securely served {-best['secure loss']:.2f} more "
@@ -529,13 +366,13 @@ def _compare_sentence(runs: pd.DataFrame, table: pd.DataFrame, keys: list[str],
         return None
     drawn, averaged = plots.split_keys(runs, axes, skip=("flightplan", "mse_max", "family",
                                                          "intensity_g"))
-    met = plots.run_metrics(runs)
+    met = run_metrics(runs)
     combos = plots._combos(runs, drawn)
     per = []
     for c in combos:
         g = plots._select(met.join(runs[drawn]), drawn, c)
-        per.append((plots.combo_label(drawn, c), _finite_mean(g["outage"]),
-                    _finite_mean(g["ball exits"]), _finite_mean(g["secure"])))
+        per.append((plots.combo_label(drawn, c), finite_mean(g["outage"]),
+                    finite_mean(g["ball exits"]), finite_mean(g["secure"])))
     dose = {"family", "intensity_g"} <= set(keys) and "family" in runs
     plans = sorted(runs["flightplan"].unique()) if "flightplan" in runs else []
     if dose:
@@ -554,7 +391,7 @@ def _compare_sentence(runs: pd.DataFrame, table: pd.DataFrame, keys: list[str],
             + "; ".join(f"`{n}` {o:.2f} %, {b:.1f} %, {s_:.2f}" for n, o, b, s_ in per) + ".")
     by = (["family", "intensity_g"] if dose else
           ["flightplan"] if "flightplan" in keys else [])
-    mm = plots.mismatch_costs(runs, by) if by else pd.DataFrame()
+    mm = mismatch_costs(runs, by) if by else pd.DataFrame()
     if len(mm):
         col = "mismatch_avg_secure_true"
         per_model = []
@@ -682,57 +519,13 @@ def _runs_sentence(runs: pd.DataFrame) -> str:
     return text + "."
 
 
-#: columns of runs.parquet (and slots.parquet) a page is computed from
-_RUN_COLUMNS = ("run_id", "scheme", "mse_max", "seed", "flightplan", "avg_scheduled",
-                "avg_secure_true", "secrecy_outage_rate", "pos_rmse_m", "anees")
-_SLOT_COLUMNS = ("run_id", "scheme", "mse_max", "slot", "sq_err")
-
-
-def _read_json_object(path: Path) -> dict:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeError, ValueError) as exc:
-        raise InputError(f"unreadable ({type(exc).__name__}: {' '.join(str(exc).split())})",
-                         source=str(path)) from None
-    if not isinstance(data, dict):
-        raise InputError("expected a JSON object", source=str(path))
-    return data
-
-
-def read_study_tables(study_dir: Path) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
-    """The runs and slots tables and the definition of a finished study folder; a
-    corrupted or empty table is one InputError naming the file."""
-    out = []
-    for name, cols in (("runs.parquet", _RUN_COLUMNS), ("slots.parquet", _SLOT_COLUMNS)):
-        p = study_dir / name
-        try:
-            df = pd.read_parquet(p)
-        except Exception as exc:  # noqa: BLE001 - pyarrow raises many kinds on a bad file
-            raise InputError(f"unreadable table ({type(exc).__name__}); rebuild it with "
-                             "`isjc-cosim sweep STUDY --out DIR --resume`",
-                             source=str(p)) from None
-        if df.empty:
-            raise InputError("holds no finished run (every run of the study failed?); "
-                             "--resume the sweep first", source=str(p))
-        missing = [c for c in cols if c not in df.columns]
-        if missing:
-            raise InputError(f"lacks the column(s) {', '.join(missing)}: not a table "
-                             "isjc-cosim sweep wrote", source=str(p))
-        out.append(df)
-    definition = _read_json_object(study_dir / "study.json")
-    for key in ("axes", "base"):
-        if not isinstance(definition.get(key, {}), dict):
-            raise InputError("expected a JSON object", source=str(study_dir / "study.json"),
-                             key=key)
-    return out[0], out[1], definition
-
 
 def _read_timing(path: Path) -> dict:
     """``timing.json`` (the sessions' wall times), or {} with a warning if unreadable."""
     if not path.is_file():
         return {}
     try:
-        timing = _read_json_object(path)
+        timing = read_json_object(path)
         sessions = timing.get("sessions", [])
         if not isinstance(sessions, list) or not all(
                 isinstance(x, dict) and all(isinstance(x.get(k, 0), (int, float, type(None)))
@@ -807,7 +600,7 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
                     "W, dB, bit/s/Hz. Each mean over runs carries the digits that its own 95 % "
                     "interval over the row's runs supports."),
               ("table", *ci_cells(runs, table, keys, TABLE_FORMATS))]
-    mm = plots.mismatch_costs(runs, [k for k in ("flightplan",) if k in keys]
+    mm = mismatch_costs(runs, [k for k in ("flightplan",) if k in keys]
                               or ["flightplan"]) if "model" in keys else pd.DataFrame()
     if len(mm):
         blocks += [("h2", "Mismatch cost"),
@@ -856,7 +649,7 @@ def build_page(study_dir: Path, figures: Path, page_dir: str = "PAGE") -> Page:
 
 
 def _mismatch_table(mm: pd.DataFrame) -> pd.DataFrame:
-    """The mismatch-cost table from :func:`isjc_cosim.plots.mismatch_costs`."""
+    """The mismatch-cost table from :func:`isjc_cosim.evaluation.costs.mismatch_costs`."""
     return pd.DataFrame({
         "flightplan": mm["flightplan"], "model": mm["model"],
         "pairs": mm["n_pairs"].astype(int),
@@ -878,18 +671,6 @@ REGIME_FORMATS = {"optimum": None, "diverged": None, "peak": "{:g}", "margin at"
 ADVANTAGE_FORMATS = {"mse_max": "{:g}", "n": "{:d}", "mean": "{:+.3f}", "lo": "{:+.3f}",
                      "hi": "{:+.3f}", "p": "{:.3f}", "verdict": None}
 
-
-def claims_of(runs: pd.DataFrame, slots: pd.DataFrame, keys: list[str],
-              iuav=(0.0, 0.0, 100.0)) -> dict:
-    """The regime analysis of a study, computed once: its regime keys, the per-regime
-    table, the claims and the per-MSE_max paired advantage (:mod:`isjc_cosim.evaluation.regimes`)."""
-    from ..evaluation import regimes
-    rk = regimes.regime_keys(runs, keys)
-    table = regimes.regime_table(runs, slots, rk, iuav=iuav)
-    adv = regimes.paired_advantage(runs, rk)
-    return {"keys": rk, "table": table,
-            "claims": regimes.claims_table(runs, slots, rk, reg=table, iuav=iuav),
-            "advantage": adv[adv["mse_max"].notna()].drop(columns=["alpha"], errors="ignore")}
 
 
 def regime_headline(runs: pd.DataFrame, slots: pd.DataFrame, tested: dict,

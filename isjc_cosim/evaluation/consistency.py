@@ -1,4 +1,4 @@
-"""Filter consistency: squared error, NEES, NIS and chi-square bands."""
+"""Filter consistency: squared error, NEES, NIS, ANEES and chi-square bands and tests."""
 
 from __future__ import annotations
 
@@ -33,3 +33,36 @@ def chi2_band(dof: int, n_runs: int = 1, prob: float = 0.95) -> tuple[float, flo
     a = 0.5 * (1.0 - prob)
     n = int(n_runs)
     return float(chi2.ppf(a, dof * n) / n), float(chi2.ppf(1.0 - a, dof * n) / n)
+
+
+def anees(nees_values, dof: int) -> float:
+    """Average NEES normalised by the state dimension, mean(finite NEES) / dof (Li &
+    Bar-Shalom's normalisation: 1 for a consistent filter); NaN with no finite value."""
+    v = np.asarray(nees_values, dtype=float)
+    v = v[np.isfinite(v)]
+    return (float(v.mean()) if v.size else float("nan")) / dof
+
+
+def time_average_test(values, dof: int, prob: float = 0.95) -> dict:
+    """Bar-Shalom's single-run time-average test of n per-slot NEES (or NIS) values.
+
+    n values of a consistent filter with independent slots sum to chi2(dof n), so their
+    mean is compared with :func:`chi2_band` (dof, n, prob).  Returns ``n`` (finite
+    values), ``mean``, ``band`` (of the mean), ``slot_band`` (of one value, chi2(dof)),
+    ``inside`` (share of the values inside ``slot_band``) and ``verdict``: "inside",
+    "above" (overconfident: errors larger than the covariance says) or "below"
+    (pessimistic); ``n`` 0 gives NaNs and verdict None.
+    """
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    n = int(v.size)
+    if n == 0:
+        nan = float("nan")
+        return {"n": 0, "mean": nan, "band": (nan, nan), "slot_band": (nan, nan),
+                "inside": nan, "verdict": None}
+    mean = float(v.mean())
+    lo, hi = chi2_band(dof, n, prob)
+    plo, phi = chi2_band(dof, 1, prob)
+    return {"n": n, "mean": mean, "band": (lo, hi), "slot_band": (plo, phi),
+            "inside": float(np.mean((v >= plo) & (v <= phi))),
+            "verdict": "inside" if lo <= mean <= hi else "above" if mean > hi else "below"}

@@ -163,3 +163,17 @@ def _select(frame: pd.DataFrame, group: pd.Series, by: list[str]) -> pd.DataFram
         col = frame[c]
         mask &= (col.isna().to_numpy() if pd.isna(v) else (col == v).to_numpy())
     return frame[mask]
+
+
+def mismatch_costs(runs: pd.DataFrame, by: list[str]) -> pd.DataFrame:
+    """The mismatch cost of every deployable tracker of a study with ``matched`` runs
+    (:func:`paired_costs` per tracker, column ``model``
+    added); empty without ``matched`` runs."""
+    if "model" not in runs or MATCHED not in set(runs["model"]):
+        return pd.DataFrame()
+    parts = []
+    for m in sorted(set(runs["model"]) - {MATCHED, GENIE}):
+        c = paired_costs(runs, by=by, tracker=m)
+        if len(c):
+            parts.append(c.assign(model=m))
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()

@@ -12,20 +12,8 @@ leakage is the rate while it transmits (``Allocation.leakage_share`` = 1).
 ``secrecy_outage_rate_slot`` is their share of the scheduled users (0 when nobody is
 scheduled).
 
-Over a run (its slots table) two shares of the scheduled user-slots follow, defined here
-once for the run summary, the assertions (:func:`isjc_cosim.testing.assert_secure`) and
-the pages; they answer different questions:
-
-* **secrecy outage** -- the E-UAV could decode: the true leakage exceeds R_Leakage.
-  :func:`secrecy_outage_rate` = sum_n n_leaking[n] / sum_n n_scheduled[n], the
-  summary's ``secrecy_outage_rate``.
-* **insecure service** -- the user was not served securely: its true rate fell below
-  R_min *or* its leakage exceeded R_Leakage.  :func:`insecure_service_rate` =
-  1 - sum_n n_secure_true[n] / sum_n n_scheduled[n] = 1 - avg_secure_true /
-  avg_scheduled.  It is never below the secrecy outage rate; the difference is the users
-  the allocator promised R_min that the true channel did not give it.
-
-Both are NaN when nobody was scheduled (the run says nothing of secrecy then).
+Over a run, the secrecy outage and the insecure-service rate follow from these counts
+(:mod:`isjc_cosim.evaluation.scoring`).
 """
 
 from __future__ import annotations
@@ -33,7 +21,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pandas as pd
 
 from ..channel import leakage_rate, user_rate
 from .problem import SlotProblem
@@ -77,24 +64,3 @@ def score(allocation: Allocation, problem: SlotProblem, h_be_true: np.ndarray,
             "secrecy_outage_rate_slot": float(np.mean(~ok_leak)),
             "true_rates": rates.tolist(), "true_leakage": leak.tolist()}
 
-
-#: the slot columns each rate is computed from
-OUTAGE_COLUMNS: tuple[str, ...] = ("n_scheduled", "n_leaking")
-INSECURE_COLUMNS: tuple[str, ...] = ("n_scheduled", "n_secure_true")
-
-
-def _share(count, n_scheduled) -> float:
-    total = float(np.sum(np.asarray(n_scheduled, float)))
-    return float(np.sum(np.asarray(count, float))) / total if total > 0 else float("nan")
-
-
-def secrecy_outage_rate(slots: pd.DataFrame) -> float:
-    """Share of the scheduled user-slots whose true leakage exceeded R_Leakage."""
-    return _share(slots["n_leaking"], slots["n_scheduled"])
-
-
-def insecure_service_rate(slots: pd.DataFrame) -> float:
-    """Share of the scheduled user-slots not served securely (true rate < R_min or true
-    leakage > R_Leakage)."""
-    n = slots["n_scheduled"].to_numpy(float)
-    return _share(n - slots["n_secure_true"].to_numpy(float), n)
