@@ -242,7 +242,7 @@ def _main(argv: list[str] | None, handlers: dict) -> int:
             from .app.run import run_command
             return run_command(args)
         if args.command == "sweep":
-            from .engine.sweep import sweep_command
+            from .app.sweep_command import sweep_command
             return sweep_command(args)
         if args.command == "report":
             from .app.report import report_command

@@ -1,0 +1,72 @@
+"""``isjc-cosim sweep``: parse the study and the options, run it through the engine's
+sweep (:func:`isjc_cosim.engine.sweep.run_sweep`), print the table."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+
+from .. import results
+from ..errors import InputError
+from ..study import RUN_ID_COLUMNS, load_study
+from ..engine import staging
+from ..engine.executors import DASK_WORKER_WAIT_S
+from ..engine.store import Store
+from ..engine.sweep import RunsFailed, _record_session, run_sweep
+
+
+def format_study_table(runs: pd.DataFrame) -> str:
+    """Average scheduled / securely served users per scheme and MSE_max (mean over seeds)."""
+    if runs.empty:
+        return "(no runs)"
+    keys = [c for c in ("flightplan", "scheme", "mse_max") if runs[c].nunique() > 1] or ["scheme"]
+    extra = [c for c in runs.columns if c not in results.SUMMARY_KEYS
+             and c not in RUN_ID_COLUMNS and c != results.ORACLE_KEY
+             and runs[c].nunique() > 1]
+    g = runs.groupby(keys + extra, sort=True)
+    table = g.agg(runs=("run_id", "count"), avg_scheduled=("avg_scheduled", "mean"),
+                  avg_secure_true=("avg_secure_true", "mean"),
+                  outage=("secrecy_outage_rate", "mean"), pos_rmse_m=("pos_rmse_m", "mean"),
+                  anees=("anees", "mean"))
+    return table.to_string(float_format=lambda x: f"{x:.3f}")
+
+
+def sweep_command(args) -> int:
+    """``isjc-cosim sweep STUDY.toml [--out DIR] [--workers N] [--dask ADDR] [--resume]``."""
+    study = load_study(args.study)
+    if args.out is not None:
+        staging.check_target(args.out)      # "" is refused, not taken as the default
+    out = Path(args.out) if args.out is not None else Path("out") / study.name
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"expected at least 1, got {args.workers}", key="--workers")
+    wait_s = getattr(args, "dask_wait", None)
+    if wait_s is not None and not (0 < wait_s <= 86400):
+        raise InputError(f"expected seconds in (0, 86400], got {wait_s}", key="--dask-wait")
+    Store(out).check(study, resume=args.resume)   # before any work or output
+    progress = not getattr(args, "no_progress", False) and sys.stderr.isatty()
+    n = len(study.replicates) * math.prod(len(v) for v in study.axes.values())
+    print(f"study {study.name}: {n} runs -> {out}", file=sys.stderr)
+    t0 = time.monotonic()
+    failed = None
+    try:
+        runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
+                                resume=args.resume, progress=progress,
+                                dask_wait_s=getattr(args, "dask_wait", None)
+                                or DASK_WORKER_WAIT_S, given=str(args.study))
+    except RunsFailed as exc:
+        failed = exc
+        runs, slots = exc.tables
+    _record_session(out, time.monotonic() - t0, args, len(runs))
+    from .. import plots         # matplotlib only when a figure is drawn
+    written = plots.study_figures(study, runs, slots, out / "figures")
+    print(format_study_table(runs))
+    print(f"\n{len(runs)} runs in {time.monotonic() - t0:.1f} s; wrote {out / 'runs.parquet'}, "
+          f"{out / 'slots.parquet'}, {len(written)} figure files in {out / 'figures'}")
+    if failed is not None:
+        print(f"isjc-cosim: sweep incomplete: {failed}", file=sys.stderr)
+        return 1
+    return 0
