@@ -4,9 +4,13 @@
 
 Prints the N largest modules (lines) and functions (lines from ``def`` to the last line
 of the body), then every intra-package import edge between layers, any import cycle
-between modules, and any upward arrow: a library module (scenario, results, isjc/,
-flight/, mavlink/, ...) importing the application layer (``isjc_cosim.app``,
-``cli`` and the public facades ``api``, ``testing``, ``pytest_plugin``).  Exits 1 when there is a cycle or an upward arrow.
+between modules, and any upward arrow between the three layers: the library
+(scenario, results, isjc/, flight/, mavlink/, evaluation/, ...), the engine the commands
+and the API share (``isjc_cosim.engine``: flight cache, sources, staging, executors,
+store, sweep) and the application layer (``isjc_cosim.app``, ``cli`` and the public
+facades ``api``, ``testing``, ``pytest_plugin``).  The library imports neither of the
+others, the engine not the application layer.  Exits 1 when there is a cycle or an
+upward arrow.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ ROOT = Path(__file__).resolve().parents[1] / "isjc_cosim"
 #: the application layer and the public facades above it (they call the commands' parts)
 APP = ("isjc_cosim.app", "isjc_cosim.cli", "isjc_cosim.api", "isjc_cosim.testing",
        "isjc_cosim.pytest_plugin")
+#: the engine: below the application layer, above the library
+ENGINE = ("isjc_cosim.engine",)
 #: generator scripts shipped beside the package data: they may call the commands
 SCRIPTS = ("isjc_cosim.data",)
 
@@ -124,10 +130,17 @@ def import_graph(mods: dict[str, Path] | None = None) -> dict[str, set[str]]:
     return graph
 
 
+def layer(mod: str) -> int:
+    """0 library, 1 engine, 2 application layer."""
+    return 2 if is_app(mod) else 1 if is_app(mod, ENGINE) else 0
+
+
 def upward_arrows(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
-    """Library modules importing the application layer (scripts beside the data may)."""
+    """Imports of a higher layer: a library module importing the engine or the
+    application layer, the engine importing the application layer (scripts beside the
+    data may)."""
     return sorted((a, b) for a, deps in graph.items() for b in deps
-                  if not is_app(a) and not is_app(a, SCRIPTS) and is_app(b))
+                  if not is_app(a, SCRIPTS) and layer(b) > layer(a))
 
 
 def main() -> int:
@@ -152,7 +165,7 @@ def main() -> int:
     for a in sorted({a for a, _ in app_edges}):
         short = [b.removeprefix("isjc_cosim.") or "isjc_cosim" for x, b in app_edges if x == a]
         print(f"  {a.removeprefix('isjc_cosim.')} -> {', '.join(short)}")
-    print(f"upward arrows library -> app ({len(up)}):")
+    print(f"upward arrows library -> app ({len(up)}):   (library -> engine, app; engine -> app)")
     for a, b in up:
         print(f"  {a} -> {b}")
     cyc = cycles(graph)

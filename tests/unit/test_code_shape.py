@@ -20,3 +20,19 @@ def test_no_import_cycle_and_no_upward_arrow():
                        text=True, timeout=120)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "import cycles (0):" in p.stdout and "upward arrows library -> app (0):" in p.stdout
+
+
+def test_the_rule_sees_each_upward_arrow():
+    """library -> engine, library -> app and engine -> app are arrows; the reverse are not."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("code_shape", SCRIPT)
+    shape = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(shape)
+    graph = {"isjc_cosim.results": {"isjc_cosim.engine.store"},
+             "isjc_cosim.plots": {"isjc_cosim.app.report"},
+             "isjc_cosim.engine.sweep": {"isjc_cosim.cli", "isjc_cosim.results"},
+             "isjc_cosim.app.run": {"isjc_cosim.engine.flights", "isjc_cosim.cosim"},
+             "isjc_cosim.api": {"isjc_cosim.engine.sweep"}}
+    assert shape.upward_arrows(graph) == [("isjc_cosim.engine.sweep", "isjc_cosim.cli"),
+                                          ("isjc_cosim.plots", "isjc_cosim.app.report"),
+                                          ("isjc_cosim.results", "isjc_cosim.engine.store")]
