@@ -12,52 +12,46 @@ import sys
 from pathlib import Path
 
 from .errors import InputError
-from .scenario import choices
 
 
 def _add_fly(sub) -> None:
+    from .app.flags import FLY_FLAGS, add_flags
     p = sub.add_parser("fly", help="fly one plan in JSBSim and record the truth telemetry")
     p.add_argument("flightplan", help="QGC WPL 110 .waypoints file, or a library plan name")
-    p.add_argument("--out", required=True, help="output .tlog file")
-    p.add_argument("--aircraft", default=None, help="aircraft: ours (package data) or one JSBSim ships")
-    p.add_argument("--wind", nargs=3, type=float, metavar=("N", "E", "D"), default=None,
-                   help="steady wind towards north, east, down [m/s]")
-    p.add_argument("--turbulence", choices=choices("eve.turbulence"), default=None)
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--rate", type=float, default=None, help="telemetry rate [Hz], 1..50 (default 10)")
+    p.add_argument("--out", required=True, help="output .tlog file (required)")
+    add_flags(p, FLY_FLAGS)
     p.add_argument("--duration", type=float, default=None,
                    help="flight time [s] (default: until the plan's last item completes, at "
                         "most 1 h; after the last item the aircraft loiters about it)")
-    p.add_argument("--scenario", default=None, help="scenario TOML for origin and defaults")
-    p.add_argument("--mavlink-out", default=None, help="also stream live, e.g. udpout:127.0.0.1:14550")
-    p.add_argument("--realtime", action="store_true", help="pace the flight to the wall clock")
+    p.add_argument("--scenario", default=None,
+                   help="scenario TOML for origin and defaults (default: the paper's)")
+    p.add_argument("--mavlink-out", default=None,
+                   help="also stream live, e.g. udpout:127.0.0.1:14550 (default: none)")
+    p.add_argument("--realtime", action="store_true",
+                   help="pace the flight to the wall clock (default off: as fast as JSBSim "
+                        "runs)")
 
 
 def _add_run(sub) -> None:
+    from .app.flags import RUN_FLAGS, SOURCE_FLAGS, add_flags
     p = sub.add_parser("run", help="one co-simulation (default: the paper's setup)")
     p.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: paper)")
-    p.add_argument("--flightplan", default=None, help="E-UAV flight plan for JSBSim")
+    add_flags(p, RUN_FLAGS[:1])
     p.add_argument("--eve-source", default=None,
-                   help="truth from a .tlog or a pymavlink connection string instead of JSBSim")
-    p.add_argument("--eve-sysid", type=int, default=None, help="MAVLink system id of the E-UAV")
-    p.add_argument("--eve-anchor", default=None, metavar="none|first-fix[:X,Y[,Z]]|LAT,LON[,ALT]",
-                   help="place a recorded track in the scenario (default eve.anchor = none)")
-    p.add_argument("--eve-alt", default=None, metavar="anchor|home|DZ",
-                   help="its altitude: as the anchor says, height above its home, or that + DZ [m]")
-    p.add_argument("--eve-window", default=None, metavar="auto|all|START:END",
-                   help="part of the source's clock [s] to use (default auto: the longest "
-                        "airborne gap-free sortie; `inspect` lists them)")
-    p.add_argument("--eve-strict", action="store_true",
-                   help="the source's warnings (position jumps, gaps, reboots) are errors")
-    p.add_argument("--scheme", choices=choices("allocation.scheme"), default=None)
-    p.add_argument("--mse-max", type=float, default=None)
-    p.add_argument("--slots", type=int, default=None)
-    p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--solver", choices=choices("allocation.solver"), default=None)
+                   help="truth from a .tlog or a pymavlink connection string instead of JSBSim "
+                        "(default: none, JSBSim flies --flightplan)")
+    p.add_argument("--eve-sysid", type=int, default=None,
+                   help="MAVLink system id of the E-UAV (default: the one vehicle that sends "
+                        "positions, less ground stations)")
+    add_flags(p, SOURCE_FLAGS)
+    add_flags(p, RUN_FLAGS[1:])
     p.add_argument("--out", default="out/run", help="output folder (default out/run)")
-    p.add_argument("--mavlink-out", default=None, help="stream the truth live to a ground station")
-    p.add_argument("--realtime", action="store_true", help="live mode: pace slots to the wall clock")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--mavlink-out", default=None,
+                   help="stream the truth live to a ground station (default: none)")
+    p.add_argument("--realtime", action="store_true",
+                   help="live mode: pace slots to the wall clock (default off)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (default: a bar on stderr when it is a terminal)")
     p.add_argument("--no-figures", action="store_true",
                    help="write no figures/ (default: draw the scene and slot figures, "
                         "PNG and SVG)")
@@ -69,12 +63,17 @@ def _add_sweep(sub) -> None:
     names = ", ".join(sorted(f.stem for f in STUDIES_DIR.glob("*.toml")))
     p.add_argument("study", help=f"study TOML, or a library study name ({names})")
     p.add_argument("--out", default=None, help="output folder (default out/<study name>)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes")
-    p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler, tcp://HOST:PORT")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: one per CPU)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="Dask scheduler, tcp://HOST:PORT (default: none, local processes)")
     p.add_argument("--dask-wait", type=float, default=None, metavar="S",
                    help="seconds to wait for a Dask worker to join (default 60)")
-    p.add_argument("--resume", action="store_true", help="skip runs already stored in --out")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--resume", action="store_true",
+                   help="skip runs already stored in --out (default off: --out must be new "
+                        "or a finished study of the same definition)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (default: a bar on stderr when it is a terminal)")
 
 
 def _add_report(sub) -> None:

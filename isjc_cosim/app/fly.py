@@ -10,11 +10,7 @@ from ..flight.fly import Flight, check_duration, end_of_plan_note
 from ..mavlink import TelemetryRecorder
 from ..scenario import Scenario, load_scenario, with_overrides
 from ..engine.staging import check_tlog_target
-
-#: the ``fly`` options and the scenario keys they set
-OPTION_KEYS = (("eve.telemetry_hz", "rate", "--rate"), ("eve.wind_ned_mps", "wind", "--wind"),
-               ("seed", "seed", "--seed"), ("eve.aircraft", "aircraft", "--aircraft"),
-               ("eve.turbulence", "turbulence", "--turbulence"))
+from .flags import FLY_FLAGS, overrides
 
 
 def fly_scenario(args) -> Scenario:
@@ -23,8 +19,7 @@ def fly_scenario(args) -> Scenario:
     if args.duration is not None:
         check_duration(args.duration, key="--duration")
     sc = load_scenario(args.scenario)
-    over = {dotted: (getattr(args, name), flag) for dotted, name, flag in OPTION_KEYS
-            if getattr(args, name) is not None}
+    over = overrides(args, FLY_FLAGS)
     if over:
         sc = with_overrides(sc, over, base_source=args.scenario and str(args.scenario))
     key, src = (("--aircraft", None) if args.aircraft is not None else

@@ -27,26 +27,19 @@ from ..flight.maneuvers import scenario_plan
 from ..engine.flights import flight_duration, record_flight, scenario_label
 from ..engine.sources import read_own_flight, read_source
 from ..engine.staging import staged_dir
+from .flags import RUN_FLAGS, overrides
 
 
 def _scenario_from_args(args) -> Scenario:
     sc = load_scenario(args.scenario)
-    over = {}
     if args.flightplan is not None:
         resolve_flightplan(args.flightplan)
-        over["eve.flightplan"] = (args.flightplan, "--flightplan")
-        over["eve.family"] = ("", "--flightplan")     # the file, not a generated plan
-        over["eve.intensity_g"] = (0.0, "--flightplan")
-    if args.scheme is not None:
-        over["allocation.scheme"] = (args.scheme, "--scheme")
-    if args.mse_max is not None:
-        over["allocation.mse_max"] = (args.mse_max, "--mse-max")
-    if args.solver is not None:
-        over["allocation.solver"] = (args.solver, "--solver")
-    if args.seed is not None:
-        over["seed"] = (args.seed, "--seed")
-    if args.slots is not None:
-        over["system.n_slots"] = (args.slots, "--slots")
+    over = {}
+    for key, (value, flag) in overrides(args, RUN_FLAGS).items():
+        over[key] = (value, flag)
+        if key == "eve.flightplan":
+            over["eve.family"] = ("", flag)     # the file, not a generated plan
+            over["eve.intensity_g"] = (0.0, flag)
     sc = with_overrides(sc, over, base_source=args.scenario and str(args.scenario)) if over else sc
     if not args.eve_source:
         _check_flight_names(sc, args.scenario)
