@@ -39,9 +39,9 @@ from ..engine import staging
 from ..engine.store import SWEEP_ARGUMENT, changed_inputs
 from ..evaluation.costs import mismatch_costs
 from ..evaluation.tables import (COVERAGE_SLACK, OUTAGE_LIMIT, REFERENCE_PLAN, against_reference,
-                                 claims_of, config_table, coverage_pairs, coverage_table,
+                                 ball_exits, claims_of, leak_check, config_table, coverage_pairs, coverage_table,
                                  finite_mean, mean_ci, median_ranges, read_json_object,
-                                 read_study_tables, run_metrics)
+                                 read_study_tables, run_metrics, scheme_curves)
 
 
 #: columns of the per-configuration table: (header, format)
@@ -293,7 +293,7 @@ def _scheme_sentence(runs: pd.DataFrame, keys: list[str] | None = None) -> str |
     the regime of the largest and of the smallest paired difference."""
     if not {"scheme", "mse_max"} <= set(runs.columns) or runs["scheme"].nunique() < 2:
         return None
-    tab = runs.groupby(["mse_max", "scheme"])["avg_secure_true"].mean().unstack("scheme")
+    tab = scheme_curves(runs)
     if not {"isjc", "separate"} <= set(tab.columns) or len(tab) < 2:
         return None
     other = [k for k in (keys or []) if k not in ("mse_max", "scheme")
@@ -313,8 +313,7 @@ def _scheme_sentence(runs: pd.DataFrame, keys: list[str] | None = None) -> str |
     text += (f"; means over the runs of every {_items(other)})" if other else ")")
     text += f"; its curve is highest at MSE_max = {best:g}."
     if other:
-        d = (runs.groupby([*other, "mse_max", "scheme"])["avg_secure_true"].mean()
-             .unstack("scheme"))
+        d = scheme_curves(runs, other)
         d = (d["isjc"] - d["separate"]).dropna()
         if len(d):
             kmax, kmin = d.idxmax(), d.idxmin()
@@ -422,37 +421,25 @@ def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float,
     tracker model), with the configuration of the highest true secrecy outage rate (mean
     over its seeds).  A grid over ``system.r_leakage`` compares each slot with its own
     run's bound."""
+    groups, varying = leak_check(runs, slots, r_leak, keys)
     parts, broke = [], False
-    varying = "r_leakage" in slots and slots["r_leakage"].nunique() > 1
-    by = next((c for c in ("scheme", "model") if c in slots and slots[c].nunique() > 1),
-              "scheme" if "scheme" in slots else None)
-    groups = slots.groupby(by) if by else [("all", slots)]
-    cfg_keys = [k for k in (keys or ["flightplan"]) if k in runs and k != by
-                and runs[k].nunique() > 1]
-    for name, g in groups:
-        leak = g["max_true_leakage"].to_numpy(float)
-        bound = g["r_leakage"].to_numpy(float) if varying else np.full(len(g), r_leak)
-        ok = np.isfinite(leak)
-        if not ok.any():
+    for c in groups:
+        name = c["name"]
+        if c["largest"] is None:
             parts.append(f"`{name}` scheduled nobody")
             continue
-        over = g[ok & (leak > bound)]
-        if over.empty:
-            margin = float(np.min(bound[ok] - leak[ok]))
-            parts.append(f"`{name}`: never (largest {leak[ok].max():.4f}, a margin of "
-                         f"{margin:.4f})")
+        if not c["n_slots"]:
+            parts.append(f"`{name}`: never (largest {c['largest']:.4f}, a margin of "
+                         f"{c['margin']:.4f})")
             continue
         broke = True
-        n_slots, n_runs = len(over), over["run_id"].nunique()
+        n_slots, n_runs = c["n_slots"], c["n_runs"]
         text = (f"`{name}`: in {n_slots} slot{'s' if n_slots != 1 else ''} of {n_runs} "
-                f"run{'s' if n_runs != 1 else ''} (largest {leak[ok].max():.4g} bit/s/Hz")
-        r = runs[runs[by] == name] if by in runs else runs
-        if cfg_keys:
-            out = r.groupby(cfg_keys)["secrecy_outage_rate"].mean()
-            k = out.idxmax()
-            k = k if isinstance(k, tuple) else (k,)
-            text += (f"; true secrecy outage rate up to {out.max():.4f} per configuration, "
-                     f"{_config(dict(zip(cfg_keys, k)), cfg_keys)}")
+                f"run{'s' if n_runs != 1 else ''} (largest {c['largest']:.4g} bit/s/Hz")
+        if c["worst_config"] is not None:
+            cfg_keys = list(c["worst_config"])
+            text += (f"; true secrecy outage rate up to {c['worst_outage']:.4f} per "
+                     f"configuration, {_config(c['worst_config'], cfg_keys)}")
         parts.append(text + ")")
     if parts and all(p.endswith("scheduled nobody") for p in parts):
         return ("Nobody was scheduled, so the secrecy guarantee was never put to the test -- "
@@ -464,20 +451,17 @@ def _leak_sentence(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float,
 
 
 def _ball_sentence(slots: pd.DataFrame) -> str | None:
-    ratio = (slots["true_channel_err2"] / slots["sigma_h2"]).to_numpy(float)
-    ratio = ratio[np.isfinite(ratio)]
-    s = slots[slots["inside_bound"].notna()]
-    if not ratio.size or s.empty:
+    b = ball_exits(slots)
+    if b is None:
         return None
-    outside = 1.0 - s["inside_bound"].astype(bool).mean()
     text = (f"The true channel error lay outside the allocator's uncertainty ball in "
-            f"{100 * outside:.1f} % of the slots")
-    if "flightplan" in s and s["flightplan"].nunique() > 1:
-        per = 1.0 - s.groupby("flightplan")["inside_bound"].apply(lambda x: x.astype(bool).mean())
+            f"{100 * b['outside']:.1f} % of the slots")
+    per = b["per_plan"]
+    if per is not None:
         text += (f" (per plan from {100 * per.min():.1f} % on `{per.idxmin()}` to "
                  f"{100 * per.max():.1f} % on `{per.idxmax()}`)")
-    return (text + f"; its largest squared norm was {ratio.max():.2f} × sigma_h^2 (median "
-            f"{np.median(ratio):.3f}).")
+    return (text + f"; its largest squared norm was {b['ratio_max']:.2f} × sigma_h^2 (median "
+            f"{b['ratio_median']:.3f}).")
 
 
 def headline(runs: pd.DataFrame, slots: pd.DataFrame, cost: pd.DataFrame, r_leak: float,

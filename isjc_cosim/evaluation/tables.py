@@ -202,6 +202,71 @@ def coverage_pairs(table: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def scheme_curves(runs: pd.DataFrame, by=()) -> pd.DataFrame:
+    """Securely served users per slot, mean over runs, per (``by``..., MSE_max) and scheme
+    (one column per scheme): the paper's Fig. 4 curves."""
+    return (runs.groupby([*by, "mse_max", "scheme"])["avg_secure_true"].mean()
+            .unstack("scheme"))
+
+
+def ball_exits(slots: pd.DataFrame) -> dict | None:
+    """How often the true channel error left the allocator's ball: ``outside``, the share
+    of the slots with a bound whose ``inside_bound`` is false; ``per_plan`` that share per
+    flight plan (None for one plan); ``ratio_max`` / ``ratio_median`` of
+    ||h_be - h_be_hat||^2 / sigma_h^2 over the slots.  None without a bound."""
+    ratio = (slots["true_channel_err2"] / slots["sigma_h2"]).to_numpy(float)
+    ratio = ratio[np.isfinite(ratio)]
+    s = slots[slots["inside_bound"].notna()]
+    if not ratio.size or s.empty:
+        return None
+    per = None
+    if "flightplan" in s and s["flightplan"].nunique() > 1:
+        per = 1.0 - s.groupby("flightplan")["inside_bound"].apply(lambda x: x.astype(bool).mean())
+    return {"outside": 1.0 - s["inside_bound"].astype(bool).mean(), "per_plan": per,
+            "ratio_max": ratio.max(), "ratio_median": np.median(ratio)}
+
+
+def leak_check(runs: pd.DataFrame, slots: pd.DataFrame, r_leak: float,
+               keys: list[str] | None = None) -> tuple[list[dict], bool]:
+    """Whether any scheduled user's true leakage exceeded R_Leakage, per scheme (or
+    tracker model, whichever varies): per group its ``name``, the ``largest`` true
+    leakage of a scheduled user (None: nobody scheduled), the smallest ``margin`` below
+    the bound where none exceeded it, the ``n_slots`` / ``n_runs`` where one did, and
+    then the configuration (values of the varying ``keys``) with the highest true secrecy
+    outage rate, mean over its seeds (``worst_config``, ``worst_outage``).  A grid over
+    ``system.r_leakage`` compares each slot with its own run's bound (``varying``, the
+    second value returned)."""
+    varying = "r_leakage" in slots and slots["r_leakage"].nunique() > 1
+    by = next((c for c in ("scheme", "model") if c in slots and slots[c].nunique() > 1),
+              "scheme" if "scheme" in slots else None)
+    groups = slots.groupby(by) if by else [("all", slots)]
+    cfg_keys = [k for k in (keys or ["flightplan"]) if k in runs and k != by
+                and runs[k].nunique() > 1]
+    out = []
+    for name, g in groups:
+        leak = g["max_true_leakage"].to_numpy(float)
+        bound = g["r_leakage"].to_numpy(float) if varying else np.full(len(g), r_leak)
+        ok = np.isfinite(leak)
+        row = {"name": name, "largest": None, "margin": None, "n_slots": 0, "n_runs": 0,
+               "worst_outage": None, "worst_config": None}
+        out.append(row)
+        if not ok.any():
+            continue
+        row["largest"] = leak[ok].max()
+        over = g[ok & (leak > bound)]
+        if over.empty:
+            row["margin"] = float(np.min(bound[ok] - leak[ok]))
+            continue
+        row["n_slots"], row["n_runs"] = len(over), over["run_id"].nunique()
+        r = runs[runs[by] == name] if by in runs else runs
+        if cfg_keys:
+            rates = r.groupby(cfg_keys)["secrecy_outage_rate"].mean()
+            k = rates.idxmax()
+            k = k if isinstance(k, tuple) else (k,)
+            row["worst_outage"], row["worst_config"] = rates.max(), dict(zip(cfg_keys, k))
+    return out, varying
+
+
 def median_ranges(slots: pd.DataFrame, iuav) -> pd.Series:
     """Median true I-UAV to E-UAV distance per flight plan [m]."""
     d = np.sqrt((slots["true_x"] - iuav[0]) ** 2 + (slots["true_y"] - iuav[1]) ** 2
