@@ -1,14 +1,14 @@
-"""The application layer: the commands and what they need besides the model.
+"""The application layer: the ``isjc-cosim`` commands, which parse, call and print.
 
-- :mod:`.run`, :mod:`.sweep`, :mod:`.fly`, :mod:`.inspect` -- the ``isjc-cosim``
-  sub-commands (parsed in :mod:`isjc_cosim.cli`);
-- :mod:`.flights` -- the flight cache (JSBSim -> MAVLink tlog) and one study run;
-- :mod:`.sources` -- truth sourcing from a tlog or a live MAVLink connection;
-- :mod:`.staging` -- the output policy: where results may be written, atomically;
-- :mod:`.executors`, :mod:`.store` -- a sweep's runs in this process, a process pool or
-  Dask, and the resumable study folder.
+- :mod:`.run`, :mod:`.sweep_command`, :mod:`.fly`, :mod:`.inspect`, :mod:`.replay`,
+  :mod:`.report`, :mod:`.plan`, :mod:`.worst_case` -- the sub-commands (their parsers
+  built in :mod:`isjc_cosim.cli`);
+- :mod:`.flags` -- each command's table of the options that set a scenario key, whose
+  help the key's field writes.
 
-The library (``scenario``, ``study``, ``results``, ``cosim``, ``isjc/``, ``flight/``,
-``mavlink/``) never imports this package.  A command builds one validated
-:class:`~isjc_cosim.scenario.Scenario` and hands it down; nothing else travels.
+What the commands share with :mod:`isjc_cosim.api` (the flight cache, truth sourcing,
+output staging, executors, the study store and the sweep) is the engine,
+:mod:`isjc_cosim.engine`; what they report is computed in :mod:`isjc_cosim.evaluation`.
+Neither the engine nor the library imports this package.  A command builds one
+validated :class:`~isjc_cosim.scenario.Scenario` and hands it down; nothing else travels.
 """

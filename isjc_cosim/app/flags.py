@@ -156,3 +156,17 @@ FLY_FLAGS = (
          "one JSBSim ships"),
     Flag("--turbulence", "eve.turbulence", "Milspec/Dryden turbulence severity"),
 )
+
+#: ``isjc-cosim worst-case``: the options that set a key of the scenario it searches
+WORST_CASE_FLAGS = (
+    Flag("--tracker", "tracker.model", "the tracker the runs use"),
+    Flag("--slots", "system.n_slots", "slots per run"),
+    Flag("--seed", "seed", "the runs' seed and the optimiser's"),
+)
+
+#: ``isjc-cosim plan``: the option that sets a key of the plan it generates (its family
+#: and intensity are the command's arguments)
+PLAN_FLAGS = (
+    Flag("--hold", "eve.maneuver_hold", "what stays fixed as G varies: the centreline or "
+         "the mean range to the I-UAV"),
+)

@@ -13,8 +13,9 @@ from pathlib import Path
 from ..errors import InputError
 from ..flight import maneuvers
 from ..flight.mission import HEADER, plan_text
-from ..scenario import choices, load_scenario, with_overrides
+from ..scenario import load_scenario, with_overrides
 from ..engine.staging import check_file_target, out_lock
+from .flags import PLAN_FLAGS, add_flags, overrides
 
 
 def add_parser(sub) -> None:
@@ -25,12 +26,12 @@ def add_parser(sub) -> None:
                                    "fixed geometry of docs/calibration.md (Generated plans).")
     p.add_argument("family", choices=maneuvers.FAMILIES)
     p.add_argument("--intensity", type=float, required=True, metavar="G",
-                   help="peak lateral acceleration [g] (speed: longitudinal); 0 flies straight")
-    p.add_argument("--out", required=True, help="output .waypoints file")
-    p.add_argument("--hold", choices=choices("eve.maneuver_hold"), default=None,
-                   help="what stays fixed as G varies: the centreline (default) or the mean "
-                        "range to the I-UAV (eve.maneuver_hold)")
-    p.add_argument("--scenario", default=None, help="scenario TOML (I-UAV, slots, aircraft)")
+                   help="peak lateral acceleration [g] (speed: longitudinal); 0 flies straight "
+                        "(required)")
+    p.add_argument("--out", required=True, help="output .waypoints file (required)")
+    add_flags(p, PLAN_FLAGS)
+    p.add_argument("--scenario", default=None,
+                   help="scenario TOML (I-UAV, slots, aircraft; default: the paper's)")
 
 
 def _ours(text: str):
@@ -47,8 +48,7 @@ def plan_command(args) -> int:
     """Write the plan; print its geometry and the envelope it was checked against."""
     sc = load_scenario(args.scenario)
     over = {"eve.family": (args.family, "FAMILY"), "eve.intensity_g": (args.intensity, "--intensity")}
-    if args.hold is not None:
-        over["eve.maneuver_hold"] = (args.hold, "--hold")
+    over.update(overrides(args, PLAN_FLAGS))
     sc = with_overrides(sc, over, base_source=args.scenario and str(args.scenario))
     try:
         maneuvers.check_intensity(sc)

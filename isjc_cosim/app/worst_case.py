@@ -39,10 +39,11 @@ from .. import results
 from ..errors import InputError
 from ..flight import maneuvers
 from ..flight.mission import plan_text
-from ..scenario import MAX_SLOTS, Scenario, choices, load_scenario, with_overrides
+from ..scenario import MAX_SLOTS, Scenario, load_scenario, with_overrides
 from ..study import RunSpec
 from ..engine import staging
 from ..engine.executors import close_dask, connect_dask, execute, quiet_dask
+from .flags import WORST_CASE_FLAGS, add_flags, overrides
 
 OBJECTIVES = ("outage", "leakage", "exits")
 #: the intensity's range: up to this share of the envelope (the guided sizing reaches
@@ -60,19 +61,21 @@ def add_parser(sub) -> None:
                        description="Search a generated maneuver family (its intensity and "
                                    "shape, inside the envelope) for the plan that maximises "
                                    "an objective of one co-simulation run.")
-    p.add_argument("--family", required=True, choices=maneuvers.FAMILIES)
-    p.add_argument("--tracker", choices=choices("tracker.model"), default=None,
-                   help="tracker.model (default: the scenario's)")
-    p.add_argument("--objective", choices=OBJECTIVES, default="outage")
-    p.add_argument("--budget", type=int, required=True, help="co-simulation runs in all")
-    p.add_argument("--slots", type=int, default=None, help="slots per run (default: the scenario's)")
-    p.add_argument("--seed", type=int, default=None,
-                   help="the runs' seed and the optimiser's (default: the scenario's)")
-    p.add_argument("--workers", type=int, default=None, help="local worker processes")
-    p.add_argument("--dask", default=None, metavar="ADDRESS", help="Dask scheduler, tcp://HOST:PORT")
+    p.add_argument("--family", required=True, choices=maneuvers.FAMILIES,
+                   help="the generated maneuver family searched (required)")
+    add_flags(p, WORST_CASE_FLAGS[:1])
+    p.add_argument("--objective", choices=OBJECTIVES, default="outage",
+                   help="what the search maximises (default outage)")
+    p.add_argument("--budget", type=int, required=True, help="co-simulation runs in all (required)")
+    add_flags(p, WORST_CASE_FLAGS[1:])
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: one per CPU)")
+    p.add_argument("--dask", default=None, metavar="ADDRESS",
+                   help="Dask scheduler, tcp://HOST:PORT (default: none, local processes)")
     p.add_argument("--scenario", default=None, help="scenario TOML (default: the paper's)")
-    p.add_argument("--out", required=True, help="search folder (rerun to continue)")
-    p.add_argument("--no-progress", action="store_true", help="no progress lines")
+    p.add_argument("--out", required=True, help="search folder (rerun to continue; required)")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress lines (default: one line per run on stderr)")
 
 
 # --------------------------------------------------------------------------- space
@@ -230,12 +233,7 @@ def run_search(args) -> dict:
     if args.workers is not None and args.workers < 1:
         raise InputError(f"expected at least 1 worker, got {args.workers}", key="--workers")
     sc = load_scenario(args.scenario)
-    over = {}
-    for dotted, value, flag in (("tracker.model", args.tracker, "--tracker"),
-                                ("system.n_slots", args.slots, "--slots"),
-                                ("seed", args.seed, "--seed")):
-        if value is not None:
-            over[dotted] = (value, flag)
+    over = overrides(args, WORST_CASE_FLAGS)
     if over:
         sc = with_overrides(sc, over, base_source=args.scenario and str(args.scenario))
     if sc.eve.family:

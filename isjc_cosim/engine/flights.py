@@ -1,6 +1,6 @@
 """The flight cache: JSBSim flies the E-UAV, its truth is recorded as MAVLink and read back.
 
-The flight side of the MAVLink boundary, used by the commands only: the slot loop
+The flight side of the MAVLink boundary, used by the commands and the API: the slot loop
 (:func:`isjc_cosim.cosim.simulate`) reads the truth back from the tlog exactly as it
 reads any other source (:func:`isjc_cosim.engine.sources.read_source`).
 """

@@ -7,7 +7,8 @@ import argparse
 
 import pytest
 
-from isjc_cosim.app.flags import FLY_FLAGS, RUN_FLAGS, SOURCE_FLAGS, overrides
+from isjc_cosim.app.flags import (FLY_FLAGS, PLAN_FLAGS, RUN_FLAGS, SOURCE_FLAGS,
+                                  WORST_CASE_FLAGS, overrides)
 from isjc_cosim.cli import build_parser
 from isjc_cosim.errors import InputError
 from isjc_cosim.scenario import Scenario, scenario_field, with_overrides
@@ -30,7 +31,7 @@ def _value(dotted: str):
     return node
 
 
-@pytest.mark.parametrize("command", ["run", "fly", "sweep"])
+@pytest.mark.parametrize("command", ["run", "fly", "sweep", "plan", "worst-case"])
 def test_every_option_has_help_naming_its_default(command):
     for action in _options(command):
         text = action.help or ""
@@ -39,7 +40,8 @@ def test_every_option_has_help_naming_its_default(command):
 
 
 @pytest.mark.parametrize("command, rows", [("run", RUN_FLAGS + SOURCE_FLAGS),
-                                           ("fly", FLY_FLAGS)])
+                                           ("fly", FLY_FLAGS), ("plan", PLAN_FLAGS),
+                                           ("worst-case", WORST_CASE_FLAGS)])
 def test_a_key_option_says_the_keys_default_and_bounds(command, rows):
     """The help names the key and the paper's value of it (read from a default Scenario,
     not from the field the help was made from); the option parses to that key's type
