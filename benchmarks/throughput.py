@@ -26,6 +26,7 @@ figure of this tree over the reference's, so that a loaded, shared machine still
 compares like with like.  ``uptime``'s load averages are printed before and after.
 
     python3 -m benchmarks.throughput [--no-reference] [--workers 2] [--reference COMMIT]
+                                     [--threads N]
 
 About 2-3 minutes on an idle 2-core machine.
 """
@@ -121,8 +122,9 @@ def _import_s(code: Path | None) -> float:
                                     capture_output=True, text=True).stdout) for _ in range(3))
 
 
-def measure(workers: int) -> dict:
-    """This interpreter's tree (first on ``sys.path``): the five figures."""
+def measure(workers: int, threads: int | None = None) -> dict:
+    """This interpreter's tree (first on ``sys.path``): the five figures; ``threads`` sets
+    ``allocation.solver_threads`` in the study's base."""
     import isjc_cosim
     from isjc_cosim.app import flights
     from isjc_cosim.app.sweep import run_sweep
@@ -141,7 +143,11 @@ def measure(workers: int) -> dict:
             walls.append(time.perf_counter() - t0)
         out["flight_x_realtime"] = dur / min(walls)
 
-        (tmp / "study.toml").write_text(STUDY_TOML)
+        toml = STUDY_TOML
+        if threads is not None:
+            toml = toml.replace('"system.n_slots" = 92\n', '"system.n_slots" = 92\n'
+                                f'"allocation.solver_threads" = {int(threads)}\n')
+        (tmp / "study.toml").write_text(toml)
         timing = tmp / "timing"
         timing.mkdir()
         os.environ[_TIMING_DIR_ENV] = str(timing)
@@ -168,11 +174,12 @@ def _line(fig: dict) -> str:
             f"flight_x_realtime={fig['flight_x_realtime']:.0f} import_s={fig['import_s']:.2f}")
 
 
-def _measure_in_subprocess(code: Path, workers: int) -> dict:
+def _measure_in_subprocess(code: Path, workers: int, threads: int | None = None) -> dict:
     env = dict(os.environ, PYTHONPATH=str(code))
+    extra = [] if threads is None else ["--threads", str(threads)]
     res = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--measure",
-                          "--workers", str(workers)], env=env, capture_output=True, text=True,
-                         cwd=str(code))
+                          "--workers", str(workers), *extra], env=env, capture_output=True,
+                         text=True, cwd=str(code))
     if res.returncode != 0:
         raise RuntimeError(f"reference measurement failed:\n{res.stderr[-3000:]}")
     return json.loads(res.stdout.strip().splitlines()[-1])
@@ -207,10 +214,13 @@ def main(argv=None) -> int:
                     help="commit of the frozen reference tree (default: the tree before the "
                          "throughput work)")
     ap.add_argument("--no-reference", action="store_true", help="measure this tree only")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="allocation.solver_threads of this tree's study (default: the "
+                         "scenario's default; the reference always runs its own)")
     ap.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.measure:
-        print(json.dumps(measure(args.workers)))
+        print(json.dumps(measure(args.workers, args.threads)))
         return 0
     t0 = time.perf_counter()
     print(f"# load averages (1, 5, 15 min) before: {_uptime()}; {os.cpu_count()} CPUs")
@@ -226,7 +236,8 @@ def main(argv=None) -> int:
                 print(f"# reference {args.reference[:12]}: study {ref['study_wall_s']:.1f} s, "
                       f"allocation {ref['alloc_s']:.1f} s")
                 print("reference: " + _line(ref))
-    cur = _measure_in_subprocess(Path(__file__).resolve().parents[1], args.workers)
+    cur = _measure_in_subprocess(Path(__file__).resolve().parents[1], args.workers,
+                                 args.threads)
     print(f"# this tree ({cur['code']}): study {cur['study_wall_s']:.1f} s, allocation "
           f"{cur['alloc_s']:.1f} s")
     print(f"# load averages after: {_uptime()}; benchmark wall {time.perf_counter() - t0:.0f} s")

@@ -48,3 +48,37 @@ def test_robust_solve_is_identical_on_one_core_and_on_all(tmp_path):
     every = _solve("all", tmp_path / "all.npy")
     assert one.shape == every.shape and one.size > 100
     np.testing.assert_array_equal(one, every)
+
+
+def test_the_scenario_key_sets_every_clarabel_solve_of_a_slot(monkeypatch):
+    """``allocation.solver_threads`` reaches each Clarabel solve of the fast path (both
+    schemes), and a slot's scheduled set and status do not depend on it."""
+    import dataclasses
+
+    from tests.allocation_cases import make_slot_problems
+    from isjc_cosim.isjc.allocation import solvers
+    from isjc_cosim.isjc.allocation.allocator import SlotAllocator
+    from isjc_cosim.scenario import Scenario, with_overrides
+
+    seen = []
+    inner = solvers._run_clarabel_conf
+
+    def spy(cd, conf, *args, **kw):
+        seen.append(conf["max_threads"])
+        return inner(cd, conf, *args, **kw)
+
+    monkeypatch.setattr(solvers, "_run_clarabel_conf", spy)
+    problems = [dataclasses.replace(p, r_min=4.0)
+                for p in make_slot_problems(2, 5, array=(3, 3), n_users=6)]
+    for scheme in ("isjc", "separate"):
+        got = {}
+        for threads in (1, solvers.SOLVER_THREADS):
+            sc = with_overrides(Scenario(), {"allocation.solver_threads": (threads, None),
+                                             "allocation.scheme": (scheme, None),
+                                             "allocation.witness": ("none", None)})
+            al = SlotAllocator.from_scenario(sc)
+            seen.clear()
+            got[threads] = [al.allocate(p, np.random.default_rng(0)) for p in problems]
+            assert seen and set(seen) == {threads}
+        for a, b in zip(got[1], got[solvers.SOLVER_THREADS]):
+            assert a.scheduled == b.scheduled and a.status == b.status

@@ -33,6 +33,7 @@ from ...errors import InputError
 from . import scheduling
 from .scheduling import METHODS, SEARCHES
 from .baseline import LEAKAGE_READINGS, allocate_separate
+from .solvers import SOLVER_THREADS
 from .deadline import Deadline
 from .problem import SlotProblem
 
@@ -98,13 +99,17 @@ class SlotAllocator:
         (:mod:`.witness`); ``"none"``: the SDR decides every set.
     baseline_leakage : str
         The separate baseline's leakage reading (:data:`.baseline.LEAKAGE_READINGS`).
+    solver_threads : int
+        Threads of each Clarabel solve of the fast path (default
+        :data:`.solvers.SOLVER_THREADS`); the robust solutions depend on it at the 1e-5
+        level, so it is a scenario key (``allocation.solver_threads``).
     """
 
     def __init__(self, *, scheme: str = "isjc", solver: str = "clarabel", method: str = "fast",
                  search: str = "linear", deadline_s: float = math.inf, realtime: bool = False,
                  lockstep_iter_s: float = 0.03, warm: bool = True, witness: str = "zf",
-                 baseline_leakage: str = "time_scaled"):
-        from ...arguments import check_bool, check_number
+                 baseline_leakage: str = "time_scaled", solver_threads: int = SOLVER_THREADS):
+        from ...arguments import check_bool, check_int, check_number
         from ...scenario import check_key
         check_key("allocation.scheme", scheme, key="scheme")
         check_key("allocation.solver", solver, key="solver")
@@ -117,6 +122,8 @@ class SlotAllocator:
         check_number(lockstep_iter_s, "lockstep_iter_s", lo=0.0, hi=60.0, open_lo=True)
         check_bool(realtime, "realtime")
         check_bool(warm, "warm")
+        check_int(solver_threads, "solver_threads", lo=1, hi=64)
+        self.solver_threads = int(solver_threads)
         self.scheme, self.solver, self.method, self.search = scheme, solver, method, search
         self.deadline_s = float(deadline_s)
         self.realtime = bool(realtime)
@@ -141,7 +148,7 @@ class SlotAllocator:
                                                al.deadline_margin_s),
                    realtime=realtime, lockstep_iter_s=al.lockstep_iter_s,
                    warm=al.warm_start, witness=al.witness,
-                   baseline_leakage=al.baseline_leakage)
+                   baseline_leakage=al.baseline_leakage, solver_threads=al.solver_threads)
 
     def new_deadline(self) -> Deadline | None:
         """A fresh budget for one slot (None when ``deadline_s`` is infinite)."""
@@ -158,9 +165,14 @@ class SlotAllocator:
         kw = dict(scheme=self.scheme, solver=self.solver, method=self.method,
                   search=self.search, rng=rng, start_size=hint, deadline=dl,
                   baseline_leakage=self.baseline_leakage)
-        if self.method == "fast" and self.witness == "none":
+        fast_kw = {}
+        if self.witness == "none":
+            fast_kw["witness"] = False
+        if self.solver_threads != SOLVER_THREADS:
+            fast_kw["settings"] = {"max_threads": self.solver_threads}
+        if self.method == "fast" and fast_kw:
             from .fast import solve_feasibility_fast
-            kw["feasibility"] = functools.partial(solve_feasibility_fast, witness=False)
+            kw["feasibility"] = functools.partial(solve_feasibility_fast, **fast_kw)
         if self.realtime and dl is not None and self.scheme == "isjc":
             a = _within(problem, kw, dl)
         else:
