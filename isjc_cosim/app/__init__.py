@@ -7,8 +7,8 @@
   help the key's field writes.
 
 What the commands share with :mod:`isjc_cosim.api` (the flight cache, truth sourcing,
-output staging, executors, the study store and the sweep) is the engine,
-:mod:`isjc_cosim.engine`; what they report is computed in :mod:`isjc_cosim.evaluation`.
+output staging, executors, the study store, the sweep and the worst-case search) is the
+engine, :mod:`isjc_cosim.engine`; what they report is computed in :mod:`isjc_cosim.evaluation`.
 Neither the engine nor the library imports this package.  A command builds one
 validated :class:`~isjc_cosim.scenario.Scenario` and hands it down; nothing else travels.
 """
