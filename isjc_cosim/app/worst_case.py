@@ -1,11 +1,7 @@
 """``isjc-cosim worst-case``: search a maneuver family for the plan that hurts most.
 
-The search space is the family's intensity G (up to :data:`ENVELOPE_SHARE` of the
-aircraft's envelope, :func:`isjc_cosim.flight.maneuvers.envelope`) and its shape
-parameters (:data:`isjc_cosim.flight.maneuvers.SHAPES`), all scaled to [0, 1]; the
-geometry (centreline, altitude, centre) is the generated plans'.  CMA-ES (``cma``)
-proposes a generation at a time; each candidate is written as a plan and run as a
-co-simulation on the sweep's executors (a process pool or Dask), its flight cached.
+The search itself (its space, CMA-ES, the runs on the sweep's executors) is
+:mod:`isjc_cosim.engine.search`; this command parses, writes the page and prints.
 The objective, maximised, is one run's
 
 * ``outage``: ``secrecy_outage_rate`` (0 in a run that never scheduled anyone);
