@@ -102,7 +102,7 @@ def timed_run(spec):
     """The sweep's run function with Clarabel's share recorded (one JSON file per run)."""
     import numpy as np
 
-    from isjc_cosim.app import flights
+    from isjc_cosim.engine import flights
     _install_clarabel_timer()
     _clarabel.update(s=0.0, solves=0)
     slots, summary = flights.run_spec(spec)
@@ -126,8 +126,8 @@ def measure(workers: int, threads: int | None = None) -> dict:
     """This interpreter's tree (first on ``sys.path``): the five figures; ``threads`` sets
     ``allocation.solver_threads`` in the study's base."""
     import isjc_cosim
-    from isjc_cosim.app import flights
-    from isjc_cosim.app.sweep import run_sweep
+    from isjc_cosim.engine import flights
+    from isjc_cosim.engine.sweep import run_sweep
     from isjc_cosim.scenario import Scenario
     from isjc_cosim.study import load_study
 
