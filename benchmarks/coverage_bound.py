@@ -28,8 +28,8 @@ import numpy as np
 
 from isjc_cosim import cosim
 from isjc_cosim.app import flights, sources
-from isjc_cosim.isjc.channel import channel_vector, mrt_beam
-from isjc_cosim.isjc.coverage import CalibratedBound
+from isjc_cosim.isjc.physics.channel import channel_vector, mrt_beam
+from isjc_cosim.isjc.tracking.coverage import CalibratedBound
 from isjc_cosim.isjc.prediction import ChannelSide
 from isjc_cosim.scenario import Scenario
 

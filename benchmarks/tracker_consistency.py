@@ -30,7 +30,7 @@ import pandas as pd
 from isjc_cosim import cosim  # noqa: E402
 from isjc_cosim.app import flights, sources  # noqa: E402
 from isjc_cosim.isjc.consistency import chi2_band  # noqa: E402
-from isjc_cosim.isjc.tracker import EUAVTracker  # noqa: E402
+from isjc_cosim.isjc.tracking.filters import EUAVTracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 
 BANDS = ((900, 1100), (700, 900), (500, 700), (300, 500), (0, 300))

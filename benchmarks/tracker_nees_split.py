@@ -25,7 +25,7 @@ import numpy as np
 
 from isjc_cosim import cosim  # noqa: E402
 from isjc_cosim.app import flights, sources  # noqa: E402
-from isjc_cosim.isjc.trackers import build_tracker  # noqa: E402
+from isjc_cosim.isjc.tracking.factory import build_tracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 from tracker_consistency import BANDS, _value  # noqa: E402
 

@@ -20,7 +20,7 @@ import numpy as np
 
 
 from isjc_cosim.synthetic.trajectories import cv_trajectory  # noqa: E402
-from isjc_cosim.isjc.calibration import track_fixed_beam  # noqa: E402
+from isjc_cosim.isjc.tracking.calibration import track_fixed_beam  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 from tracker_suspects import recorded_straight, seeds_arg  # noqa: E402
 

@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 
 
-from isjc_cosim.isjc import tracker as T  # noqa: E402
-from isjc_cosim.isjc.channel import mrt_beam  # noqa: E402
-from isjc_cosim.isjc.sensing import RadarSensor  # noqa: E402
+from isjc_cosim.isjc.tracking import filters as T  # noqa: E402
+from isjc_cosim.isjc.physics.channel import mrt_beam  # noqa: E402
+from isjc_cosim.isjc.sensing.measurement import RadarSensor  # noqa: E402
 from isjc_cosim.mavlink import read_truth  # noqa: E402
 from isjc_cosim.resources import RECORDED_DIR  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
@@ -51,7 +51,7 @@ class _UnscentedInit(T.EUAVTracker):
 
 
 def _run(cls, sc, truths, seeds, p_w):
-    from isjc_cosim.isjc.array import angles, upa_steering
+    from isjc_cosim.isjc.physics.array import angles, upa_steering
     sensor = RadarSensor(sc)
     nees = []
     for s in seeds:

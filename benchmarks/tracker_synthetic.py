@@ -19,8 +19,8 @@ import argparse
 
 import numpy as np
 
-from isjc_cosim.isjc import tracker as tracker_module
-from isjc_cosim.isjc.calibration import track_fixed_beam
+from isjc_cosim.isjc.tracking import filters as tracker_module
+from isjc_cosim.isjc.tracking.calibration import track_fixed_beam
 from isjc_cosim.isjc.consistency import chi2_band
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic.trajectories import cv_trajectory

@@ -59,9 +59,9 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from isjc_cosim.isjc.echo import (EchoWaveform, Gate, angle_crb,  # noqa: E402
+from isjc_cosim.isjc.physics.echo import (EchoWaveform, Gate, angle_crb,  # noqa: E402
                                   direction_cosine_crb, estimation_trials)
-from isjc_cosim.isjc.sensing import GATE_FLOOR_CELLS, SPEED_OF_LIGHT, SensingConstants  # noqa: E402
+from isjc_cosim.isjc.sensing.measurement import GATE_FLOOR_CELLS, SPEED_OF_LIGHT, SensingConstants  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 
 TARGET = {"tau": 2 * 250.0 / SPEED_OF_LIGHT, "nu": 600.0,
@@ -205,8 +205,8 @@ def validate(args) -> None:
 def bench(args) -> None:
     from isjc_cosim.app.sources import read_source
     from isjc_cosim.cosim import simulate
-    from isjc_cosim.isjc.array import angles, upa_steering
-    from isjc_cosim.isjc.sensing import RadarSensor
+    from isjc_cosim.isjc.physics.array import angles, upa_steering
+    from isjc_cosim.isjc.sensing.measurement import RadarSensor
     sc_g = Scenario().replace(**{"sensing.parameter_set": "crb"})
     sc_w = sc_g.replace(**{"sensing.measurement": "waveform"})
     x = np.array([120.0, 90.0, 70.0, -15.0, 10.0, 1.0])
@@ -248,7 +248,7 @@ def _exact_ml_point(args):
     gate = track_gate(wf)
     snr = 10 ** (snr_db / 10)
     rng = np.random.default_rng(np.random.SeedSequence([seed, int(round(10 * snr_db)), 7]))
-    from isjc_cosim.isjc.array import direction_cosines, upa_steering
+    from isjc_cosim.isjc.physics.array import direction_cosines, upa_steering
     truth = np.array([TARGET["tau"] * wf.bw, TARGET["nu"] * wf.t_cpi,
                       *direction_cosines(TARGET["theta"], TARGET["phi"])])
     a = upa_steering(TARGET["theta"], TARGET["phi"], wf.mx, wf.my)

@@ -63,14 +63,14 @@ from .isjc.allocation.binding import NONE as binding_none
 from .isjc.allocation.binding import c4_binding
 from .isjc.allocation.problem import SlotProblem
 from .isjc.allocation.scoring import score
-from .isjc.array import angles, upa_steering
-from .isjc.channel import channel_vector, mrt_beam
+from .isjc.physics.array import angles, upa_steering
+from .isjc.physics.channel import channel_vector, mrt_beam
 from .isjc.consistency import nees, squared_error
-from .isjc.coverage import CalibratedBound
+from .isjc.tracking.coverage import CalibratedBound
 from .isjc.interfaces import check_allocation
 from .isjc.prediction import ChannelSide
-from .isjc.sensing import RadarSensor, SensingConstants, measurement_function
-from .isjc.trackers import build_tracker
+from .isjc.sensing.measurement import RadarSensor, SensingConstants, measurement_function
+from .isjc.tracking.factory import build_tracker
 from .scenario import MAX_SLOTS, Scenario
 
 _STREAM_CUE, _STREAM_RADAR, _STREAM_ALLOC, _STREAM_TRACKER = 1, 2, 3, 4

@@ -33,7 +33,7 @@ import pyarrow.parquet as pq
 
 from .errors import InputError
 from .isjc.allocation.scoring import secrecy_outage_rate
-from .isjc.coverage import CALIBRATION_COLUMNS as COVERAGE_STATE
+from .isjc.tracking.coverage import CALIBRATION_COLUMNS as COVERAGE_STATE
 from .isjc.interfaces import STATUSES  # noqa: F401 -- the status column says the allocator's
 from .tempfiles import temp_prefix
 

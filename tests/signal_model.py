@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from isjc_cosim.isjc.channel import _inner, mf_snr_per_w
+from isjc_cosim.isjc.physics.channel import _inner, mf_snr_per_w
 
 
 def received_signal_user(h_k, w_users, s, w_e, a_e, v_k, u=None) -> np.ndarray:

@@ -26,10 +26,10 @@ import dataclasses
 import numpy as np
 
 from ..errors import InputError
-from .array import angles, upa_steering
-from .channel import channel_vector, mf_snr_per_w
+from .physics.array import angles, upa_steering
+from .physics.channel import channel_vector, mf_snr_per_w
 from .interfaces import DERIVED_FIELDS, Prediction
-from .sensing import SensingConstants, check_model_args, covariance_factor, fisher_per_snr
+from .sensing.measurement import SensingConstants, check_model_args, covariance_factor, fisher_per_snr
 
 
 def channel_error_samples(x, c, q_b, beta0, tx_array, z, h_ref=None) -> np.ndarray:

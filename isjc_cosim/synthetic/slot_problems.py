@@ -23,10 +23,10 @@ import math
 import numpy as np
 
 from ..isjc.allocation.problem import SlotProblem
-from ..isjc.array import angles, upa_steering
-from ..isjc.channel import channel_vector, mf_snr_per_w
-from ..isjc.motion import process_covariance, transition_matrix
-from ..isjc.sensing import posterior_mse
+from ..isjc.physics.array import angles, upa_steering
+from ..isjc.physics.channel import channel_vector, mf_snr_per_w
+from ..isjc.tracking.motion import process_covariance, transition_matrix
+from ..isjc.sensing.measurement import posterior_mse
 from ..scenario import Scenario
 
 def _cv_prediction_cov(rng: np.random.Generator, delta: float = 1.0, q: float = 1.0) -> np.ndarray:

@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 
 from ..frames import enu_to_ned
-from ..isjc.motion import process_covariance, transition_matrix
+from ..isjc.tracking.motion import process_covariance, transition_matrix
 from ..mavlink.encode import G0
 from ..truth import TruthState
 

@@ -43,8 +43,8 @@ def test_tracker_columns_and_a_users_tracker_in_the_loop():
     """The tracker columns: sigma_h^2 the allocator assumed, the true channel error and
     the inside flag agree; an IMM adds its mode probabilities; ``simulate(tracker=...)``
     drives any :class:`Tracker` through the same loop."""
-    from isjc_cosim.isjc.channel import channel_vector
-    from isjc_cosim.isjc.trackers import build_tracker
+    from isjc_cosim.isjc.physics.channel import channel_vector
+    from isjc_cosim.isjc.tracking.factory import build_tracker
     sc = Scenario().replace(**{"tracker.model": "imm"})
     a, sa = cosim.simulate(sc, _track(), n_slots=4)
     assert sa["tracker_model"] == "imm" and (a["tracker_model"] == "imm").all()
@@ -202,7 +202,7 @@ def test_calibrated_bound_is_causal_and_sees_no_truth():
     import dataclasses
 
     from isjc_cosim.isjc.allocation.allocator import SlotAllocator
-    from isjc_cosim.isjc.coverage import CALIBRATION_COLUMNS
+    from isjc_cosim.isjc.tracking.coverage import CALIBRATION_COLUMNS
     sc = Scenario().replace(**{"tracker.uncertainty_bound": "calibrated"})
 
     class Seeing:
@@ -246,7 +246,7 @@ def test_calibrated_bound_serves_a_users_tracker_like_the_built_in():
     """A user's tracker that answers only ``Prediction(x, c_pred)`` gets the same
     calibrated bound, hence the same slots, as the built-in tracker it wraps."""
     from isjc_cosim.isjc.interfaces import Prediction
-    from isjc_cosim.isjc.trackers import build_tracker
+    from isjc_cosim.isjc.tracking.factory import build_tracker
     sc = Scenario().replace(**{"tracker.uncertainty_bound": "calibrated"})
 
     class Minimal:

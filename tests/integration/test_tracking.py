@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from isjc_cosim.isjc.calibration import c4_power_table, track_fixed_beam
+from isjc_cosim.isjc.tracking.calibration import c4_power_table, track_fixed_beam
 from isjc_cosim.scenario import Scenario
 
 SC = Scenario()

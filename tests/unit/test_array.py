@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from isjc_cosim.isjc.array import angles, direction_cosines, upa_steering
+from isjc_cosim.isjc.physics.array import angles, direction_cosines, upa_steering
 
 
 def test_unit_modulus_and_norm():

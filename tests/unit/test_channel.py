@@ -7,8 +7,8 @@ symbols passed through the received-signal models, eqs. (1) and (2).
 import numpy as np
 import pytest
 
-from isjc_cosim.isjc.array import angles, upa_steering
-from isjc_cosim.isjc.channel import (channel_vector, leakage_rate, reflection_coefficient,
+from isjc_cosim.isjc.physics.array import angles, upa_steering
+from isjc_cosim.isjc.physics.channel import (channel_vector, leakage_rate, reflection_coefficient,
                                      round_trip_channel, sinr_leakage, sinr_user, user_rate)
 from isjc_cosim.scenario import Scenario
 from tests.signal_model import echo, mf_snr, received_signal_eve, received_signal_user

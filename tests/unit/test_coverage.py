@@ -15,8 +15,8 @@ import math
 import numpy as np
 import pytest
 
-from isjc_cosim.isjc.channel import channel_vector
-from isjc_cosim.isjc.coverage import (MAX_INFLATION, THETA_MIN, CalibratedBound,
+from isjc_cosim.isjc.physics.channel import channel_vector
+from isjc_cosim.isjc.tracking.coverage import (MAX_INFLATION, THETA_MIN, CalibratedBound,
                                       normalised_state_innovation)
 from isjc_cosim.isjc.interfaces import Posterior, Prediction
 from isjc_cosim.isjc.prediction import ChannelSide

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from isjc_cosim.errors import InputError
-from isjc_cosim.isjc.array import angles, upa_steering
-from isjc_cosim.isjc.imm import IMMTracker
+from isjc_cosim.isjc.physics.array import angles, upa_steering
+from isjc_cosim.isjc.tracking.imm import IMMTracker
 from isjc_cosim.isjc.interfaces import Posterior, Prediction, Tracker
-from isjc_cosim.isjc.motion import make_model
-from isjc_cosim.isjc.sensing import (MEASUREMENT_SCALE, RadarSensor, measurement_covariance,
+from isjc_cosim.isjc.tracking.motion import make_model
+from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, RadarSensor, measurement_covariance,
                                      measurement_function, measurement_jacobian)
-from isjc_cosim.isjc.trackers import build_tracker
+from isjc_cosim.isjc.tracking.factory import build_tracker
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic.trajectories import turn_trajectory
 
@@ -112,7 +112,7 @@ def test_imm_of_one_model_twice_is_that_model(filt):
     CV and CV is the CV filter, slot by slot, to 1e-7.  With the sukf this holds only
     if the mixture stays in the filter's own coordinates: a round trip through the ENU
     moments widens the range std of a far, faint echo several times."""
-    from isjc_cosim.isjc.tracker import EUAVTracker
+    from isjc_cosim.isjc.tracking.filters import EUAVTracker
     sc = SC.replace(**{"tracker.filter": filt, "tracker.accel_psd": 1e-4})
     imm, one = IMMTracker(sc, models=["cv", "cv"]), EUAVTracker(sc)
     truths, _ = turn_trajectory([-700.0, 650.0, 150.0], 130.0, 22.0, [(8, 0)], 1.0)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from isjc_cosim.isjc.motion import make_model, transition_matrix
+from isjc_cosim.isjc.tracking.motion import make_model, transition_matrix
 from isjc_cosim.scenario import Scenario
 
 P = Scenario().tracker
@@ -94,6 +94,6 @@ def test_white_noise_q_equals_filterpys(dim, dt, var):
     implementation of the same formula, imported only here)."""
     from filterpy.common import Q_discrete_white_noise
 
-    from isjc_cosim.isjc.motion import discrete_white_noise
+    from isjc_cosim.isjc.tracking.motion import discrete_white_noise
     ref = Q_discrete_white_noise(dim=dim, dt=dt, var=var, block_size=3, order_by_dim=False)
     assert np.array_equal(discrete_white_noise(dim, dt, var, 3), ref)

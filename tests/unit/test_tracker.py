@@ -6,14 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from isjc_cosim.isjc.array import angles
-from isjc_cosim.isjc.channel import channel_vector
-from isjc_cosim.isjc.calibration import default_gamma, track_fixed_beam
+from isjc_cosim.isjc.physics.array import angles
+from isjc_cosim.isjc.physics.channel import channel_vector
+from isjc_cosim.isjc.tracking.calibration import default_gamma, track_fixed_beam
 from isjc_cosim.isjc.consistency import chi2_band
-from isjc_cosim.isjc.sensing import (MEASUREMENT_SCALE, RadarSensor, measurement_covariance,
+from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, RadarSensor, measurement_covariance,
                                      measurement_function, measurement_jacobian)
 from isjc_cosim.isjc.prediction import channel_error_samples
-from isjc_cosim.isjc.tracker import EUAVTracker
+from isjc_cosim.isjc.tracking.filters import EUAVTracker
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic.trajectories import cv_trajectory, turn_trajectory
 
@@ -195,7 +195,7 @@ def test_spherical_frame_round_trip_and_line_of_sight_velocity():
     """to_spherical / from_spherical invert each other; a point due north at the I-UAV's
     height has azimuth 0 and elevation 0; a velocity along the line of sight is all v_r
     (what the Doppler of eq. (8) measures), one along east at azimuth 0 is all v_theta."""
-    from isjc_cosim.isjc.tracker import from_spherical, to_spherical
+    from isjc_cosim.isjc.tracking.filters import from_spherical, to_spherical
     rng = np.random.default_rng(4)
     X = np.column_stack([QB + rng.uniform(-900, 900, (50, 3)) * [1, 1, 0.1],
                          rng.normal(0, 20, (50, 3)), rng.normal(0, 0.1, 50)])
@@ -215,7 +215,7 @@ def test_spherical_frame_round_trip_and_line_of_sight_velocity():
 def test_spherical_jacobian_matches_the_analytic_derivatives():
     """d(range, azimuth, elevation)/dq: r/d, (r_y, -r_x, 0)/rho^2 and (e_z - r_z r/d^2)/rho;
     d(v_r, v_theta, v_phi)/dqdot: the transposed line-of-sight frame."""
-    from isjc_cosim.isjc.tracker import _los_frame, spherical_jacobian, to_spherical
+    from isjc_cosim.isjc.tracking.filters import _los_frame, spherical_jacobian, to_spherical
     x = np.r_[QB + [310.0, -640.0, 55.0], 18.0, 9.0, -1.5]
     J = spherical_jacobian(x, QB)
     r = x[:3] - QB
@@ -275,7 +275,7 @@ def test_spherical_moments_match_closed_form_of_independent_angles():
     """With range and angles independent, E[d u] and E[(d u)(d u)^T] have closed forms.
     The quadrature mirror meets them to 1e-9 at the angular spread of a faint far echo;
     the sigma points at sqrt(n + lam) standard deviations miss the radial spread by ~2x."""
-    from isjc_cosim.isjc.tracker import spherical_moments
+    from isjc_cosim.isjc.tracking.filters import spherical_moments
     md, sd, mt, st, mp, sp = 1066.0, 12.0, 0.5, 0.3, -0.1, 0.25
     y = np.array([md, mt, mp, -22.0, 0.0, 0.0])
     P = np.diag([sd ** 2, st ** 2, sp ** 2, 15.0 ** 2, 30.0 ** 2, 30.0 ** 2])
@@ -311,7 +311,7 @@ def test_spherical_moments_agree_with_monte_carlo_for_a_correlated_state():
     """Correlated range, angles, line-of-sight velocity and an extra state: the mirror's
     mean and covariance agree with 400 000 draws through from_spherical within four
     standard errors of the draws."""
-    from isjc_cosim.isjc.tracker import from_spherical, spherical_moments
+    from isjc_cosim.isjc.tracking.filters import from_spherical, spherical_moments
     rng = np.random.default_rng(7)
     y = np.array([820.0, -2.6, 0.15, 12.0, -3.0, 1.0, 0.04])
     sd = np.array([9.0, 0.2, 0.15, 6.0, 20.0, 20.0, 0.05])

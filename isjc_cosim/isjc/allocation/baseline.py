@@ -28,8 +28,8 @@ import math
 import numpy as np
 
 from ...errors import InputError
-from ..channel import mrt_beam
-from ..sensing import required_snr
+from ..physics.channel import mrt_beam
+from ..sensing.measurement import required_snr
 from .problem import SlotProblem
 from .scheduling import Allocation, an_only, schedule
 from .verify import predicted_mse

@@ -28,7 +28,7 @@ from typing import Callable
 import numpy as np
 
 from ...errors import InputError
-from ..channel import mrt_beam
+from ..physics.channel import mrt_beam
 from .problem import FeasibilityResult, SlotProblem
 from .recovery import recover_beamformers
 from .verify import predicted_mse, sensing_snr, verify_allocation

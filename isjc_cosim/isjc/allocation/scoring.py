@@ -35,7 +35,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from ..channel import leakage_rate, user_rate
+from ..physics.channel import leakage_rate, user_rate
 from .problem import SlotProblem
 from .scheduling import Allocation
 

@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .consistency import nis
-from .interfaces import Posterior, Prediction
-from .tracker import EUAVTracker, _SlotSide, _wrap_azimuth, moment_match
+from ..consistency import nis
+from ..interfaces import Posterior, Prediction
+from .filters import EUAVTracker, _SlotSide, _wrap_azimuth, moment_match
 
 
 def mixing_weights(mu, Pi):

@@ -18,15 +18,15 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
-from ..scenario import Scenario
-from ..synthetic.trajectories import cv_trajectory, turn_trajectory
-from .array import angles, upa_steering
-from .channel import mf_snr_per_w, mrt_beam
+from ...scenario import Scenario
+from ...synthetic.trajectories import cv_trajectory, turn_trajectory
+from ..physics.array import angles, upa_steering
+from ..physics.channel import mf_snr_per_w, mrt_beam
 from .motion import process_covariance, transition_matrix
-from .sensing import (RadarSensor, SensingConstants, fisher_per_snr, posterior_covariance,
+from ..sensing.measurement import (RadarSensor, SensingConstants, fisher_per_snr, posterior_covariance,
                       required_snr)
-from .prediction import channel_error_samples
-from .trackers import build_tracker
+from ..prediction import channel_error_samples
+from .factory import build_tracker
 
 
 def c4_steady_state(scenario, q_e, v_e, mse_max: float, consts: SensingConstants | None = None,

@@ -13,8 +13,8 @@ import numpy as np
 
 from .imm import IMMTracker
 from .oracles import GenieTracker, MatchedTracker
-from .sensing import SensingConstants, check_model_args
-from .tracker import EUAVTracker
+from ..sensing.measurement import SensingConstants, check_model_args
+from .filters import EUAVTracker
 
 
 def build_tracker(scenario, consts: SensingConstants | None = None,

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from ..errors import InputError
-from .array import angles, upa_steering
-from .channel import mf_snr_per_w
+from ...errors import InputError
+from ..physics.array import angles, upa_steering
+from ..physics.channel import mf_snr_per_w
 
 SPEED_OF_LIGHT = 299_792_458.0
 #: multiply beta by this for the numerics: tau [s] -> [us], nu [Hz] -> [kHz]
@@ -127,7 +127,7 @@ class SensingConstants:
     def named(cls, name: str, scenario=None) -> "SensingConstants":
         """``named("paper" | "crb", scenario)``; ``scenario`` defaults to ``Scenario()``."""
         if scenario is None:
-            from ..scenario import Scenario
+            from ...scenario import Scenario
             scenario = Scenario()
         s = scenario.system
         if min(s.rx_array) < 2:
@@ -363,7 +363,7 @@ class RadarSensor:
         self.max_angle_std_rad = se.max_angle_std_rad
         self.waveform = None
         if self.mode == "waveform":
-            from .echo import EchoWaveform
+            from ..physics.echo import EchoWaveform
             n = int(round(s.g_mf))
             if not 16 <= n <= 200_000:
                 raise InputError(f"the waveform measurement needs 16 <= G_MF <= 200000 samples "
@@ -421,7 +421,7 @@ class RadarSensor:
         resolution cells (1/B, 1/T, 2/M: half the mainlobe, so that a noise peak at the
         mainlobe's edge cannot win when the prediction is that good); and whether the
         prediction lies above the I-UAV."""
-        from .echo import Gate
+        from ..physics.echo import Gate
         if prior is None:
             return Gate(), True
         x, C = np.asarray(prior[0], float), np.asarray(prior[1], float)
@@ -441,8 +441,8 @@ class RadarSensor:
         return Gate(g[0], g[1], u[0], u[1], *h), bool(r[2] >= 0.0)
 
     def _measure_waveform(self, alpha, w_e, rng, prior):
-        from .channel import round_trip_channel
-        from .echo import beta_from_estimate
+        from ..physics.channel import round_trip_channel
+        from ..physics.echo import beta_from_estimate
         s = self.scenario.system
         wf = self.waveform
         spec = wf.an_spectrum(rng)
@@ -461,7 +461,7 @@ def check_model_args(scenario: Any, consts: Any = None, rng: Any = None) -> None
     """The arguments of the I-UAV side's builders (``build_tracker``, ``ChannelSide``,
     ``MeasurementModel.from_scenario``): a Scenario, SensingConstants or None, a numpy
     Generator or None."""
-    from ..scenario import Scenario
+    from ...scenario import Scenario
     for value, name, kind, optional in ((scenario, "scenario", Scenario, False),
                                         (consts, "consts", SensingConstants, True),
                                         (rng, "rng", np.random.Generator, True)):

@@ -47,11 +47,11 @@ from functools import lru_cache
 
 import numpy as np
 
-from .consistency import nees, nis, squared_error
-from .interfaces import Posterior, Prediction
-from .prediction import ChannelSide
+from ..consistency import nees, nis, squared_error
+from ..interfaces import Posterior, Prediction
+from ..prediction import ChannelSide
 from .motion import make_model, process_covariance, transition_matrix  # noqa: F401 (re-export)
-from .sensing import (MEASUREMENT_SCALE, SPEED_OF_LIGHT, SensingConstants,
+from ..sensing.measurement import (MEASUREMENT_SCALE, SPEED_OF_LIGHT, SensingConstants,
                       covariance_factor, invert_measurement,
                       measurement_covariance,
                       measurement_function, measurement_jacobian, posterior_covariance,

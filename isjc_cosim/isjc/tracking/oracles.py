@@ -39,10 +39,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .interfaces import Posterior, Prediction
+from ..interfaces import Posterior, Prediction
 from .motion import process_covariance, transition_matrix
-from .sensing import SensingConstants, check_model_args, fisher_per_snr, posterior_covariance
-from .tracker import EUAVTracker
+from ..sensing.measurement import SensingConstants, check_model_args, fisher_per_snr, posterior_covariance
+from .filters import EUAVTracker
 
 #: ``tracker.model`` values of the analysis oracles
 ORACLES = ("matched", "genie")
