@@ -32,7 +32,7 @@ from isjc_cosim.app import flights, sources  # noqa: E402
 from isjc_cosim.isjc.physics.array import upa_steering, angles  # noqa: E402
 from isjc_cosim.isjc.tracking.calibration import track_fixed_beam  # noqa: E402
 from isjc_cosim.isjc.physics.channel import channel_vector, mrt_beam  # noqa: E402
-from isjc_cosim.isjc.sensing.measurement import RadarSensor  # noqa: E402
+from isjc_cosim.isjc.sensing.radar import RadarSensor  # noqa: E402
 from isjc_cosim.isjc.tracking.factory import build_tracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 from tracker_consistency import _value  # noqa: E402  (a sibling script: one --set parser)

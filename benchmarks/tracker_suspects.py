@@ -28,7 +28,7 @@ import numpy as np
 
 from isjc_cosim.isjc.tracking import filters as T  # noqa: E402
 from isjc_cosim.isjc.physics.channel import mrt_beam  # noqa: E402
-from isjc_cosim.isjc.sensing.measurement import RadarSensor  # noqa: E402
+from isjc_cosim.isjc.sensing.radar import RadarSensor  # noqa: E402
 from isjc_cosim.mavlink import read_truth  # noqa: E402
 from isjc_cosim.resources import RECORDED_DIR  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402

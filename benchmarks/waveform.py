@@ -61,7 +61,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from isjc_cosim.isjc.physics.echo import (EchoWaveform, Gate, angle_crb,  # noqa: E402
                                   direction_cosine_crb, estimation_trials)
-from isjc_cosim.isjc.sensing.measurement import GATE_FLOOR_CELLS, SPEED_OF_LIGHT, SensingConstants  # noqa: E402
+from isjc_cosim.isjc.sensing.measurement import SPEED_OF_LIGHT, SensingConstants  # noqa: E402
+from isjc_cosim.isjc.sensing.radar import GATE_FLOOR_CELLS  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 
 TARGET = {"tau": 2 * 250.0 / SPEED_OF_LIGHT, "nu": 600.0,
@@ -206,7 +207,7 @@ def bench(args) -> None:
     from isjc_cosim.app.sources import read_source
     from isjc_cosim.cosim import simulate
     from isjc_cosim.isjc.physics.array import angles, upa_steering
-    from isjc_cosim.isjc.sensing.measurement import RadarSensor
+    from isjc_cosim.isjc.sensing.radar import RadarSensor
     sc_g = Scenario().replace(**{"sensing.parameter_set": "crb"})
     sc_w = sc_g.replace(**{"sensing.measurement": "waveform"})
     x = np.array([120.0, 90.0, 70.0, -15.0, 10.0, 1.0])

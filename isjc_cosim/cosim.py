@@ -69,7 +69,8 @@ from .isjc.consistency import nees, squared_error
 from .isjc.tracking.coverage import CalibratedBound
 from .isjc.interfaces import check_allocation
 from .isjc.prediction import ChannelSide
-from .isjc.sensing.measurement import RadarSensor, SensingConstants, measurement_function
+from .isjc.sensing.measurement import SensingConstants, measurement_function
+from .isjc.sensing.radar import RadarSensor
 from .isjc.tracking.factory import build_tracker
 from .scenario import MAX_SLOTS, Scenario
 

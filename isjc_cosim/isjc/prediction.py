@@ -29,7 +29,8 @@ from ..errors import InputError
 from .physics.array import angles, upa_steering
 from .physics.channel import channel_vector, mf_snr_per_w
 from .interfaces import DERIVED_FIELDS, Prediction
-from .sensing.measurement import SensingConstants, check_model_args, covariance_factor, fisher_per_snr
+from .sensing.information import covariance_factor, fisher_per_snr
+from .sensing.measurement import SensingConstants, check_model_args
 
 
 def channel_error_samples(x, c, q_b, beta0, tx_array, z, h_ref=None) -> np.ndarray:

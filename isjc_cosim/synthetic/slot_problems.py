@@ -26,7 +26,7 @@ from ..isjc.allocation.problem import SlotProblem
 from ..isjc.physics.array import angles, upa_steering
 from ..isjc.physics.channel import channel_vector, mf_snr_per_w
 from ..isjc.tracking.motion import process_covariance, transition_matrix
-from ..isjc.sensing.measurement import posterior_mse
+from ..isjc.sensing.information import posterior_mse
 from ..scenario import Scenario
 
 def _cv_prediction_cov(rng: np.random.Generator, delta: float = 1.0, q: float = 1.0) -> np.ndarray:

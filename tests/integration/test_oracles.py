@@ -16,7 +16,8 @@ import pytest
 import isjc_cosim
 from isjc_cosim.isjc.tracking.motion import process_covariance, transition_matrix
 from isjc_cosim.isjc.tracking.oracles import MatchedTracker, mean_acceleration
-from isjc_cosim.isjc.sensing.measurement import SensingConstants, fisher_per_snr
+from isjc_cosim.isjc.sensing.information import fisher_per_snr
+from isjc_cosim.isjc.sensing.measurement import SensingConstants
 from isjc_cosim.mavlink import TruthTrack
 from isjc_cosim.scenario import Scenario
 

@@ -10,7 +10,7 @@ from tests.allocation_cases import make_slot_problems
 
 from isjc_cosim.isjc.allocation import conic, fast, reduction, solvers
 from isjc_cosim.isjc.allocation.verify import verify_allocation, VERIFY_TOL, predicted_mse, sdr_residuals
-from isjc_cosim.isjc.sensing.measurement import required_snr
+from isjc_cosim.isjc.sensing.information import required_snr
 from isjc_cosim.isjc.physics.array import upa_steering
 
 

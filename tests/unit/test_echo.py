@@ -19,8 +19,9 @@ from isjc_cosim.isjc.physics.array import angles, upa_steering
 from isjc_cosim.isjc.physics.channel import round_trip_channel
 from isjc_cosim.isjc.physics.echo import (EchoWaveform, Gate, direction_cosine_crb,
                                   estimation_trials)
-from isjc_cosim.isjc.sensing.measurement import (GATE_FLOOR_CELLS, SPEED_OF_LIGHT, RadarSensor,
-                                     SensingConstants, measurement_function)
+from isjc_cosim.isjc.sensing.measurement import (SPEED_OF_LIGHT, SensingConstants,
+                                                 measurement_function)
+from isjc_cosim.isjc.sensing.radar import GATE_FLOOR_CELLS, RadarSensor
 from isjc_cosim.scenario import Scenario
 from tests.signal_model import echo as channel_echo
 

@@ -11,8 +11,9 @@ from isjc_cosim.isjc.physics.array import angles, upa_steering
 from isjc_cosim.isjc.tracking.imm import IMMTracker
 from isjc_cosim.isjc.interfaces import Posterior, Prediction, Tracker
 from isjc_cosim.isjc.tracking.motion import make_model
-from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, RadarSensor, measurement_covariance,
-                                     measurement_function, measurement_jacobian)
+from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, measurement_covariance,
+                                                 measurement_function, measurement_jacobian)
+from isjc_cosim.isjc.sensing.radar import RadarSensor
 from isjc_cosim.isjc.tracking.factory import build_tracker
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic.trajectories import turn_trajectory

@@ -8,10 +8,12 @@ import pytest
 
 from isjc_cosim.errors import InputError
 from isjc_cosim.isjc.physics.array import angles, upa_steering
-from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, SPEED_OF_LIGHT, RadarSensor,
-                                     SensingConstants, fisher_per_snr, measurement_covariance,
-                                     measurement_function, measurement_jacobian,
-                                     posterior_covariance, posterior_mse, required_snr)
+from isjc_cosim.isjc.sensing.information import (fisher_per_snr, posterior_covariance,
+                                                 posterior_mse, required_snr)
+from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, SPEED_OF_LIGHT,
+                                                 SensingConstants, measurement_covariance,
+                                                 measurement_function, measurement_jacobian)
+from isjc_cosim.isjc.sensing.radar import RadarSensor
 from isjc_cosim.isjc.tracking.calibration import c4_steady_state
 from isjc_cosim.isjc.tracking.motion import process_covariance, transition_matrix
 from isjc_cosim.scenario import Scenario

@@ -10,8 +10,9 @@ from isjc_cosim.isjc.physics.array import angles
 from isjc_cosim.isjc.physics.channel import channel_vector
 from isjc_cosim.isjc.tracking.calibration import default_gamma, track_fixed_beam
 from isjc_cosim.isjc.consistency import chi2_band
-from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, RadarSensor, measurement_covariance,
-                                     measurement_function, measurement_jacobian)
+from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, measurement_covariance,
+                                                 measurement_function, measurement_jacobian)
+from isjc_cosim.isjc.sensing.radar import RadarSensor
 from isjc_cosim.isjc.prediction import channel_error_samples
 from isjc_cosim.isjc.tracking.filters import EUAVTracker
 from isjc_cosim.scenario import Scenario

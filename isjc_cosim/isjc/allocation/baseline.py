@@ -29,7 +29,7 @@ import numpy as np
 
 from ...errors import InputError
 from ..physics.channel import mrt_beam
-from ..sensing.measurement import required_snr
+from ..sensing.information import required_snr
 from .problem import SlotProblem
 from .scheduling import Allocation, an_only, schedule
 from .verify import predicted_mse

@@ -28,7 +28,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from ..sensing.measurement import required_snr
+from ..sensing.information import required_snr
 from .problem import SlotProblem
 from .verify import _span, _trs_max
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..sensing.measurement import required_snr
+from ..sensing.information import required_snr
 from .problem import SlotProblem
 from .verify import VerifyReport, c3_excess, verify_allocation
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..sensing.measurement import required_snr
+from ..sensing.information import required_snr
 from .problem import SlotProblem
 
 

@@ -41,7 +41,7 @@ MODEL_MARGIN = 1e-5
 
 def predicted_mse(problem: SlotProblem, snr: float) -> float:
     """Tr(C_hat_e[n]) with C_hat^-1 = C_e[n|n-1]^-1 + SNR J (eq. 14), C4's left side."""
-    from ..sensing.measurement import posterior_mse
+    from ..sensing.information import posterior_mse
     return float(posterior_mse(problem.c_pred, problem.fisher_per_snr, float(snr)))
 
 

@@ -23,8 +23,9 @@ from ...synthetic.trajectories import cv_trajectory, turn_trajectory
 from ..physics.array import angles, upa_steering
 from ..physics.channel import mf_snr_per_w, mrt_beam
 from .motion import process_covariance, transition_matrix
-from ..sensing.measurement import (RadarSensor, SensingConstants, fisher_per_snr, posterior_covariance,
-                      required_snr)
+from ..sensing.information import fisher_per_snr, posterior_covariance, required_snr
+from ..sensing.measurement import SensingConstants
+from ..sensing.radar import RadarSensor
 from ..prediction import channel_error_samples
 from .factory import build_tracker
 

@@ -51,11 +51,11 @@ from ..consistency import nees, nis, squared_error
 from ..interfaces import Posterior, Prediction
 from ..prediction import ChannelSide
 from .motion import make_model, process_covariance, transition_matrix  # noqa: F401 (re-export)
+from ..sensing.information import (covariance_factor, posterior_covariance, posterior_mse,
+                                   required_snr)
 from ..sensing.measurement import (MEASUREMENT_SCALE, SPEED_OF_LIGHT, SensingConstants,
-                      covariance_factor, invert_measurement,
-                      measurement_covariance,
-                      measurement_function, measurement_jacobian, posterior_covariance,
-                      posterior_mse, required_snr)
+                                   invert_measurement, measurement_covariance,
+                                   measurement_function, measurement_jacobian)
 
 #: the 4 reduced measurement components (dof of the NIS)
 DIM_Z = 4

@@ -41,7 +41,8 @@ import numpy as np
 
 from ..interfaces import Posterior, Prediction
 from .motion import process_covariance, transition_matrix
-from ..sensing.measurement import SensingConstants, check_model_args, fisher_per_snr, posterior_covariance
+from ..sensing.information import fisher_per_snr, posterior_covariance
+from ..sensing.measurement import SensingConstants, check_model_args
 from .filters import EUAVTracker
 
 #: ``tracker.model`` values of the analysis oracles
