@@ -30,7 +30,7 @@ from isjc_cosim import cosim
 from isjc_cosim.app import flights, sources
 from isjc_cosim.isjc.physics.channel import channel_vector, mrt_beam
 from isjc_cosim.isjc.tracking.coverage import CalibratedBound
-from isjc_cosim.isjc.prediction import ChannelSide
+from isjc_cosim.isjc.interfaces import ChannelSide
 from isjc_cosim.scenario import Scenario
 
 #: the plans the calibration's rate and window were chosen on (the others held out)

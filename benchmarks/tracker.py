@@ -104,7 +104,7 @@ def study(plans, models, seeds, overrides, cache):
 
 
 def _sigma_h2(trk, xp, cp):
-    from isjc_cosim.isjc.prediction import channel_error_samples
+    from isjc_cosim.isjc.interfaces import channel_error_samples
     e = channel_error_samples(xp, cp, trk.q_b, trk.beta0, trk.tx_array, trk._z_mc)
     return float(np.quantile(e, trk.params.mc_quantile))
 

@@ -18,7 +18,7 @@ _EXPORTS = {
     "TruthTrack": "mavlink.track", "TruthState": "truth",
     "Tracker": "isjc.interfaces", "Allocator": "isjc.interfaces",
     "Prediction": "isjc.interfaces", "Posterior": "isjc.interfaces",
-    "ChannelSide": "isjc.prediction", "MeasurementModel": "isjc.sensing.measurement",
+    "ChannelSide": "isjc.interfaces", "MeasurementModel": "isjc.sensing.measurement",
     "SlotProblem": "isjc.allocation.problem", "Allocation": "isjc.allocation.scheduling",
     "build_tracker": "isjc.tracking.factory", "SlotAllocator": "isjc.allocation.allocator",
     "InputError": "errors",

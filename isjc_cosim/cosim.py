@@ -67,8 +67,7 @@ from .isjc.physics.array import angles, upa_steering
 from .isjc.physics.channel import channel_vector, mrt_beam
 from .isjc.consistency import nees, squared_error
 from .isjc.tracking.coverage import CalibratedBound
-from .isjc.interfaces import check_allocation
-from .isjc.prediction import ChannelSide
+from .isjc.interfaces import ChannelSide, check_allocation
 from .isjc.sensing.measurement import SensingConstants, measurement_function
 from .isjc.sensing.radar import RadarSensor
 from .isjc.tracking.factory import build_tracker

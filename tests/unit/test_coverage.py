@@ -18,8 +18,7 @@ import pytest
 from isjc_cosim.isjc.physics.channel import channel_vector
 from isjc_cosim.isjc.tracking.coverage import (MAX_INFLATION, THETA_MIN, CalibratedBound,
                                       normalised_state_innovation)
-from isjc_cosim.isjc.interfaces import Posterior, Prediction
-from isjc_cosim.isjc.prediction import ChannelSide
+from isjc_cosim.isjc.interfaces import ChannelSide, Posterior, Prediction
 from isjc_cosim.scenario import Scenario
 
 

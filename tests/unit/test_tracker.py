@@ -13,7 +13,7 @@ from isjc_cosim.isjc.consistency import chi2_band
 from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, measurement_covariance,
                                                  measurement_function, measurement_jacobian)
 from isjc_cosim.isjc.sensing.radar import RadarSensor
-from isjc_cosim.isjc.prediction import channel_error_samples
+from isjc_cosim.isjc.interfaces import channel_error_samples
 from isjc_cosim.isjc.tracking.filters import EUAVTracker
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic.trajectories import cv_trajectory, turn_trajectory

@@ -26,7 +26,7 @@ from .motion import process_covariance, transition_matrix
 from ..sensing.information import fisher_per_snr, posterior_covariance, required_snr
 from ..sensing.measurement import SensingConstants
 from ..sensing.radar import RadarSensor
-from ..prediction import channel_error_samples
+from ..interfaces import channel_error_samples
 from .factory import build_tracker
 
 

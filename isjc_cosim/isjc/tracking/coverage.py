@@ -54,8 +54,7 @@ from collections import deque
 
 import numpy as np
 
-from ..interfaces import Posterior, Prediction
-from ..prediction import ChannelSide, channel_error_samples
+from ..interfaces import ChannelSide, Posterior, Prediction, channel_error_samples
 
 #: the calibration's state in ``slots.parquet`` (slots of a ``calibrated`` run)
 CALIBRATION_COLUMNS = ("bound_inflation", "bound_innovation", "bound_conformal",

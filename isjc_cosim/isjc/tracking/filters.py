@@ -48,8 +48,7 @@ from functools import lru_cache
 import numpy as np
 
 from ..consistency import nees, nis, squared_error
-from ..interfaces import Posterior, Prediction
-from ..prediction import ChannelSide
+from ..interfaces import ChannelSide, Posterior, Prediction
 from .motion import make_model, process_covariance, transition_matrix  # noqa: F401 (re-export)
 from ..sensing.information import (covariance_factor, posterior_covariance, posterior_mse,
                                    required_snr)
