@@ -19,7 +19,7 @@ _EXPORTS = {
     "Tracker": "isjc.interfaces", "Allocator": "isjc.interfaces",
     "Prediction": "isjc.interfaces", "Posterior": "isjc.interfaces",
     "ChannelSide": "isjc.interfaces", "MeasurementModel": "isjc.sensing.measurement",
-    "SlotProblem": "isjc.allocation.problem", "Allocation": "isjc.allocation.scheduling",
+    "SlotProblem": "isjc.allocation.problem", "Allocation": "isjc.interfaces",
     "build_tracker": "isjc.tracking.factory", "SlotAllocator": "isjc.allocation.allocator",
     "InputError": "errors",
     "recorded_track": "testing", "RECORDED_PLANS": "testing",

@@ -111,6 +111,43 @@ class Posterior:
     extras: dict = field(default_factory=dict)
 
 
+@dataclass
+class Allocation:
+    """One slot's resource allocation (the row data of slots.parquet), what an
+    :class:`Allocator` returns (:func:`check_allocation` checks it): user k receives
+    h_k^H w_k, so ``w_users`` is (K, Nt) with a zero row for every user not in
+    ``scheduled``, ``w_e`` is (Nt,), ``p_info_w`` / ``p_an_w`` their powers and
+    ``status`` one of :data:`STATUSES`."""
+
+    scheduled: tuple[int, ...]
+    w_users: np.ndarray             # (K, Nt), zero rows for unscheduled users
+    w_e: np.ndarray                 # (Nt,)
+    status: str                     # "optimal" | "an_only" | "solver_failed" | "deadline"
+    pred_mse: float                 # Tr(C_hat) with the SNR delivered by w_e (baseline: rho * probe)
+    p_info_w: float
+    p_an_w: float
+    n_solves: int = 0
+    solve_s: float = 0.0
+    rank_one: bool | None = None
+    eig_ratio: float | None = None
+    verify_failures: list = field(default_factory=list)
+    rho: float = 0.0                # sensing sub-slot share (separate baseline); 0 for isjc
+    # factor on the leakage rate that is scored (None: 1 - rho, the rate's own share)
+    leakage_share: float | None = None
+    sensing_snr: float = 0.0        # predicted MF SNR of the sensing echo (eq. 7, times sense_gain)
+    # the beam whose echo is used for sensing and the factor on its eq. (7) SNR: isjc: w_e
+    # and 1; separate: the probe beam sqrt(p_max) a/||a|| and rho (MF gain scaled by rho).
+    # The runner draws the radar measurement with SNR = sense_gain * eq7(true geometry, w_sense).
+    w_sense: np.ndarray | None = None
+    sense_gain: float = 1.0
+    scheme: str = "isjc"
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_scheduled(self) -> int:
+        return len(self.scheduled)
+
+
 @runtime_checkable
 class Tracker(Protocol):
     """A tracker of the E-UAV as the slot loop drives it.
@@ -136,7 +173,7 @@ class Tracker(Protocol):
 class Allocator(Protocol):
     """Per-slot resource allocation: users and beamformers for one :class:`SlotProblem`.
 
-    Returns an :class:`~isjc_cosim.isjc.allocation.scheduling.Allocation`.
+    Returns an :class:`Allocation`.
     """
 
     def allocate(self, problem, rng: np.random.Generator): ...
@@ -150,7 +187,6 @@ def check_allocation(alloc, problem) -> None:
     is (K, Nt) with a zero row for every user not in ``scheduled``, ``w_e`` is (Nt,), and
     ``p_info_w`` / ``p_an_w`` are sum_k ||w_k||^2 and ||w_e||^2 within C1's p_max.
     """
-    from .allocation.scheduling import Allocation
     if not isinstance(alloc, Allocation):
         raise InputError(f"allocate() returned {type(alloc).__name__}, expected an "
                          "Allocation", key="Allocation")

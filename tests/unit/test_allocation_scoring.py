@@ -6,7 +6,7 @@ import numpy as np
 
 from tests.allocation_cases import make_slot_problems
 from isjc_cosim.isjc.allocation.allocator import allocate
-from isjc_cosim.isjc.allocation.scheduling import Allocation
+from isjc_cosim.isjc.interfaces import Allocation
 from isjc_cosim.isjc.allocation.scoring import score
 
 

@@ -28,10 +28,11 @@ import math
 import numpy as np
 
 from ...errors import InputError
+from ..interfaces import Allocation
 from ..physics.channel import mrt_beam
 from ..sensing.information import required_snr
 from .problem import SlotProblem
-from .scheduling import Allocation, an_only, schedule
+from .scheduling import an_only, schedule
 from .verify import predicted_mse
 
 

@@ -22,12 +22,12 @@ The feasibility routine is pluggable: ``method="fast"`` is
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
 
 from ...errors import InputError
+from ..interfaces import Allocation
 from ..physics.channel import mrt_beam
 from .problem import FeasibilityResult, SlotProblem
 from .recovery import recover_beamformers
@@ -36,39 +36,6 @@ from .verify import predicted_mse, sensing_snr, verify_allocation
 SCHEMES = ("isjc", "separate")
 METHODS = ("fast", "reference")
 SEARCHES = ("linear", "bisect")
-
-
-@dataclass
-class Allocation:
-    """One slot's resource allocation (the row data of slots.parquet)."""
-
-    scheduled: tuple[int, ...]
-    w_users: np.ndarray             # (K, Nt), zero rows for unscheduled users
-    w_e: np.ndarray                 # (Nt,)
-    status: str                     # "optimal" | "an_only" | "solver_failed" | "deadline"
-    pred_mse: float                 # Tr(C_hat) with the SNR delivered by w_e (baseline: rho * probe)
-    p_info_w: float
-    p_an_w: float
-    n_solves: int = 0
-    solve_s: float = 0.0
-    rank_one: bool | None = None
-    eig_ratio: float | None = None
-    verify_failures: list = field(default_factory=list)
-    rho: float = 0.0                # sensing sub-slot share (separate baseline); 0 for isjc
-    # factor on the leakage rate that is scored (None: 1 - rho, the rate's own share)
-    leakage_share: float | None = None
-    sensing_snr: float = 0.0        # predicted MF SNR of the sensing echo (eq. 7, times sense_gain)
-    # the beam whose echo is used for sensing and the factor on its eq. (7) SNR: isjc: w_e
-    # and 1; separate: the probe beam sqrt(p_max) a/||a|| and rho (MF gain scaled by rho).
-    # The runner draws the radar measurement with SNR = sense_gain * eq7(true geometry, w_sense).
-    w_sense: np.ndarray | None = None
-    sense_gain: float = 1.0
-    scheme: str = "isjc"
-    info: dict = field(default_factory=dict)
-
-    @property
-    def n_scheduled(self) -> int:
-        return len(self.scheduled)
 
 
 def correlation_order(problem: SlotProblem) -> np.ndarray:

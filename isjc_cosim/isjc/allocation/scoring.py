@@ -35,9 +35,9 @@ import math
 import numpy as np
 import pandas as pd
 
+from ..interfaces import Allocation
 from ..physics.channel import leakage_rate, user_rate
 from .problem import SlotProblem
-from .scheduling import Allocation
 
 
 def score(allocation: Allocation, problem: SlotProblem, h_be_true: np.ndarray,
