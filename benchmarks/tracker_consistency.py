@@ -6,7 +6,7 @@
 Each seed is the default scenario with ``seed`` = that seed (the flight flown by JSBSim
 and cached under --cache, as ``isjc-cosim run --flightplan PLAN --seed S`` flies it),
 run through :func:`isjc_cosim.cosim.simulate` with the allocator.  ``--cov-beta`` gives a
-single-model sigma-point tracker other covariance weights (``EUAVTracker(cov_beta=)``, the
+single-model sigma-point tracker other covariance weights (``build_filter(cov_beta=)``, the
 centre's weight + B; not a scenario key), for A/B of the weights apart from the filter's
 coordinates.  Prints
 
@@ -30,7 +30,7 @@ import pandas as pd
 from isjc_cosim import cosim  # noqa: E402
 from isjc_cosim.app import flights, sources  # noqa: E402
 from isjc_cosim.isjc.consistency import chi2_band  # noqa: E402
-from isjc_cosim.isjc.tracking.filters import EUAVTracker  # noqa: E402
+from isjc_cosim.isjc.tracking.filters import build_filter  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 
 BANDS = ((900, 1100), (700, 900), (500, 700), (300, 500), (0, 300))
@@ -54,8 +54,8 @@ def run(plan: str, seeds, n_slots: int | None, overrides: dict, cache: str,
         track = sources.read_source(flights.cached_flight(sc, cache, duration_s=flights.flight_duration(sc, n)), sc)
         kw = {}
         if cov_beta is not None:      # the slot loop's own tracker, its weights changed
-            kw["tracker"] = EUAVTracker(sc, rng=cosim._rng(sc.seed, cosim._STREAM_TRACKER),
-                                        cov_beta=cov_beta)
+            kw["tracker"] = build_filter(sc, rng=cosim._rng(sc.seed, cosim._STREAM_TRACKER),
+                                         cov_beta=cov_beta)
         slots, _ = cosim.simulate(sc, track, n_slots=n, flightplan=plan, **kw)
         frames.append(slots)
         print(f"seed {s}: ANEES {slots['nees'].mean() / 6:.2f}", file=sys.stderr, flush=True)

@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 
-from isjc_cosim.isjc.tracking import filters as T  # noqa: E402
+from isjc_cosim.isjc.consistency import nees  # noqa: E402
+from isjc_cosim.isjc.tracking.filters import EKF, IEKF, UKF  # noqa: E402
 from isjc_cosim.isjc.physics.channel import mrt_beam  # noqa: E402
 from isjc_cosim.isjc.sensing.radar import RadarSensor  # noqa: E402
 from isjc_cosim.mavlink import read_truth  # noqa: E402
@@ -34,7 +35,7 @@ from isjc_cosim.resources import RECORDED_DIR  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 
 
-class _TrueAngles(T.EUAVTracker):
+class _TrueAngles(EKF):
     """Q_beta at the truth (set before each update by the driver)."""
     truth = None
 
@@ -42,12 +43,10 @@ class _TrueAngles(T.EUAVTracker):
         return super().reduced_measurement(self.truth if self.truth is not None else alpha, snr)
 
 
-class _UnscentedInit(T.EUAVTracker):
-    def initialise(self, beta, snr=None):
-        self.filter = "ukf"
-        out = super().initialise(beta, snr)
-        self.filter = "ekf"
-        return out
+class _UnscentedInit(EKF):
+    """The EKF started from the UKF's unscented echo prior."""
+    _echo_variances = UKF._echo_variances
+    _echo_prior = UKF._echo_prior
 
 
 def _run(cls, sc, truths, seeds, p_w):
@@ -67,7 +66,7 @@ def _run(cls, sc, truths, seeds, p_w):
                 beta, snr = sensor.measure(ts, mrt_beam(trk.predicted_steering(), p_w), rng)
                 trk.truth = ts.state
                 trk.update(beta, snr)
-            out.append(T.nees(trk.x, trk.P, ts.state))
+            out.append(nees(trk.x, trk.P, ts.state))
         nees.append(out)
     return np.mean(np.array(nees)[:, 5:]) / 6
 
@@ -90,11 +89,11 @@ def main(argv=None):
     truths = recorded_straight(sc, 26)
     seeds = range(n_seeds)
     ekf = sc.replace(**{"tracker.filter": "ekf"})
-    rows = [("ekf (the paper's)", T.EUAVTracker, ekf),
+    rows = [("ekf (the paper's)", EKF, ekf),
             ("ekf, Q_beta at the true angles", _TrueAngles, ekf),
             ("ekf, unscented initialiser", _UnscentedInit, ekf),
-            ("iekf (3 steps)", T.EUAVTracker, sc.replace(**{"tracker.filter": "iekf"})),
-            ("ukf (default)", T.EUAVTracker, sc)]
+            ("iekf (3 steps)", IEKF, sc.replace(**{"tracker.filter": "iekf"})),
+            ("ukf (default)", UKF, sc)]
     print(f"straight plan, slots 6-25 (1070-440 m), {n_seeds} seeds, fixed MRT beam "
           f"{sc.system.p_max_w:g} W: ANEES")
     for name, cls, s in rows:

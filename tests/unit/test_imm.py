@@ -8,13 +8,13 @@ import pytest
 
 from isjc_cosim.errors import InputError
 from isjc_cosim.isjc.physics.array import angles, upa_steering
-from isjc_cosim.isjc.tracking.imm import IMMTracker
 from isjc_cosim.isjc.interfaces import Posterior, Prediction, Tracker
 from isjc_cosim.isjc.tracking.motion import make_model
 from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, measurement_covariance,
                                                  measurement_function, measurement_jacobian)
 from isjc_cosim.isjc.sensing.radar import RadarSensor
-from isjc_cosim.isjc.tracking.factory import build_tracker
+from isjc_cosim.isjc.tracking.factory import build_imm, build_tracker
+from isjc_cosim.isjc.tracking.filters import build_filter
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic.trajectories import turn_trajectory
 
@@ -45,7 +45,7 @@ def _reduced(x6, snr, consts):
 def test_imm_matches_hand_written_two_model_reference():
     sc = SC.replace(**{"tracker.model": "imm", "tracker.filter": "ekf",
                        "tracker.imm_models": "cv,ct", "tracker.imm_switch_prob": 0.1})
-    imm = IMMTracker(sc)
+    imm = build_imm(sc)
     meas = _measurements()
     beta0, snr0 = meas[0]
     imm.initialise(beta0, snr0)
@@ -113,9 +113,8 @@ def test_imm_of_one_model_twice_is_that_model(filt):
     CV and CV is the CV filter, slot by slot, to 1e-7.  With the sukf this holds only
     if the mixture stays in the filter's own coordinates: a round trip through the ENU
     moments widens the range std of a far, faint echo several times."""
-    from isjc_cosim.isjc.tracking.filters import EUAVTracker
     sc = SC.replace(**{"tracker.filter": filt, "tracker.accel_psd": 1e-4})
-    imm, one = IMMTracker(sc, models=["cv", "cv"]), EUAVTracker(sc)
+    imm, one = build_imm(sc, models=["cv", "cv"]), build_filter(sc)
     truths, _ = turn_trajectory([-700.0, 650.0, 150.0], 130.0, 22.0, [(8, 0)], 1.0)
     sen, rng = RadarSensor(SC), np.random.default_rng(11)
     th, ph, _ = angles(QB, truths[0].state[:3])
@@ -138,7 +137,7 @@ def test_spherical_imm_mixes_azimuths_across_the_cut_at_pi():
                        "tracker.imm_models": "cv,ct"})
     preds = []
     for th1 in (-math.pi + 0.01, math.pi + 0.01):
-        imm = IMMTracker(sc)
+        imm = build_imm(sc)
         imm.initialise(*_measurements(1)[0])
         for m, th in zip(imm.modes, (math.pi - 0.01, th1)):
             y, P = m.own_state()

@@ -14,7 +14,7 @@ from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, measurement_
                                                  measurement_function, measurement_jacobian)
 from isjc_cosim.isjc.sensing.radar import RadarSensor
 from isjc_cosim.isjc.interfaces import channel_error_samples
-from isjc_cosim.isjc.tracking.filters import EUAVTracker
+from isjc_cosim.isjc.tracking.filters import build_filter
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic.trajectories import cv_trajectory, turn_trajectory
 
@@ -36,7 +36,7 @@ def _paper_F_Q(delta, q):
 
 
 def _tracked(sc, rng, n=6):
-    trk = EUAVTracker(sc)
+    trk = build_filter(sc)
     sen = RadarSensor(sc)
     truths = cv_trajectory([110.0, -70.0, 120.0, 3.0, 21.0, 0.5], n, 1.0, sc.tracker.accel_psd, rng)
     w = np.full(16, math.sqrt(0.5 / 16))
@@ -86,7 +86,7 @@ def test_predicted_posterior_covariance_eq18_equals_update_at_prediction():
 
 
 def test_initialisation_inverts_g():
-    trk = EUAVTracker(SC.replace(**{"tracker.filter": "ekf"}))
+    trk = build_filter(SC.replace(**{"tracker.filter": "ekf"}))
     x = np.array([-80.0, 150.0, 70.0, 12.0, -5.0, 2.0])
     trk.initialise(measurement_function(x, QB, FC), snr=0.05)
     assert np.allclose(trk.x[:3], x[:3], atol=1e-6)
@@ -196,7 +196,7 @@ def test_spherical_frame_round_trip_and_line_of_sight_velocity():
     """to_spherical / from_spherical invert each other; a point due north at the I-UAV's
     height has azimuth 0 and elevation 0; a velocity along the line of sight is all v_r
     (what the Doppler of eq. (8) measures), one along east at azimuth 0 is all v_theta."""
-    from isjc_cosim.isjc.tracking.filters import from_spherical, to_spherical
+    from isjc_cosim.isjc.tracking.spherical import from_spherical, to_spherical
     rng = np.random.default_rng(4)
     X = np.column_stack([QB + rng.uniform(-900, 900, (50, 3)) * [1, 1, 0.1],
                          rng.normal(0, 20, (50, 3)), rng.normal(0, 0.1, 50)])
@@ -216,7 +216,7 @@ def test_spherical_frame_round_trip_and_line_of_sight_velocity():
 def test_spherical_jacobian_matches_the_analytic_derivatives():
     """d(range, azimuth, elevation)/dq: r/d, (r_y, -r_x, 0)/rho^2 and (e_z - r_z r/d^2)/rho;
     d(v_r, v_theta, v_phi)/dqdot: the transposed line-of-sight frame."""
-    from isjc_cosim.isjc.tracking.filters import _los_frame, spherical_jacobian, to_spherical
+    from isjc_cosim.isjc.tracking.spherical import los_frame, spherical_jacobian, to_spherical
     x = np.r_[QB + [310.0, -640.0, 55.0], 18.0, 9.0, -1.5]
     J = spherical_jacobian(x, QB)
     r = x[:3] - QB
@@ -226,7 +226,7 @@ def test_spherical_jacobian_matches_the_analytic_derivatives():
     np.testing.assert_allclose(J[2, :3], (np.array([0, 0, 1.0]) - r[2] * r / d ** 2) / rho,
                                atol=1e-9)
     y = to_spherical(x, QB)
-    np.testing.assert_allclose(J[3:6, 3:6], _los_frame(y[1], y[2]).T, atol=1e-9)
+    np.testing.assert_allclose(J[3:6, 3:6], los_frame(y[1], y[2]).T, atol=1e-9)
 
 
 def test_spherical_filter_not_overconfident_on_far_range_shell():
@@ -276,7 +276,7 @@ def test_spherical_moments_match_closed_form_of_independent_angles():
     """With range and angles independent, E[d u] and E[(d u)(d u)^T] have closed forms.
     The quadrature mirror meets them to 1e-9 at the angular spread of a faint far echo;
     the sigma points at sqrt(n + lam) standard deviations miss the radial spread by ~2x."""
-    from isjc_cosim.isjc.tracking.filters import spherical_moments
+    from isjc_cosim.isjc.tracking.spherical import spherical_moments
     md, sd, mt, st, mp, sp = 1066.0, 12.0, 0.5, 0.3, -0.1, 0.25
     y = np.array([md, mt, mp, -22.0, 0.0, 0.0])
     P = np.diag([sd ** 2, st ** 2, sp ** 2, 15.0 ** 2, 30.0 ** 2, 30.0 ** 2])
@@ -297,7 +297,7 @@ def test_spherical_filter_hands_out_the_shells_exact_moments():
     and the metrics is that shell's closed-form mean and covariance (the sigma points
     it used before miss the mean by 0.7 m)."""
     sc = SC.replace(**{"tracker.filter": "sukf"})
-    trk = EUAVTracker(sc)
+    trk = build_filter(sc)
     truth = np.r_[QB + [-1000.0, 300.0, 20.0], 20.0, 0.0, 0.0]
     snr = trk.consts.c_phi / 0.3 ** 2          # elevation std 0.3 rad: a curved shell
     post = trk.initialise(measurement_function(truth, QB, FC), snr)
@@ -312,7 +312,7 @@ def test_spherical_moments_agree_with_monte_carlo_for_a_correlated_state():
     """Correlated range, angles, line-of-sight velocity and an extra state: the mirror's
     mean and covariance agree with 400 000 draws through from_spherical within four
     standard errors of the draws."""
-    from isjc_cosim.isjc.tracking.filters import from_spherical, spherical_moments
+    from isjc_cosim.isjc.tracking.spherical import from_spherical, spherical_moments
     rng = np.random.default_rng(7)
     y = np.array([820.0, -2.6, 0.15, 12.0, -3.0, 1.0, 0.04])
     sd = np.array([9.0, 0.2, 0.15, 6.0, 20.0, 20.0, 0.05])

@@ -1,7 +1,11 @@
-"""Interacting multiple model tracker (Blom & Bar-Shalom) over the motion models.
+"""Interacting multiple model tracker (Blom & Bar-Shalom) over filter objects.
 
-Modes (``tracker.imm_models``, e.g. ``cv,ct``) each run the filter ``tracker.filter`` on
-their own state; a Markov chain with switch probability p = ``tracker.imm_switch_prob``
+Modes (``tracker.imm_models``, e.g. ``cv,ct``) are filters
+(:class:`~isjc_cosim.isjc.tracking.base.FilterTracker`, built by
+:func:`~isjc_cosim.isjc.tracking.factory.build_imm`), each on its own state; as in
+filterpy's ``IMMEstimator``, the IMM mixes over the modes' public state and covariance
+(``own_state`` / ``set_own_state``), asks each to predict and update, and reads its
+likelihood (``loglik``).  A Markov chain with switch probability p = ``tracker.imm_switch_prob``
 (Pi_ii = 1 - p, Pi_ij = p / (M - 1)) links them.  One slot:
 
 1. mixing: c_j = sum_i Pi_ij mu_i, mu_{i|j} = Pi_ij mu_i / c_j, and each mode j starts
@@ -26,7 +30,8 @@ import numpy as np
 
 from ..consistency import nis
 from ..interfaces import Posterior, Prediction
-from .filters import EUAVTracker, _SlotSide, _wrap_azimuth, moment_match
+from .base import FilterTracker, TrackerBase
+from .gaussian import moment_match
 
 
 def mixing_weights(mu, Pi):
@@ -47,19 +52,24 @@ def convert_state(x, P, src, dst):
     return xd, Pd
 
 
-class IMMTracker(_SlotSide):
-    """IMM of ``tracker.imm_models`` (moment-matched mixture), implementing ``Tracker``."""
+class IMMTracker(TrackerBase):
+    """IMM of filter objects ``modes`` (moment-matched mixture), implementing ``Tracker``.
+
+    ``modes``: the mode filters, in one ``frame`` (their own coordinates are mixed);
+    Pi from ``tracker.imm_switch_prob``; ``consts``, ``rng`` as for any tracker (the
+    Monte-Carlo bound is drawn from the mixture, never from a mode).
+    """
 
     model = "imm"
 
-    def __init__(self, scenario, consts=None, rng=None, *, models=None, filter=None):
+    def __init__(self, scenario, modes: list[FilterTracker], consts=None, rng=None):
         self._setup(scenario, consts, rng)
-        names = list(models or self.params.imm_models.split(","))
-        # the modes' own MC draws are never used (the bound is taken from the mixture)
-        self.modes = [EUAVTracker(scenario, self.consts, np.random.default_rng(0),
-                                  model=m, filter=filter) for m in names]
+        if not modes or len({m.frame for m in modes}) > 1:
+            raise ValueError("an IMM needs at least one mode, all in one frame, got "
+                             f"{[(m.model, m.frame) for m in modes]}")
+        self.modes = list(modes)
         self.names = [m.model for m in self.modes]
-        M = len(names)
+        M = len(self.modes)
         p = self.params.imm_switch_prob if M > 1 else 0.0
         self.Pi = np.full((M, M), p / max(M - 1, 1))
         np.fill_diagonal(self.Pi, 1.0 - p)
@@ -68,8 +78,9 @@ class IMMTracker(_SlotSide):
         self.y = self.S = None
 
     def _mix6(self, w, pred: bool):
-        xs = [m.xs_pred[:6] if pred else m.xs[:6] for m in self.modes]
-        Ps = [m.Ps_pred[:6, :6] if pred else m.Ps[:6, :6] for m in self.modes]
+        """The modes' alpha_e (predicted or posterior) moment-matched under weights w."""
+        xs = [m.x_pred if pred else m.x for m in self.modes]
+        Ps = [m.c_pred if pred else m.P for m in self.modes]
         return moment_match(w, xs, Ps)
 
     x = property(lambda self: self._mix6(self.mu, False)[0])
@@ -96,8 +107,8 @@ class IMMTracker(_SlotSide):
         self.c, mix = mixing_weights(self.mu, self.Pi)
         starts = []
         own = [mi.own_state() for mi in self.modes]
-        if self.modes[0].filter == "sukf":     # azimuths next to the first mode's
-            own = [(_wrap_azimuth(y, own[0][0][1]), P) for y, P in own]
+        ref = own[0][0]                         # e.g. azimuths next to the first mode's
+        own = [(mi.align_own(y, ref), P) for (y, P), mi in zip(own, self.modes)]
         for j, mj in enumerate(self.modes):
             conv = [convert_state(y, P, mi.motion, mj.motion)
                     for (y, P), mi in zip(own, self.modes)]

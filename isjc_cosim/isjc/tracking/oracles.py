@@ -43,7 +43,7 @@ from ..interfaces import Posterior, Prediction
 from .motion import process_covariance, transition_matrix
 from ..sensing.information import fisher_per_snr, posterior_covariance
 from ..sensing.measurement import SensingConstants, check_model_args
-from .filters import EUAVTracker
+from .filters import build_filter
 
 #: ``tracker.model`` values of the analysis oracles
 ORACLES = ("matched", "genie")
@@ -54,20 +54,33 @@ def mean_acceleration(state_prev, state, delta: float) -> np.ndarray:
     return (np.asarray(state, float)[3:6] - np.asarray(state_prev, float)[3:6]) / float(delta)
 
 
-class MatchedTracker(EUAVTracker):
-    """The scenario's filter on the known-acceleration CV model (module docstring)."""
+class MatchedTracker:
+    """The scenario's filter on the known-acceleration CV model (module docstring): the
+    filter of ``tracker.filter`` (:func:`~.filters.build_filter`), told a_bar."""
 
     oracle = "matched"
 
     def __init__(self, scenario, consts: SensingConstants | None = None,
                  rng: np.random.Generator | None = None):
-        super().__init__(scenario, consts, rng, model="matched")
+        self.inner = build_filter(scenario, consts, rng, model="matched")
+        self.model = self.inner.model
+        self.motion = self.inner.motion
+        self.delta = self.inner.delta
 
     def reveal(self, state_prev, state) -> None:
         """The truth before slot n's prediction: sets a_bar of the step t_{n-1} -> t_n
         (nothing to set in slot 1, ``state_prev`` None)."""
         if state_prev is not None:
             self.motion.accel = mean_acceleration(state_prev, state, self.delta)
+
+    def initialise(self, beta, snr: float | None = None) -> Posterior:
+        return self.inner.initialise(beta, snr)
+
+    def predict(self) -> Prediction:
+        return self.inner.predict()
+
+    def update(self, beta, snr: float) -> Posterior:
+        return self.inner.update(beta, snr)
 
 
 class GenieTracker:
