@@ -14,6 +14,7 @@ from isjc_cosim.errors import InputError
 from isjc_cosim.flight.fdm import TURBULENCE
 from isjc_cosim.isjc.allocation.baseline import LEAKAGE_READINGS
 from isjc_cosim.isjc.allocation.scheduling import SCHEMES
+from isjc_cosim.isjc.tracking.filters import FILTERS
 from isjc_cosim.scenario import Scenario, choices
 from isjc_cosim.study import study_from_dict
 
@@ -35,6 +36,7 @@ def test_tables_keyed_by_a_choice_cover_exactly_its_values():
     assert tuple(TURBULENCE) == choices("eve.turbulence")
     assert tuple(SCHEMES) == choices("allocation.scheme")
     assert tuple(LEAKAGE_READINGS) == choices("allocation.baseline_leakage")
+    assert tuple(FILTERS) == choices("tracker.filter")
 
 
 @pytest.mark.parametrize("key", ["allocation.scheme", "allocation.solver", "eve.turbulence",

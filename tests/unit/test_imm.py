@@ -129,6 +129,15 @@ def test_imm_of_one_model_twice_is_that_model(filt):
         np.testing.assert_allclose(a.cov, b.cov, rtol=1e-7, atol=1e-7)
 
 
+def test_imm_refuses_modes_in_two_frames():
+    """An IMM mixes its modes' own coordinates: ENU and spherical modes cannot be mixed."""
+    from isjc_cosim.isjc.tracking.imm import IMMTracker
+    modes = [build_filter(SC, filter="ukf"), build_filter(SC, filter="sukf")]
+    with pytest.raises(ValueError, match="all in one frame"):
+        IMMTracker(SC, modes)
+    assert IMMTracker(SC, [build_filter(SC, filter="ekf"), modes[0]]).names == ["cv", "cv"]
+
+
 def test_spherical_imm_mixes_azimuths_across_the_cut_at_pi():
     """Two sukf modes just either side of azimuth +/-pi (pi - 0.01 and -pi + 0.01, due
     south of the I-UAV) describe nearly the same point; their mixture must equal the one

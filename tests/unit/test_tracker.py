@@ -14,7 +14,7 @@ from isjc_cosim.isjc.sensing.measurement import (MEASUREMENT_SCALE, measurement_
                                                  measurement_function, measurement_jacobian)
 from isjc_cosim.isjc.sensing.radar import RadarSensor
 from isjc_cosim.isjc.interfaces import channel_error_samples
-from isjc_cosim.isjc.tracking.filters import build_filter
+from isjc_cosim.isjc.tracking.filters import FILTERS, build_filter
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic.trajectories import cv_trajectory, turn_trajectory
 
@@ -43,6 +43,35 @@ def _tracked(sc, rng, n=6):
     beta, snr = sen.measure(truths[0], w, rng)
     trk.initialise(beta, snr)
     return trk, sen, truths
+
+
+def test_the_factory_builds_one_class_per_filter():
+    for name, cls in FILTERS.items():
+        trk = build_filter(SC.replace(**{"tracker.filter": name}))
+        assert type(trk) is cls and trk.filter == name
+    with pytest.raises(ValueError, match="unknown filter 'kf'"):
+        build_filter(SC, filter="kf")
+
+
+def test_iekf_of_one_step_is_the_ekf_bit_for_bit():
+    """The IEKF's Gauss-Newton loop with one step is eqs. (13)-(16) at the prediction:
+    the same floats as the EKF, slot by slot."""
+    sc = SC.replace(**{"tracker.filter": "iekf", "tracker.iterations": 1})
+    a, b = build_filter(sc), build_filter(sc, filter="ekf")
+    assert (a.filter, b.filter) == ("iekf", "ekf")
+    rng = np.random.default_rng(5)
+    sen = RadarSensor(sc)
+    truths = cv_trajectory([110.0, -70.0, 120.0, 3.0, 21.0, 0.5], 6, 1.0, sc.tracker.accel_psd, rng)
+    w = np.full(16, math.sqrt(0.5 / 16))
+    meas = [sen.measure(ts, w, rng) for ts in truths]
+    pa, pb = a.initialise(*meas[0]), b.initialise(*meas[0])
+    assert np.array_equal(pa.x, pb.x) and np.array_equal(pa.cov, pb.cov)
+    for beta, snr in meas[1:]:
+        qa, qb = a.predict(), b.predict()
+        assert np.array_equal(qa.x, qb.x) and np.array_equal(qa.c_pred, qb.c_pred)
+        pa, pb = a.update(beta, snr), b.update(beta, snr)
+        assert np.array_equal(pa.x, pb.x) and np.array_equal(pa.cov, pb.cov)
+        assert pa.nis == pb.nis and np.isfinite(pa.nis)
 
 
 def test_ekf_equals_numpy_implementation_of_eqs_11_to_16():
