@@ -10,7 +10,7 @@ ms on this machine.
 
 ``plans``: each library plan flown once by JSBSim (default scenario, cached under
 --cache); each seed draws fresh radar noise.  Tracking study with the fixed-beam stand-in
-for the allocator (:func:`isjc_cosim.isjc.calibration.track_fixed_beam`, MRT AN beam of
+for the allocator (:func:`isjc_cosim.isjc.tracking.calibration.track_fixed_beam`, MRT AN beam of
 p_max on the prediction).  Per plan and model: position RMSE over the turn slots (true
 horizontal acceleration > 2 m/s^2, after a 5-slot burn-in) and over all slots after the
 burn-in, ANEES (mean NEES / 6) after the burn-in, and the share of slots with the true

@@ -6,7 +6,7 @@
 The flight's part taken out: the truth is eq. (10) itself (``cv_trajectory`` with the
 scenario's q), an eastbound pass that starts 930 m out nearly on the line of sight and
 closes to 250 m (the straight plan's geometry), tracked with the fixed-beam stand-in
-(:func:`isjc_cosim.isjc.calibration.track_fixed_beam`, MRT AN beam of 1 W on the
+(:func:`isjc_cosim.isjc.tracking.calibration.track_fixed_beam`, MRT AN beam of 1 W on the
 prediction).  Whatever inconsistency remains is the filter's.  Prints the ANEES (mean
 NEES / 6 over the runs) over slots 6.. and per 5-slot block, with the 95 % band of the
 per-block mean, and the mean position bias along the true line of sight over the runs

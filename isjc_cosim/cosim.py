@@ -22,7 +22,7 @@ and :func:`isjc_cosim.results.slot_row` lays out each row.
 
 The truth (a :class:`~isjc_cosim.mavlink.TruthTrack` read from MAVLink) enters only
 steps 4 and 5, except for an analysis oracle (``tracker.model`` = ``matched`` or
-``genie``, :mod:`isjc_cosim.isjc.oracles`): a tracker with an ``oracle`` name is told the
+``genie``, :mod:`isjc_cosim.isjc.tracking.oracles`): a tracker with an ``oracle`` name is told the
 true states alpha_e[n-1], alpha_e[n] before slot n's prediction (:func:`reveal`), and
 ``summary.json`` names it (key ``oracle``).  Nothing in :func:`simulate` imports the flight side: the run command
 flies the E-UAV first (:func:`isjc_cosim.app.flights.record_flight`, lockstep JSBSim ->
@@ -232,7 +232,7 @@ def predict(run: _Run):
     from them (eqs. 7, 12, 14, C3's bound) wherever the tracker left it to the loop;
     with the ``calibrated`` bound, sigma_h^2 from the calibration's state, which only
     the predictions and posteriors up to slot n-1 have moved
-    (:class:`~isjc_cosim.isjc.coverage.CalibratedBound`)."""
+    (:class:`~isjc_cosim.isjc.tracking.coverage.CalibratedBound`)."""
     pred = run.side.complete(run.tracker.predict())
     return pred if run.calibrator is None else run.calibrator.calibrate(pred)
 

@@ -59,7 +59,7 @@ MODE_PROB_PREFIX = "mode_prob_"
 #: ``tracker.uncertainty_bound`` is ``calibrated`` (NaN in slot 1): the total inflation
 #: lambda of C_e[n|n-1] the bound was drawn at, its innovation and conformal factors, and
 #: the posterior's estimate of the probability that the ball missed
-#: (:mod:`isjc_cosim.isjc.coverage`).
+#: (:mod:`isjc_cosim.isjc.tracking.coverage`).
 CALIBRATION_COLUMNS = COVERAGE_STATE
 
 #: Constraint columns after the tracker's (written by the slot loop,

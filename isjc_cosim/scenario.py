@@ -239,7 +239,7 @@ class TrackerParams:
     mc_samples: int = _f(200, lo=10, hi=100000, unit="", doc="samples of the 'mc' channel-uncertainty bound")
     mc_quantile: float = _f(0.95, lo=0.5, hi=1.0, unit="", doc="quantile of ||dh_be||^2 the bound covers")
     gamma: list = _f([-2.61083e-06, -4.10159e-06, 1.11497e-06, 7.498e-06, 9.37784e-06, -2.74643e-06], lo=-1.0, hi=1.0, unit="",
-                     doc="gamma of sigma_h^2 = ||gamma^H C_e[n|n-1]||^2 (isjc.calibration.default_gamma)")
+                     doc="gamma of sigma_h^2 = ||gamma^H C_e[n|n-1]||^2 (isjc.tracking.calibration.default_gamma)")
 
 
 @dataclass

@@ -1,10 +1,10 @@
 """Signal-level models of the paper that the simulation does not run (test references).
 
 The simulation works with their closed forms: the SINRs of eqs. (3)-(4)
-(:mod:`isjc_cosim.isjc.channel`) and the matched-filter SNR of eq. (7) through its factor
+(:mod:`isjc_cosim.isjc.physics.channel`) and the matched-filter SNR of eq. (7) through its factor
 ``mf_snr_per_w``.  These symbol-level models, eqs. (1), (2), (5), and eq. (7) written out,
 are the independent implementations the tests check the closed forms and the echo
-simulator (:mod:`isjc_cosim.isjc.echo`) against.
+simulator (:mod:`isjc_cosim.isjc.physics.echo`) against.
 """
 
 from __future__ import annotations

@@ -155,7 +155,7 @@ class Tracker(Protocol):
     ``model`` labels the ``tracker_model`` column.  Slot 1 calls :meth:`initialise`
     with the first echo; every later slot calls :meth:`predict`, then (after the
     allocation and the echo) :meth:`update`.  An analysis oracle (not a deployable
-    tracker: :mod:`isjc_cosim.isjc.oracles`) also has a non-empty ``oracle`` name and
+    tracker: :mod:`isjc_cosim.isjc.tracking.oracles`) also has a non-empty ``oracle`` name and
     ``reveal(state_prev, state)``, which the loop calls with the true alpha_e[n-1]
     (None in slot 1) and alpha_e[n] before each slot's first call.
     """
@@ -287,7 +287,7 @@ class ChannelSide:
         ``mc``: the ``tracker.mc_quantile`` quantile of ||h_be(alpha) - h_be(x)||^2 over
         ``mc_samples`` draws alpha ~ N(x, C) (fixed seeded draws).
         ``calibrated``: the ``mc`` bound, which the slot loop's
-        :class:`~isjc_cosim.isjc.coverage.CalibratedBound` replaces by that of the
+        :class:`~isjc_cosim.isjc.tracking.coverage.CalibratedBound` replaces by that of the
         inflated covariance (a state across slots no single prediction has).
         Default: ``tracker.uncertainty_bound``.
         """

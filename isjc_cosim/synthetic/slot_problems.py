@@ -13,7 +13,7 @@ The true E-UAV position and channel go into ``meta`` (``q_e_true``, ``h_be_true`
 for scoring tests; nothing of the truth enters the problem itself.
 
 The physics (steering vector, channel, eq. (7) SNR) come from
-``isjc_cosim.isjc.array`` / ``channel``.
+``isjc_cosim.isjc.physics.array`` / ``channel``.
 """
 
 from __future__ import annotations

@@ -226,7 +226,7 @@ def cv_trajectory(x0, n: int, delta: float, accel_var: float, rng: np.random.Gen
     """A constant-velocity truth with the EKF's own process noise (eq. 10), as TruthStates.
 
     alpha[n] = F alpha[n-1] + v, v ~ N(0, Q_alpha) with Q_alpha from
-    :func:`isjc_cosim.isjc.motion.process_covariance` (``accel_var`` = q).
+    :func:`isjc_cosim.isjc.tracking.motion.process_covariance` (``accel_var`` = q).
     """
     F = transition_matrix(delta)
     L = np.linalg.cholesky(process_covariance(delta, accel_var) + 1e-15 * np.eye(6))

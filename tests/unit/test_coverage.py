@@ -1,4 +1,4 @@
-"""The calibrated channel-uncertainty bound (isjc_cosim.isjc.coverage).
+"""The calibrated channel-uncertainty bound (isjc_cosim.isjc.tracking.coverage).
 
 An overconfident Gaussian tracker, simulated exactly: the truth is drawn from
 N(x_pred, k C_pred) while the tracker reports C_pred, and a position fix updates it by

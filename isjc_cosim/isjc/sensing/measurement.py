@@ -217,7 +217,7 @@ class MeasurementModel:
 
     The update's SNR is the one the slot loop hands ``Tracker.update(beta, snr)``.
     Q_beta is rank 4 (the (sin, cos) block is rank one): use its pseudo-inverse, or
-    update in its range (:func:`isjc_cosim.isjc.tracker.range_projection`).
+    update in its range (:func:`isjc_cosim.isjc.tracking.base.range_projection`).
     """
 
     q_b: np.ndarray

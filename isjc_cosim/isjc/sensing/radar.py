@@ -26,7 +26,7 @@ class RadarSensor:
     ``sensing.measurement = "gaussian"`` (eq. 9): beta = g(alpha_true) + v,
     v ~ N(0, Q_beta(alpha_true, SNR_true)), SNR_true of eq. (7).
     ``"waveform"``: the echo of eq. (5) on the receive UPA for one CPI of G_MF AN
-    samples, estimated by the matched filter (:mod:`isjc_cosim.isjc.echo`); the SNR
+    samples, estimated by the matched filter (:mod:`isjc_cosim.isjc.physics.echo`); the SNR
     returned is the one measured from the MF peak, and beta is NaN when the peak fails
     the detection test.  The truth is used here and nowhere else on the tracking side.
 

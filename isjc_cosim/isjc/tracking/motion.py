@@ -12,7 +12,7 @@ states follow and stay inside the tracker:
 ``matched`` [q; qdot] (6): eq. (10) with the acceleration a known input,
         x[n|n-1] = F x[n-1] + B a_bar, B = [delta^2/2 I_3; delta I_3]; white acceleration
         of PSD ``tracker.matched_accel_psd`` beside it.  The analysis oracle
-        ``tracker.model = "matched"`` sets a_bar each slot (:mod:`isjc_cosim.isjc.oracles`).
+        ``tracker.model = "matched"`` sets a_bar each slot (:mod:`isjc_cosim.isjc.tracking.oracles`).
 ``ca``  [q; qdot; a] (9): constant acceleration, white jerk of PSD ``tracker.jerk_psd``
         (filterpy's ``Q_discrete_white_noise(dim=3, order_by_dim=False)``: order
         [q; qdot; a], not [x, xdot, xddot, ...]).

@@ -13,7 +13,7 @@ states alpha_e[n-1], alpha_e[n] at the slot instants, as it does to the scorer.
         a_bar[n] = (qdot(t_n) - qdot(t_{n-1})) / delta,
 
     enters the prediction as a known input, q += qdot delta + a_bar delta^2 / 2,
-    qdot += a_bar delta (:class:`~isjc_cosim.isjc.motion.KnownAcceleration`), beside a
+    qdot += a_bar delta (:class:`~isjc_cosim.isjc.tracking.motion.KnownAcceleration`), beside a
     white acceleration of the straight flight's level (``tracker.matched_accel_psd``).
     The velocity it predicts is then the truth's to within the filter's own error; the
     position is off by the acceleration's variation within the slot,
