@@ -52,7 +52,7 @@ class _UnscentedInit(EKF):
 def _run(cls, sc, truths, seeds, p_w):
     from isjc_cosim.isjc.physics.array import angles, upa_steering
     sensor = RadarSensor(sc)
-    nees = []
+    per_seed = []
     for s in seeds:
         rng = np.random.default_rng(s)
         trk = cls(sc, sensor.consts)
@@ -67,8 +67,8 @@ def _run(cls, sc, truths, seeds, p_w):
                 trk.truth = ts.state
                 trk.update(beta, snr)
             out.append(nees(trk.x, trk.P, ts.state))
-        nees.append(out)
-    return np.mean(np.array(nees)[:, 5:]) / 6
+        per_seed.append(out)
+    return np.mean(np.array(per_seed)[:, 5:]) / 6
 
 
 def recorded_straight(sc, n: int) -> list:
