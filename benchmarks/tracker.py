@@ -10,7 +10,7 @@ ms on this machine.
 
 ``plans``: each library plan flown once by JSBSim (default scenario, cached under
 --cache); each seed draws fresh radar noise.  Tracking study with the fixed-beam stand-in
-for the allocator (:func:`isjc_cosim.isjc.calibration.track_fixed_beam`, MRT AN beam of
+for the allocator (:func:`isjc_cosim.isjc.tracking.calibration.track_fixed_beam`, MRT AN beam of
 p_max on the prediction).  Per plan and model: position RMSE over the turn slots (true
 horizontal acceleration > 2 m/s^2, after a 5-slot burn-in) and over all slots after the
 burn-in, ANEES (mean NEES / 6) after the burn-in, and the share of slots with the true
@@ -29,11 +29,11 @@ import numpy as np
 
 from isjc_cosim import cosim  # noqa: E402
 from isjc_cosim.engine import flights, sources  # noqa: E402
-from isjc_cosim.isjc.array import upa_steering, angles  # noqa: E402
-from isjc_cosim.isjc.calibration import track_fixed_beam  # noqa: E402
-from isjc_cosim.isjc.channel import channel_vector, mrt_beam  # noqa: E402
-from isjc_cosim.isjc.sensing import RadarSensor  # noqa: E402
-from isjc_cosim.isjc.trackers import build_tracker  # noqa: E402
+from isjc_cosim.isjc.physics.array import upa_steering, angles  # noqa: E402
+from isjc_cosim.isjc.tracking.calibration import track_fixed_beam  # noqa: E402
+from isjc_cosim.isjc.physics.channel import channel_vector, mrt_beam  # noqa: E402
+from isjc_cosim.isjc.sensing.radar import RadarSensor  # noqa: E402
+from isjc_cosim.isjc.tracking.factory import build_tracker  # noqa: E402
 from isjc_cosim.scenario import Scenario  # noqa: E402
 from tracker_consistency import _value  # noqa: E402  (a sibling script: one --set parser)
 
@@ -104,7 +104,7 @@ def study(plans, models, seeds, overrides, cache):
 
 
 def _sigma_h2(trk, xp, cp):
-    from isjc_cosim.isjc.prediction import channel_error_samples
+    from isjc_cosim.isjc.interfaces import channel_error_samples
     e = channel_error_samples(xp, cp, trk.q_b, trk.beta0, trk.tx_array, trk._z_mc)
     return float(np.quantile(e, trk.params.mc_quantile))
 

@@ -34,7 +34,7 @@ import pyarrow.parquet as pq
 from .errors import InputError
 from .evaluation.consistency import anees
 from .evaluation.scoring import secrecy_outage_rate
-from .isjc.coverage import CALIBRATION_COLUMNS as COVERAGE_STATE
+from .isjc.tracking.coverage import CALIBRATION_COLUMNS as COVERAGE_STATE
 from .isjc.interfaces import STATUSES  # noqa: F401 -- the status column says the allocator's
 from .tempfiles import temp_prefix
 
@@ -60,7 +60,7 @@ MODE_PROB_PREFIX = "mode_prob_"
 #: ``tracker.uncertainty_bound`` is ``calibrated`` (NaN in slot 1): the total inflation
 #: lambda of C_e[n|n-1] the bound was drawn at, its innovation and conformal factors, and
 #: the posterior's estimate of the probability that the ball missed
-#: (:mod:`isjc_cosim.isjc.coverage`).
+#: (:mod:`isjc_cosim.isjc.tracking.coverage`).
 CALIBRATION_COLUMNS = COVERAGE_STATE
 
 #: Constraint columns after the tracker's (written by the slot loop,

@@ -195,7 +195,8 @@ def test_bad_study_file(tmp_path):
 def test_a_key_added_later_reseeds_no_run_at_its_default():
     """A key marked seeded=False leaves every run seed as it was before the key existed
     (the published studies keep their seeds), and changes it once set away from its
-    default; every key added since the seeds were fixed carries the mark."""
+    default (outside the allocation section, which never enters a seed); every key added
+    since the seeds were fixed carries the mark."""
     from pathlib import Path
 
     from isjc_cosim.scenario import Scenario, unseeded_defaults
@@ -223,7 +224,10 @@ def test_a_key_added_later_reseeds_no_run_at_its_default():
         section, leaf = key.rsplit(".", 1)
         e = json_copy(d)
         e[section][leaf] = default + 2.5 if isinstance(default, float) else None
-        assert run_seed(11, 0, e) != run_seed(11, 0, d)
+        if section == "allocation":         # never seeded: runs differing in it share noise
+            assert run_seed(11, 0, e) == run_seed(11, 0, d)
+        else:
+            assert run_seed(11, 0, e) != run_seed(11, 0, d)
 
 
 def test_published_studies_keep_the_run_seeds_their_pages_were_made_with():

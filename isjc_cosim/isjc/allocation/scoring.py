@@ -22,9 +22,9 @@ import math
 
 import numpy as np
 
-from ..channel import leakage_rate, user_rate
+from ..interfaces import Allocation
+from ..physics.channel import leakage_rate, user_rate
 from .problem import SlotProblem
-from .scheduling import Allocation
 
 
 def score(allocation: Allocation, problem: SlotProblem, h_be_true: np.ndarray,

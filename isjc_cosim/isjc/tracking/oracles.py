@@ -13,7 +13,7 @@ states alpha_e[n-1], alpha_e[n] at the slot instants, as it does to the scorer.
         a_bar[n] = (qdot(t_n) - qdot(t_{n-1})) / delta,
 
     enters the prediction as a known input, q += qdot delta + a_bar delta^2 / 2,
-    qdot += a_bar delta (:class:`~isjc_cosim.isjc.motion.KnownAcceleration`), beside a
+    qdot += a_bar delta (:class:`~isjc_cosim.isjc.tracking.motion.KnownAcceleration`), beside a
     white acceleration of the straight flight's level (``tracker.matched_accel_psd``).
     The velocity it predicts is then the truth's to within the filter's own error; the
     position is off by the acceleration's variation within the slot,
@@ -39,10 +39,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .interfaces import Posterior, Prediction
+from ..interfaces import Posterior, Prediction
 from .motion import process_covariance, transition_matrix
-from .sensing import SensingConstants, check_model_args, fisher_per_snr, posterior_covariance
-from .tracker import EUAVTracker
+from ..sensing.information import fisher_per_snr, posterior_covariance
+from ..sensing.measurement import SensingConstants, check_model_args
+from .filters import build_filter
 
 #: ``tracker.model`` values of the analysis oracles
 ORACLES = ("matched", "genie")
@@ -53,20 +54,33 @@ def mean_acceleration(state_prev, state, delta: float) -> np.ndarray:
     return (np.asarray(state, float)[3:6] - np.asarray(state_prev, float)[3:6]) / float(delta)
 
 
-class MatchedTracker(EUAVTracker):
-    """The scenario's filter on the known-acceleration CV model (module docstring)."""
+class MatchedTracker:
+    """The scenario's filter on the known-acceleration CV model (module docstring): the
+    filter of ``tracker.filter`` (:func:`~.filters.build_filter`), told a_bar."""
 
     oracle = "matched"
 
     def __init__(self, scenario, consts: SensingConstants | None = None,
                  rng: np.random.Generator | None = None):
-        super().__init__(scenario, consts, rng, model="matched")
+        self.inner = build_filter(scenario, consts, rng, model="matched")
+        self.model = self.inner.model
+        self.motion = self.inner.motion
+        self.delta = self.inner.delta
 
     def reveal(self, state_prev, state) -> None:
         """The truth before slot n's prediction: sets a_bar of the step t_{n-1} -> t_n
         (nothing to set in slot 1, ``state_prev`` None)."""
         if state_prev is not None:
             self.motion.accel = mean_acceleration(state_prev, state, self.delta)
+
+    def initialise(self, beta, snr: float | None = None) -> Posterior:
+        return self.inner.initialise(beta, snr)
+
+    def predict(self) -> Prediction:
+        return self.inner.predict()
+
+    def update(self, beta, snr: float) -> Posterior:
+        return self.inner.update(beta, snr)
 
 
 class GenieTracker:
