@@ -6,7 +6,7 @@ Reading used (docs/model.md): each slot is split in time.
   predicted E-UAV, w_s = sqrt(p_max) a / ||a||; the matched filter integrates only
   rho of the slot, so its gain, and the eq. (7) SNR, are scaled by rho:
   SNR_s = rho snr_per_w p_max ||a||^2.  rho is the smallest share meeting C4:
-  rho = s_min / (snr_per_w p_max ||a||^2), s_min = ``sensing.required_snr``.
+  rho = s_min / (snr_per_w p_max ||a||^2), s_min = ``sensing.information.required_snr``.
 * A communication sub-slot of share 1 - rho carrying information and jamming (C1-C3,
   no C4: that AN's echo is not used).  Rates and leakage are both slot averages, so the
   per-symbol targets are scaled: SINR target 2^(R_min/(1-rho)) - 1 and leakage bound

@@ -5,7 +5,7 @@ that tracking asks for must cost more AN than jamming alone would send.  For one
 allocation, both powers are measured along the AN beam the allocator chose, w_e / ||w_e||:
 
 * ``an_c4_w`` = ||w_e||^2 s_min / s(w_e), the AN power on that beam whose eq. (7) SNR
-  s = snr_per_w |a^H w_e|^2 is the s_min of C4 (``sensing.required_snr``; the SNR is
+  s = snr_per_w |a^H w_e|^2 is the s_min of C4 (``sensing.information.required_snr``; the SNR is
   linear in the power along a fixed beam);
 * ``an_jam_w``, the smallest AN power on that beam for which every scheduled user's
   worst-case leakage SINR over the uncertainty ball (C3,
