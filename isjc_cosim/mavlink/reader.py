@@ -34,15 +34,15 @@ import logging
 import math
 import time
 import warnings
-from collections import defaultdict, namedtuple
+from collections import defaultdict
 from itertools import repeat
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError, SourceError
-from ..frames import LocalFrame
-from .encode import POSITION_MESSAGES, decode_position
+from ..frames import LocalFrame, ecef_to_geodetic, geodetic_to_ecef
+from .encode import G0, POSITION_MESSAGES
 from .live import check_wait, is_connection_string, iter_live, open_input
 from .placement import (ARMED_FLAG, MAX_REBOOTS, ORIGIN_AT_FIRST_FIX, REBOOT_BACKSTEP_S, Anchor,
                         check_impossible, check_jumps, choose_window,
@@ -114,46 +114,18 @@ def _field_values(block, idx, off, size) -> np.ndarray:
     return np.ascontiguousarray(raw.astype(np.uint8)).view("<u8").reshape(len(idx)).astype(float)
 
 
-def _sample_class(kind: str, names):
-    """A compact message-like record of one position message: its fields, as pymavlink
-    gives them (Python ints and floats), and the methods the reader asks of a message."""
-    base = namedtuple(f"{kind.title().replace('_', '')}Sample",
-                      [*names, "src_system", "src_component", "isjc_seq"])
-
-    class Sample(base):
-        __slots__ = ()
-
-        def get_type(self):
-            return kind
-
-        def get_srcSystem(self):
-            return self.src_system
-
-        def get_srcComponent(self):
-            return self.src_component
-
-        @property
-        def _isjc_seq(self):
-            return self.isjc_seq
-
-    return Sample
-
-
-_SAMPLES = {k: _sample_class(k, wire_dtype(c).names) for k, c in _POSITION_CLASSES.items()}
-
-
 class _Stream:
-    """The samples of one (sysid, compid, position message): decoded messages (a live
-    source) or payload arrays (a .tlog, 28 to 64 bytes a sample), turned into compact
-    message-like records only for the streams a track is built from (:meth:`messages`)."""
+    """The samples of one (sysid, compid, position message): one structured array in the
+    message's wire layout (28 to 64 bytes a sample) and their arrival numbers, appended a
+    window at a time (a .tlog) or a decoded message at a time (a live source)."""
 
     def __init__(self):
-        self.objs: list = []
-        self.chunks: list = []
+        self.objs: list = []            # decoded messages not yet in the table
+        self.chunks: list = []          # (rows, seq) arrays
         self.count = 0
 
-    def add_rows(self, kind, sysid, compid, rows, seq) -> None:
-        self.chunks.append((kind, sysid, compid, rows, seq))
+    def add_rows(self, rows, seq) -> None:
+        self.chunks.append((rows, seq))
         self.count += len(rows)
 
     def __len__(self) -> int:
@@ -162,17 +134,20 @@ class _Stream:
     def __bool__(self) -> bool:
         return len(self) > 0
 
-    def __getitem__(self, i):
-        return self.messages()[i]
-
-    def messages(self) -> list:
-        if self.chunks:
-            for kind, sysid, compid, rows, seq in self.chunks:
-                cols = [rows[f].tolist() for f in rows.dtype.names]
-                self.objs.extend(map(_SAMPLES[kind]._make,
-                                     zip(*cols, repeat(sysid), repeat(compid), seq.tolist())))
-            self.chunks, self.count = [], 0
-        return self.objs
+    def table(self):
+        """(rows, seq) of every sample in arrival order: the payload fields as a
+        structured array (the values pymavlink gives) and the arrival numbers."""
+        if self.objs:
+            objs, self.objs = self.objs, []
+            dt = wire_dtype(_POSITION_CLASSES[objs[0].get_type()])
+            rows = np.empty(len(objs), dtype=dt)
+            for f in dt.names:
+                rows[f] = [getattr(m, f) for m in objs]
+            self.add_rows(rows, np.array([m._isjc_seq for m in objs], dtype=np.int64))
+        if len(self.chunks) > 1:
+            self.chunks = [(np.concatenate([c[0] for c in self.chunks]),
+                            np.concatenate([c[1] for c in self.chunks]))]
+        return self.chunks[0]
 
 
 #: position samples one reading keeps, all vehicles and messages together: memory stays
@@ -333,7 +308,7 @@ class _Collector:
         for pc in pairs.tolist():
             s, c = divmod(pc, 256)
             mine = np.flatnonzero(keep & (sys == s) & (comp == c))
-            self.pos[(s, c, kind)].add_rows(kind, s, c, arr[mine], seq[mine])
+            self.pos[(s, c, kind)].add_rows(arr[mine], seq[mine])
             span = self.t_span.setdefault((s, kind), [float(t[mine[0]])] * 2)
             span[0], span[1] = min(span[0], float(t[mine].min())), max(span[1], float(t[mine].max()))
 
@@ -469,29 +444,31 @@ RECONCILE_JERK_MPS3 = 10.0
 REFINE_POS_TOL_M, REFINE_VEL_TOL_MPS = 0.05, 0.02
 
 
-def _refine_with_local(lpn_msgs, t, pos, vel, kind, placed) -> str:
+def _refine_with_local(lpn, t, pos, vel, kind, placed) -> str:
     """Replace degE7/mm, cm/s samples by the same instants' float LOCAL_POSITION_NED.
 
-    Only when the vehicle's LOCAL_POSITION_NED evidently shares our origin: at every
-    common time stamp it agrees with the geodetic fix within the geodetic fields'
-    quantisation (``REFINE_*_TOL``).  Our own logs pass (their local origin is the
-    scenario origin), so their positions are good to float32 rather than ~1 cm, and the
-    Hermite velocities between 50 Hz samples do not amplify that quantisation.
-    Modifies ``pos``/``vel`` in place; returns the message label.
+    Only when the vehicle's LOCAL_POSITION_NED (``lpn``: its rows, or None) evidently
+    shares our origin: at every common time stamp it agrees with the geodetic fix within
+    the geodetic fields' quantisation (``REFINE_*_TOL``).  Our own logs pass (their local
+    origin is the scenario origin), so their positions are good to float32 rather than
+    ~1 cm, and the Hermite velocities between 50 Hz samples do not amplify that
+    quantisation.  Of several messages with one stamp the last counts.  Modifies
+    ``pos``/``vel`` in place; returns the message label.
     """
-    if not lpn_msgs or placed:
+    if lpn is None or placed:
         return kind
-    by_ms = {m.time_boot_ms: m for m in lpn_msgs}
-    idx, lp, lv = [], [], []
-    for i, ti in enumerate(t):
-        m = by_ms.get(int(round(ti * 1e3)))
-        if m is not None and abs(m.time_boot_ms * 1e-3 - ti) < 5e-4:
-            idx.append(i)
-            lp.append((m.y, m.x, -m.z))
-            lv.append((m.vy, m.vx, -m.vz))
+    ms = lpn["time_boot_ms"].astype(np.int64)
+    stamps, from_end = np.unique(ms[::-1], return_index=True)
+    last = len(ms) - 1 - from_end                # the last message of each stamp
+    want = np.rint(t * 1e3).astype(np.int64)     # round(t * 1e3): halves to even
+    j = np.minimum(np.searchsorted(stamps, want), len(stamps) - 1)
+    hit = np.flatnonzero(stamps[j] == want)
+    m = lpn[last[j[hit]]]
+    near = np.abs(m["time_boot_ms"].astype(float) * 1e-3 - t[hit]) < 5e-4
+    idx, m = hit[near], m[near]
     if len(idx) < max(2, len(t) // 2):
         return kind
-    lp, lv = np.array(lp, dtype=float), np.array(lv, dtype=float)
+    lp, lv = _ned_columns(m, "x", "y", "z"), _ned_columns(m, "vx", "vy", "vz")
     if (np.max(np.abs(lp - pos[idx])) < REFINE_POS_TOL_M
             and np.max(np.abs(lv - vel[idx])) < REFINE_VEL_TOL_MPS):
         pos[idx], vel[idx] = lp, lv
@@ -500,35 +477,92 @@ def _refine_with_local(lpn_msgs, t, pos, vel, kind, placed) -> str:
     return kind
 
 
-def _one_clock(msgs, kind, problems, source, sysid) -> list:
-    """The samples of one boot of the vehicle, in increasing time.
+def _ned_columns(rows, n, e, d, scale=None) -> np.ndarray:
+    """(n, 3) ENU of the NED fields ``n``, ``e``, ``d`` of ``rows`` (times ``scale``)."""
+    v = np.column_stack([rows[n], rows[e], rows[d]]).astype(float)
+    if scale is not None:
+        v = v * scale
+    return np.column_stack([v[:, 1], v[:, 0], -v[:, 2]])
+
+
+def _times(rows, kind) -> np.ndarray:
+    """The vehicle's time stamp of each sample [s]."""
+    if kind == "HIL_STATE_QUATERNION":
+        return rows["time_usec"].astype(float) * 1e-6
+    return rows["time_boot_ms"].astype(float) * 1e-3
+
+
+def _speeds_h(rows, kind) -> np.ndarray:
+    """The horizontal speed of each sample [m/s], as ``math.hypot`` gives it (numpy's
+    hypot differs from it in the last bit now and then)."""
+    h = np.fromiter(map(math.hypot, rows["vx"].tolist(), rows["vy"].tolist()), dtype=float,
+                    count=len(rows))
+    return h if kind == "LOCAL_POSITION_NED" else h * 1e-2
+
+
+def _clock_keys(rows, t, kind) -> list:
+    """The columns that tell a repeated sample from a new one at the same stamp."""
+    if kind == "LOCAL_POSITION_NED":
+        def r3(col):
+            return np.fromiter(map(round, rows[col].tolist(), repeat(3)), dtype=float,
+                               count=len(rows))
+        return [rows["time_boot_ms"].astype(np.int64), r3("x"), r3("y")]
+    return [t, rows["lat"].astype(np.int64), rows["lon"].astype(np.int64)]
+
+
+def _first_seen(keys) -> np.ndarray:
+    """True where no earlier sample has the same key (all columns equal)."""
+    n = len(keys[0])
+    order = np.lexsort(keys[::-1])
+    same = np.ones(max(n - 1, 0), dtype=bool)
+    for k in keys:
+        ks = k[order]
+        same &= ks[1:] == ks[:-1]
+    starts = np.flatnonzero(np.concatenate([[True], ~same]))
+    out = np.zeros(n, dtype=bool)
+    out[np.minimum.reduceat(order, starts)] = True
+    return out
+
+
+def _one_clock(rows, t, speed, kind, problems, source, sysid) -> np.ndarray:
+    """The indices of the samples of one boot of the vehicle, in increasing time.
 
     A stamp that does not increase is dropped when it repeats a sample already seen
-    (a duplicate or a replayed stretch) or steps back by less than REBOOT_BACKSTEP_S (a
-    reordered packet); a larger step back to a new sample is a reboot, which starts a
-    new boot segment.  The segment with most moving samples is used (the others are
-    reported); more than MAX_REBOOTS reboots is two clocks interleaved, an error.
+    in its boot (a duplicate or a replayed stretch) or steps back by less than
+    REBOOT_BACKSTEP_S (a reordered packet); a larger step back to a new sample is a
+    reboot, which starts a new boot segment.  The segment with most moving samples is
+    used (the others are reported); more than MAX_REBOOTS reboots is two clocks
+    interleaved, an error.  Each segment is found at once: the running maximum of its
+    stamps is the last kept one, and a reboot is the first big step back to a key not
+    seen since the segment began.
     """
-    def key(m):
-        if kind == "LOCAL_POSITION_NED":
-            return (m.time_boot_ms, round(m.x, 3), round(m.y, 3))
-        return (_msg_time(m), m.lat, m.lon)
-
-    segs, dropped, first_drop, backs = [[msgs[0]]], 0, None, []
-    seen = {key(msgs[0])}
-    for m in msgs[1:]:
-        t, last = _msg_time(m), _msg_time(segs[-1][-1])
-        k = key(m)
-        if t > last:
-            segs[-1].append(m)
-        elif k not in seen and last - t > REBOOT_BACKSTEP_S:
-            backs.append((last, t))
-            segs.append([m])
-            seen = set()
-        else:
-            dropped += 1
-            first_drop = t if first_drop is None else first_drop
-        seen.add(k)
+    n = len(t)
+    segs, backs, dropped, first_drop = [], [], 0, None
+    keys = None
+    s = 0
+    while s < n:
+        last = np.maximum.accumulate(t[s:])[:-1]
+        up = t[s + 1:] > last
+        back = ~up & (last - t[s + 1:] > REBOOT_BACKSTEP_S)
+        end = n
+        if back.any():
+            if keys is None:
+                keys = _clock_keys(rows, t, kind)
+            new = _first_seen([k[s:] for k in keys])[1:]
+            reboot = np.flatnonzero(back & new)
+            if len(reboot):
+                end = s + 1 + int(reboot[0])
+                backs.append((float(last[reboot[0]]), float(t[end])))
+        inside = up[:end - s - 1]
+        segs.append(np.concatenate([[s], s + 1 + np.flatnonzero(inside)]))
+        lost = np.flatnonzero(~inside)
+        if len(lost):
+            dropped += len(lost)
+            first_drop = float(t[s + 1 + lost[0]]) if first_drop is None else first_drop
+        if len(backs) > MAX_REBOOTS:
+            backs += [None] * _more_reboots(t, keys, end)
+            break
+        s = end
     if dropped:
         problems.append(f"dropped {dropped} {kind} samples whose time stamp did not increase "
                         f"(first at t = {first_drop:.3f} s; duplicate, replayed or reordered)")
@@ -539,40 +573,62 @@ def _one_clock(msgs, kind, problems, source, sysid) -> list:
                           source=source)
     if len(segs) == 1:
         return segs[0]
-
-    def moving(seg):
-        return sum(1 for m in seg if _speed_h(m) > 2.0) + 1e-3 * len(seg)
-
-    best = max(range(len(segs)), key=lambda k: moving(segs[k]))
+    moving = [int(np.count_nonzero(speed[seg] > 2.0)) + 1e-3 * len(seg) for seg in segs]
+    best = max(range(len(segs)), key=lambda k: moving[k])
     used = segs[best]
     steps = ", ".join(f"{a:.1f} -> {b:.1f} s" for a, b in backs)
     problems.append(f"the clock of sysid {sysid} went back ({steps}: a reboot); using boot "
-                    f"{best + 1} of {len(segs)} ({_msg_time(used[0]):.1f}..{_msg_time(used[-1]):.1f} s, "
+                    f"{best + 1} of {len(segs)} ({t[used[0]]:.1f}..{t[used[-1]]:.1f} s, "
                     f"{len(used)} samples), dropped {sum(map(len, segs)) - len(used)} samples of "
                     "the other boot(s)")
     return used
 
 
-def _speed_h(m) -> float:
-    if m.get_type() == "LOCAL_POSITION_NED":
-        return math.hypot(m.vx, m.vy)
-    return math.hypot(m.vx, m.vy) * 1e-2
+def _more_reboots(t, keys, s) -> int:
+    """The reboots after the one that starts at sample ``s`` (one at a time: only the
+    error naming their count needs them)."""
+    key = list(zip(*(k.tolist() for k in keys)))
+    t = t.tolist()
+    count, last, seen = 0, t[s], {key[s]}
+    for i in range(s + 1, len(t)):
+        if t[i] > last:
+            last = t[i]
+        elif key[i] not in seen and last - t[i] > REBOOT_BACKSTEP_S:
+            count, last, seen = count + 1, t[i], set()
+        seen.add(key[i])
+    return count
 
 
-def _geodetic(msgs, kind, base: LocalFrame, local_origin) -> np.ndarray:
+def _rowwise(x, m) -> np.ndarray:
+    """``x @ m`` for each row of ``x`` (n, 3) as a product of one (3,) vector: numpy's
+    matrix product rounds differently from its vector product, and a sample's ENU must
+    not depend on how many were converted with it."""
+    return np.matmul(x[:, None, :], m)[:, 0, :]
+
+
+def _geodetic_to_enu(frame: LocalFrame, lat, lon, alt) -> np.ndarray:
+    """(n, 3) :meth:`LocalFrame.geodetic_to_enu` of each sample, as of one."""
+    return _rowwise(geodetic_to_ecef(lat, lon, alt) - frame._o, frame._r.T)
+
+
+def _enu_to_geodetic(frame: LocalFrame, enu):
+    """:meth:`LocalFrame.enu_to_geodetic` of each row of ``enu`` (n, 3), as of one."""
+    return ecef_to_geodetic(_rowwise(enu, frame._r) + frame._o)
+
+
+def _geodetic(rows, t, kind, base: LocalFrame, local_origin) -> np.ndarray:
     """(n, 4): t, lat, lon, alt MSL of each sample (LOCAL_POSITION_NED through its origin)."""
-    out = np.empty((len(msgs), 4))
-    for i, m in enumerate(msgs):
-        if kind == "LOCAL_POSITION_NED":
-            lat, lon, alt = (local_origin or base).enu_to_geodetic(np.array([m.y, m.x, -m.z]))
-            out[i] = (_msg_time(m), lat, lon, alt)
-        else:
-            out[i] = (_msg_time(m), m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3)
-    return out
+    if kind == "LOCAL_POSITION_NED":
+        lat, lon, alt = _enu_to_geodetic(local_origin or base, _ned_columns(rows, "x", "y", "z"))
+    else:
+        lat, lon, alt = (rows[f].astype(float) * s for f, s in
+                         (("lat", 1e-7), ("lon", 1e-7), ("alt", 1e-3)))
+    return np.column_stack([t, lat, lon, alt])
 
 
-def _messages(col, key) -> list:
-    return col.pos[key].messages() if key in col.pos else []
+def _table(col, key):
+    """The rows of stream ``key`` (:meth:`_Stream.table`), or None if it has none."""
+    return col.pos[key].table()[0] if key in col.pos and col.pos[key] else None
 
 
 def _home_alt(col, sysid, kind, local_origin, local_base, geo) -> tuple[float, str]:
@@ -581,7 +637,9 @@ def _home_alt(col, sysid, kind, local_origin, local_base, geo) -> tuple[float, s
         return col.home[sysid].altitude * 1e-3, "HOME_POSITION"
     for key, v in col.pos.items():
         if key[0] == sysid and key[2] == "GLOBAL_POSITION_INT" and v:
-            return (v[0].alt - v[0].relative_alt) * 1e-3, "GLOBAL_POSITION_INT relative_alt"
+            first = v.table()[0][0]
+            return (int(first["alt"]) - int(first["relative_alt"])) * 1e-3, \
+                "GLOBAL_POSITION_INT relative_alt"
     if kind == "LOCAL_POSITION_NED":  # its z = 0 (the EKF origin, usually home)
         return local_base.alt0_m, ("GPS_GLOBAL_ORIGIN" if local_origin is not None
                                    else "the assumed local origin")
@@ -632,8 +690,9 @@ def _position_stream(col: _Collector, sysid: int, anchor: Anchor, *, source: str
                      problems: list):
     """Step 1: the vehicle's best position message and its busiest component.
 
-    Returns (kind, compid, msgs, local_origin): LOCAL_POSITION_NED's origin is the
-    vehicle's GPS_GLOBAL_ORIGIN when it sends one (else None: the scenario origin).
+    Returns (kind, compid, rows, seq, local_origin): the stream's rows and arrival
+    numbers (:meth:`_Stream.table`); LOCAL_POSITION_NED's origin is the vehicle's
+    GPS_GLOBAL_ORIGIN when it sends one (else None: the scenario origin).
     """
     kind = next(k for k in POSITION_MESSAGES if any(key[0] == sysid and key[2] == k for key in col.pos))
     comps = {key[1]: len(v) for key, v in col.pos.items() if key[0] == sysid and key[2] == kind}
@@ -641,7 +700,7 @@ def _position_stream(col: _Collector, sysid: int, anchor: Anchor, *, source: str
     if len(comps) > 1:
         log.info("%s: sysid %d sends %s from components %s; using compid %d",
                  source, sysid, kind, sorted(comps), compid)
-    msgs = col.pos[(sysid, compid, kind)].messages()
+    rows, seq = col.pos[(sysid, compid, kind)].table()
     local_origin = None
     if kind == "LOCAL_POSITION_NED":
         o = col.origin.get(sysid)
@@ -650,28 +709,30 @@ def _position_stream(col: _Collector, sysid: int, anchor: Anchor, *, source: str
         elif anchor.mode == "none":
             problems.append("LOCAL_POSITION_NED without GPS_GLOBAL_ORIGIN: assuming its origin is "
                             "the scenario origin")
-    return kind, compid, msgs, local_origin
+    return kind, compid, rows, seq, local_origin
 
 
-def _flying_part(col: _Collector, sysid: int, msgs, kind, frame: LocalFrame, local_origin, *,
+def _flying_part(col: _Collector, sysid: int, rows, seq, kind, frame: LocalFrame, local_origin, *,
                  window, source: str, problems: list, notes: list, max_gap_s: float):
     """Steps 2-3: one boot of the vehicle's clock, impossible values refused, the flying part.
 
-    Returns (msgs, geo, flying, keep_w, home_alt, home_from, sorties): the kept messages,
-    their (t, lat, lon, alt) rows and flying flags, the window mask over the boot's
-    samples, the home altitude with where it came from, and the boot's sorties.
+    Returns (rows, t, geo, flying, keep_w, home_alt, home_from, sorties): the kept rows,
+    their times, (t, lat, lon, alt) rows and flying flags, the window mask over the
+    boot's samples, the home altitude with where it came from, and the boot's sorties.
     """
-    msgs = _one_clock(msgs, kind, problems, source, sysid)
-    geo = _geodetic(msgs, kind, frame, local_origin)
-    speeds = np.array([_speed_h(m) for m in msgs])
-    vd = np.array([m.vz * (1.0 if kind == "LOCAL_POSITION_NED" else 1e-2) for m in msgs], float)
+    t = _times(rows, kind)
+    speeds = _speeds_h(rows, kind)
+    used = _one_clock(rows, t, speeds, kind, problems, source, sysid)
+    rows, seq, t, speeds = rows[used], seq[used], t[used], speeds[used]
+    geo = _geodetic(rows, t, kind, frame, local_origin)
+    vd = rows["vz"].astype(float) * (1.0 if kind == "LOCAL_POSITION_NED" else 1e-2)
     check_impossible(geo[:, 0], geo[:, 3], np.hypot(speeds, vd), source=source, sysid=sysid)
-    if len(msgs) > 2 and not speeds.any():   # no velocity reported: the positions' rate
+    if len(rows) > 2 and not speeds.any():   # no velocity reported: the positions' rate
         near = LocalFrame(float(geo[0, 1]), float(geo[0, 2]), float(geo[0, 3]))
         enu = near.geodetic_to_enu(geo[:, 1], geo[:, 2], geo[:, 3])
         speeds = np.linalg.norm(position_rate(geo[:, 0], np.asarray(enu))[:, :2], axis=1)
     home_alt, home_from = _home_alt(col, sysid, kind, local_origin, local_origin or frame, geo)
-    lo, hi = msgs[0]._isjc_seq, msgs[-1]._isjc_seq
+    lo, hi = int(seq[0]), int(seq[-1])
     sorties, signal = find_sorties(geo[:, 0], geo[:, 3], speeds, home_alt_m=home_alt,
                                    landed=_events(col.landed[sysid], lo, hi),
                                    armed=_events(col.armed[sysid], lo, hi), max_gap_s=max_gap_s)
@@ -679,27 +740,64 @@ def _flying_part(col: _Collector, sysid: int, msgs, kind, frame: LocalFrame, loc
     if note:
         notes.append(note + (f" (sorties by {signal})" if window == "auto" else ""))
     flying = flying_mask(geo[:, 0], sorties)
-    msgs = [m for m, k in zip(msgs, keep_w) if k]
-    return msgs, geo[keep_w], flying[keep_w], keep_w, home_alt, home_from, sorties
+    return (rows[keep_w], t[keep_w], geo[keep_w], flying[keep_w], keep_w, home_alt, home_from,
+            sorties)
 
 
-def _decode(msgs, kind, dec: LocalFrame, frame: LocalFrame, local_origin, off, *,
+def _decode(rows, t, kind, dec: LocalFrame, frame: LocalFrame, local_origin, off, *,
             sysid: int, source: str):
     """Step 5: (t, pos, vel, extras) of the finite samples in the decoding frame, shifted
-    by the placement offset; fewer than two is an error."""
-    local_base = local_origin or frame
-    rows = []
-    for m in msgs:
-        r = decode_position(m, dec, local_origin=local_base if dec is not frame else local_origin)
-        if r is not None and math.isfinite(r[0]) and np.all(np.isfinite(r[1])) and np.all(np.isfinite(r[2])):
-            rows.append((r[0], r[1] + off, r[2], r[3]))
-    if len(rows) < 2:
-        raise SourceError(f"only {len(rows)} usable {kind} sample(s) from sysid {sysid}; "
-                          "a track needs at least two", source=source)
-    t = np.array([r[0] for r in rows])
-    pos = np.array([r[1] for r in rows])
-    vel = np.array([r[2] for r in rows])
-    return t, pos, vel, [r[3] for r in rows]
+    by the placement offset (:func:`~.encode.decode_position` of each sample, all at
+    once); fewer than two is an error.  ``extras``: the (n, 3) attitude, rates and
+    acceleration and the (n,) airspeed, each None where the message has none."""
+    extras = dict.fromkeys(("att", "rates", "accel", "airspeed"))
+    if kind == "LOCAL_POSITION_NED":
+        pos = _ned_columns(rows, "x", "y", "z")
+        origin = (local_origin or frame) if dec is not frame else local_origin
+        if origin is not None:
+            pos = _geodetic_to_enu(dec, *_enu_to_geodetic(origin, pos))
+        vel = _ned_columns(rows, "vx", "vy", "vz")
+    else:
+        pos = _geodetic_to_enu(dec, *(rows[f].astype(float) * s for f, s in
+                                      (("lat", 1e-7), ("lon", 1e-7), ("alt", 1e-3))))
+        vel = _ned_columns(rows, "vx", "vy", "vz", 1e-2)
+        if kind == "HIL_STATE_QUATERNION":
+            extras.update(_hil_extras(rows))
+    ok = np.isfinite(t) & np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
+    if np.count_nonzero(ok) < 2:
+        raise SourceError(f"only {np.count_nonzero(ok)} usable {kind} sample(s) from sysid "
+                          f"{sysid}; a track needs at least two", source=source)
+    good = extras.pop("good", None)
+    extras = {k: None if v is None else v[ok] for k, v in extras.items()}
+    if good is not None and not good[ok].any():
+        extras["att"] = extras["rates"] = None      # no kept sample has an attitude
+    return t[ok], pos[ok] + off, vel[ok], extras
+
+
+def _hil_extras(rows) -> dict:
+    """HIL_STATE_QUATERNION's attitude (where its quaternion is finite and not near zero)
+    and rates (NaN elsewhere; ``good`` says where), acceleration and true airspeed, as :func:`~.encode.decode_position` and
+    :func:`~.encode.quaternion_to_euler` give them (the same sums in the same order, the
+    angles by ``math``)."""
+    q = rows["attitude_quaternion"].astype(float)
+    with np.errstate(invalid="ignore", over="ignore"):
+        norm = np.sqrt(((q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1]) + q[:, 2] * q[:, 2])
+                       + q[:, 3] * q[:, 3])               # np.linalg.norm of one: its dot
+        good = np.isfinite(q).all(axis=1) & (norm > 0.5)
+    w, x, y, z = (q[good] / norm[good, None]).T
+    att = np.full((len(rows), 3), np.nan)
+    rates = np.full((len(rows), 3), np.nan)
+    att[good, 0] = list(map(math.atan2, (2 * (w * x + y * z)).tolist(),
+                            (1 - 2 * (x * x + y * y)).tolist()))
+    att[good, 1] = list(map(math.asin, np.clip(2 * (w * y - z * x), -1.0, 1.0).tolist()))
+    att[good, 2] = list(map(math.atan2, (2 * (w * z + x * y)).tolist(),
+                            (1 - 2 * (y * y + z * z)).tolist()))
+    rates[good] = np.column_stack([rows["rollspeed"], rows["pitchspeed"],
+                                   rows["yawspeed"]]).astype(float)[good]
+    accel = np.column_stack([rows["xacc"], rows["yacc"], rows["zacc"]]).astype(float) * (G0 / 1e3)
+    tas = rows["true_airspeed"].astype(float)
+    airspeed = np.where(tas != 0, tas * 1e-2, np.nan)
+    return {"att": att, "rates": rates, "accel": accel, "airspeed": airspeed, "good": good}
 
 
 def _velocities(t, pos, vel, kind, dec: LocalFrame, *, max_gap_s: float, source: str,
@@ -733,13 +831,13 @@ def _velocities(t, pos, vel, kind, dec: LocalFrame, *, max_gap_s: float, source:
     return pos, vel
 
 
-def _local_velocity(msgs):
-    """(t, ENU velocity) of a vehicle's LOCAL_POSITION_NED messages (a second opinion on
-    the vertical sign), or None."""
-    if not msgs:
+def _local_velocity(lpn):
+    """(t, ENU velocity) of a vehicle's LOCAL_POSITION_NED rows (a second opinion on the
+    vertical sign), or None."""
+    if lpn is None:
         return None
-    t = np.array([m.time_boot_ms * 1e-3 for m in msgs])
-    v = np.array([(m.vy, m.vx, -m.vz) for m in msgs], dtype=float)
+    t = lpn["time_boot_ms"].astype(float) * 1e-3
+    v = _ned_columns(lpn, "vx", "vy", "vz")
     order = np.argsort(t, kind="stable")
     return t[order], v[order]
 
@@ -769,28 +867,21 @@ def _check_distance(first_geo, frame: LocalFrame, anchor: Anchor, *, refuse_far_
                         "anchor (--anchor first-fix, --origin-from-first-fix)")
 
 
-def _stack(extras: list, key: str, width: int):
-    """The per-sample attitude / rates / acceleration / airspeed, or None if none has it."""
-    if not any(key in e for e in extras):
-        return None
-    fill = np.full(width, np.nan) if width > 1 else np.nan
-    return np.array([e.get(key, fill) for e in extras], dtype=float)
-
-
 def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
                  anchor: Anchor, alt_mode, window, start_enu, max_gap_s: float,
                  problems: list, notes: list, refuse_far_m=None, far_hint="") -> TruthTrack:
-    """The vehicle's track in ``frame``, step by step (each a function above)."""
-    kind, compid, msgs, local_origin = _position_stream(col, sysid, anchor, source=source,
-                                                        problems=problems)
+    """The vehicle's track in ``frame``, step by step (each a function above), on the
+    arrays of its samples."""
+    kind, compid, rows, seq, local_origin = _position_stream(col, sysid, anchor, source=source,
+                                                             problems=problems)
     dropped = col.nonfinite_note(sysid)
     if dropped:
-        if len(msgs) < 2:
-            raise SourceError(f"only {len(msgs)} usable {kind} sample(s) from sysid {sysid}, a "
+        if len(rows) < 2:
+            raise SourceError(f"only {len(rows)} usable {kind} sample(s) from sysid {sysid}, a "
                               f"track needs at least two; {dropped}", source=source)
         problems.append(dropped)
-    msgs, geo, flying, keep_w, home_alt, home_from, sorties = _flying_part(
-        col, sysid, msgs, kind, frame, local_origin, window=window, source=source,
+    rows, t, geo, flying, keep_w, home_alt, home_from, sorties = _flying_part(
+        col, sysid, rows, seq, kind, frame, local_origin, window=window, source=source,
         problems=problems, notes=notes, max_gap_s=max_gap_s)
     # step 4: where the track goes
     i0 = int(np.argmax(flying)) if np.any(flying) else 0
@@ -800,13 +891,13 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
                      f"MSL from {home_from}): first flying fix at t = {geo[i0, 0]:.1f} s "
                      f"({geo[i0, 1]:.7f}, {geo[i0, 2]:.7f}) -> ENU "
                      f"{np.array2string(dec.geodetic_to_enu(*geo[i0, 1:]) + off, precision=2)} m")
-    t, pos, vel, extras = _decode(msgs, kind, dec, frame, local_origin, off, sysid=sysid,
+    t, pos, vel, extras = _decode(rows, t, kind, dec, frame, local_origin, off, sysid=sysid,
                                   source=source)
+    del rows
+    lpn = _table(col, (sysid, compid, "LOCAL_POSITION_NED"))
     if kind != "LOCAL_POSITION_NED":             # step 6: float local positions if ours
-        kind = _refine_with_local(_messages(col, (sysid, compid, "LOCAL_POSITION_NED")),
-                                  t, pos, vel, kind, dec is not frame)
-    local = None if kind.startswith("LOCAL") else _local_velocity(
-        _messages(col, (sysid, compid, "LOCAL_POSITION_NED")))
+        kind = _refine_with_local(lpn, t, pos, vel, kind, dec is not frame)
+    local = None if kind.startswith("LOCAL") else _local_velocity(lpn)
     pos, vel = _velocities(t, pos, vel, kind, dec, max_gap_s=max_gap_s, source=source,
                            sysid=sysid, problems=problems, notes=notes,
                            firmware=col.firmware(sysid), local=local)
@@ -816,8 +907,8 @@ def _build_track(col: _Collector, sysid: int, frame: LocalFrame, *, source: str,
     _check_distance(geo[0], frame, anchor, refuse_far_m=refuse_far_m, far_hint=far_hint,
                     source=source, problems=problems)
     return TruthTrack(t, pos, vel, out_frame, gaps=gaps, source=source, sysid=sysid, compid=compid,
-                      message=kind, att=_stack(extras, "att", 3), rates=_stack(extras, "rates", 3),
-                      accel=_stack(extras, "accel", 3), airspeed=_stack(extras, "airspeed", 1),
+                      message=kind, att=extras["att"], rates=extras["rates"],
+                      accel=extras["accel"], airspeed=extras["airspeed"],
                       notes=list(notes), placed=anchor.mode != "none" or not bool(np.all(keep_w)),
                       sorties=sorties)
 
