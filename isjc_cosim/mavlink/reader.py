@@ -47,7 +47,7 @@ from .live import check_wait, is_connection_string, iter_live, open_input
 from .placement import (ARMED_FLAG, MAX_REBOOTS, ORIGIN_AT_FIRST_FIX, REBOOT_BACKSTEP_S, Anchor,
                         check_impossible, check_jumps, choose_window,
                         great_circle_m, parse_alt, parse_anchor, parse_window)
-from .tlog import FrameStats, iter_blocks, mavlink_read, new_parser, wire_dtype
+from .tlog import FrameStats, iter_blocks, mavlink_read, new_parser, rows_at, wire_dtype
 from .sorties import find_sorties, flying_mask
 from .track import TruthTrack, reconcile_positions
 from .velocity import (Firmware, firmware_from, parse_banner, position_rate,
@@ -109,9 +109,9 @@ def _field_values(block, idx, off, size) -> np.ndarray:
     buf = np.frombuffer(block.data, dtype=np.uint8)
     start = block.off[idx] + 8 + block.hdr[idx] + off
     col = np.arange(8)
-    inside = (col < size[:, None]) & (off[:, None] + col < block.plen[idx][:, None])
-    raw = np.where(inside, buf[np.minimum(start[:, None] + col, len(buf) - 1)], 0)
-    return np.ascontiguousarray(raw.astype(np.uint8)).view("<u8").reshape(len(idx)).astype(float)
+    raw = rows_at(buf, start, 8)
+    raw *= (col < size[:, None]) & (off[:, None] + col < block.plen[idx][:, None])
+    return raw.view("<u8").reshape(len(idx)).astype(float)
 
 
 class _Stream:

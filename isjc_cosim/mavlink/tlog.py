@@ -326,22 +326,72 @@ class RecordBlock:
         idx = np.asarray(idx)
         buf = np.frombuffer(self.data, dtype=np.uint8)
         start = self.off[idx] + 8 + self.hdr[idx]
-        col = np.arange(dt.itemsize)
-        at = start[:, None] + col
-        if np.all(self.plen[idx] >= dt.itemsize):
-            out = buf[at]
-        else:
-            take = col < np.minimum(self.plen[idx], dt.itemsize)[:, None]
-            out = np.where(take, buf[np.minimum(at, len(buf) - 1)], 0).astype(np.uint8)
-        return np.ascontiguousarray(out).view(dt).reshape(len(idx))
+        out = rows_at(buf, start, dt.itemsize)
+        short = np.flatnonzero(self.plen[idx] < dt.itemsize)
+        if len(short):
+            out[short] *= np.arange(dt.itemsize) < self.plen[idx][short, None]
+        return out.view(dt).reshape(len(idx))
+
+
+def _crc_tables():
+    """CRC-16/MCRF4XX (MAVLink's X.25) a byte at a time, ``crc -> (crc >> 8) ^ T1[(crc ^
+    b) & 0xFF]`` (pymavlink's ``x25crc.accumulate``, as a table), and two bytes at a
+    time: the 16-bit state is all consumed by two bytes, so ``crc -> T2[crc ^ (b0 | b1
+    << 8)]``."""
+    x = np.arange(256, dtype=np.int64)
+    tmp = (x ^ (x << 4)) & 0xFF
+    t1 = ((tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
+    c = np.arange(1 << 16, dtype=np.int64)
+    for _ in range(2):
+        c = (c >> 8) ^ t1[c & 0xFF]
+    return t1.astype(np.uint16), c.astype(np.uint16)
+
+
+_CRC1, _CRC2 = _crc_tables()
+
+
+def rows_at(buf: np.ndarray, start: np.ndarray, width: int) -> np.ndarray:
+    """(n, width) bytes of ``buf`` from each of ``start`` (zero past its end), copied
+    row by row from a sliding view: no index array per byte."""
+    out = np.zeros((len(start), width), dtype=np.uint8)
+    if width == 0 or not len(start):
+        return out
+    inside = start <= len(buf) - width
+    if len(buf) >= width:
+        out[inside] = np.lib.stride_tricks.sliding_window_view(buf, width)[start[inside]]
+    for r in np.flatnonzero(~inside).tolist():         # the last few bytes of the buffer
+        tail = buf[start[r]:]
+        out[r, :len(tail)] = tail
+    return out
+
+
+#: packets of one length from which :func:`_x25` runs the tables over them together
+_CRC_TOGETHER = 512
 
 
 def _x25(data: bytes, start: np.ndarray, length: np.ndarray, extra: np.ndarray) -> np.ndarray:
-    """CRC-16/MCRF4XX (MAVLink's X.25) of ``data[start:start+length]`` and then the byte
-    ``extra``, for many packets: the bytes by the C CRC pymavlink uses, the last byte
-    as one numpy step for all."""
-    cuts = map(slice, start.tolist(), (start + length).tolist())   # no Python frame per packet
-    crc = np.fromiter(map(mcrf4xx, map(data.__getitem__, cuts)), dtype=np.int64, count=len(start))
+    """CRC-16/MCRF4XX of ``data[start:start+length]`` and then the byte ``extra``, for many
+    packets: the lengths many share by the tables, two bytes of each per numpy step; the
+    rest (stray magic bytes, rare messages) one by one by the C CRC pymavlink uses."""
+    crc = np.empty(len(start), dtype=np.int64)
+    sizes, counts = np.unique(length, return_counts=True)
+    buf = np.frombuffer(data, dtype=np.uint8)
+    alone = np.ones(len(start), dtype=bool)
+    for size in sizes[counts >= _CRC_TOGETHER].tolist():
+        mine = np.flatnonzero(length == size)
+        alone[mine] = False
+        b = rows_at(buf, start[mine], size)
+        c = np.full(len(mine), 0xFFFF, dtype=np.uint16)
+        words = np.ascontiguousarray(b[:, :size - size % 2]).view("<u2")
+        for k in range(words.shape[1]):
+            c = _CRC2[c ^ words[:, k]]
+        if size % 2:
+            c = (c >> 8) ^ _CRC1[(c ^ b[:, -1]) & 0xFF]
+        crc[mine] = c
+    rest = np.flatnonzero(alone)
+    cuts = map(slice, start[rest].tolist(), (start[rest] + length[rest]).tolist())
+    crc[rest] = np.fromiter(map(mcrf4xx, map(data.__getitem__, cuts)), dtype=np.int64,
+                            count=len(rest))
     tmp = extra ^ (crc & 0xFF)
     tmp = (tmp ^ (tmp << 4)) & 0xFF
     return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF

@@ -114,12 +114,16 @@ BASELINE_S = 1.0
 def _baselines(t, max_gap_s):
     """Index pairs (i, j) of consecutive samples at least BASELINE_S apart (or neighbours
     farther apart), skipping spans longer than ``max_gap_s``."""
-    i, pairs, n = 0, [], len(t)
+    n = len(t)
+    # every sample's partner at once; the walk from the first only follows them
+    ends = np.maximum(np.arange(1, n + 1), np.searchsorted(t, t + BASELINE_S - 1e-9)).tolist()
+    wide = (np.diff(t) > max_gap_s).tolist()
+    i, pairs = 0, []
     while i < n - 1:
-        j = max(i + 1, int(np.searchsorted(t, t[i] + BASELINE_S - 1e-9)))
+        j = ends[i]
         if j >= n:
             break
-        if j == i + 1 and t[j] - t[i] > max_gap_s:
+        if j == i + 1 and wide[i]:
             i = j
             continue
         pairs.append((i, j))
