@@ -64,8 +64,11 @@ def _sweep_into(store: Store, study: Study, run_fn: RunFn, *, workers, client, r
                    desc=study.name, file=sys.stderr, dynamic_ncols=True)
     last = [time.monotonic()]
 
+    saved = [0]
+
     def on_result(spec: RunSpec, slots: pd.DataFrame, summary: dict) -> None:
         store.save(spec, slots, summary)
+        saved[0] += 1
         if bar is not None:
             bar.update(1)
         if time.monotonic() - last[0] > rebuild_every_s:
@@ -85,6 +88,9 @@ def _sweep_into(store: Store, study: Study, run_fn: RunFn, *, workers, client, r
                 on_error=on_error, dask_wait_s=dask_wait_s)
     except ClusterLost as exc:
         lost = exc
+    except KeyboardInterrupt as exc:      # a signal: the session's timing counts these
+        exc.runs_stored = len(done) + saved[0]
+        raise
     finally:
         if bar is not None:
             bar.close()
@@ -128,9 +134,11 @@ def format_study_table(runs: pd.DataFrame) -> str:
     return table.to_string(float_format=lambda x: f"{x:.3f}")
 
 
-def _record_session(out: Path, wall_s: float, args, n_runs: int) -> None:
+def _record_session(out: Path, wall_s: float, args, n_runs: int,
+                    interrupted: str | None = None) -> None:
     """Append this sweep session's wall time to ``out/timing.json`` (the results page
-    reports it; a resumed study has several sessions)."""
+    reports it; a resumed study has several sessions, a session a signal stopped
+    among them: ``interrupted`` names the signal)."""
     import json
     path = out / "timing.json"
     try:
@@ -144,7 +152,43 @@ def _record_session(out: Path, wall_s: float, args, n_runs: int) -> None:
     sessions.append({"wall_s": round(float(wall_s), 1), "workers": args.workers,
                      "dask": args.dask, "runs_stored": int(n_runs),
                      "software": provenance.software(), "machine": provenance.machine()})
+    if interrupted is not None:
+        sessions[-1]["interrupted"] = interrupted
     results.write_json(path, {"sessions": sessions})
+
+
+@contextlib.contextmanager
+def _sigint_stops():
+    """SIGINT raises KeyboardInterrupt during the sweep even where the process was
+    started with it ignored (a job put in the background by a script: there ``kill
+    -INT PID`` would otherwise be lost, and the sweep would run on to its end); the
+    pool stops at once, and the runs in flight are left for ``--resume``."""
+    import signal
+    try:
+        old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    except (ValueError, OSError):       # not the main thread: the caller's to handle
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def _record_interrupted(out: Path, wall_s: float, args, exc: KeyboardInterrupt) -> None:
+    """The timing of a session a signal stopped (runs stored until then, its wall
+    time), so that a resumed study's page gives the whole wall time; best effort: the
+    signal's exit status stays what it is."""
+    import signal
+    stored = getattr(exc, "runs_stored", None)
+    if stored is None:                  # stopped before any run started
+        return
+    name = signal.Signals(getattr(exc, "signum", int(signal.SIGINT))).name
+    try:
+        _record_session(out, wall_s, args, stored, interrupted=name)
+    except (OSError, InputError) as err:
+        print(f"isjc-cosim: warning: the interrupted session's timing was not recorded: {err}",
+              file=sys.stderr)
 
 
 def sweep_command(args) -> int:
@@ -165,13 +209,17 @@ def sweep_command(args) -> int:
     t0 = time.monotonic()
     failed = None
     try:
-        runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
-                                resume=args.resume, progress=progress,
-                                dask_wait_s=getattr(args, "dask_wait", None)
-                                or DASK_WORKER_WAIT_S, given=str(args.study))
+        with _sigint_stops():
+            runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
+                                    resume=args.resume, progress=progress,
+                                    dask_wait_s=getattr(args, "dask_wait", None)
+                                    or DASK_WORKER_WAIT_S, given=str(args.study))
     except RunsFailed as exc:
         failed = exc
         runs, slots = exc.tables
+    except KeyboardInterrupt as exc:    # SIGINT, SIGTERM, SIGHUP (cli.Interrupted)
+        _record_interrupted(out, time.monotonic() - t0, args, exc)
+        raise
     _record_session(out, time.monotonic() - t0, args, len(runs))
     from .. import plots         # matplotlib only when a figure is drawn
     written = plots.study_figures(study, runs, slots, out / "figures")

@@ -312,6 +312,88 @@ def test_a_signalled_sweep_leaves_no_process_and_resumes_each_run_once(how, tmp_
     count("signals", "clean")
 
 
+_CLI_SWEEP = textwrap.dedent("""
+    import sys
+    from tests.integration import sweep_helpers
+    from isjc_cosim import cli
+    from isjc_cosim.app import flights
+    flights.run_spec = sweep_helpers.stuck_run
+    sys.exit(cli.main(["sweep", {toml!r}, "--out", {out!r}, "--workers", "2"]))
+""")
+
+_TINY_TOML = """[study]
+name = "tiny"
+seeds = 2
+slots = 4
+figures = []
+[grid]
+"allocation.mse_max" = [8, 14, 20]
+"allocation.scheme" = ["isjc", "separate"]
+"""
+
+
+def _sessions(out: Path) -> list[dict]:
+    return json.loads((out / "timing.json").read_text())["sessions"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("how", ["SIGINT to the pid", "SIGTERM",
+                                 pytest.param("SIGHUP", marks=pytest.mark.slow)])
+def test_a_signal_to_the_sweep_alone_stops_runs_in_flight_and_keeps_its_timing(
+        how, tmp_path, monkeypatch):
+    """The signal reaches the sweep's process only (``kill PID``, not the terminal's
+    group), while both workers are a minute into a run, and SIGINT is one the sweep
+    was started ignoring (a job a script put in the background): it exits within a few
+    seconds with 128 + the signal, leaves no process, records its session's timing
+    (runs stored, wall time, the signal), and a resume stores each run once."""
+    toml = tmp_path / "tiny.toml"
+    toml.write_text(_TINY_TOML)
+    out = tmp_path / "o"
+    code = _CLI_SWEEP.format(toml=str(toml), out=str(out))
+    sig = signal.SIGINT if how == "SIGINT to the pid" else getattr(signal, how)
+    argv = ([sys.executable, "-c", code] if sig != signal.SIGINT else
+            ["sh", "-c", 'trap "" INT; exec "$0" -c "$1"', sys.executable, code])
+    proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, env=child_env())
+    try:
+        deadline = time.monotonic() + 60
+        while (len(list((out / "runs").glob("*.parquet"))) < 8
+               and time.monotonic() < deadline and proc.poll() is None):
+            time.sleep(0.05)
+        time.sleep(0.3)                 # both workers into their minute-long runs
+        tree = _tree(proc.pid)
+        assert len(tree) >= 3, tree
+        t0 = time.monotonic()
+        os.kill(proc.pid, sig)
+        _, err = proc.communicate(timeout=15)
+        waited = time.monotonic() - t0
+        end = time.monotonic() + 10
+        while _alive(tree) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert not _alive(tree), f"left after {how}: {_alive(tree)}"
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 128 + sig, err.decode()
+    assert waited < 10, waited
+    assert b"Traceback" not in err, err.decode()
+    first, = _sessions(out)
+    assert first["interrupted"] == signal.Signals(sig).name
+    assert first["runs_stored"] == 8 and 0 < first["wall_s"]
+    monkeypatch.setattr(sweep_helpers, "stuck_run", sweep_helpers.fake_run)
+    from isjc_cosim import cli
+    from isjc_cosim.app import flights
+    monkeypatch.setattr(flights, "run_spec", sweep_helpers.fake_run)
+    assert cli.main(["sweep", str(toml), "--out", str(out), "--resume", "--workers", "1"]) == 0
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert runs["run_id"].is_unique and len(runs) == 12
+    again = _sessions(out)
+    assert again[0] == first and again[1]["runs_stored"] == 12
+    assert "interrupted" not in again[1]
+    count("signals", "timing kept")
+
+
 # --------------------------------------------------------------------------- sources
 
 @pytest.mark.parametrize("value", [float("inf"), float("nan"), 0.0, -5.0, "10", True, 1e9])

@@ -40,6 +40,15 @@ def slow_fake_run(spec):
     return fake_run(spec)
 
 
+def stuck_run(spec):
+    """``fake_run`` at once for MSE_max 8 and 14, after a minute for 20 (the last four
+    runs of ``STUDY``-like grids): a sweep stopped while those are in flight must not
+    wait for them."""
+    if spec.scenario["allocation"]["mse_max"] == 20:
+        time.sleep(60)
+    return fake_run(spec)
+
+
 def flaky_run(spec):
     """Fails for MSE_max = 14 (a stand-in for a crashing run), else ``fake_run``."""
     if spec.scenario["allocation"]["mse_max"] == 14:
