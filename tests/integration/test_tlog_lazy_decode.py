@@ -1,8 +1,10 @@
 """The reader decodes a .tlog lazily -- records counted from their headers, only the
-event messages decoded one by one and the position messages as arrays -- and gives the
-same truth as decoding every record with pymavlink and collecting message by message
-(the path a live source takes), on every recorded log the package ships and on the
-shapes of real vehicles' logs in tests/data."""
+event messages decoded one by one and the position messages as arrays -- and builds the
+track on the arrays of its samples, and gives the same truth, bit for bit, as decoding
+every record with pymavlink, collecting message by message (the path a live source
+takes) and building the track one sample at a time (:mod:`tests.reference_track`): on
+every recorded log the package ships, on the shapes of real vehicles' logs in
+tests/data, and on logs with several boots, replays, sorties and windows."""
 
 from __future__ import annotations
 
@@ -12,8 +14,11 @@ import numpy as np
 import pytest
 
 from isjc_cosim.mavlink import reader
-from isjc_cosim.mavlink.tlog import new_parser
+from isjc_cosim.mavlink.encode import POSITION_MESSAGES
+from isjc_cosim.mavlink.tlog import mavlink_read, new_parser
 from isjc_cosim.resources import RECORDED_DIR
+
+from tests.reference_track import per_sample
 
 SHIPPED = sorted(p.stem for p in RECORDED_DIR.glob("*.tlog"))
 REAL_SHAPES = {"ardupilot_copter": {"origin_from_first_fix": True},
@@ -53,9 +58,75 @@ def test_lazy_decoding_gives_the_truth_of_decoding_every_message(name, recorded_
     kw = REAL_SHAPES.get(name, {})
     fast, fast_warned = _read(path, scenario_frame, **kw)
     monkeypatch.setattr(reader._Collector, "add_block", _message_by_message)
-    ref, ref_warned = _read(path, scenario_frame, **kw)
+    with per_sample():
+        ref, ref_warned = _read(path, scenario_frame, **kw)
     _same(fast, ref)
     assert fast_warned == ref_warned
+
+
+def _joined(tmp_path, *parts, name="joined.tlog"):
+    """One log of the recordings ``parts`` back to back: each restarts the clock."""
+    path = tmp_path / name
+    path.write_bytes(b"".join(p.read_bytes() for p in parts))
+    return path
+
+
+def _only(tmp_path, src, kinds, name):
+    """``src`` with only the records of message ids ``kinds`` kept (and every event)."""
+    from tests.unit.test_mavlink_reader import _filtered
+    drop = {getattr(mavlink_read, f"MAVLINK_MSG_ID_{k}") for k in POSITION_MESSAGES} - set(
+        getattr(mavlink_read, f"MAVLINK_MSG_ID_{k}") for k in kinds)
+    return _filtered(src, tmp_path / name, drop)
+
+
+#: (logs joined, message streams kept, read_truth keywords) of the shapes below
+SHAPES = {
+    "a replayed log": (["straight"] * 3, None, {}),
+    "two boots": (["straight", "orbit"], None, {}),
+    "more reboots than a boot allows": (["straight", "orbit", "figure8", "racetrack", "s_turns"],
+                                        None, {}),
+    "global positions of two boots": (["s_turns", "straight"], ["GLOBAL_POSITION_INT"], {}),
+    "local positions of a replay": (["orbit", "orbit", "figure8"], ["LOCAL_POSITION_NED"], {}),
+    "a window of the clock": (["racetrack"], None, {"window": "20:60"}),
+    "every sample, placed": (["climbing_spiral"], None, {"window": "all",
+                                                          "anchor": "first-fix:10,20,30"}),
+    "a reboot of a real vehicle, at home": (["copter_reboot"], None, {"anchor": "first-fix:0,0",
+                                                                      "alt": "home"}),
+}
+
+
+@pytest.mark.parametrize("shape", sorted(SHAPES))
+def test_the_array_build_gives_the_per_sample_truth(shape, tmp_path, recorded_tlog, scenario_frame):
+    names, kinds, kw = SHAPES[shape]
+    path = _joined(tmp_path, *(recorded_tlog(n) for n in names))
+    if kinds is not None:
+        path = _only(tmp_path, path, kinds, "only.tlog")
+    try:
+        fast, fast_warned = _read(path, scenario_frame, **kw)
+    except reader.SourceError as exc:
+        with per_sample(), pytest.raises(reader.SourceError) as ref:
+            _read(path, scenario_frame, **kw)
+        assert str(ref.value) == str(exc)
+        return
+    with per_sample():
+        ref, ref_warned = _read(path, scenario_frame, **kw)
+    _same(fast, ref)
+    assert fast_warned == ref_warned
+
+
+def test_a_multi_sortie_day_gives_the_per_sample_truth(tmp_path, scenario_frame):
+    """Three sorties of a PX4-style log (landed states, a drifting barometer), read
+    whole and by each sortie's window."""
+    from tests.unit.test_mavlink_sorties import _log
+    path = _log(tmp_path / "day.tlog", style="px4")
+    fast, _ = _read(path, scenario_frame, anchor="first-fix:0,0")
+    assert len(fast.sorties) == 3
+    for window in ["auto", "all", *(s.window() for s in fast.sorties)]:
+        a, a_warned = _read(path, scenario_frame, anchor="first-fix:0,0", window=window)
+        with per_sample():
+            b, b_warned = _read(path, scenario_frame, anchor="first-fix:0,0", window=window)
+        _same(a, b)
+        assert a_warned == b_warned
 
 
 def test_the_collection_keeps_a_few_bytes_a_position_sample(recorded_tlog):
