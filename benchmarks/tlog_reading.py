@@ -13,10 +13,13 @@ this process:
 * **reference**: every record decoded by pymavlink (:func:`~isjc_cosim.mavlink.tlog.iter_tlog`)
   and collected message by message (``_Collector.add``, the path of a live source);
 
-the printed ratio is lazy over reference.  Then the whole ``read_truth`` of the flight both
-ways (the track build after the collection is the same code), and the peak Python
-allocation (tracemalloc, not during the timing) of both collections of the flight and of
-the lazy framing of the zeros (one window, ``tlog._CHUNK``, whatever the file's size).
+the printed ratio is lazy over reference.  Then the whole ``read_truth`` end to end of the
+two dense files, as the reader does it (the track built on the arrays of its samples)
+and as it did before (the same collection, the track built one sample at a time:
+``tests/reference_track.py``), with the MB/s of each, the ratio, and the peak Python
+allocation of each (tracemalloc, numpy's arrays included, not during the timing); and
+the peak Python allocation of both collections of the flight and of the lazy framing of
+the zeros (one window, ``tlog._CHUNK``, whatever the file's size).
 
     python3 benchmarks/tlog_reading.py [--mb 64] [--dense-mb 8]
 """
@@ -25,16 +28,20 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import time
 import tracemalloc
 import warnings
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # tests.reference_track
+
 from isjc_cosim.mavlink import reader, tlog
 from isjc_cosim.resources import resolve_recorded
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic import telemetry, trajectories
+from tests.reference_track import per_sample
 
 
 def lazy(path: Path):
@@ -49,12 +56,6 @@ def reference(path: Path):
     for _stamp, msg in tlog.iter_tlog(path):
         col.add(msg)
     return col
-
-
-def _message_by_message(self, block):
-    mav = tlog.new_parser()
-    for j in range(len(block)):
-        self.add(block.decode(j, mav))
 
 
 def timed(fn, *args) -> float:
@@ -108,19 +109,26 @@ def main() -> None:
             print(f"{name:17s} {size:6.0f} {size / t_lazy:10.1f} {size / t_ref:9.1f} "
                   f"{t_ref / t_lazy:7.1f}")
 
+        print("\nread_truth end to end: the track built on arrays, and one sample at a time "
+              "(samples: of the stream read, and kept; bytes of peak per sample read)")
+        print(f"{'content':17s} {'MB':>6s} {'samples':>13s} {'arrays MB/s':>12s} "
+              f"{'per-sample MB/s':>16s} {'ratio':>6s} {'peak MB (B/sample)':>19s} "
+              f"{'per-sample peak':>16s}")
+        for name in ("recording copies", "50 Hz flight"):
+            path = files[name]
+            size = path.stat().st_size / 1e6
+            n_kept = len(reader.read_truth(path, frame))
+            n = max(len(v) for v in lazy(path).pos.values())
+            t_new = min(timed(reader.read_truth, path, frame) for _ in range(2))
+            with per_sample():
+                t_old = timed(reader.read_truth, path, frame)
+                _, m_old = peak(reader.read_truth, path, frame)
+            _, m_new = peak(reader.read_truth, path, frame)
+            print(f"{name:17s} {size:6.1f} {n:6d}/{n_kept:6d} {size / t_new:12.1f} {size / t_old:16.2f} "
+                  f"{t_old / t_new:6.1f} {m_new / 1e6:8.1f} ({m_new / n:6.0f}) "
+                  f"{m_old / 1e6:8.1f} ({m_old / n:5.0f})")
         flight = files["50 Hz flight"]
-        size = flight.stat().st_size / 1e6
-        t_lazy = timed(reader.read_truth, flight, frame)
-        add_block = reader._Collector.add_block
-        reader._Collector.add_block = _message_by_message
-        try:
-            t_ref = timed(reader.read_truth, flight, frame)
-        finally:
-            reader._Collector.add_block = add_block
         n = len(reader.read_truth(flight, frame))
-        print(f"read_truth of the 50 Hz flight ({n} samples, {size:.1f} MB): lazy "
-              f"{size / t_lazy:.1f} MB/s, reference {size / t_ref:.1f} MB/s, ratio "
-              f"{t_ref / t_lazy:.1f} (the track build after the collection is common)")
         lazy(flight)                      # the one-time caches are not the samples'
         (h_lazy, m_lazy), (h_ref, m_ref) = peak(lazy, flight), peak(reference, flight)
         print(f"collecting the flight, Python allocation kept: lazy {h_lazy / 1e6:.1f} MB, "
