@@ -273,25 +273,26 @@ def _alive(pids) -> set[int]:
     return out
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL", "SIGINT to the group"])
-def test_a_signalled_sweep_leaves_no_process_and_resumes_each_run_once(how, tmp_path):
-    out = tmp_path / "o"
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _SWEEP.format(study=STUDY, out=str(out))],
-        start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-        env=child_env())
+def _signal_sweep(argv, out: Path, *, stored: int, send, how: str, settle_s: float = 0.0,
+                  timeout_s: float = 30.0) -> tuple[int, str, float]:
+    """Start the sweep ``argv`` (two workers, into ``out``), wait for ``stored`` run files
+    (and ``settle_s``), call ``send(pid)``; once no process of the sweep is left (10 s at
+    most, else the test fails), its (exit status, stderr, seconds from the signal to its
+    exit)."""
+    proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, env=child_env())
     try:
         deadline = time.monotonic() + 60
-        while not list((out / "runs").glob("*.parquet")) and time.monotonic() < deadline:
+        while (len(list((out / "runs").glob("*.parquet"))) < stored
+               and time.monotonic() < deadline and proc.poll() is None):
             time.sleep(0.05)
+        time.sleep(settle_s)
         tree = _tree(proc.pid)
         assert len(tree) >= 3, tree       # the sweep and its two workers
-        if how == "SIGINT to the group":  # Ctrl-C: the terminal signals every process
-            os.killpg(proc.pid, signal.SIGINT)
-        else:
-            os.kill(proc.pid, getattr(signal, how))
-        _, err = proc.communicate(timeout=30)
+        t0 = time.monotonic()
+        send(proc.pid)
+        _, err = proc.communicate(timeout=timeout_s)
+        waited = time.monotonic() - t0
         end = time.monotonic() + 10
         while _alive(tree) and time.monotonic() < end:
             time.sleep(0.1)
@@ -300,10 +301,26 @@ def test_a_signalled_sweep_leaves_no_process_and_resumes_each_run_once(how, tmp_
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
+    return proc.returncode, err.decode(), waited
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL", "SIGINT to the group"])
+def test_a_signalled_sweep_leaves_no_process_and_resumes_each_run_once(how, tmp_path):
+    out = tmp_path / "o"
+
+    def send(pid):
+        if how == "SIGINT to the group":  # Ctrl-C: the terminal signals every process
+            os.killpg(pid, signal.SIGINT)
+        else:
+            os.kill(pid, getattr(signal, how))
+
+    rc, err, _ = _signal_sweep([sys.executable, "-c", _SWEEP.format(study=STUDY, out=str(out))],
+                               out, stored=1, send=send, how=how)
     want = {"SIGTERM": 128 + signal.SIGTERM, "SIGKILL": -signal.SIGKILL,
             "SIGINT to the group": 128 + signal.SIGINT}[how]
-    assert proc.returncode == want, err.decode()
-    assert b"Traceback" not in err, err.decode()
+    assert rc == want, err
+    assert "Traceback" not in err, err
     st = study_from_dict(STUDY, source="tiny.toml")
     runs, _ = run_sweep(st, out, sweep_helpers.fake_run, workers=2, resume=True)
     ref, _ = run_sweep(st, tmp_path / "ref", sweep_helpers.fake_run, workers=1)
@@ -353,31 +370,11 @@ def test_a_signal_to_the_sweep_alone_stops_runs_in_flight_and_keeps_its_timing(
     sig = signal.SIGINT if how == "SIGINT to the pid" else getattr(signal, how)
     argv = ([sys.executable, "-c", code] if sig != signal.SIGINT else
             ["sh", "-c", 'trap "" INT; exec "$0" -c "$1"', sys.executable, code])
-    proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, env=child_env())
-    try:
-        deadline = time.monotonic() + 60
-        while (len(list((out / "runs").glob("*.parquet"))) < 8
-               and time.monotonic() < deadline and proc.poll() is None):
-            time.sleep(0.05)
-        time.sleep(0.3)                 # both workers into their minute-long runs
-        tree = _tree(proc.pid)
-        assert len(tree) >= 3, tree
-        t0 = time.monotonic()
-        os.kill(proc.pid, sig)
-        _, err = proc.communicate(timeout=15)
-        waited = time.monotonic() - t0
-        end = time.monotonic() + 10
-        while _alive(tree) and time.monotonic() < end:
-            time.sleep(0.1)
-        assert not _alive(tree), f"left after {how}: {_alive(tree)}"
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
-    assert proc.returncode == 128 + sig, err.decode()
+    rc, err, waited = _signal_sweep(argv, out, stored=8, settle_s=0.3, timeout_s=15,
+                                    send=lambda pid: os.kill(pid, sig), how=how)
+    assert rc == 128 + sig, err
     assert waited < 10, waited
-    assert b"Traceback" not in err, err.decode()
+    assert "Traceback" not in err, err
     first, = _sessions(out)
     assert first["interrupted"] == signal.Signals(sig).name
     assert first["runs_stored"] == 8 and 0 < first["wall_s"]
