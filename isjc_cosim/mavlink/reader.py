@@ -787,11 +787,14 @@ def _hil_extras(rows) -> dict:
     w, x, y, z = (q[good] / norm[good, None]).T
     att = np.full((len(rows), 3), np.nan)
     rates = np.full((len(rows), 3), np.nan)
-    att[good, 0] = list(map(math.atan2, (2 * (w * x + y * z)).tolist(),
-                            (1 - 2 * (x * x + y * y)).tolist()))
-    att[good, 1] = list(map(math.asin, np.clip(2 * (w * y - z * x), -1.0, 1.0).tolist()))
-    att[good, 2] = list(map(math.atan2, (2 * (w * z + x * y)).tolist(),
-                            (1 - 2 * (y * y + z * z)).tolist()))
+    n = int(np.count_nonzero(good))
+
+    def by_math(fn, *cols):
+        return np.fromiter(map(fn, *(c.tolist() for c in cols)), dtype=float, count=n)
+
+    att[good, 0] = by_math(math.atan2, 2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    att[good, 1] = by_math(math.asin, np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    att[good, 2] = by_math(math.atan2, 2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     rates[good] = np.column_stack([rows["rollspeed"], rows["pitchspeed"],
                                    rows["yawspeed"]]).astype(float)[good]
     accel = np.column_stack([rows["xacc"], rows["yacc"], rows["zacc"]]).astype(float) * (G0 / 1e3)

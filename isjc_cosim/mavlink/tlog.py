@@ -353,6 +353,8 @@ _CRC1, _CRC2 = _crc_tables()
 def rows_at(buf: np.ndarray, start: np.ndarray, width: int) -> np.ndarray:
     """(n, width) bytes of ``buf`` from each of ``start`` (zero past its end), copied
     row by row from a sliding view: no index array per byte."""
+    if width and len(start) and len(buf) >= width and start.max() <= len(buf) - width:
+        return np.lib.stride_tricks.sliding_window_view(buf, width)[start]
     out = np.zeros((len(start), width), dtype=np.uint8)
     if width == 0 or not len(start):
         return out
@@ -382,9 +384,10 @@ def _x25(data: bytes, start: np.ndarray, length: np.ndarray, extra: np.ndarray) 
         alone[mine] = False
         b = rows_at(buf, start[mine], size)
         c = np.full(len(mine), 0xFFFF, dtype=np.uint16)
+        tmp = np.empty_like(c)
         words = np.ascontiguousarray(b[:, :size - size % 2]).view("<u2")
-        for k in range(words.shape[1]):
-            c = _CRC2[c ^ words[:, k]]
+        for w in np.ascontiguousarray(words.T):          # the k-th word of every packet
+            np.take(_CRC2, np.bitwise_xor(c, w, out=tmp), out=c)
         if size % 2:
             c = (c >> 8) ^ _CRC1[(c ^ b[:, -1]) & 0xFF]
         crc[mine] = c
