@@ -723,7 +723,8 @@ def _flying_part(col: _Collector, sysid: int, rows, seq, kind, frame: LocalFrame
     t = _times(rows, kind)
     speeds = _speeds_h(rows, kind)
     used = _one_clock(rows, t, speeds, kind, problems, source, sysid)
-    rows, seq, t, speeds = rows[used], seq[used], t[used], speeds[used]
+    if len(used) < len(rows):
+        rows, seq, t, speeds = rows[used], seq[used], t[used], speeds[used]
     geo = _geodetic(rows, t, kind, frame, local_origin)
     vd = rows["vz"].astype(float) * (1.0 if kind == "LOCAL_POSITION_NED" else 1e-2)
     check_impossible(geo[:, 0], geo[:, 3], np.hypot(speeds, vd), source=source, sysid=sysid)
@@ -740,6 +741,8 @@ def _flying_part(col: _Collector, sysid: int, rows, seq, kind, frame: LocalFrame
     if note:
         notes.append(note + (f" (sorties by {signal})" if window == "auto" else ""))
     flying = flying_mask(geo[:, 0], sorties)
+    if keep_w.all():
+        return rows, t, geo, flying, keep_w, home_alt, home_from, sorties
     return (rows[keep_w], t[keep_w], geo[keep_w], flying[keep_w], keep_w, home_alt, home_from,
             sorties)
 
@@ -768,10 +771,12 @@ def _decode(rows, t, kind, dec: LocalFrame, frame: LocalFrame, local_origin, off
         raise SourceError(f"only {np.count_nonzero(ok)} usable {kind} sample(s) from sysid "
                           f"{sysid}; a track needs at least two", source=source)
     good = extras.pop("good", None)
-    extras = {k: None if v is None else v[ok] for k, v in extras.items()}
-    if good is not None and not good[ok].any():
+    if not ok.all():
+        extras = {k: None if v is None else v[ok] for k, v in extras.items()}
+        t, pos, vel, good = t[ok], pos[ok], vel[ok], None if good is None else good[ok]
+    if good is not None and not good.any():
         extras["att"] = extras["rates"] = None      # no kept sample has an attitude
-    return t[ok], pos[ok] + off, vel[ok], extras
+    return t, pos + off, vel, extras
 
 
 def _hil_extras(rows) -> dict:

@@ -116,11 +116,11 @@ def _baselines(t, max_gap_s):
     farther apart), skipping spans longer than ``max_gap_s``."""
     n = len(t)
     # every sample's partner at once; the walk from the first only follows them
-    ends = np.maximum(np.arange(1, n + 1), np.searchsorted(t, t + BASELINE_S - 1e-9)).tolist()
-    wide = (np.diff(t) > max_gap_s).tolist()
+    ends = np.maximum(np.arange(1, n + 1), np.searchsorted(t, t + BASELINE_S - 1e-9))
+    wide = np.diff(t) > max_gap_s
     i, pairs = 0, []
     while i < n - 1:
-        j = ends[i]
+        j = int(ends[i])
         if j >= n:
             break
         if j == i + 1 and wide[i]:
