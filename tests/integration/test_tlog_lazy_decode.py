@@ -83,8 +83,8 @@ def _only(tmp_path, src, kinds, name):
 SHAPES = {
     "a replayed log": (["straight"] * 3, None, {}),
     "two boots": (["straight", "orbit"], None, {}),
-    "more reboots than a boot allows": (["straight", "orbit", "figure8", "racetrack", "s_turns"],
-                                        None, {}),
+    "more reboots than a boot allows": (["straight", "orbit", "figure8", "racetrack", "s_turns",
+                                         "hover_dash", "speed_change", "stop_and_go"], None, {}),
     "global positions of two boots": (["s_turns", "straight"], ["GLOBAL_POSITION_INT"], {}),
     "local positions of a replay": (["orbit", "orbit", "figure8"], ["LOCAL_POSITION_NED"], {}),
     "a window of the clock": (["racetrack"], None, {"window": "20:60"}),
