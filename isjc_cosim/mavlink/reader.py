@@ -477,9 +477,10 @@ def _refine_with_local(lpn, t, pos, vel, kind, placed) -> str:
     return kind
 
 
-def _ned_columns(rows, n, e, d, scale=None) -> np.ndarray:
-    """(n, 3) ENU of the NED fields ``n``, ``e``, ``d`` of ``rows`` (times ``scale``)."""
-    v = np.column_stack([rows[n], rows[e], rows[d]]).astype(float)
+def _ned_columns(rows, north, east, down, scale=None) -> np.ndarray:
+    """(len(rows), 3) ENU of the NED fields ``north``, ``east``, ``down`` of ``rows``
+    (times ``scale``), as :func:`~isjc_cosim.frames.ned_to_enu` of each sample."""
+    v = np.column_stack([rows[north], rows[east], rows[down]]).astype(float)
     if scale is not None:
         v = v * scale
     return np.column_stack([v[:, 1], v[:, 0], -v[:, 2]])
