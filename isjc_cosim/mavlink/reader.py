@@ -782,9 +782,9 @@ def _decode(rows, t, kind, dec: LocalFrame, frame: LocalFrame, local_origin, off
 
 def _hil_extras(rows) -> dict:
     """HIL_STATE_QUATERNION's attitude (where its quaternion is finite and not near zero)
-    and rates (NaN elsewhere; ``good`` says where), acceleration and true airspeed, as :func:`~.encode.decode_position` and
-    :func:`~.encode.quaternion_to_euler` give them (the same sums in the same order, the
-    angles by ``math``)."""
+    and rates (NaN elsewhere; ``good`` says where), acceleration and true airspeed, as
+    :func:`~.encode.decode_position` and :func:`~.encode.quaternion_to_euler` give them
+    (the same sums in the same order, the angles by ``math``)."""
     q = rows["attitude_quaternion"].astype(float)
     with np.errstate(invalid="ignore", over="ignore"):
         norm = np.sqrt(((q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1]) + q[:, 2] * q[:, 2])
