@@ -189,11 +189,15 @@ def _on_signal(signum, frame):
 
 
 def _install_signal_handlers() -> dict:
-    """Route SIGTERM and SIGHUP to :class:`Interrupted`; return the handlers replaced."""
+    """Route SIGTERM and SIGHUP to :class:`Interrupted`; return the handlers replaced.
+    A SIGHUP the process was started with ignored (``nohup``) stays ignored: whoever
+    started it asked for the command to outlive its terminal."""
     import signal
     old = {}
     for name in ("SIGTERM", "SIGHUP"):
         sig = getattr(signal, name, None)
+        if sig is not None and name == "SIGHUP" and signal.getsignal(sig) is signal.SIG_IGN:
+            continue
         if sig is not None:
             try:
                 old[sig] = signal.signal(sig, _on_signal)

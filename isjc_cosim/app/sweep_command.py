@@ -3,6 +3,7 @@ sweep (:func:`isjc_cosim.engine.sweep.run_sweep`), print the table."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import time
@@ -35,6 +36,40 @@ def format_study_table(runs: pd.DataFrame) -> str:
     return table.to_string(float_format=lambda x: f"{x:.3f}")
 
 
+@contextlib.contextmanager
+def _sigint_stops():
+    """SIGINT raises KeyboardInterrupt during the sweep even where the process was
+    started with it ignored (a job put in the background by a script: there ``kill
+    -INT PID`` would otherwise be lost, and the sweep would run on to its end); the
+    pool stops at once, and the runs in flight are left for ``--resume``."""
+    import signal
+    try:
+        old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    except (ValueError, OSError):       # not the main thread: the caller's to handle
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def _record_interrupted(out: Path, wall_s: float, args, exc: KeyboardInterrupt) -> None:
+    """The timing of a session a signal stopped (runs stored until then, its wall
+    time), so that a resumed study's page gives the whole wall time; best effort: the
+    signal's exit status stays what it is."""
+    import signal
+    stored = getattr(exc, "runs_stored", None)
+    if stored is None:                  # stopped before any run started
+        return
+    name = signal.Signals(getattr(exc, "signum", int(signal.SIGINT))).name
+    try:
+        _record_session(out, wall_s, args, stored, interrupted=name)
+    except (OSError, InputError) as err:
+        print(f"isjc-cosim: warning: the interrupted session's timing was not recorded: {err}",
+              file=sys.stderr)
+
+
 def sweep_command(args) -> int:
     """``isjc-cosim sweep STUDY.toml [--out DIR] [--workers N] [--dask ADDR] [--resume]``."""
     study = load_study(args.study)
@@ -53,13 +88,17 @@ def sweep_command(args) -> int:
     t0 = time.monotonic()
     failed = None
     try:
-        runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
-                                resume=args.resume, progress=progress,
-                                dask_wait_s=getattr(args, "dask_wait", None)
-                                or DASK_WORKER_WAIT_S, given=str(args.study))
+        with _sigint_stops():
+            runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
+                                    resume=args.resume, progress=progress,
+                                    dask_wait_s=getattr(args, "dask_wait", None)
+                                    or DASK_WORKER_WAIT_S, given=str(args.study))
     except RunsFailed as exc:
         failed = exc
         runs, slots = exc.tables
+    except KeyboardInterrupt as exc:    # SIGINT, SIGTERM, SIGHUP (cli.Interrupted)
+        _record_interrupted(out, time.monotonic() - t0, args, exc)
+        raise
     _record_session(out, time.monotonic() - t0, args, len(runs))
     from .. import plots         # matplotlib only when a figure is drawn
     written = plots.study_figures(study, runs, slots, out / "figures")

@@ -62,8 +62,11 @@ def _sweep_into(store: Store, study: Study, run_fn: RunFn, *, workers, client, r
                    desc=study.name, file=sys.stderr, dynamic_ncols=True)
     last = [time.monotonic()]
 
+    saved = [0]
+
     def on_result(spec: RunSpec, slots: pd.DataFrame, summary: dict) -> None:
         store.save(spec, slots, summary)
+        saved[0] += 1
         if bar is not None:
             bar.update(1)
         if time.monotonic() - last[0] > rebuild_every_s:
@@ -83,6 +86,9 @@ def _sweep_into(store: Store, study: Study, run_fn: RunFn, *, workers, client, r
                 on_error=on_error, dask_wait_s=dask_wait_s)
     except ClusterLost as exc:
         lost = exc
+    except KeyboardInterrupt as exc:      # a signal: the session's timing counts these
+        exc.runs_stored = len(done) + saved[0]
+        raise
     finally:
         if bar is not None:
             bar.close()
@@ -110,9 +116,11 @@ class RunsFailed(RuntimeError):
         self.tables = tables          # (runs, slots) of the finished runs
 
 
-def _record_session(out: Path, wall_s: float, args, n_runs: int) -> None:
+def _record_session(out: Path, wall_s: float, args, n_runs: int,
+                    interrupted: str | None = None) -> None:
     """Append this sweep session's wall time to ``out/timing.json`` (the results page
-    reports it; a resumed study has several sessions)."""
+    reports it; a resumed study has several sessions, a session a signal stopped
+    among them: ``interrupted`` names the signal)."""
     import json
     path = out / "timing.json"
     try:
@@ -126,4 +134,6 @@ def _record_session(out: Path, wall_s: float, args, n_runs: int) -> None:
     sessions.append({"wall_s": round(float(wall_s), 1), "workers": args.workers,
                      "dask": args.dask, "runs_stored": int(n_runs),
                      "software": provenance.software(), "machine": provenance.machine()})
+    if interrupted is not None:
+        sessions[-1]["interrupted"] = interrupted
     results.write_json(path, {"sessions": sessions})

@@ -273,25 +273,26 @@ def _alive(pids) -> set[int]:
     return out
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL", "SIGINT to the group"])
-def test_a_signalled_sweep_leaves_no_process_and_resumes_each_run_once(how, tmp_path):
-    out = tmp_path / "o"
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _SWEEP.format(study=STUDY, out=str(out))],
-        start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-        env=child_env())
+def _signal_sweep(argv, out: Path, *, stored: int, send, how: str, settle_s: float = 0.0,
+                  timeout_s: float = 30.0) -> tuple[int, str, float]:
+    """Start the sweep ``argv`` (two workers, into ``out``), wait for ``stored`` run files
+    (and ``settle_s``), call ``send(pid)``; once no process of the sweep is left (10 s at
+    most, else the test fails), its (exit status, stderr, seconds from the signal to its
+    exit)."""
+    proc = subprocess.Popen(argv, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, env=child_env())
     try:
         deadline = time.monotonic() + 60
-        while not list((out / "runs").glob("*.parquet")) and time.monotonic() < deadline:
+        while (len(list((out / "runs").glob("*.parquet"))) < stored
+               and time.monotonic() < deadline and proc.poll() is None):
             time.sleep(0.05)
+        time.sleep(settle_s)
         tree = _tree(proc.pid)
         assert len(tree) >= 3, tree       # the sweep and its two workers
-        if how == "SIGINT to the group":  # Ctrl-C: the terminal signals every process
-            os.killpg(proc.pid, signal.SIGINT)
-        else:
-            os.kill(proc.pid, getattr(signal, how))
-        _, err = proc.communicate(timeout=30)
+        t0 = time.monotonic()
+        send(proc.pid)
+        _, err = proc.communicate(timeout=timeout_s)
+        waited = time.monotonic() - t0
         end = time.monotonic() + 10
         while _alive(tree) and time.monotonic() < end:
             time.sleep(0.1)
@@ -300,16 +301,94 @@ def test_a_signalled_sweep_leaves_no_process_and_resumes_each_run_once(how, tmp_
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
+    return proc.returncode, err.decode(), waited
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL", "SIGINT to the group"])
+def test_a_signalled_sweep_leaves_no_process_and_resumes_each_run_once(how, tmp_path):
+    out = tmp_path / "o"
+
+    def send(pid):
+        if how == "SIGINT to the group":  # Ctrl-C: the terminal signals every process
+            os.killpg(pid, signal.SIGINT)
+        else:
+            os.kill(pid, getattr(signal, how))
+
+    rc, err, _ = _signal_sweep([sys.executable, "-c", _SWEEP.format(study=STUDY, out=str(out))],
+                               out, stored=1, send=send, how=how)
     want = {"SIGTERM": 128 + signal.SIGTERM, "SIGKILL": -signal.SIGKILL,
             "SIGINT to the group": 128 + signal.SIGINT}[how]
-    assert proc.returncode == want, err.decode()
-    assert b"Traceback" not in err, err.decode()
+    assert rc == want, err
+    assert "Traceback" not in err, err
     st = study_from_dict(STUDY, source="tiny.toml")
     runs, _ = run_sweep(st, out, sweep_helpers.fake_run, workers=2, resume=True)
     ref, _ = run_sweep(st, tmp_path / "ref", sweep_helpers.fake_run, workers=1)
     assert runs["run_id"].is_unique and len(runs) == 12
     pd.testing.assert_frame_equal(runs, ref)
     count("signals", "clean")
+
+
+_CLI_SWEEP = textwrap.dedent("""
+    import sys
+    from tests.integration import sweep_helpers
+    from isjc_cosim import cli
+    from isjc_cosim.engine import flights
+    flights.run_spec = sweep_helpers.stuck_run
+    sys.exit(cli.main(["sweep", {toml!r}, "--out", {out!r}, "--workers", "2"]))
+""")
+
+_TINY_TOML = """[study]
+name = "tiny"
+seeds = 2
+slots = 4
+figures = []
+[grid]
+"allocation.mse_max" = [8, 14, 20]
+"allocation.scheme" = ["isjc", "separate"]
+"""
+
+
+def _sessions(out: Path) -> list[dict]:
+    return json.loads((out / "timing.json").read_text())["sessions"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("how", ["SIGINT to the pid", "SIGTERM",
+                                 pytest.param("SIGHUP", marks=pytest.mark.slow)])
+def test_a_signal_to_the_sweep_alone_stops_runs_in_flight_and_keeps_its_timing(
+        how, tmp_path, monkeypatch):
+    """The signal reaches the sweep's process only (``kill PID``, not the terminal's
+    group), while both workers are a minute into a run, and SIGINT is one the sweep
+    was started ignoring (a job a script put in the background): it exits within a few
+    seconds with 128 + the signal, leaves no process, records its session's timing
+    (runs stored, wall time, the signal), and a resume stores each run once."""
+    toml = tmp_path / "tiny.toml"
+    toml.write_text(_TINY_TOML)
+    out = tmp_path / "o"
+    code = _CLI_SWEEP.format(toml=str(toml), out=str(out))
+    sig = signal.SIGINT if how == "SIGINT to the pid" else getattr(signal, how)
+    argv = ([sys.executable, "-c", code] if sig != signal.SIGINT else
+            ["sh", "-c", 'trap "" INT; exec "$0" -c "$1"', sys.executable, code])
+    rc, err, waited = _signal_sweep(argv, out, stored=8, settle_s=0.3, timeout_s=15,
+                                    send=lambda pid: os.kill(pid, sig), how=how)
+    assert rc == 128 + sig, err
+    assert waited < 10, waited
+    assert "Traceback" not in err, err
+    first, = _sessions(out)
+    assert first["interrupted"] == signal.Signals(sig).name
+    assert first["runs_stored"] == 8 and 0 < first["wall_s"]
+    monkeypatch.setattr(sweep_helpers, "stuck_run", sweep_helpers.fake_run)
+    from isjc_cosim import cli
+    from isjc_cosim.engine import flights
+    monkeypatch.setattr(flights, "run_spec", sweep_helpers.fake_run)
+    assert cli.main(["sweep", str(toml), "--out", str(out), "--resume", "--workers", "1"]) == 0
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert runs["run_id"].is_unique and len(runs) == 12
+    again = _sessions(out)
+    assert again[0] == first and again[1]["runs_stored"] == 12
+    assert "interrupted" not in again[1]
+    count("signals", "timing kept")
 
 
 # --------------------------------------------------------------------------- sources
@@ -395,3 +474,19 @@ def test_a_landed_dip_is_warned_not_refused(scenario_frame):
     with pytest.warns(PlausibilityWarning, match="slot 2"):
         check_truth(ic.Scenario(), np.array([[200.0, 0, 1.0], [200.0, 0, -2.0]]), "x.tlog")
     count("plausibility", "warned")
+
+
+def test_a_hangup_ignored_at_start_stays_ignored():
+    """Started under ``nohup`` (SIGHUP ignored), a command keeps ignoring the hangup, so
+    a sweep outlives its terminal; SIGTERM is still routed to the clean stop."""
+    prog = textwrap.dedent("""
+        import signal
+        from isjc_cosim import cli
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+        cli._install_signal_handlers()
+        print(signal.getsignal(signal.SIGHUP) is signal.SIG_IGN,
+              signal.getsignal(signal.SIGTERM) is cli._on_signal)
+    """)
+    out = subprocess.run([sys.executable, "-c", prog], capture_output=True, text=True,
+                         env=child_env(), timeout=120, check=True).stdout.split()
+    assert out == ["True", "True"]
