@@ -37,7 +37,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))   # tests.reference_track
 
-from isjc_cosim.mavlink import reader, tlog
+from isjc_cosim.mavlink import collect, reader, tlog
 from isjc_cosim.resources import resolve_recorded
 from isjc_cosim.scenario import Scenario
 from isjc_cosim.synthetic import telemetry, trajectories
@@ -45,14 +45,14 @@ from tests.reference_track import per_sample
 
 
 def lazy(path: Path):
-    col = reader._Collector()
+    col = collect._Collector()
     for block in tlog.iter_blocks(path):
         col.add_block(block)
     return col
 
 
 def reference(path: Path):
-    col = reader._Collector()
+    col = collect._Collector()
     for _stamp, msg in tlog.iter_tlog(path):
         col.add(msg)
     return col

@@ -22,9 +22,10 @@ from isjc_cosim.mavlink import reader
 from isjc_cosim.mavlink.encode import POSITION_MESSAGES, decode_position
 from isjc_cosim.mavlink.placement import (MAX_REBOOTS, REBOOT_BACKSTEP_S, Anchor, check_impossible,
                                          choose_window)
+from isjc_cosim.mavlink.collect import _POSITION_CLASSES, _Collector, _msg_time
 from isjc_cosim.mavlink.reader import (REFINE_POS_TOL_M, REFINE_VEL_TOL_MPS, TruthTrack,
-                                       _POSITION_CLASSES, _check_distance, _Collector, _events, _gaps,
-                                       _msg_time, _placement, _to_frame, _velocities, log)
+                                       _check_distance, _gaps, _placement, _to_frame,
+                                       _velocities, log)
 from isjc_cosim.mavlink.sorties import find_sorties, flying_mask
 from isjc_cosim.mavlink.tlog import wire_dtype
 from isjc_cosim.mavlink.velocity import position_rate

@@ -13,7 +13,7 @@ import warnings
 import numpy as np
 import pytest
 
-from isjc_cosim.mavlink import reader
+from isjc_cosim.mavlink import collect, reader
 from isjc_cosim.mavlink.encode import POSITION_MESSAGES
 from isjc_cosim.mavlink.tlog import mavlink_read, new_parser
 from isjc_cosim.resources import RECORDED_DIR
@@ -155,7 +155,7 @@ def test_the_collection_keeps_a_few_bytes_a_position_sample(recorded_tlog):
 
 
 def test_more_positions_than_the_limit_is_one_error(recorded_tlog, scenario_frame, monkeypatch):
-    monkeypatch.setattr(reader, "MAX_POSITION_SAMPLES", 1000)
+    monkeypatch.setattr(collect, "MAX_POSITION_SAMPLES", 1000)
     path = recorded_tlog("straight")
     with pytest.raises(reader.SourceError, match="more than 1,000 position samples") as ei:
         reader.read_truth(path, scenario_frame)
