@@ -91,45 +91,55 @@ class Autopilot:
 
     def step(self, s: Sensors, roll_c: float, h_c: float, v_c: float):
         """One FDM-rate step; returns (elevator, aileron, rudder, throttle) commands."""
+        return self.step_values(s.phi, s.theta, s.p, s.q, s.r, s.alpha, s.beta, s.airspeed, s.h,
+                                roll_c, h_c, v_c)
+
+    def step_values(self, phi, theta, p, q, r, alpha, beta, airspeed, h,
+                    roll_c: float, h_c: float, v_c: float):
+        """:meth:`step` from the sensor values themselves (the lockstep loop's form: no
+        :class:`Sensors` per FDM step)."""
         g, dt = self.g, self.dt
-        V = s.airspeed if s.airspeed > 5.0 else 5.0
-        phi = s.phi
+        i_phi, i_h, i_theta, i_beta, i_v = self.i_phi, self.i_h, self.i_theta, self.i_beta, self.i_v
+        alpha_f = self.alpha_f
+        V = airspeed if airspeed > 5.0 else 5.0
         # --- roll
         e_phi = roll_c - phi
-        a_raw = self.i_phi + g.kp_phi * e_phi - g.kd_phi * s.p
+        a_raw = i_phi + g.kp_phi * e_phi - g.kd_phi * p
         if -1.0 < a_raw < 1.0:
-            self.i_phi += g.ki_phi * e_phi * dt
+            i_phi += g.ki_phi * e_phi * dt
         aileron = -1.0 if a_raw < -1.0 else 1.0 if a_raw > 1.0 else a_raw
         # --- altitude -> flight-path angle -> pitch
-        e_h = h_c - s.h
+        e_h = h_c - h
         gmax = g.gamma_max_rad
-        gam_raw = g.k_h * e_h + self.i_h
+        gam_raw = g.k_h * e_h + i_h
         if -gmax < gam_raw < gmax:
-            self.i_h += g.ki_h * e_h * dt
+            i_h += g.ki_h * e_h * dt
         gamma_c = -gmax if gam_raw < -gmax else gmax if gam_raw > gmax else gam_raw
-        self.alpha_f += (s.alpha - self.alpha_f) * min(1.0, dt / g.alpha_tau_s)
+        alpha_f += (alpha - alpha_f) * min(1.0, dt / g.alpha_tau_s)
         cphi = math.cos(phi)
         sphi = math.sin(phi)
-        e_th = gamma_c + self.alpha_f * cphi - s.theta
+        e_th = gamma_c + alpha_f * cphi - theta
         cp = cphi if cphi > 0.2 else 0.2
         q_turn = G0 / V * sphi * sphi / cp
-        e_raw = (self.i_theta - g.kp_theta * e_th + g.kq * (s.q - q_turn)
+        e_raw = (i_theta - g.kp_theta * e_th + g.kq * (q - q_turn)
                  - g.k_turn_elev * (1.0 / cp - 1.0))
         if -1.0 < e_raw < 1.0:
-            self.i_theta -= g.ki_theta * e_th * dt
+            i_theta -= g.ki_theta * e_th * dt
         elevator = -1.0 if e_raw < -1.0 else 1.0 if e_raw > 1.0 else e_raw
         # --- turn coordination / yaw damping
-        r_raw = (self.i_beta - g.k_beta * s.beta + g.k_r * (s.r - G0 / V * sphi)
+        r_raw = (i_beta - g.k_beta * beta + g.k_r * (r - G0 / V * sphi)
                  - g.k_ari * aileron)
         if -1.0 < r_raw < 1.0:
-            self.i_beta -= g.ki_beta * s.beta * dt
+            i_beta -= g.ki_beta * beta * dt
         rudder = -1.0 if r_raw < -1.0 else 1.0 if r_raw > 1.0 else r_raw
         # --- airspeed -> throttle
-        e_v = v_c - s.airspeed
-        t_raw = self.i_v + g.kp_v * e_v + g.throttle_ff_per_mps * (v_c - g.v_ff_ref_mps)
+        e_v = v_c - airspeed
+        t_raw = i_v + g.kp_v * e_v + g.throttle_ff_per_mps * (v_c - g.v_ff_ref_mps)
         tmin, tmax = g.throttle_min, g.throttle_max
         if tmin < t_raw < tmax or (t_raw >= tmax and e_v < 0) or (t_raw <= tmin and e_v > 0):
-            self.i_v += g.ki_v * e_v * dt
+            i_v += g.ki_v * e_v * dt
         throttle = tmin if t_raw < tmin else tmax if t_raw > tmax else t_raw
+        self.i_phi, self.i_h, self.i_theta, self.i_beta, self.i_v = i_phi, i_h, i_theta, i_beta, i_v
+        self.alpha_f = alpha_f
         self.out = (elevator, aileron, rudder, throttle)
         return self.out

@@ -179,6 +179,43 @@ class FlightDynamics:
             raise RuntimeError("JSBSim stopped")
         self.steps += 1
 
+    def autopilot_steps(self, autopilot, n: int, roll_c: float, h_c: float, v_c: float):
+        """Up to ``n`` FDM steps with ``autopilot`` (an :class:`~.autopilot.Autopilot`)
+        holding the set-points: command from the sensors, step, and, before every step but
+        the first, read the height above ground.  The lockstep loop's stretch between two
+        guidance steps, with the property nodes, the gains and the loop in locals.
+
+        Returns ``(steps flown, lowest AGL read [m], bad AGL)``: it stops before stepping
+        at an AGL that is not > 0 (NaN included), which is then the third value (else None).
+        """
+        phi, theta, p, q, r, alpha, beta, vt, h = self._sens[:9]
+        elevator, aileron, rudder, throttle = self._cmd
+        agl_ft, run, terrain = self._agl, self.fdm.run, self.terrain_m
+        step = autopilot.step_values
+        low = math.inf
+        k = 0
+        while True:
+            e, a, ru, t = step(phi(), theta(), p(), q(), r(), alpha(), beta(), vt() * FT,
+                               h() - terrain, roll_c, h_c, v_c)
+            elevator(e)
+            aileron(a)
+            rudder(ru)
+            throttle(t)
+            if not run():
+                self.steps += k
+                raise RuntimeError("JSBSim stopped")
+            k += 1
+            if k >= n:
+                break
+            agl = agl_ft() * FT
+            if not agl > 0.0:
+                self.steps += k
+                return k, low, agl
+            if agl < low:
+                low = agl
+        self.steps += k
+        return k, low, None
+
     @property
     def t_s(self) -> float:
         """FDM time, exactly ``steps / fdm_hz``."""
@@ -211,6 +248,10 @@ class FlightDynamics:
 
     def agl_m(self) -> float:
         return self._agl() * FT
+
+    def airspeed_mps(self) -> float:
+        """True airspeed [m/s] (as :meth:`sensors` reads it)."""
+        return self._sens[7]() * FT
 
     def guidance_state(self):
         """(x, y, z, vx, vy, vz) ENU from the linearised transform (guidance only)."""

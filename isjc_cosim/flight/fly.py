@@ -292,7 +292,7 @@ class Flight:
                 else:
                     sp = self.guidance.update(nav, x, y, vx, vy)
                     if spec.v_min_level_mps > 0:       # bank for the load factor we can pull
-                        n_max = (dyn.sensors().airspeed / spec.v_min_level_mps) ** 2
+                        n_max = (dyn.airspeed_mps() / spec.v_min_level_mps) ** 2
                         lim = math.acos(min(1.0, 1.0 / n_max)) if n_max > 1.0 else 0.0
                         sp.roll_rad = max(-lim, min(lim, sp.roll_rad))
                     v_want = min(vmax, max(vmin, sp.airspeed_mps))
@@ -322,10 +322,27 @@ class Flight:
                     dyn.command(*cmd)
                 else:
                     dyn.command_rotors(py_rates.step(*cmd, *dyn.body_rates()))
-            else:
-                dyn.command(*ap.step(dyn.sensors(), sp.roll_rad, sp.altitude_m, v_c))
-            dyn.step()
-            j += 1
+                dyn.step()
+                j += 1
+                continue
+            # the steps up to the next guidance step, sample, end or cap (and the end of
+            # the run-in, from which the lowest AGL counts) need the inner loops alone
+            stop = j + g_every - j % g_every
+            if (n_samples is None or next_k < n_samples) and next_step < stop:
+                stop = next_step
+            if n_total is not None and n_total < stop:
+                stop = n_total
+            if to_end and n_cap < stop:
+                stop = n_cap
+            if j + 1 < n_run < stop:
+                stop = n_run
+            k, low, bad = dyn.autopilot_steps(ap, max(1, stop - j), sp.roll_rad, sp.altitude_m, v_c)
+            if j + 1 >= n_run and low < self.min_agl_m:
+                self.min_agl_m = low
+            j += k
+            if bad is not None:
+                raise self._where(f"the aircraft touched the ground (AGL {bad:.1f} m)",
+                                  (j - n_run) / fhz)
         if to_end:
             self.duration_s = (j - n_run) / fhz
         self.wall_s = time.perf_counter() - wall0

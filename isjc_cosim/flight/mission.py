@@ -567,12 +567,39 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def _closest_on_segment(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[float, float]:
-    """Fraction s in [0, 1] of the point of segment a->b closest to c, and that distance."""
-    ab = b - a
-    den = float(ab @ ab)
-    s = 0.0 if den <= 0.0 else min(1.0, max(0.0, float((c - a) @ ab) / den))
-    return s, float(np.linalg.norm(a + s * ab - c))
+def _closest_on_segment(a, b, c) -> tuple[float, float]:
+    """Fraction s in [0, 1] of the point of segment a->b closest to c, and that distance.
+
+    In float arithmetic, term by term in the order of numpy's ``(c - a) @ (b - a)`` and
+    ``norm`` of these short vectors (so the same bits), without their per-call cost."""
+    a, b, c = _floats(a), _floats(b), _floats(c)
+    if len(a) == 2:
+        return _closest_xy(a[0], a[1], b[0], b[1], c[0], c[1])
+    ab = [q - p for p, q in zip(a, b)]
+    den = 0.0
+    num = 0.0
+    for p, v, w in zip(a, ab, c):
+        den += v * v
+        num += (w - p) * v
+    s = 0.0 if den <= 0.0 else min(1.0, max(0.0, num / den))
+    sq = 0.0
+    for p, v, w in zip(a, ab, c):
+        e = p + s * v - w
+        sq += e * e
+    return s, math.sqrt(sq)
+
+
+def _closest_xy(ax, ay, bx, by, cx, cy) -> tuple[float, float]:
+    """:func:`_closest_on_segment` in the plane."""
+    abx, aby = bx - ax, by - ay
+    den = abx * abx + aby * aby
+    s = 0.0 if den <= 0.0 else min(1.0, max(0.0, ((cx - ax) * abx + (cy - ay) * aby) / den))
+    ex, ey = ax + s * abx - cx, ay + s * aby - cy
+    return s, math.sqrt(ex * ex + ey * ey)
+
+
+def _floats(v) -> list:
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
 
 
 class MissionExecutor:
@@ -622,6 +649,8 @@ class MissionExecutor:
         self._prev: np.ndarray | None = None
         self._last_pos: np.ndarray | None = None
         self._last_t: float | None = None
+        self._xyz: list | None = None        # the position of this update, and the last, as floats
+        self._last_xyz: list | None = None
         self.finished = False          # past the last row
         self._end_loiter: tuple | None = None
         self._trail: list | None = None
@@ -648,13 +677,16 @@ class MissionExecutor:
         if self._last_pos is None:
             self._prev = pos.copy()
             self._last_pos, self._last_t = pos.copy(), t
+            self._last_xyz = pos.tolist()
             self._advance(t, pos)
+        self._xyz = pos.tolist()
         if self._trail is not None:
             self._follow_trail(t, pos)
         for _ in range(len(self.mission.items) + 2):
             if self.finished or not self._step(t, pos):
                 break
         self._last_pos, self._last_t = pos.copy(), t
+        self._last_xyz = self._xyz
         return self._target(pos)
 
     # -------------------------------------------------------------- internals
@@ -735,7 +767,7 @@ class MissionExecutor:
         """Refine the last waypoint pass: closest approach may come after the leg switch."""
         c, wp, k, ev = self._trail
         n = self._dims
-        s, d = _closest_on_segment(self._last_pos[:n], pos[:n], c)
+        s, d = _closest_on_segment(self._last_xyz[:n], self._xyz[:n], c)
         if d < wp.misses_m[k]:
             tc = self._last_t + s * (t - self._last_t)
             wp.misses_m[k], wp.times_s[k] = d, tc
@@ -754,16 +786,18 @@ class MissionExecutor:
         it = self._cur
         if self.copter and it.command != CMD_LOITER_TURNS:
             return self._step_copter(t, pos)
-        a, b = self._last_pos, pos
         if it.command == CMD_WAYPOINT and self._hold_since is None:
             c = it.enu
-            s, d = _closest_on_segment(a[:2], b[:2], c[:2])
+            (ax, ay, _), (bx, by, _) = self._last_xyz, self._xyz
+            cx, cy = float(c[0]), float(c[1])
+            s, d = _closest_xy(ax, ay, bx, by, cx, cy)
             if d < self._leg_min[0]:
                 tc = self._last_t + s * (t - self._last_t)
                 self._leg_min = (d, tc)
-            leg = c[:2] - self._prev[:2]
-            L = float(np.hypot(*leg))
-            crossed = L > 1e-6 and float((b[:2] - self._prev[:2]) @ leg) / L >= L
+            px, py = float(self._prev[0]), float(self._prev[1])
+            lx, ly = cx - px, cy - py
+            L = float(np.hypot(lx, ly))     # numpy's (libm's) hypot, not math.hypot's rounding
+            crossed = L > 1e-6 and ((bx - px) * lx + (by - py) * ly) / L >= L
             if self._leg_min[0] <= it.acceptance_m or crossed:
                 how = "radius" if self._leg_min[0] <= it.acceptance_m else "plane"
                 self._record_pass(it, self._leg_min[0], self._leg_min[1], how, t_accept=t)
@@ -784,14 +818,14 @@ class MissionExecutor:
     def _step_loiter(self, t: float, pos: np.ndarray) -> bool:
         """A loiter circle: capture, then turns or time about the centre."""
         it = self._cur
-        a, b = self._last_pos, pos
-        c = it.enu[:2]
+        a, b = self._last_xyz, self._xyz
+        c = (float(it.enu[0]), float(it.enu[1]))
         r = self._radius(it)
-        d_now = float(np.hypot(*(b[:2] - c)))
+        d_now = float(np.hypot(b[0] - c[0], b[1] - c[1]))
         if self._t_arrive is None:
             # a multirotor flies onto its circle: captured within its acceptance radius
             tol = COPTER_ACCEPTANCE_M if self.copter else max(LOITER_CAPTURE_M, 0.1 * r)
-            d_last = float(np.hypot(*(a[:2] - c)))
+            d_last = float(np.hypot(a[0] - c[0], a[1] - c[1]))
             if abs(d_now - r) <= tol or (d_last - r) * (d_now - r) < 0:
                 self._t_arrive = t
                 self._angle_prev = math.atan2(b[1] - c[1], b[0] - c[0])
@@ -914,9 +948,12 @@ class MissionExecutor:
             return NavTarget("loiter", self._prev.copy(), it.enu.copy(), float(it.enu[2]),
                              self.airspeed_mps, float(r), bool(cw), it.acceptance_m, it.index)
         p, c = self._prev, it.enu
-        leg = c[:2] - p[:2]
-        L2 = float(leg @ leg)
-        s = 1.0 if L2 <= 1e-12 else min(1.0, max(0.0, float((pos[:2] - p[:2]) @ leg) / L2))
-        alt = float(p[2] + s * (c[2] - p[2]))
+        px, py, pz = p.tolist()
+        cx, cy, cz = c.tolist()
+        lx, ly = cx - px, cy - py
+        L2 = lx * lx + ly * ly
+        x, y, _ = self._xyz
+        s = 1.0 if L2 <= 1e-12 else min(1.0, max(0.0, ((x - px) * lx + (y - py) * ly) / L2))
+        alt = pz + s * (cz - pz)
         return NavTarget("track", p.copy(), c.copy(), alt, self.airspeed_mps,
                          DEFAULT_LOITER_RADIUS_M, True, it.acceptance_m, it.index)

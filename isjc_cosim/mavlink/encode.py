@@ -28,7 +28,10 @@ directly and never set ``MAVLINK20`` or call ``mavutil.set_dialect`` (no global 
 
 from __future__ import annotations
 
+import binascii
+import inspect
 import math
+import struct
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
@@ -101,13 +104,18 @@ def ardupilot_mode(mav_type: str | int) -> tuple[int, int]:
 
 def euler_to_quaternion(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """Aerospace ZYX Euler angles [rad] -> unit quaternion (w, x, y, z), body to NED."""
+    return np.array(_quaternion(roll, pitch, yaw))
+
+
+def _quaternion(roll: float, pitch: float, yaw: float) -> list:
+    """:func:`euler_to_quaternion` as a list of floats."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return np.array([cr * cp * cy + sr * sp * sy,
-                     sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy,
-                     cr * cp * sy - sr * sp * cy])
+    return [cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy]
 
 
 def quaternion_to_euler(q) -> tuple[float, float, float]:
@@ -136,12 +144,12 @@ def _cms(v_mps: float, what: str) -> int:
 
 
 def _nan0(x: float) -> float:
-    return 0.0 if not np.isfinite(x) else float(x)
+    return 0.0 if not math.isfinite(x) else float(x)
 
 
 def _cdeg(angle_rad: float) -> int:
     """Heading/course in centi-degrees 0..35999, UINT16_MAX if unknown."""
-    if not np.isfinite(angle_rad):
+    if not math.isfinite(angle_rad):
         return _UINT16_MAX
     return int(round(math.degrees(angle_rad) % 360.0 * 100.0)) % 36000
 
@@ -176,12 +184,25 @@ class TruthEncoder:
             raise InputError(f"MAVLink ids out of range (sysid {sysid}, compid {compid})", key="sysid")
         self.mav = mavlink2.MAVLink(None, srcSystem=int(sysid), srcComponent=int(compid))
         self._last_second: int | None = None
+        # the once-a-second messages' fixed fields
+        self._origin = (int(round(frame.lat0_deg * 1e7)), int(round(frame.lon0_deg * 1e7)),
+                        int(round(frame.alt0_m * 1e3)))
+        h_lat, h_lon, h_alt = self.home
+        h_enu = frame.geodetic_to_enu(h_lat, h_lon, h_alt)
+        self._home_fields = (int(round(h_lat * 1e7)), int(round(h_lon * 1e7)), int(round(h_alt * 1e3)),
+                             float(h_enu[1]), float(h_enu[0]), float(-h_enu[2]), [1.0, 0.0, 0.0, 0.0],
+                             0.0, 0.0, 0.0)
 
     def messages(self, state: TruthState) -> list:
         """The MAVLink messages of one state (HEARTBEAT / SYSTEM_TIME once per second)."""
+        return [cls(*args) for cls, args in self._contents(state)]
+
+    def _contents(self, state: TruthState) -> list:
+        """(pymavlink message class, its constructor's arguments) for each message of one
+        state: what :meth:`messages` builds and :meth:`encode` packs."""
         m = mavlink2
         t = float(state.t_s)
-        if not np.isfinite(t) or t < 0 or t * 1000 > 2**32 - 1:
+        if not math.isfinite(t) or t < 0 or t * 1000 > 2**32 - 1:
             raise InputError(f"simulation time t_s = {t} must be in [0, 49 days)", key="t_s")
         t_ms, t_us = int(round(t * 1e3)), int(round(t * 1e6))
         pos = np.asarray(state.pos_enu, dtype=float)
@@ -193,12 +214,13 @@ class TruthEncoder:
         lon_e7 = _round(float(lon) * 1e7, "lon", -1_800_000_000, 1_800_000_000)
         alt_mm = _round(float(alt) * 1e3, "alt", -2**31, 2**31 - 1)
         rel_mm = _round((float(alt) - self.home[2]) * 1e3, "relative_alt", -2**31, 2**31 - 1)
-        pn, pe, pd = (float(v) for v in enu_to_ned(pos))
-        vn, ve, vd = (float(v) for v in enu_to_ned(vel))
+        pe, pn, pu = pos.tolist()          # NED is (north, east, -up) of ENU
+        ve, vn, vu = vel.tolist()
+        pd, vd = -pu, -vu
         vn_c, ve_c, vd_c = _cms(vn, "vx"), _cms(ve, "vy"), _cms(vd, "vz")
         roll, pitch, yaw = float(state.roll_rad), float(state.pitch_rad), float(state.yaw_rad)
-        att_known = all(np.isfinite([roll, pitch, yaw]))
-        rates = np.asarray(state.rates_rps, dtype=float)
+        att_known = math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw)
+        rates = [float(r) for r in state.rates_rps]
         gspeed = math.hypot(vn, ve)
         course = math.atan2(ve, vn) if gspeed > 0 else float("nan")
 
@@ -206,48 +228,106 @@ class TruthEncoder:
         second = int(t)
         if second != self._last_second:
             self._last_second = second
-            out.append(m.MAVLink_heartbeat_message(
+            out.append((m.MAVLink_heartbeat_message, (
                 self.mav_type, m.MAV_AUTOPILOT_ARDUPILOTMEGA, self._base_mode,
-                self._custom_mode, m.MAV_STATE_ACTIVE, 3))
-            out.append(m.MAVLink_system_time_message(EPOCH_US + t_us, t_ms))
-            out.append(m.MAVLink_gps_global_origin_message(
-                int(round(self.frame.lat0_deg * 1e7)), int(round(self.frame.lon0_deg * 1e7)),
-                int(round(self.frame.alt0_m * 1e3)), t_us))
-            h_lat, h_lon, h_alt = self.home
-            h_enu = self.frame.geodetic_to_enu(h_lat, h_lon, h_alt)
-            out.append(m.MAVLink_home_position_message(
-                int(round(h_lat * 1e7)), int(round(h_lon * 1e7)), int(round(h_alt * 1e3)),
-                float(h_enu[1]), float(h_enu[0]), float(-h_enu[2]), [1.0, 0.0, 0.0, 0.0],
-                0.0, 0.0, 0.0, t_us))
-        out.append(m.MAVLink_gps_raw_int_message(
+                self._custom_mode, m.MAV_STATE_ACTIVE, 3)))
+            out.append((m.MAVLink_system_time_message, (EPOCH_US + t_us, t_ms)))
+            out.append((m.MAVLink_gps_global_origin_message, self._origin + (t_us,)))
+            out.append((m.MAVLink_home_position_message, self._home_fields + (t_us,)))
+        out.append((m.MAVLink_gps_raw_int_message, (
             t_us, m.GPS_FIX_TYPE_3D_FIX, lat_e7, lon_e7, alt_mm, 100, 100,
-            _round(100 * gspeed, "vel", 0, _UINT16_MAX - 1), _cdeg(course), 255))
-        out.append(m.MAVLink_global_position_int_message(
+            _round(100 * gspeed, "vel", 0, _UINT16_MAX - 1), _cdeg(course), 255)))
+        out.append((m.MAVLink_global_position_int_message, (
             t_ms, lat_e7, lon_e7, alt_mm, rel_mm, vn_c, ve_c, vd_c,
-            _cdeg(yaw if att_known else course)))
-        out.append(m.MAVLink_local_position_ned_message(t_ms, pn, pe, pd, vn, ve, vd))
+            _cdeg(yaw if att_known else course))))
+        out.append((m.MAVLink_local_position_ned_message, (t_ms, pn, pe, pd, vn, ve, vd)))
         if att_known:
-            out.append(m.MAVLink_attitude_message(t_ms, roll, pitch, yaw, *(float(r) for r in rates)))
-        quat = euler_to_quaternion(roll, pitch, yaw) if att_known else np.full(4, np.nan)
+            out.append((m.MAVLink_attitude_message, (t_ms, roll, pitch, yaw, *rates)))
+        quat = _quaternion(roll, pitch, yaw) if att_known else [math.nan] * 4
         tas = float(state.airspeed_mps)
-        tas_c = _round(100 * tas, "true_airspeed", 0, _UINT16_MAX) if np.isfinite(tas) else 0
+        tas_c = _round(100 * tas, "true_airspeed", 0, _UINT16_MAX) if math.isfinite(tas) else 0
         ias_c = (_round(100 * tas * math.sqrt(isa_density(float(alt)) / 1.225), "ind_airspeed", 0, _UINT16_MAX)
-                 if np.isfinite(tas) else 0)
+                 if math.isfinite(tas) else 0)
         acc = [_round(_nan0(a) / G0 * 1e3, "acc", -_INT16, _INT16) for a in state.accel_body_mps2]
-        out.append(m.MAVLink_hil_state_quaternion_message(
-            t_us, [float(v) for v in quat], *(float(r) for r in rates),
-            lat_e7, lon_e7, alt_mm, vn_c, ve_c, vd_c, ias_c, tas_c, *acc))
+        out.append((m.MAVLink_hil_state_quaternion_message, (
+            t_us, quat, *rates, lat_e7, lon_e7, alt_mm, vn_c, ve_c, vd_c, ias_c, tas_c, *acc)))
         return out
 
     def pack(self, msg) -> bytes:
-        """One message -> MAVLink 2 packet bytes (sequence number advances)."""
+        """One pymavlink message -> MAVLink 2 packet bytes (sequence number advances)."""
         buf = msg.pack(self.mav)
         self.mav.seq = (self.mav.seq + 1) % 256
         return bytes(buf)
 
     def encode(self, state: TruthState) -> list[bytes]:
-        """One state -> its packets, in order."""
-        return [self.pack(msg) for msg in self.messages(state)]
+        """One state -> its packets, in order: the bytes pymavlink's ``msg.pack`` gives
+        for :meth:`messages`, framed here without building the message objects."""
+        mav = self.mav
+        src, comp = mav.srcSystem, mav.srcComponent
+        out = []
+        for cls, args in self._contents(state):
+            out.append(_frame(cls, args, mav.seq, src, comp))
+            mav.seq = (mav.seq + 1) % 256
+        return out
+
+
+# ------------------------------------------------------------------ framing
+#: MAVLink 2 header after the magic byte: len, incompat, compat, seq, sysid, compid, msgid (24 bit)
+_HEADER = struct.Struct("<BBBBBBHB")
+_CRC = struct.Struct("<H")
+#: bit reversal of a byte: the X.25 CRC (reflected CCITT polynomial) is the mirror image
+#: of binascii's non-reflected CRC-CCITT of the mirrored bytes
+_REV8 = bytes(int(f"{i:08b}"[::-1], 2) for i in range(256))
+
+
+def x25_crc(data: bytes) -> int:
+    """MAVLink's CRC-16/MCRF4XX (X.25, init 0xFFFF) of ``data``, as pymavlink's
+    :class:`~pymavlink.generator.mavcrc.x25crc` computes it, in C through binascii."""
+    r = binascii.crc_hqx(data.translate(_REV8), 0xFFFF)
+    return (_REV8[r & 0xFF] << 8) | _REV8[r >> 8]
+
+
+class _Layout:
+    """The wire layout of one pymavlink message class, read off its own definition:
+    constructor arguments (defaults for the extension fields) -> payload bytes."""
+
+    def __init__(self, cls):
+        params = list(inspect.signature(cls.__init__).parameters.values())[1:]
+        self.defaults = tuple(p.default for p in params)
+        where = {name: i for i, name in enumerate(cls.fieldnames)}
+        self.order = [(where[name], n) for name, n in zip(cls.ordered_fieldnames, cls.array_lengths)]
+        self.plain = all(n == 0 for _, n in self.order)
+        self.index = [i for i, _ in self.order]
+        self.struct = cls.unpacker
+        self.msgid, self.crc_extra = cls.id, bytes([cls.crc_extra])
+
+    def payload(self, args) -> bytes:
+        if len(args) < len(self.defaults):
+            args = tuple(args) + self.defaults[len(args):]
+        if self.plain:
+            return self.struct.pack(*[args[i] for i in self.index])
+        flat = []
+        for i, n in self.order:
+            if n:
+                flat.extend(args[i][:n])
+            else:
+                flat.append(args[i])
+        return self.struct.pack(*flat)
+
+
+_LAYOUTS: dict = {}
+
+
+def _frame(cls, args, seq: int, sysid: int, compid: int) -> bytes:
+    """A MAVLink 2 packet of ``cls(*args)``, unsigned, with its payload's trailing zero
+    bytes cut (at least one byte kept), as pymavlink's ``MAVLink_message._pack`` frames it."""
+    lay = _LAYOUTS.get(cls)
+    if lay is None:
+        lay = _LAYOUTS[cls] = _Layout(cls)
+    payload = lay.payload(args).rstrip(b"\0") or b"\0"
+    head = _HEADER.pack(len(payload), 0, 0, seq, sysid, compid, lay.msgid & 0xFFFF, lay.msgid >> 16)
+    crc = x25_crc(head + payload + lay.crc_extra)
+    return b"\xfd" + head + payload + _CRC.pack(crc)
 
 
 # ------------------------------------------------------------------ decoding
