@@ -7,6 +7,8 @@ z up).  MAVLink speaks NED (LOCAL_POSITION_NED) and geodetic degE7 / mm
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 WGS84_A = 6378137.0
@@ -16,6 +18,14 @@ WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 
 def geodetic_to_ecef(lat_deg, lon_deg, alt_m):
     """WGS-84 latitude, longitude [deg], ellipsoidal altitude [m] -> ECEF [m]."""
+    if isinstance(lat_deg, float) and isinstance(lon_deg, float) and isinstance(alt_m, float):
+        # one point (the flight's read-out at the telemetry rate): the same operations in
+        # math's scalar functions, which give numpy's bits without its per-call cost
+        lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+        n = WGS84_A / math.sqrt(1.0 - WGS84_E2 * math.sin(lat) ** 2)
+        cl = math.cos(lat)
+        return np.array([(n + alt_m) * cl * math.cos(lon), (n + alt_m) * cl * math.sin(lon),
+                         (n * (1.0 - WGS84_E2) + alt_m) * math.sin(lat)])
     lat, lon = np.radians(lat_deg), np.radians(lon_deg)
     n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(lat) ** 2)
     x = (n + alt_m) * np.cos(lat) * np.cos(lon)
@@ -27,6 +37,8 @@ def geodetic_to_ecef(lat_deg, lon_deg, alt_m):
 def ecef_to_geodetic(ecef):
     """ECEF [m] -> (lat_deg, lon_deg, alt_m), Bowring's iteration to sub-millimetre."""
     ecef = np.asarray(ecef, dtype=float)
+    if ecef.shape == (3,):
+        return _ecef_to_geodetic_point(*ecef.tolist())
     x, y, z = ecef[..., 0], ecef[..., 1], ecef[..., 2]
     lon = np.arctan2(y, x)
     p = np.hypot(x, y)
@@ -40,9 +52,28 @@ def ecef_to_geodetic(ecef):
     return np.degrees(lat), np.degrees(lon), alt
 
 
+def _ecef_to_geodetic_point(x: float, y: float, z: float):
+    """:func:`ecef_to_geodetic` of one point, the same operations in scalar functions
+    (numpy's hypot, which rounds as libm does, not math.hypot)."""
+    lon = math.atan2(y, x)
+    p = float(np.hypot(x, y))
+    lat = math.atan2(z, p * (1.0 - WGS84_E2))
+    for _ in range(6):
+        n = WGS84_A / math.sqrt(1.0 - WGS84_E2 * math.sin(lat) ** 2)
+        alt = p / math.cos(lat) - n
+        lat = math.atan2(z, p * (1.0 - WGS84_E2 * n / (n + alt)))
+    n = WGS84_A / math.sqrt(1.0 - WGS84_E2 * math.sin(lat) ** 2)
+    alt = p / math.cos(lat) - n
+    return np.float64(math.degrees(lat)), np.float64(math.degrees(lon)), np.float64(alt)
+
+
 def _enu_rotation(lat0_deg, lon0_deg):
-    lat, lon = np.radians(lat0_deg), np.radians(lon0_deg)
-    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    if isinstance(lat0_deg, float) and isinstance(lon0_deg, float):
+        lat, lon = math.radians(lat0_deg), math.radians(lon0_deg)
+        sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+    else:
+        lat, lon = np.radians(lat0_deg), np.radians(lon0_deg)
+        sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
     # rows: east, north, up expressed in ECEF
     return np.array([[-so, co, 0.0],
                      [-sl * co, -sl * so, cl],

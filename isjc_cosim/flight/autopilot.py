@@ -115,7 +115,8 @@ class Autopilot:
         if -gmax < gam_raw < gmax:
             i_h += g.ki_h * e_h * dt
         gamma_c = -gmax if gam_raw < -gmax else gmax if gam_raw > gmax else gam_raw
-        alpha_f += (alpha - alpha_f) * min(1.0, dt / g.alpha_tau_s)
+        w = dt / g.alpha_tau_s                      # min(1, dt / tau) without the call
+        alpha_f += (alpha - alpha_f) * (w if w < 1.0 else 1.0)
         cphi = math.cos(phi)
         sphi = math.sin(phi)
         e_th = gamma_c + alpha_f * cphi - theta

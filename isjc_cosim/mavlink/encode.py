@@ -31,6 +31,7 @@ from __future__ import annotations
 import binascii
 import inspect
 import math
+import operator
 import struct
 
 import numpy as np
@@ -207,15 +208,17 @@ class TruthEncoder:
         t_ms, t_us = int(round(t * 1e3)), int(round(t * 1e6))
         pos = np.asarray(state.pos_enu, dtype=float)
         vel = np.asarray(state.vel_enu, dtype=float)
-        if pos.shape != (3,) or vel.shape != (3,) or not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        if pos.shape != (3,) or vel.shape != (3,):
+            raise InputError(f"state at t = {t} s needs finite pos_enu and vel_enu (3,)", key="pos_enu")
+        pe, pn, pu = pos.tolist()          # NED is (north, east, -up) of ENU
+        ve, vn, vu = vel.tolist()
+        if not all(map(math.isfinite, (pe, pn, pu, ve, vn, vu))):
             raise InputError(f"state at t = {t} s needs finite pos_enu and vel_enu (3,)", key="pos_enu")
         lat, lon, alt = self.frame.enu_to_geodetic(pos)
         lat_e7 = _round(float(lat) * 1e7, "lat", -900_000_000, 900_000_000)
         lon_e7 = _round(float(lon) * 1e7, "lon", -1_800_000_000, 1_800_000_000)
         alt_mm = _round(float(alt) * 1e3, "alt", -2**31, 2**31 - 1)
         rel_mm = _round((float(alt) - self.home[2]) * 1e3, "relative_alt", -2**31, 2**31 - 1)
-        pe, pn, pu = pos.tolist()          # NED is (north, east, -up) of ENU
-        ve, vn, vu = vel.tolist()
         pd, vd = -pu, -vu
         vn_c, ve_c, vd_c = _cms(vn, "vx"), _cms(ve, "vy"), _cms(vd, "vz")
         roll, pitch, yaw = float(state.roll_rad), float(state.pitch_rad), float(state.yaw_rad)
@@ -293,11 +296,15 @@ class _Layout:
 
     def __init__(self, cls):
         params = list(inspect.signature(cls.__init__).parameters.values())[1:]
+        if [p.name for p in params] != list(cls.fieldnames):
+            raise TypeError(f"{cls.__name__}: constructor arguments are not its fields")
         self.defaults = tuple(p.default for p in params)
         where = {name: i for i, name in enumerate(cls.fieldnames)}
         self.order = [(where[name], n) for name, n in zip(cls.ordered_fieldnames, cls.array_lengths)]
         self.plain = all(n == 0 for _, n in self.order)
-        self.index = [i for i, _ in self.order]
+        index = [i for i, _ in self.order]
+        self.wire = (operator.itemgetter(*index) if len(index) > 1
+                     else lambda args, i=index[0]: (args[i],))
         self.struct = cls.unpacker
         self.msgid, self.crc_extra = cls.id, bytes([cls.crc_extra])
 
@@ -305,7 +312,7 @@ class _Layout:
         if len(args) < len(self.defaults):
             args = tuple(args) + self.defaults[len(args):]
         if self.plain:
-            return self.struct.pack(*[args[i] for i in self.index])
+            return self.struct.pack(*self.wire(args))
         flat = []
         for i, n in self.order:
             if n:

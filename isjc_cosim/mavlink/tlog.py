@@ -100,11 +100,11 @@ class TelemetryRecorder:
             wait = self._wall_first + (t - self._t_first) / self.speed - now
             if wait > 0:
                 time.sleep(wait)
-        stamp = _STAMP.pack(EPOCH_US + int(round(t * 1e6)))
-        for buf in packets:
-            if self._file is not None:
-                self._file.write(stamp + buf)
-            if self._link is not None:
+        if self._file is not None and packets:   # one write per state, each packet after its stamp
+            stamp = _STAMP.pack(EPOCH_US + int(round(t * 1e6)))
+            self._file.write(stamp + stamp.join(packets))
+        if self._link is not None:
+            for buf in packets:
                 self._link.write(buf)
         self._t_last = t
         self.count += 1
