@@ -36,13 +36,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pymavlink import mavutil, mavwp
+# the constants from the MAVLink 2 dialect the tlog reader loads anyway; mavwp (and with
+# it mavutil, which loads pymavlink's largest dialect at import) only to read a plan
+from pymavlink.dialects.v20 import ardupilotmega as _M
 
 from ..errors import InputError
 from ..frames import LocalFrame, ned_to_enu
 from ..scenario import MAX_ALT_M, MAX_FLIGHT_S, MAX_RANGE_M, MAX_SPEED_MPS, MIN_SPEED_MPS
-
-_M = mavutil.mavlink
 
 CMD_WAYPOINT = _M.MAV_CMD_NAV_WAYPOINT            # 16
 CMD_LOITER_UNLIM = _M.MAV_CMD_NAV_LOITER_UNLIM    # 17
@@ -283,7 +283,9 @@ def _check_row(path, line, idx, frame, cmd, p, xyz, current, autocont, n_rows,
     if cmd in _GROUND_PHASES:
         raise _err(path, line, f"unsupported command {cmd} ({_GROUND_PHASES[cmd]}")
     if cmd not in COMMAND_NAMES:
-        name = _M.enums["MAV_CMD"][cmd].name if cmd in _M.enums["MAV_CMD"] else "unknown"
+        from pymavlink import mavutil      # the default dialect's names, as mavwp reads the plan
+        names = mavutil.mavlink.enums["MAV_CMD"]
+        name = names[cmd].name if cmd in names else "unknown"
         raise _err(path, line, f"unsupported command {cmd} ({name}); supported: " + ", ".join(
             f"{k} {v}" for k, v in COMMAND_NAMES.items()))
     name = COMMAND_NAMES[cmd]
@@ -391,6 +393,7 @@ def load_mission(path: str | os.PathLike, frame: LocalFrame, *,
     rows = _read_rows(path)
 
     # the text is sound: now let pymavlink's own reader parse it
+    from pymavlink import mavwp
     loader = mavwp.MAVWPLoader()
     try:
         count = loader.load(str(path))

@@ -17,8 +17,6 @@ import socket
 import sys
 import time
 
-from pymavlink import mavutil
-
 from ..errors import InputError, SourceError
 from .tlog import mavlink_read, new_parser
 
@@ -96,6 +94,7 @@ def open_input(source: str, *, timeout_s: float):
                 kwargs["baud"] = int(baud)
             except ValueError:
                 raise SourceError(f"serial baud rate '{baud}' is not an integer", source=source) from None
+    from pymavlink import mavutil     # only for a live link: it loads its dialect at import
     deadline = time.monotonic() + timeout_s
     while True:
         try:

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink_read
 from pymavlink.generator.mavcrc import mcrf4xx, x25crc
 
@@ -164,6 +163,7 @@ def _umask() -> int:
 
 def open_output(conn: str):
     """A pymavlink connection used only as a byte transport for outgoing packets."""
+    from pymavlink import mavutil     # only for a live link: it loads its dialect at import
     try:
         with contextlib.redirect_stdout(io.StringIO()):  # mavutil prints retry chatter
             return mavutil.mavlink_connection(conn, input=False, retries=0)
