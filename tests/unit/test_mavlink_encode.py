@@ -172,3 +172,39 @@ def test_bad_input_is_an_input_error(frame):
     assert mav_type_id("MAV_TYPE_QUADROTOR") == mav_type_id("quadrotor") == 2
     with pytest.raises(InputError):
         TruthEncoder(LocalFrame(0, 0, 0), sysid=0)
+
+
+def test_packets_are_the_bytes_pymavlink_packs(frame):
+    """The encoder frames its packets itself; pymavlink's ``msg.pack`` of the same
+    messages (its payload packing, zero truncation, header and CRC) gives the same bytes,
+    over states with and without attitude, airspeed and acceleration, and with the
+    sequence number wrapping past 255."""
+    rng = np.random.default_rng(3)
+    home = (frame.lat0_deg + 2e-3, frame.lon0_deg - 1e-3, frame.alt0_m + 12.0)
+    ours, theirs = TruthEncoder(frame, home=home, sysid=7, compid=3), \
+        TruthEncoder(frame, home=home, sysid=7, compid=3)
+    n = 0
+    for k in range(80):
+        st = _random_state(rng, 0.45 * k)
+        if k % 5 == 0:       # no attitude: no ATTITUDE message, NaN quaternion
+            st = TruthState(t_s=st.t_s, pos_enu=st.pos_enu, vel_enu=st.vel_enu)
+        elif k % 7 == 0:     # at rest: zero bytes at the end of payloads are cut
+            st = TruthState(t_s=st.t_s, pos_enu=st.pos_enu, vel_enu=np.zeros(3),
+                            roll_rad=0.0, pitch_rad=0.0, yaw_rad=0.0, rates_rps=np.zeros(3),
+                            accel_body_mps2=np.zeros(3), airspeed_mps=0.0)
+        got = ours.encode(st)
+        want = [theirs.pack(msg) for msg in theirs.messages(st)]
+        assert got == want
+        n += len(got)
+    assert n > 256
+
+
+def test_crc_is_pymavlinks_x25():
+    from pymavlink.generator.mavcrc import x25crc
+
+    from isjc_cosim.mavlink.encode import x25_crc
+    rng = np.random.default_rng(5)
+    for size in (0, 1, 2, 3, 17, 64, 255, 280):
+        for _ in range(20):
+            data = rng.integers(0, 256, size, dtype=np.uint8).tobytes()
+            assert x25_crc(data) == x25crc(data).crc

@@ -569,3 +569,24 @@ def test_copter_speed_floor_is_the_aircrafts(tmp_path):
     with pytest.raises(InputError, match="speed 2"):
         load_mission(path, FRAME)
     assert load_mission(path, FRAME, min_speed_mps=0.5).items[1].params[1] == 2.0
+
+
+@pytest.mark.parametrize("dims", [2, 3])
+def test_closest_point_on_a_segment_in_floats_is_numpys(dims):
+    """The sequencer's closest approach in float arithmetic gives the bits of numpy's
+    ``(c - a) @ (b - a)`` and ``norm`` (a pass's miss distance and time are in the
+    events, and decide the pass), and is the true closest point (a dense sample)."""
+    from isjc_cosim.flight.mission import _closest_on_segment
+    rng = np.random.default_rng(dims)
+    for _ in range(500):
+        a, b, c = rng.uniform(-500, 500, (3, dims))
+        if _ % 50 == 0:
+            b = a.copy()                       # a zero-length segment
+        ab = b - a
+        den = float(ab @ ab)
+        s_np = 0.0 if den <= 0.0 else min(1.0, max(0.0, float((c - a) @ ab) / den))
+        d_np = float(np.linalg.norm(a + s_np * ab - c))
+        s, d = _closest_on_segment(a, b, c)
+        assert (s, d) == (s_np, d_np)
+        u = np.linspace(0.0, 1.0, 2001)[:, None]
+        assert d <= np.min(np.linalg.norm(a + u * ab - c, axis=1)) + 1e-9
