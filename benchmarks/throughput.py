@@ -178,12 +178,13 @@ def _measure_in_subprocess(code: Path, workers: int) -> dict:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def _extract(commit: str, into: Path) -> Path:
-    """The package of ``commit`` from this repository's history, under ``into``."""
+def _extract(commit: str, into: Path, paths=("isjc_cosim",)) -> Path:
+    """The package of ``commit`` (and any other top-level ``paths`` it reads, such as the
+    library folders) from this repository's history, under ``into``."""
     repo = Path(__file__).resolve().parents[1]
     arch = into / "ref.tar"
     with open(arch, "wb") as f:
-        subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit, "isjc_cosim"],
+        subprocess.run(["git", "-C", str(repo), "archive", "--format=tar", commit, *paths],
                        stdout=f, check=True, stderr=subprocess.PIPE)
     with tarfile.open(arch) as t:
         if hasattr(tarfile, "data_filter"):      # Python >= 3.11.4

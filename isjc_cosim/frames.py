@@ -16,21 +16,34 @@ WGS84_F = 1.0 / 298.257223563
 WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 
 
+class _OnePoint:
+    """numpy's functions used below, for one point: math's scalar functions, which give
+    numpy's bits without its per-call cost, and numpy's hypot (it rounds as libm does;
+    math.hypot does not)."""
+
+    radians, degrees = staticmethod(math.radians), staticmethod(math.degrees)
+    sin, cos, sqrt, arctan2 = (staticmethod(math.sin), staticmethod(math.cos),
+                               staticmethod(math.sqrt), staticmethod(math.atan2))
+
+    @staticmethod
+    def hypot(x, y):
+        return float(np.hypot(x, y))
+
+
+def _floats(*v) -> bool:
+    return all(isinstance(x, float) for x in v)
+
+
 def geodetic_to_ecef(lat_deg, lon_deg, alt_m):
     """WGS-84 latitude, longitude [deg], ellipsoidal altitude [m] -> ECEF [m]."""
-    if isinstance(lat_deg, float) and isinstance(lon_deg, float) and isinstance(alt_m, float):
-        # one point (the flight's read-out at the telemetry rate): the same operations in
-        # math's scalar functions, which give numpy's bits without its per-call cost
-        lat, lon = math.radians(lat_deg), math.radians(lon_deg)
-        n = WGS84_A / math.sqrt(1.0 - WGS84_E2 * math.sin(lat) ** 2)
-        cl = math.cos(lat)
-        return np.array([(n + alt_m) * cl * math.cos(lon), (n + alt_m) * cl * math.sin(lon),
-                         (n * (1.0 - WGS84_E2) + alt_m) * math.sin(lat)])
-    lat, lon = np.radians(lat_deg), np.radians(lon_deg)
-    n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(lat) ** 2)
-    x = (n + alt_m) * np.cos(lat) * np.cos(lon)
-    y = (n + alt_m) * np.cos(lat) * np.sin(lon)
-    z = (n * (1.0 - WGS84_E2) + alt_m) * np.sin(lat)
+    m = _OnePoint if _floats(lat_deg, lon_deg, alt_m) else np
+    lat, lon = m.radians(lat_deg), m.radians(lon_deg)
+    n = WGS84_A / m.sqrt(1.0 - WGS84_E2 * m.sin(lat) ** 2)
+    x = (n + alt_m) * m.cos(lat) * m.cos(lon)
+    y = (n + alt_m) * m.cos(lat) * m.sin(lon)
+    z = (n * (1.0 - WGS84_E2) + alt_m) * m.sin(lat)
+    if m is _OnePoint:
+        return np.array([x, y, z])
     return np.stack(np.broadcast_arrays(x, y, z), axis=-1)
 
 
@@ -38,42 +51,29 @@ def ecef_to_geodetic(ecef):
     """ECEF [m] -> (lat_deg, lon_deg, alt_m), Bowring's iteration to sub-millimetre."""
     ecef = np.asarray(ecef, dtype=float)
     if ecef.shape == (3,):
-        return _ecef_to_geodetic_point(*ecef.tolist())
-    x, y, z = ecef[..., 0], ecef[..., 1], ecef[..., 2]
-    lon = np.arctan2(y, x)
-    p = np.hypot(x, y)
-    lat = np.arctan2(z, p * (1.0 - WGS84_E2))
+        m = _OnePoint
+        x, y, z = ecef.tolist()
+    else:
+        m = np
+        x, y, z = ecef[..., 0], ecef[..., 1], ecef[..., 2]
+    lon = m.arctan2(y, x)
+    p = m.hypot(x, y)
+    lat = m.arctan2(z, p * (1.0 - WGS84_E2))
     for _ in range(6):
-        n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(lat) ** 2)
-        alt = p / np.cos(lat) - n
-        lat = np.arctan2(z, p * (1.0 - WGS84_E2 * n / (n + alt)))
-    n = WGS84_A / np.sqrt(1.0 - WGS84_E2 * np.sin(lat) ** 2)
-    alt = p / np.cos(lat) - n
-    return np.degrees(lat), np.degrees(lon), alt
-
-
-def _ecef_to_geodetic_point(x: float, y: float, z: float):
-    """:func:`ecef_to_geodetic` of one point, the same operations in scalar functions
-    (numpy's hypot, which rounds as libm does, not math.hypot)."""
-    lon = math.atan2(y, x)
-    p = float(np.hypot(x, y))
-    lat = math.atan2(z, p * (1.0 - WGS84_E2))
-    for _ in range(6):
-        n = WGS84_A / math.sqrt(1.0 - WGS84_E2 * math.sin(lat) ** 2)
-        alt = p / math.cos(lat) - n
-        lat = math.atan2(z, p * (1.0 - WGS84_E2 * n / (n + alt)))
-    n = WGS84_A / math.sqrt(1.0 - WGS84_E2 * math.sin(lat) ** 2)
-    alt = p / math.cos(lat) - n
-    return np.float64(math.degrees(lat)), np.float64(math.degrees(lon)), np.float64(alt)
+        n = WGS84_A / m.sqrt(1.0 - WGS84_E2 * m.sin(lat) ** 2)
+        alt = p / m.cos(lat) - n
+        lat = m.arctan2(z, p * (1.0 - WGS84_E2 * n / (n + alt)))
+    n = WGS84_A / m.sqrt(1.0 - WGS84_E2 * m.sin(lat) ** 2)
+    alt = p / m.cos(lat) - n
+    if m is _OnePoint:
+        return np.float64(m.degrees(lat)), np.float64(m.degrees(lon)), np.float64(alt)
+    return m.degrees(lat), m.degrees(lon), alt
 
 
 def _enu_rotation(lat0_deg, lon0_deg):
-    if isinstance(lat0_deg, float) and isinstance(lon0_deg, float):
-        lat, lon = math.radians(lat0_deg), math.radians(lon0_deg)
-        sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
-    else:
-        lat, lon = np.radians(lat0_deg), np.radians(lon0_deg)
-        sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    m = _OnePoint if _floats(lat0_deg, lon0_deg) else np
+    lat, lon = m.radians(lat0_deg), m.radians(lon0_deg)
+    sl, cl, so, co = m.sin(lat), m.cos(lat), m.sin(lon), m.cos(lon)
     # rows: east, north, up expressed in ECEF
     return np.array([[-so, co, 0.0],
                      [-sl * co, -sl * so, cl],
