@@ -91,56 +91,102 @@ class Autopilot:
 
     def step(self, s: Sensors, roll_c: float, h_c: float, v_c: float):
         """One FDM-rate step; returns (elevator, aileron, rudder, throttle) commands."""
-        return self.step_values(s.phi, s.theta, s.p, s.q, s.r, s.alpha, s.beta, s.airspeed, s.h,
-                                roll_c, h_c, v_c)
+        values = (s.phi, s.theta, s.p, s.q, s.r, s.alpha, s.beta, s.airspeed, s.h)
+        self.fly(1, [lambda v=v: v for v in values], None, None, None, roll_c, h_c, v_c)
+        return self.out
 
-    def step_values(self, phi, theta, p, q, r, alpha, beta, airspeed, h,
-                    roll_c: float, h_c: float, v_c: float):
-        """:meth:`step` from the sensor values themselves (the lockstep loop's form: no
-        :class:`Sensors` per FDM step)."""
+    def fly(self, n: int, sensors, commands, advance, agl, roll_c: float, h_c: float,
+            v_c: float, *, airspeed_scale: float = 1.0, h_offset: float = 0.0):
+        """``n`` FDM-rate steps of the loops holding the set-points (the lockstep loop's
+        form, with the gains, the loop state and the I/O in locals).
+
+        Each step reads ``sensors`` (nine callables: phi, theta, p, q, r, alpha, beta,
+        then the airspeed as ``airspeed() * airspeed_scale`` and the height as
+        ``h() - h_offset``), hands the four commands to ``commands`` (callables: elevator,
+        aileron, rudder, throttle; None: only :attr:`out` holds them), and calls
+        ``advance()`` (the FDM step; False stops with RuntimeError).  Before every step
+        but the first ``agl()`` gives the height above ground [m]; at one that is not
+        > 0 (NaN included) it stops before stepping.
+
+        Returns ``(steps flown, lowest AGL read [m], the AGL that stopped it or None)``.
+        """
         g, dt = self.g, self.dt
+        kp_phi, ki_phi, kd_phi = g.kp_phi, g.ki_phi, g.kd_phi
+        k_h, ki_h, gmax = g.k_h, g.ki_h, g.gamma_max_rad
+        w = dt / g.alpha_tau_s                      # the low-pass weight, min(1, dt / tau)
+        w = w if w < 1.0 else 1.0
+        kp_theta, ki_theta, kq, k_turn = g.kp_theta, g.ki_theta, g.kq, g.k_turn_elev
+        k_beta, ki_beta, k_r, k_ari = g.k_beta, g.ki_beta, g.k_r, g.k_ari
+        kp_v, ki_v, k_ff, v_ref = g.kp_v, g.ki_v, g.throttle_ff_per_mps, g.v_ff_ref_mps
+        tmin, tmax = g.throttle_min, g.throttle_max
+        cos, sin = math.cos, math.sin
+        get_phi, get_theta, get_p, get_q, get_r, get_alpha, get_beta, get_v, get_h = sensors
         i_phi, i_h, i_theta, i_beta, i_v = self.i_phi, self.i_h, self.i_theta, self.i_beta, self.i_v
         alpha_f = self.alpha_f
-        V = airspeed if airspeed > 5.0 else 5.0
-        # --- roll
-        e_phi = roll_c - phi
-        a_raw = i_phi + g.kp_phi * e_phi - g.kd_phi * p
-        if -1.0 < a_raw < 1.0:
-            i_phi += g.ki_phi * e_phi * dt
-        aileron = -1.0 if a_raw < -1.0 else 1.0 if a_raw > 1.0 else a_raw
-        # --- altitude -> flight-path angle -> pitch
-        e_h = h_c - h
-        gmax = g.gamma_max_rad
-        gam_raw = g.k_h * e_h + i_h
-        if -gmax < gam_raw < gmax:
-            i_h += g.ki_h * e_h * dt
-        gamma_c = -gmax if gam_raw < -gmax else gmax if gam_raw > gmax else gam_raw
-        w = dt / g.alpha_tau_s                      # min(1, dt / tau) without the call
-        alpha_f += (alpha - alpha_f) * (w if w < 1.0 else 1.0)
-        cphi = math.cos(phi)
-        sphi = math.sin(phi)
-        e_th = gamma_c + alpha_f * cphi - theta
-        cp = cphi if cphi > 0.2 else 0.2
-        q_turn = G0 / V * sphi * sphi / cp
-        e_raw = (i_theta - g.kp_theta * e_th + g.kq * (q - q_turn)
-                 - g.k_turn_elev * (1.0 / cp - 1.0))
-        if -1.0 < e_raw < 1.0:
-            i_theta -= g.ki_theta * e_th * dt
-        elevator = -1.0 if e_raw < -1.0 else 1.0 if e_raw > 1.0 else e_raw
-        # --- turn coordination / yaw damping
-        r_raw = (i_beta - g.k_beta * beta + g.k_r * (r - G0 / V * sphi)
-                 - g.k_ari * aileron)
-        if -1.0 < r_raw < 1.0:
-            i_beta -= g.ki_beta * beta * dt
-        rudder = -1.0 if r_raw < -1.0 else 1.0 if r_raw > 1.0 else r_raw
-        # --- airspeed -> throttle
-        e_v = v_c - airspeed
-        t_raw = i_v + g.kp_v * e_v + g.throttle_ff_per_mps * (v_c - g.v_ff_ref_mps)
-        tmin, tmax = g.throttle_min, g.throttle_max
-        if tmin < t_raw < tmax or (t_raw >= tmax and e_v < 0) or (t_raw <= tmin and e_v > 0):
-            i_v += g.ki_v * e_v * dt
-        throttle = tmin if t_raw < tmin else tmax if t_raw > tmax else t_raw
-        self.i_phi, self.i_h, self.i_theta, self.i_beta, self.i_v = i_phi, i_h, i_theta, i_beta, i_v
-        self.alpha_f = alpha_f
-        self.out = (elevator, aileron, rudder, throttle)
-        return self.out
+        low, bad = math.inf, None
+        k = 0
+        try:
+            while True:
+                phi = get_phi()
+                airspeed = get_v() * airspeed_scale
+                V = airspeed if airspeed > 5.0 else 5.0
+                # --- roll
+                e_phi = roll_c - phi
+                a_raw = i_phi + kp_phi * e_phi - kd_phi * get_p()
+                if -1.0 < a_raw < 1.0:
+                    i_phi += ki_phi * e_phi * dt
+                aileron = -1.0 if a_raw < -1.0 else 1.0 if a_raw > 1.0 else a_raw
+                # --- altitude -> flight-path angle -> pitch
+                e_h = h_c - (get_h() - h_offset)
+                gam_raw = k_h * e_h + i_h
+                if -gmax < gam_raw < gmax:
+                    i_h += ki_h * e_h * dt
+                gamma_c = -gmax if gam_raw < -gmax else gmax if gam_raw > gmax else gam_raw
+                alpha_f += (get_alpha() - alpha_f) * w
+                cphi = cos(phi)
+                sphi = sin(phi)
+                e_th = gamma_c + alpha_f * cphi - get_theta()
+                cp = cphi if cphi > 0.2 else 0.2
+                q_turn = G0 / V * sphi * sphi / cp
+                e_raw = (i_theta - kp_theta * e_th + kq * (get_q() - q_turn)
+                         - k_turn * (1.0 / cp - 1.0))
+                if -1.0 < e_raw < 1.0:
+                    i_theta -= ki_theta * e_th * dt
+                elevator = -1.0 if e_raw < -1.0 else 1.0 if e_raw > 1.0 else e_raw
+                # --- turn coordination / yaw damping
+                beta = get_beta()
+                r_raw = (i_beta - k_beta * beta + k_r * (get_r() - G0 / V * sphi)
+                         - k_ari * aileron)
+                if -1.0 < r_raw < 1.0:
+                    i_beta -= ki_beta * beta * dt
+                rudder = -1.0 if r_raw < -1.0 else 1.0 if r_raw > 1.0 else r_raw
+                # --- airspeed -> throttle
+                e_v = v_c - airspeed
+                t_raw = i_v + kp_v * e_v + k_ff * (v_c - v_ref)
+                if tmin < t_raw < tmax or (t_raw >= tmax and e_v < 0) or (t_raw <= tmin and e_v > 0):
+                    i_v += ki_v * e_v * dt
+                throttle = tmin if t_raw < tmin else tmax if t_raw > tmax else t_raw
+                if commands is not None:
+                    set_e, set_a, set_r, set_t = commands
+                    set_e(elevator)
+                    set_a(aileron)
+                    set_r(rudder)
+                    set_t(throttle)
+                if advance is not None and not advance():
+                    self.out = (elevator, aileron, rudder, throttle)
+                    raise RuntimeError("JSBSim stopped")
+                k += 1
+                if k >= n:
+                    break
+                h_agl = agl()
+                if not h_agl > 0.0:
+                    bad = h_agl
+                    break
+                if h_agl < low:
+                    low = h_agl
+        finally:
+            self.i_phi, self.i_h, self.i_theta, self.i_beta, self.i_v = i_phi, i_h, i_theta, i_beta, i_v
+            self.alpha_f = alpha_f
+            if k:
+                self.out = (elevator, aileron, rudder, throttle)
+        return k, low, bad

@@ -181,40 +181,13 @@ class FlightDynamics:
 
     def autopilot_steps(self, autopilot, n: int, roll_c: float, h_c: float, v_c: float):
         """Up to ``n`` FDM steps with ``autopilot`` (an :class:`~.autopilot.Autopilot`)
-        holding the set-points: command from the sensors, step, and, before every step but
-        the first, read the height above ground.  The lockstep loop's stretch between two
-        guidance steps, with the property nodes, the gains and the loop in locals.
-
-        Returns ``(steps flown, lowest AGL read [m], bad AGL)``: it stops before stepping
-        at an AGL that is not > 0 (NaN included), which is then the third value (else None).
-        """
-        phi, theta, p, q, r, alpha, beta, vt, h = self._sens[:9]
-        elevator, aileron, rudder, throttle = self._cmd
-        agl_ft, run, terrain = self._agl, self.fdm.run, self.terrain_m
-        step = autopilot.step_values
-        low = math.inf
-        k = 0
-        while True:
-            e, a, ru, t = step(phi(), theta(), p(), q(), r(), alpha(), beta(), vt() * FT,
-                               h() - terrain, roll_c, h_c, v_c)
-            elevator(e)
-            aileron(a)
-            rudder(ru)
-            throttle(t)
-            if not run():
-                self.steps += k
-                raise RuntimeError("JSBSim stopped")
-            k += 1
-            if k >= n:
-                break
-            agl = agl_ft() * FT
-            if not agl > 0.0:
-                self.steps += k
-                return k, low, agl
-            if agl < low:
-                low = agl
+        holding the set-points (:meth:`~.autopilot.Autopilot.fly` on this model's property
+        nodes): the lockstep loop's stretch between two guidance steps.  Returns
+        ``(steps flown, lowest AGL read [m], the AGL not > 0 that stopped it or None)``."""
+        k, low, bad = autopilot.fly(n, self._sens[:9], self._cmd, self.fdm.run, self.agl_m,
+                                    roll_c, h_c, v_c, airspeed_scale=FT, h_offset=self.terrain_m)
         self.steps += k
-        return k, low, None
+        return k, low, bad
 
     @property
     def t_s(self) -> float:
