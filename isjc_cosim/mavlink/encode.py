@@ -266,11 +266,12 @@ class TruthEncoder:
         """One state -> its packets, in order: the bytes pymavlink's ``msg.pack`` gives
         for :meth:`messages`, framed here without building the message objects."""
         mav = self.mav
-        src, comp = mav.srcSystem, mav.srcComponent
+        src, comp, seq = mav.srcSystem, mav.srcComponent, mav.seq
         out = []
         for cls, args in self._contents(state):
-            out.append(_frame(cls, args, mav.seq, src, comp))
-            mav.seq = (mav.seq + 1) % 256
+            out.append(_frame(cls, args, seq, src, comp))
+            seq = (seq + 1) % 256
+        mav.seq = seq
         return out
 
 
@@ -332,9 +333,10 @@ def _frame(cls, args, seq: int, sysid: int, compid: int) -> bytes:
     if lay is None:
         lay = _LAYOUTS[cls] = _Layout(cls)
     payload = lay.payload(args).rstrip(b"\0") or b"\0"
-    head = _HEADER.pack(len(payload), 0, 0, seq, sysid, compid, lay.msgid & 0xFFFF, lay.msgid >> 16)
-    crc = x25_crc(head + payload + lay.crc_extra)
-    return b"\xfd" + head + payload + _CRC.pack(crc)
+    body = _HEADER.pack(len(payload), 0, 0, seq, sysid, compid, lay.msgid & 0xFFFF,
+                        lay.msgid >> 16) + payload
+    r = binascii.crc_hqx((body + lay.crc_extra).translate(_REV8), 0xFFFF)   # x25_crc inline
+    return b"\xfd" + body + bytes((_REV8[r >> 8], _REV8[r & 0xFF]))
 
 
 # ------------------------------------------------------------------ decoding
