@@ -78,7 +78,10 @@ def measure_recorded(plan: str, aircraft: str | None, repeat: int) -> dict:
     """This interpreter's tree: ``record_flight`` of ``plan`` for the 92 slots, best of
     ``repeat`` in wall and in CPU seconds."""
     import isjc_cosim
-    from isjc_cosim.app import flights
+    try:
+        from isjc_cosim.engine import flights
+    except ImportError:       # a tree from before the engine layer (the reference)
+        from isjc_cosim.app import flights
     from isjc_cosim.scenario import with_overrides
 
     sc = Scenario()
