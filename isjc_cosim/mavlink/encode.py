@@ -223,7 +223,7 @@ class TruthEncoder:
         vn_c, ve_c, vd_c = _cms(vn, "vx"), _cms(ve, "vy"), _cms(vd, "vz")
         roll, pitch, yaw = float(state.roll_rad), float(state.pitch_rad), float(state.yaw_rad)
         att_known = math.isfinite(roll) and math.isfinite(pitch) and math.isfinite(yaw)
-        rates = [float(r) for r in state.rates_rps]
+        rates = np.asarray(state.rates_rps, dtype=float).tolist()
         gspeed = math.hypot(vn, ve)
         course = math.atan2(ve, vn) if gspeed > 0 else float("nan")
 
@@ -251,7 +251,8 @@ class TruthEncoder:
         tas_c = _round(100 * tas, "true_airspeed", 0, _UINT16_MAX) if math.isfinite(tas) else 0
         ias_c = (_round(100 * tas * math.sqrt(isa_density(float(alt)) / 1.225), "ind_airspeed", 0, _UINT16_MAX)
                  if math.isfinite(tas) else 0)
-        acc = [_round(_nan0(a) / G0 * 1e3, "acc", -_INT16, _INT16) for a in state.accel_body_mps2]
+        acc = [_round(_nan0(a) / G0 * 1e3, "acc", -_INT16, _INT16)
+               for a in np.asarray(state.accel_body_mps2, dtype=float).tolist()]
         out.append((m.MAVLink_hil_state_quaternion_message, (
             t_us, quat, *rates, lat_e7, lon_e7, alt_mm, vn_c, ve_c, vd_c, ias_c, tas_c, *acc)))
         return out
