@@ -28,6 +28,8 @@ from ..truth import TruthState
 from .encode import EPOCH_US, TruthEncoder
 
 _STAMP = struct.Struct(">Q")
+#: states a file-only :class:`TelemetryRecorder` holds before encoding them
+CHUNK_STATES = 64
 
 
 class TelemetryRecorder:
@@ -53,6 +55,12 @@ class TelemetryRecorder:
     The caller chooses the rate by how often it calls :meth:`record` (10 Hz default
     in the flight, up to 50 Hz); HEARTBEAT, SYSTEM_TIME, GPS_GLOBAL_ORIGIN and
     HOME_POSITION go out once per second.
+
+    Written to a file only (no live link, no pacing), the states are encoded
+    :data:`CHUNK_STATES` at a time (the same bytes; a lockstep flight that alternates
+    with the encoder at every sample runs slower): a state the encoder refuses is then
+    reported by the :meth:`record` or :meth:`close` that encodes its chunk, and a
+    recorded state's arrays must not be changed in place before :meth:`close`.
     """
 
     def __init__(self, frame: LocalFrame, *, tlog_path=None, mavlink_out: str | None = None,
@@ -67,6 +75,7 @@ class TelemetryRecorder:
         if self.speed < 0:
             raise SourceError(f"realtime speed-up must be positive, got {realtime}")
         self.count = 0
+        self._pending: list = []
         self._t_first = None
         self._wall_first = None
         self._t_last = None
@@ -91,6 +100,13 @@ class TelemetryRecorder:
         t = float(state.t_s)
         if self._t_last is not None and t < self._t_last:
             raise SourceError(f"states must come in time order (t = {t} s after {self._t_last} s)")
+        if self._file is not None and self._link is None and self.speed == 0:
+            self._pending.append(state)
+            if len(self._pending) >= CHUNK_STATES:
+                self._encode_pending()
+            self._t_last = t
+            self.count += 1
+            return
         packets = self.encoder.encode(state)
         if self.speed > 0:
             now = time.monotonic()
@@ -108,9 +124,25 @@ class TelemetryRecorder:
         self._t_last = t
         self.count += 1
 
+    def _encode_pending(self) -> None:
+        """Encode and write the states held back (one write for them all)."""
+        out = []
+        for state in self._pending:
+            packets = self.encoder.encode(state)
+            if packets:          # each packet after its record stamp
+                stamp = _STAMP.pack(EPOCH_US + int(round(float(state.t_s) * 1e6)))
+                out.append(stamp + stamp.join(packets))
+        self._pending.clear()
+        self._file.write(b"".join(out))
+
     def close(self) -> None:
         """Finish: flush and rename the .tlog into place, close the live link."""
         if self._file is not None:
+            try:
+                self._encode_pending()
+            except BaseException:
+                self.abort()
+                raise
             self._file.flush()
             os.fsync(self._file.fileno())
             self._file.close()
