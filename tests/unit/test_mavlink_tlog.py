@@ -83,6 +83,21 @@ def test_time_must_not_go_back(tmp_path, scenario_frame):
     assert not (tmp_path / "x.tlog").exists()
 
 
+
+def test_a_refused_state_in_a_held_chunk_leaves_no_file(tmp_path, scenario_frame):
+    """A file-only recorder encodes its states in chunks: a state the encoder refuses
+    still fails the recording, when its chunk is encoded, and nothing is left on disk."""
+    from dataclasses import replace
+
+    from isjc_cosim.errors import InputError
+    s = _states(2.0)
+    bad = replace(s[5], pos_enu=np.array([np.nan, 0.0, 100.0]))
+    with pytest.raises(InputError, match="finite pos_enu"):
+        with TelemetryRecorder(scenario_frame, tlog_path=tmp_path / "x.tlog") as rec:
+            for st in s[:5] + [bad] + s[6:]:
+                rec.record(st)
+    assert list(tmp_path.iterdir()) == []
+
 def test_realtime_paces_to_the_wall_clock(tmp_path, scenario_frame):
     states = _states(2.0, 10.0)  # 2 s of flight at 10x: at least 0.2 s of wall time
     t0 = time.monotonic()
