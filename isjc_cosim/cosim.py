@@ -22,10 +22,10 @@ and :func:`isjc_cosim.results.slot_row` lays out each row.
 
 The truth (a :class:`~isjc_cosim.mavlink.TruthTrack` read from MAVLink) enters only
 steps 4 and 5, except for an analysis oracle (``tracker.model`` = ``matched`` or
-``genie``, :mod:`isjc_cosim.isjc.oracles`): a tracker with an ``oracle`` name is told the
+``genie``, :mod:`isjc_cosim.isjc.tracking.oracles`): a tracker with an ``oracle`` name is told the
 true states alpha_e[n-1], alpha_e[n] before slot n's prediction (:func:`reveal`), and
 ``summary.json`` names it (key ``oracle``).  Nothing in :func:`simulate` imports the flight side: the run command
-flies the E-UAV first (:func:`isjc_cosim.app.flights.record_flight`, lockstep JSBSim ->
+flies the E-UAV first (:func:`isjc_cosim.engine.flights.record_flight`, lockstep JSBSim ->
 MAVLink tlog) and the
 loop reads the truth back from that tlog, exactly as it reads any other source.
 
@@ -63,14 +63,14 @@ from .isjc.allocation.binding import NONE as binding_none
 from .isjc.allocation.binding import c4_binding
 from .isjc.allocation.problem import SlotProblem
 from .isjc.allocation.scoring import score
-from .isjc.array import angles, upa_steering
-from .isjc.channel import channel_vector, mrt_beam
-from .isjc.consistency import nees, squared_error
-from .isjc.coverage import CalibratedBound
-from .isjc.interfaces import check_allocation
-from .isjc.prediction import ChannelSide
-from .isjc.sensing import RadarSensor, SensingConstants, measurement_function
-from .isjc.trackers import build_tracker
+from .isjc.physics.array import angles, upa_steering
+from .isjc.physics.channel import channel_vector, mrt_beam
+from .evaluation.consistency import nees, squared_error
+from .isjc.tracking.coverage import CalibratedBound
+from .isjc.interfaces import ChannelSide, check_allocation
+from .isjc.sensing.measurement import SensingConstants, measurement_function
+from .isjc.sensing.radar import RadarSensor
+from .isjc.tracking.factory import build_tracker
 from .scenario import MAX_SLOTS, Scenario
 
 _STREAM_CUE, _STREAM_RADAR, _STREAM_ALLOC, _STREAM_TRACKER = 1, 2, 3, 4
@@ -232,7 +232,7 @@ def predict(run: _Run):
     from them (eqs. 7, 12, 14, C3's bound) wherever the tracker left it to the loop;
     with the ``calibrated`` bound, sigma_h^2 from the calibration's state, which only
     the predictions and posteriors up to slot n-1 have moved
-    (:class:`~isjc_cosim.isjc.coverage.CalibratedBound`)."""
+    (:class:`~isjc_cosim.isjc.tracking.coverage.CalibratedBound`)."""
     pred = run.side.complete(run.tracker.predict())
     return pred if run.calibrator is None else run.calibrator.calibrate(pred)
 

@@ -239,7 +239,7 @@ class TrackerParams:
     mc_samples: int = _f(200, lo=10, hi=100000, unit="", doc="samples of the 'mc' channel-uncertainty bound")
     mc_quantile: float = _f(0.95, lo=0.5, hi=1.0, unit="", doc="quantile of ||dh_be||^2 the bound covers")
     gamma: list = _f([-2.61083e-06, -4.10159e-06, 1.11497e-06, 7.498e-06, 9.37784e-06, -2.74643e-06], lo=-1.0, hi=1.0, unit="",
-                     doc="gamma of sigma_h^2 = ||gamma^H C_e[n|n-1]||^2 (isjc.calibration.default_gamma)")
+                     doc="gamma of sigma_h^2 = ||gamma^H C_e[n|n-1]||^2 (isjc.tracking.calibration.default_gamma)")
 
 
 @dataclass
@@ -251,6 +251,7 @@ class AllocationParams:
     solver: str = _f("clarabel", choices=("clarabel", "scs"), doc="conic solver")
     deadline_s: float = _f(0.0, lo=0.0, hi=MAX_SLOT_S, unit="s", doc="allocation deadline per slot [s]; 0: system.slot_s - deadline_margin_s")
     deadline_margin_s: float = _f(0.2, lo=0.0, hi=MAX_SLOT_S, unit="s", doc="slot time kept for sensing, tracker update and scoring [s]")
+    solver_threads: int = _f(2, lo=1, hi=64, unit="", seeded=False, doc="threads of each Clarabel solve (its parallel factorisation sums in a thread-count-dependent order, so results depend on this count at the 1e-5 level; 1 runs a two-worker sweep without oversubscribing two cores)")
     lockstep_iter_s: float = _f(0.03, lo=0.0, lo_open=True, hi=10.0, unit="s", doc="lockstep deadline: calibrated seconds per robust Clarabel iteration")
     warm_start: bool = _f(True, doc="start each slot's de-selection at the previous slot's scheduled count")
     witness: str = _f("zf", choices=("zf", "none"), doc="zf: a verified zero-forcing witness decides feasible sets without the SDR (its beamformers are sent); none: always the SDR")

@@ -1,4 +1,4 @@
-"""The calibrated channel-uncertainty bound (isjc_cosim.isjc.coverage).
+"""The calibrated channel-uncertainty bound (isjc_cosim.isjc.tracking.coverage).
 
 An overconfident Gaussian tracker, simulated exactly: the truth is drawn from
 N(x_pred, k C_pred) while the tracker reports C_pred, and a position fix updates it by
@@ -15,11 +15,10 @@ import math
 import numpy as np
 import pytest
 
-from isjc_cosim.isjc.channel import channel_vector
-from isjc_cosim.isjc.coverage import (MAX_INFLATION, THETA_MIN, CalibratedBound,
+from isjc_cosim.isjc.physics.channel import channel_vector
+from isjc_cosim.isjc.tracking.coverage import (MAX_INFLATION, THETA_MIN, CalibratedBound,
                                       normalised_state_innovation)
-from isjc_cosim.isjc.interfaces import Posterior, Prediction
-from isjc_cosim.isjc.prediction import ChannelSide
+from isjc_cosim.isjc.interfaces import ChannelSide, Posterior, Prediction
 from isjc_cosim.scenario import Scenario
 
 
