@@ -179,6 +179,16 @@ class FlightDynamics:
             raise RuntimeError("JSBSim stopped")
         self.steps += 1
 
+    def autopilot_steps(self, autopilot, n: int, roll_c: float, h_c: float, v_c: float):
+        """Up to ``n`` FDM steps with ``autopilot`` (an :class:`~.autopilot.Autopilot`)
+        holding the set-points (:meth:`~.autopilot.Autopilot.fly` on this model's property
+        nodes): the lockstep loop's stretch between two guidance steps.  Returns
+        ``(steps flown, lowest AGL read [m], the AGL not > 0 that stopped it or None)``."""
+        k, low, bad = autopilot.fly(n, self._sens[:9], self._cmd, self.fdm.run, self.agl_m,
+                                    roll_c, h_c, v_c, airspeed_scale=FT, h_offset=self.terrain_m)
+        self.steps += k
+        return k, low, bad
+
     @property
     def t_s(self) -> float:
         """FDM time, exactly ``steps / fdm_hz``."""
@@ -211,6 +221,10 @@ class FlightDynamics:
 
     def agl_m(self) -> float:
         return self._agl() * FT
+
+    def airspeed_mps(self) -> float:
+        """True airspeed [m/s] (as :meth:`sensors` reads it)."""
+        return self._sens[7]() * FT
 
     def guidance_state(self):
         """(x, y, z, vx, vy, vz) ENU from the linearised transform (guidance only)."""
