@@ -35,9 +35,9 @@ import time
 from pathlib import Path
 
 try:
-    from benchmarks.throughput import _extract, _uptime
+    from benchmarks.throughput import _extract, _uptime, engine_module
 except ImportError:          # run as a script: benchmarks/ itself is on sys.path
-    from throughput import _extract, _uptime
+    from throughput import _extract, _uptime, engine_module
 
 from isjc_cosim.flight.aircraft import resolve_aircraft
 from isjc_cosim.flight.fdm import FlightDynamics
@@ -78,10 +78,7 @@ def measure_recorded(plan: str, aircraft: str | None, repeat: int) -> dict:
     """This interpreter's tree: ``record_flight`` of ``plan`` for the 92 slots, best of
     ``repeat`` in wall and in CPU seconds."""
     import isjc_cosim
-    try:
-        from isjc_cosim.engine import flights
-    except ImportError:       # a tree from before the engine layer (the reference)
-        from isjc_cosim.app import flights
+    flights = engine_module("flights")
     from isjc_cosim.scenario import with_overrides
 
     sc = Scenario()

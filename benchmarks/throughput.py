@@ -98,11 +98,22 @@ def _install_clarabel_timer() -> None:
     clarabel.DefaultSolver = Timed
 
 
+def engine_module(name: str):
+    """``isjc_cosim.<layer>.<name>`` of the tree on ``sys.path``: the engine layer, or
+    app/ on trees from before it (the frozen reference).  Chosen by the folder, not by
+    trying the import: an editable install of another tree would lend its engine."""
+    import importlib
+
+    import isjc_cosim
+    layer = "engine" if (Path(isjc_cosim.__file__).parent / "engine").is_dir() else "app"
+    return importlib.import_module(f"isjc_cosim.{layer}.{name}")
+
+
 def timed_run(spec):
     """The sweep's run function with Clarabel's share recorded (one JSON file per run)."""
     import numpy as np
 
-    from isjc_cosim.engine import flights
+    flights = engine_module("flights")
     _install_clarabel_timer()
     _clarabel.update(s=0.0, solves=0)
     slots, summary = flights.run_spec(spec)
@@ -126,11 +137,10 @@ def measure(workers: int, threads: int | None = None) -> dict:
     """This interpreter's tree (first on ``sys.path``): the five figures; ``threads`` sets
     ``allocation.solver_threads`` in the study's base."""
     import isjc_cosim
-    from isjc_cosim.engine import flights
-    from isjc_cosim.engine.sweep import run_sweep
     from isjc_cosim.scenario import Scenario
     from isjc_cosim.study import load_study
 
+    flights, run_sweep = engine_module("flights"), engine_module("sweep").run_sweep
     out = {"code": str(Path(isjc_cosim.__file__).parent)}
     with tempfile.TemporaryDirectory(prefix="isjc-throughput-") as tmp:
         tmp = Path(tmp)

@@ -72,7 +72,7 @@ def _run(cls, sc, truths, seeds, p_w):
 
 
 def recorded_straight(sc, n: int) -> list:
-    """The first ``n`` slot-rate truth states of tests/data/straight.tlog."""
+    """The first ``n`` slot-rate truth states of the recorded straight.tlog."""
     tr = read_truth(RECORDED_DIR / "straight.tlog", sc.geometry.frame())
     return [tr.at(float(t)) for t in tr.t0 + np.arange(n)]
 

@@ -1,4 +1,5 @@
-"""The ``isjc-cosim`` command: ``fly``, ``run``, ``sweep``, ``report``, ``inspect``, ``replay``.
+"""The ``isjc-cosim`` command: ``fly``, ``run``, ``sweep``, ``report``, ``inspect``, ``replay``,
+``plan``, ``worst-case``.
 
 Each sub-command parses its arguments here and hands them to its module of the
 application layer (:mod:`isjc_cosim.app`).  Bad input ends in one line on stderr and exit status 2, never a
@@ -79,11 +80,13 @@ def _add_sweep(sub) -> None:
 def _add_report(sub) -> None:
     p = sub.add_parser("report", help="a study's results page (Markdown, HTML, figures)")
     p.add_argument("study_dir", help="a finished study folder (isjc-cosim sweep --out)")
-    p.add_argument("--out", required=True, help="page folder (index.md, index.html, figures/)")
+    p.add_argument("--out", required=True, help="page folder (index.md, index.html, figures/; required)")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="isjc-cosim", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="isjc-cosim", description="ISJC co-simulation: fly the E-UAV in JSBSim, run the "
+        "slot loop against its MAVLink truth, sweep studies and write their results pages.")
     from . import __version__
     ap.add_argument("--version", action="version", version=f"isjc-cosim {__version__}")
     sub = ap.add_subparsers(dest="command", required=True)

@@ -572,6 +572,12 @@ def _cross_checks(sc: Scenario, source: str) -> None:
         raise InputError(f"{sc.system.n_slots} slots of {sc.system.slot_s:g} s need a "
                          f"{flight_s:g} s flight, longer than the longest flight "
                          f"({MAX_FLIGHT_S:g} s)", source=source, key="system.n_slots")
+    al = sc.allocation
+    if al.deadline_s == 0.0 and sc.system.slot_s <= al.deadline_margin_s:
+        raise InputError(f"keeps {al.deadline_margin_s:g} s of each {sc.system.slot_s:g} s "
+                         "slot (system.slot_s), which leaves the allocation no time: set a "
+                         "smaller margin or allocation.deadline_s", source=source,
+                         key="allocation.deadline_margin_s")
     # the envelope of a generated plan is the aircraft's: the flight side checks it
     # (isjc_cosim.flight.maneuvers.check_intensity, from the study loader and the commands)
     if not sc.eve.family and sc.eve.intensity_g != 0.0:
@@ -649,10 +655,10 @@ def with_overrides(sc: Scenario, overrides: dict, *, base_source: str | None = N
     try:
         return sc.replace(**{k: v for k, (v, _) in overrides.items()})
     except InputError as exc:
-        if exc.key in names:
+        if names.get(exc.key) is not None:
             raise InputError(f"{exc.message} (sets {exc.key})", source=base_source,
                              key=names[exc.key]) from None
-        opts = ", ".join(names.values())
+        opts = ", ".join(n if n is not None else k for k, n in names.items())
         raise InputError(f"{exc.message} (with {opts})", source=base_source, key=exc.key) from None
 
 

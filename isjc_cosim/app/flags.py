@@ -26,13 +26,14 @@ class Flag:
     ``help``: the text before the bounds and default (the field's own text if empty);
     ``metavar``: as argparse takes it; ``apply``: False for an option the command reads
     itself (a recorded source's placement), whose key only gives its type, help and
-    default."""
+    default; ``default_note``: where the command's default is not the key's, when."""
 
     flag: str
     key: str
     help: str = ""
     metavar: Any = None
     apply: bool = True
+    default_note: str = ""
 
     @property
     def dest(self) -> str:
@@ -82,8 +83,9 @@ def key_help(row: Flag) -> str:
         bounds = ""
     default = _show(_default(row.key))
     # argparse formats help with %: a literal one is doubled
+    note = f"; {row.default_note}" if row.default_note else ""
     return (f"{text}{bounds} (default: the scenario's {row.key}, {default} in the "
-            f"paper's)").replace("%", "%%")
+            f"paper's{note})").replace("%", "%%")
 
 
 def add_flags(parser: argparse.ArgumentParser, rows) -> None:
@@ -129,7 +131,8 @@ RUN_FLAGS = (
     Flag("--mse-max", "allocation.mse_max"),
     Flag("--solver", "allocation.solver"),
     Flag("--seed", "seed"),
-    Flag("--slots", "system.n_slots"),
+    Flag("--slots", "system.n_slots",
+         default_note="with --eve-source, every slot the recorded track covers"),
 )
 
 #: ``isjc-cosim run --eve-source``: how the recorded or live source is placed and cut;

@@ -40,20 +40,30 @@ def add_parser(sub) -> None:
                         epilog=EXIT_CODES, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("source", help=".tlog file or pymavlink connection string (udpin:HOST:PORT, tcp:...)")
     ap.add_argument("--scenario", default=None, help="scenario TOML giving the origin (default: paper)")
-    ap.add_argument("--eve-sysid", type=int, default=None, help="system id of the E-UAV")
+    ap.add_argument("--eve-sysid", type=int, default=None,
+                    help="system id of the E-UAV (default: the one vehicle that sends positions)")
     ap.add_argument("--origin-from-first-fix", action="store_true",
-                    help="origin under the first flying fix, z above home (= --anchor first-fix:0,0)")
+                    help="origin under the first flying fix, z above home (= --anchor "
+                         "first-fix:0,0; default off)")
     ap.add_argument("--anchor", default="none", metavar="none|first-fix[:X,Y[,Z]]|LAT,LON[,ALT]",
-                    help="place the track (first-fix without a point: the scenario's E-UAV start)")
+                    help="place the track (first-fix without a point: the scenario's E-UAV "
+                         "start; default: none)")
     ap.add_argument("--alt", default="anchor", metavar="anchor|home|DZ",
-                    help="altitude: as the anchor says, height above home, or that plus DZ [m]")
+                    help="altitude: as the anchor says, height above home, or that plus DZ [m] "
+                         "(default: anchor)")
     ap.add_argument("--window", default="auto", metavar="auto|all|START:END",
-                    help="which part of the source's clock [s] (default: takeoff to landing)")
-    ap.add_argument("--max-gap", type=float, default=5.0, help="longest gap without position [s]")
-    ap.add_argument("--timeout", type=float, default=10.0, help="live: time-out for silence [s]")
-    ap.add_argument("--duration", type=float, default=None, help="live: stop after this much track [s]")
-    ap.add_argument("--strict", action="store_true", help="treat warnings as errors")
-    ap.add_argument("--save-npz", default=None, help="store t, pos, vel in this .npz")
+                    help="which part of the source's clock [s] (default: auto, the longest "
+                         "gap-free airborne part of any sortie)")
+    ap.add_argument("--max-gap", type=float, default=5.0,
+                    help="longest gap without position [s] (default: 5)")
+    ap.add_argument("--timeout", type=float, default=10.0,
+                    help="live: time-out for silence [s] (default: 10)")
+    ap.add_argument("--duration", type=float, default=None,
+                    help="live: stop after this much track [s] (default: at the time-out or "
+                         "the stream's end)")
+    ap.add_argument("--strict", action="store_true", help="treat warnings as errors (default off)")
+    ap.add_argument("--save-npz", default=None,
+                    help="store t, pos, vel in this .npz (default: none)")
 
 
 def inspect_command(args) -> int:

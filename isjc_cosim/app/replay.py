@@ -34,13 +34,17 @@ def add_parser(sub) -> None:
                                     "live `run --eve-source udpin:...`.")
     ap.add_argument("log", help=".tlog file")
     ap.add_argument("--mavlink-out", required=True, metavar="CONN",
-                    help="pymavlink output, e.g. udpout:127.0.0.1:14550")
+                    help="pymavlink output, e.g. udpout:127.0.0.1:14550 (required)")
     ap.add_argument("--speed", type=float, default=1.0,
-                    help=f"time scale: 1 = the log's own pace, 10 = ten times faster (<= {MAX_SPEED:g})")
+                    help=f"time scale: 1 = the log's own pace, 10 = ten times faster "
+                         f"(<= {MAX_SPEED:g}; default: 1)")
     ap.add_argument("--eve-window", default="all", metavar="auto|all|START:END",
                     help="part of the log's clock [s] (default all; auto: its longest sortie)")
-    ap.add_argument("--eve-sysid", type=int, default=None, help="system id of the vehicle")
-    ap.add_argument("--max-gap", type=float, default=5.0, help="longest gap without position [s]")
+    ap.add_argument("--eve-sysid", type=int, default=None,
+                    help="system id of the vehicle (default: the one vehicle that sends "
+                         "positions)")
+    ap.add_argument("--max-gap", type=float, default=5.0,
+                    help="longest gap without position [s] (default: 5)")
 
 
 def replay_command(args) -> int:

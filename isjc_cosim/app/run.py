@@ -3,7 +3,7 @@
 Builds the validated :class:`~isjc_cosim.scenario.Scenario` from the file and the
 options, sources the truth (JSBSim through the flight cache, or a recorded or live
 MAVLink source), runs the slot loop and writes ``slots.parquet``, ``summary.json``,
-``telemetry.tlog`` and ``figures/`` atomically (:func:`~.staging.staged_dir`).
+``telemetry.tlog`` and ``figures/`` atomically (:func:`~isjc_cosim.engine.staging.staged_dir`).
 """
 
 from __future__ import annotations

@@ -68,11 +68,41 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
     pool = ProcessPoolExecutor(max_workers=min(n, len(specs)), initializer=_worker_init,
                                initargs=(os.getpid(),))
     try:
+        _launch_workers(pool)
         drain(pool, specs, run_fn, on_result, failed, cancel=False)
     except BaseException:
         stop_pool(pool)            # now: a run in flight may take minutes
         raise
     pool.shutdown(wait=True)
+
+
+#: the signals that stop a sweep (``cli.Interrupted`` and Ctrl-C's KeyboardInterrupt)
+_STOP_SIGNALS = ("SIGINT", "SIGTERM", "SIGHUP")
+
+
+def _stop_signals() -> set:
+    import signal
+    return {getattr(signal, name) for name in _STOP_SIGNALS if hasattr(signal, name)}
+
+
+def _launch_workers(pool: ProcessPoolExecutor) -> None:
+    """Fork the pool's workers with the stop signals blocked.
+
+    A stop signal that lands while the main thread forks runs its handler inside
+    multiprocessing's at-fork callbacks, where the exception is printed ("Exception
+    ignored in ... _releaseLock") and dropped, and the sweep would run on to its end.
+    Blocked, the signal waits and is raised once the workers exist.  With the fork
+    start method the first submit forks every worker, so a no-op task launches them;
+    each worker unblocks the signals in :func:`_worker_init`.
+    """
+    import signal
+    if not hasattr(signal, "pthread_sigmask"):
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, _stop_signals())
+    try:
+        pool.submit(int)
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 #: ``prctl(2)`` option: the signal a process gets when its parent dies (Linux).
@@ -95,6 +125,8 @@ def _worker_init(parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGHUP, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)   # the parent's handler is the parent's
+    if hasattr(signal, "pthread_sigmask"):          # forked with them blocked
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, _stop_signals())
     from .staging import close_inherited_locks
     close_inherited_locks()
     if not _die_with_parent():

@@ -4,17 +4,13 @@ A recorded log of a real vehicle was flown somewhere else on Earth, starts on th
 ground and may contain things no vehicle can do.  Three steps, applied by the reader
 (:func:`~.reader.read_truth`) to the chosen vehicle's position samples:
 
-**Window** (:func:`parse_window`, :func:`flying_flags`, :func:`choose_window`).  Only
-samples inside ``[start, end]`` seconds of the source's clock are kept.  The automatic
-window (``"auto"``) runs from the first to the last sample at which the vehicle flies;
-"flies" is decided by the best signal the source carries:
-
-1. EXTENDED_SYS_STATE ``landed_state`` (IN_AIR, TAKEOFF or LANDING);
-2. otherwise, where the HEARTBEAT armed flag changes, armed AND the thresholds below;
-3. otherwise the thresholds alone: height above the log's home above
-   :data:`AIRBORNE_HEIGHT_M` or horizontal speed above :data:`AIRBORNE_SPEED_MPS`.
-
-``"all"`` keeps every sample.  A window without a flying sample is an error.
+**Window** (:func:`parse_window`, :func:`choose_window`).  Only samples inside
+``[start, end]`` seconds of the source's clock are kept.  The automatic window
+(``"auto"``) is the longest gap-free airborne part of any sortie: the sorties (takeoff
+to landing) are found by :func:`~.sorties.find_sorties` from the best signal the source
+carries (EXTENDED_SYS_STATE ``landed_state``, the HEARTBEAT armed flag, else height
+above the log's home and horizontal speed).  ``"all"`` keeps every sample.  A window
+without a flying sample, or across a gap, is an error naming the nearest usable ones.
 
 **Anchor** (:class:`Anchor`, :func:`parse_anchor`).  Where the track goes:
 
@@ -34,7 +30,7 @@ the first fix at Z).  ``home``: z = height above the log's home.  A number DZ [m
 z = height above the log's home + DZ, so a copter at 20 m can be flown at the
 scenario's E-UAV altitudes (``--eve-alt 100`` puts it at 120 m).
 
-**Plausibility** (:func:`check_plausible`).  Altitudes outside
+**Plausibility** (:func:`check_impossible`, :func:`check_jumps`).  Altitudes outside
 [:data:`MIN_ALT_MSL_M`, :data:`MAX_ALT_MSL_M`] or speeds above :data:`MAX_SPEED_MPS`
 are errors.  A step between two samples that contradicts the reported velocities
 (trapezoid rule) by more than :func:`jump_tolerance_m` is a warning; when such jumps

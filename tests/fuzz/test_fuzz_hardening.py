@@ -391,6 +391,38 @@ def test_a_signal_to_the_sweep_alone_stops_runs_in_flight_and_keeps_its_timing(
     count("signals", "timing kept")
 
 
+_CLI_SWEEP_SIGNAL_IN_FORK = textwrap.dedent("""
+    import os, signal, sys
+    from tests.integration import sweep_helpers
+    from isjc_cosim import cli
+    from isjc_cosim.engine import flights
+    flights.run_spec = sweep_helpers.fake_run
+    sent = []
+    def during_fork():      # the parent's side of forking a pool worker
+        if not sent:
+            sent.append(1)
+            os.kill(os.getpid(), signal.SIGTERM)
+    os.register_at_fork(after_in_parent=during_fork)
+    sys.exit(cli.main(["sweep", {toml!r}, "--out", {out!r}, "--workers", "2"]))
+""")
+
+
+@pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="needs signal masks")
+def test_a_signal_that_lands_while_the_workers_fork_still_stops_the_sweep(tmp_path):
+    """SIGTERM delivered inside the fork of a pool worker (multiprocessing's at-fork
+    callbacks, where a raised exception is printed and dropped) still stops the sweep
+    with 143 instead of letting it run on to its end."""
+    toml = tmp_path / "tiny.toml"
+    toml.write_text(_TINY_TOML)
+    out = tmp_path / "o"
+    code = _CLI_SWEEP_SIGNAL_IN_FORK.format(toml=str(toml), out=str(out))
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=child_env(), timeout=120)
+    assert res.returncode == 128 + signal.SIGTERM, res.stderr
+    assert "Exception ignored" not in res.stderr, res.stderr
+    count("signals", "clean")
+
+
 # --------------------------------------------------------------------------- sources
 
 @pytest.mark.parametrize("value", [float("inf"), float("nan"), 0.0, -5.0, "10", True, 1e9])

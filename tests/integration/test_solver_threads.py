@@ -82,3 +82,24 @@ def test_the_scenario_key_sets_every_clarabel_solve_of_a_slot(monkeypatch):
             assert seen and set(seen) == {threads}
         for a, b in zip(got[1], got[solvers.SOLVER_THREADS]):
             assert a.scheduled == b.scheduled and a.status == b.status
+
+
+def test_the_thread_count_leaves_scs_alone():
+    """SCS takes no thread count: ``allocation.solver_threads`` away from its default
+    with ``allocation.solver = "scs"`` allocates as the default count does."""
+    import dataclasses
+
+    from tests.allocation_cases import make_slot_problems
+    from isjc_cosim.isjc.allocation.allocator import SlotAllocator
+    from isjc_cosim.scenario import Scenario, with_overrides
+
+    p = dataclasses.replace(make_slot_problems(1, 5, array=(3, 3), n_users=6)[0], r_min=4.0)
+    got = []
+    for threads in (1, 2):
+        sc = with_overrides(Scenario(), {"allocation.solver_threads": (threads, None),
+                                         "allocation.solver": ("scs", None),
+                                         "allocation.witness": ("none", None)})
+        got.append(SlotAllocator.from_scenario(sc).allocate(p, np.random.default_rng(0)))
+    assert got[0].n_solves >= 1
+    assert got[0].scheduled == got[1].scheduled and got[0].status == got[1].status
+    np.testing.assert_array_equal(got[0].w_e, got[1].w_e)

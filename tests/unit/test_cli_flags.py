@@ -31,7 +31,8 @@ def _value(dotted: str):
     return node
 
 
-@pytest.mark.parametrize("command", ["run", "fly", "sweep", "plan", "worst-case"])
+@pytest.mark.parametrize("command", ["run", "fly", "sweep", "plan", "worst-case", "inspect", "replay",
+                                     "report"])
 def test_every_option_has_help_naming_its_default(command):
     for action in _options(command):
         text = action.help or ""

@@ -73,6 +73,8 @@ def _write(tmp_path, text, name="s.toml"):
     ("seed = 9223372036854775807\n[system]\nslot_s = 5000.0\n", "system.slot_s", "10] s"),
     ("[system]\nslot_s = 10.0\nn_slots = 400\n", "system.n_slots", "longest flight"),
     ("[system]\nn_slots = 20000\n", "system.n_slots", "10000"),
+    ("[system]\nslot_s = 0.1\n", "allocation.deadline_margin_s", "leaves the allocation no time"),
+    ("[allocation]\ndeadline_margin_s = 1.0\n", "allocation.deadline_margin_s", "no time"),
     ("[eve]\nwind_ned_mps = [0, inf, 0]\n", "eve.wind_ned_mps", "m/s"),
     ("[geometry]\norigin_alt_m = 1e9\n", "geometry.origin_alt_m", "m"),
     ("[geometry]\niuav_enu = [0, 0, 1e6]\n", "geometry.iuav_enu", "10000] m"),

@@ -47,10 +47,9 @@ WITNESSES = ("zf", "none")
 
 
 def deadline_seconds(slot_s: float, deadline_s: float, margin_s: float) -> float:
-    """The allocation deadline of a slot: ``deadline_s`` when > 0, else slot_s - margin_s.
-
-    ``deadline_s = inf`` switches the deadline off.
-    """
+    """The allocation deadline of a slot: ``deadline_s`` when > 0, else slot_s - margin_s
+    (a scenario keeps that positive).  ``deadline_s = inf`` (API only: the scenario key
+    is bounded by the slot) switches the deadline off."""
     if deadline_s > 0.0:
         return float(deadline_s)
     return max(float(slot_s) - float(margin_s), 0.0)
@@ -168,8 +167,8 @@ class SlotAllocator:
         fast_kw = {}
         if self.witness == "none":
             fast_kw["witness"] = False
-        if self.solver_threads != SOLVER_THREADS:
-            fast_kw["settings"] = {"max_threads": self.solver_threads}
+        if self.solver_threads != SOLVER_THREADS and self.solver == "clarabel":
+            fast_kw["settings"] = {"max_threads": self.solver_threads}   # SCS has no threads
         if self.method == "fast" and fast_kw:
             from .fast import solve_feasibility_fast
             kw["feasibility"] = functools.partial(solve_feasibility_fast, **fast_kw)
