@@ -16,7 +16,7 @@ import argparse
 
 from ..mavlink import read_truth
 from ..mavlink.live import check_wait
-from ..mavlink.placement import parse_anchor
+from ..mavlink.placement import parse_alt, parse_anchor, parse_window
 from ..scenario import load_scenario
 from ..engine.sources import eve_start_enu
 from ..engine.staging import check_file_target, npz_is_ours, write_npz
@@ -82,14 +82,16 @@ def inspect_command(args) -> int:
     def _ready():
         print(f"listening on {args.source}", flush=True)
 
-    anchor = parse_anchor(args.anchor)
+    # parsed here so that an error names the option typed (the reader's name is run's)
+    anchor = parse_anchor(args.anchor, "--anchor")
+    alt, window = parse_alt(args.alt, "--alt"), parse_window(args.window, "--window")
     start = eve_start_enu(sc) if anchor.mode == "first-fix" and anchor.target_enu is None else None
     shown = warnings.showwarning
     warnings.showwarning = _show
     try:
         track = read_truth(args.source, sc.geometry.frame(), eve_sysid=args.eve_sysid,
                            origin_from_first_fix=args.origin_from_first_fix, anchor=anchor,
-                           alt=args.alt, window=args.window, start_enu=start,
+                           alt=alt, window=window, start_enu=start,
                            max_gap_s=args.max_gap, timeout_s=args.timeout,
                            duration_s=args.duration, strict=args.strict, on_open=_ready,
                            on_progress=lambda s: print(f"received {s:.1f} s of track",

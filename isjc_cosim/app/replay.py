@@ -19,6 +19,7 @@ import warnings
 
 from ..errors import InputError
 from ..mavlink import TelemetryRecorder, read_truth
+from ..mavlink.live import check_wait
 from ..mavlink.placement import parse_window
 
 #: fastest replay [x real time]: the receiver's UDP buffer holds a few seconds of a
@@ -53,6 +54,7 @@ def replay_command(args) -> int:
         raise InputError(f"expected a speed in (0, {MAX_SPEED:g}], got {args.speed:g}",
                          key="--speed")
     window = parse_window(args.eve_window, "--eve-window")
+    check_wait(args.max_gap, "--max-gap")        # named as typed, not as the reader's key
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         track = read_truth(args.log, None, eve_sysid=args.eve_sysid, origin_from_first_fix=True,

@@ -92,3 +92,15 @@ def test_silent_udp_source(free_udp_port):
 def test_missing_file_and_bad_scenario(tmp_path):
     p, _ = _run(tmp_path / "nope.tlog")
     _one_line(p, 2, "error", "no such file")
+
+
+@pytest.mark.parametrize("command, option, value", [
+    ("inspect", "--anchor", "bogus"), ("inspect", "--window", "5:x"), ("inspect", "--alt", "zz"),
+    ("replay", "--max-gap", "-1")])
+def test_a_bad_value_is_named_by_the_option_typed(capsys, recorded_tlog, command, option, value):
+    """inspect and replay name their own options in an error (not run's ``--eve-...``
+    names, nor the reader's keyword), with exit 2 before anything is read or sent."""
+    from tests.cli_helpers import run_main
+    extra = ["--mavlink-out", "udpout:127.0.0.1:9"] if command == "replay" else []
+    rc, _, err = run_main(capsys, command, recorded_tlog("straight"), *extra, option, value)
+    assert rc == 2 and f"key '{option}'" in err and "Traceback" not in err, err
