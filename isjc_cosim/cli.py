@@ -199,13 +199,12 @@ def _install_signal_handlers() -> dict:
     old = {}
     for name in ("SIGTERM", "SIGHUP"):
         sig = getattr(signal, name, None)
-        if sig is not None and name == "SIGHUP" and signal.getsignal(sig) is signal.SIG_IGN:
+        if sig is None or (name == "SIGHUP" and signal.getsignal(sig) is signal.SIG_IGN):
             continue
-        if sig is not None:
-            try:
-                old[sig] = signal.signal(sig, _on_signal)
-            except (ValueError, OSError):   # not the main thread: leave them be
-                pass
+        try:
+            old[sig] = signal.signal(sig, _on_signal)
+        except (ValueError, OSError):       # not the main thread: leave them be
+            pass
     return old
 
 

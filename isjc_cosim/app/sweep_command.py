@@ -17,7 +17,7 @@ from ..study import RUN_ID_COLUMNS, load_study
 from ..engine import staging
 from ..engine.executors import DASK_WORKER_WAIT_S
 from ..engine.store import Store
-from ..engine.sweep import RunsFailed, _record_session, run_sweep
+from ..engine.sweep import RunsFailed, record_session, run_sweep
 
 
 def format_study_table(runs: pd.DataFrame) -> str:
@@ -64,7 +64,7 @@ def _record_interrupted(out: Path, wall_s: float, args, exc: KeyboardInterrupt) 
         return
     name = signal.Signals(getattr(exc, "signum", int(signal.SIGINT))).name
     try:
-        _record_session(out, wall_s, args, stored, interrupted=name)
+        record_session(out, wall_s, args, stored, interrupted=name)
     except (OSError, InputError) as err:
         print(f"isjc-cosim: warning: the interrupted session's timing was not recorded: {err}",
               file=sys.stderr)
@@ -91,15 +91,15 @@ def sweep_command(args) -> int:
         with _sigint_stops():
             runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
                                     resume=args.resume, progress=progress,
-                                    dask_wait_s=getattr(args, "dask_wait", None)
-                                    or DASK_WORKER_WAIT_S, given=str(args.study))
+                                    dask_wait_s=wait_s or DASK_WORKER_WAIT_S,
+                                    given=str(args.study))
     except RunsFailed as exc:
         failed = exc
         runs, slots = exc.tables
     except KeyboardInterrupt as exc:    # SIGINT, SIGTERM, SIGHUP (cli.Interrupted)
         _record_interrupted(out, time.monotonic() - t0, args, exc)
         raise
-    _record_session(out, time.monotonic() - t0, args, len(runs))
+    record_session(out, time.monotonic() - t0, args, len(runs))
     from .. import plots         # matplotlib only when a figure is drawn
     written = plots.study_figures(study, runs, slots, out / "figures")
     print(format_study_table(runs))

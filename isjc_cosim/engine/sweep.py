@@ -116,7 +116,7 @@ class RunsFailed(RuntimeError):
         self.tables = tables          # (runs, slots) of the finished runs
 
 
-def _record_session(out: Path, wall_s: float, args, n_runs: int,
+def record_session(out: Path, wall_s: float, args, n_runs: int,
                     interrupted: str | None = None) -> None:
     """Append this sweep session's wall time to ``out/timing.json`` (the results page
     reports it; a resumed study has several sessions, a session a signal stopped
