@@ -304,7 +304,7 @@ def main(argv=None) -> int:
         "no early infeasibility stops": {"early_stop": False},
         # Clarabel's "auto" takes qdldl for the screen's small models, faer for the robust ones
         "clarabel qdldl on every model": {"settings": {"direct_solve_method": "qdldl"}},
-        "clarabel max_threads=1 (pinned: 2)": {"settings": {"max_threads": 1}},
+        "clarabel max_threads=2 (pinned: 1)": {"settings": {"max_threads": 2}},
     }
     for name, kw in variants.items():
         ts, its, same = [], [], 0

@@ -72,7 +72,7 @@ def test_the_scenario_key_sets_every_clarabel_solve_of_a_slot(monkeypatch):
                 for p in make_slot_problems(2, 5, array=(3, 3), n_users=6)]
     for scheme in ("isjc", "separate"):
         got = {}
-        for threads in (1, solvers.SOLVER_THREADS):
+        for threads in (1, 2):
             sc = with_overrides(Scenario(), {"allocation.solver_threads": (threads, None),
                                              "allocation.scheme": (scheme, None),
                                              "allocation.witness": ("none", None)})
@@ -80,7 +80,7 @@ def test_the_scenario_key_sets_every_clarabel_solve_of_a_slot(monkeypatch):
             seen.clear()
             got[threads] = [al.allocate(p, np.random.default_rng(0)) for p in problems]
             assert seen and set(seen) == {threads}
-        for a, b in zip(got[1], got[solvers.SOLVER_THREADS]):
+        for a, b in zip(got[1], got[2]):
             assert a.scheduled == b.scheduled and a.status == b.status
 
 

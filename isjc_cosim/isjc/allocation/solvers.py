@@ -60,11 +60,11 @@ def _early_stop(info) -> bool:
 #: Clarabel's thread count, pinned: its default (0) takes as many threads as the process may
 #: use cores, and faer's parallel factorisation sums in an order that depends on the thread
 #: count -- a robust K = 10 solve moved by 2e-5 between one core and two -- so a seeded run
-#: would depend on the machine (a laptop, a container's CPU limit, a Dask worker).  Two is
-#: the count the published studies ran with on their two-core machine; one is faster per
-#: robust iteration on that machine (docs/calibration.md, "Speed levers") but would move
-#: every robust solution, and with it the published runs, at that 1e-5 level.
-SOLVER_THREADS = 2
+#: would depend on the machine (a laptop, a container's CPU limit, a Dask worker).  One
+#: thread: a sweep runs one worker per core, where more threads per solve only oversubscribe
+#: the cores (a two-worker study 1.27x faster on two cores), and a lone run is no slower
+#: (0.79x per robust iteration on two cores, docs/calibration.md, "Speed levers").
+SOLVER_THREADS = 1
 
 #: Clarabel settings of the fast path (overridden key by key by ``settings=``): duality gap
 #: and feasibility 1e-6 instead of 1e-8, no iterative refinement of the KKT solves --
