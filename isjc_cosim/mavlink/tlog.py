@@ -399,8 +399,11 @@ def rows_at(buf: np.ndarray, start: np.ndarray, width: int) -> np.ndarray:
     return out
 
 
-#: packets of one length from which :func:`_x25` runs the tables over them together
+#: packets of one length from which :func:`_x25` runs the tables over them together, and
+#: how many at a time: a batch's bytes and their transpose stay in a core's cache (1 MiB
+#: of L2 here), 0.87x the time of the whole group at once on a dense log
 _CRC_TOGETHER = 512
+_CRC_BATCH = 16384
 
 
 def _x25(data: bytes, start: np.ndarray, length: np.ndarray, extra: np.ndarray) -> np.ndarray:
@@ -408,21 +411,23 @@ def _x25(data: bytes, start: np.ndarray, length: np.ndarray, extra: np.ndarray) 
     packets: the lengths many share by the tables, two bytes of each per numpy step; the
     rest (stray magic bytes, rare messages) one by one by the C CRC pymavlink uses."""
     crc = np.empty(len(start), dtype=np.int64)
-    sizes, counts = np.unique(length, return_counts=True)
+    counts = np.bincount(length) if len(length) else np.zeros(0, dtype=np.int64)
     buf = np.frombuffer(data, dtype=np.uint8)
     alone = np.ones(len(start), dtype=bool)
-    for size in sizes[counts >= _CRC_TOGETHER].tolist():
-        mine = np.flatnonzero(length == size)
-        alone[mine] = False
-        b = rows_at(buf, start[mine], size)
-        c = np.full(len(mine), 0xFFFF, dtype=np.uint16)
-        tmp = np.empty_like(c)
-        words = np.ascontiguousarray(b[:, :size - size % 2]).view("<u2")
-        for w in np.ascontiguousarray(words.T):          # the k-th word of every packet
-            np.take(_CRC2, np.bitwise_xor(c, w, out=tmp), out=c)
-        if size % 2:
-            c = (c >> 8) ^ _CRC1[(c ^ b[:, -1]) & 0xFF]
-        crc[mine] = c
+    for size in np.flatnonzero(counts >= _CRC_TOGETHER).tolist():
+        group = np.flatnonzero(length == size)
+        alone[group] = False
+        for a in range(0, len(group), _CRC_BATCH):
+            mine = group[a:a + _CRC_BATCH]
+            b = rows_at(buf, start[mine], size)
+            c = np.full(len(mine), 0xFFFF, dtype=np.uint16)
+            tmp = np.empty_like(c)
+            words = np.ascontiguousarray(b[:, :size - size % 2]).view("<u2")
+            for w in np.ascontiguousarray(words.T):      # the k-th word of every packet
+                np.take(_CRC2, np.bitwise_xor(c, w, out=tmp), out=c)
+            if size % 2:
+                c = (c >> 8) ^ _CRC1[(c ^ b[:, -1]) & 0xFF]
+            crc[mine] = c
     rest = np.flatnonzero(alone)
     cuts = map(slice, start[rest].tolist(), (start[rest] + length[rest]).tolist())
     crc[rest] = np.fromiter(map(mcrf4xx, map(data.__getitem__, cuts)), dtype=np.int64,
@@ -447,7 +452,14 @@ class _Window:
     """The candidate records of a window: every offset whose byte 8 is a magic byte, with
     its packet length, whether it is a complete valid record (known id and good CRC, or
     an unknown id followed by another record), and the index of the candidate its
-    record is followed by when that one is valid too (-1 else: the walk stops there)."""
+    record is followed by when that one is valid too (-1 else: the walk stops there).
+
+    Only the candidates some candidate's record ends at get their CRC here: a stray
+    magic byte inside a payload is never the walk's next record, and in a dense log
+    strays are a third of the candidates and over half of the bytes to check (a
+    pattern of floats can repeat one every sample).  The walk lands on another
+    candidate only when it resynchronises after a bad stretch; ``pending`` marks them,
+    and :meth:`settle` checks one when the walk gets there."""
 
     def __init__(self, data: bytes, limit: int):
         n = len(data)
@@ -475,28 +487,54 @@ class _Window:
         self.msgid, self.hdr, self.plen = msgid, hdr, plen
         self.sysid = np.where(v2, buf[safe(c + 13)], buf[safe(c + 11)]).astype(np.int64)
         self.compid = np.where(v2, buf[safe(c + 14)], buf[safe(c + 12)]).astype(np.int64)
-        crc_ok = np.zeros(len(c), dtype=bool)
-        check = np.flatnonzero(known & (c <= limit))
-        if len(check):
-            k = check
-            got = _x25(data, c[k] + 9, hdr[k] - 1 + plen[k], _EXTRA[pos[k]])
-            at = c[k] + 8 + hdr[k] + plen[k]
-            want = buf[at].astype(np.int64) | buf[at + 1].astype(np.int64) << 8
-            crc_ok[k] = got == want
-        self.crc_ok = crc_ok
+        self.data, self.pos, self.limit = data, pos, limit
         nxt = c + 8 + length
+        j = np.searchsorted(c, nxt)
+        jj = np.minimum(j, max(len(c) - 1, 0))
+        lands = (j < len(c)) & (c[jj] == nxt) & (nxt <= limit)
+        self.jj, self.lands = jj, lands
+        ends_here = np.zeros(len(c), dtype=bool)
+        ends_here[jj[lands & fits]] = True
+        check = known & (c <= limit)
+        self.pending = check & ~ends_here
+        self._batch = 64
+        crc_ok = np.zeros(len(c), dtype=bool)
+        crc_ok[np.flatnonzero(check & ends_here)] = self._crc_ok(np.flatnonzero(check & ends_here))
+        self.crc_ok = crc_ok
         follows = (nxt == n) | ((nxt + 8 < n) & ((buf[safe(nxt + 8)] - np.uint8(_V2)) < 2))
         self.unknown_ok = fits & ~known & follows
         valid = (known & crc_ok) | self.unknown_ok
         self.valid = valid
-        j = np.searchsorted(c, nxt)
-        jj = np.minimum(j, max(len(c) - 1, 0))
-        chain = valid & (j < len(c)) & (c[jj] == nxt) & (nxt <= limit)
+        chain = valid & lands
         chain &= valid[jj] if len(c) else chain
         self.next_np = np.where(chain, jj, -1)
         self.kind = np.where(known & crc_ok, 1, np.where(self.unknown_ok, 2, 0))
         #: the candidates some valid candidate chains to, in order (see :meth:`run`)
         self.targets = np.flatnonzero(np.bincount(self.next_np[chain], minlength=len(c)) > 0)
+
+    def _crc_ok(self, k: np.ndarray) -> np.ndarray:
+        """Whether the CRC of each of candidates ``k`` (known ids) is good."""
+        c, hdr, plen, buf = self.off[k], self.hdr[k], self.plen[k], self.buf
+        got = _x25(self.data, c + 9, hdr - 1 + plen, _EXTRA[self.pos[k]])
+        at = c + 8 + hdr + plen
+        return got == (buf[at].astype(np.int64) | buf[at + 1].astype(np.int64) << 8)
+
+    def settle(self, k: int) -> np.ndarray:
+        """Check the CRCs left pending at candidate ``k`` and the pending ones after it
+        (a walk that resynchronises steps through the candidates in order; the batch
+        doubles with each call, so random bytes cost a few numpy passes, not one per
+        candidate): kind, validity and the chain to the record after each good one
+        (that one is never pending: a record ends at it).  Returns those settled."""
+        k = np.flatnonzero(self.pending[k:k + self._batch]) + k
+        self._batch = min(self._batch * 2, 1 << 16)
+        self.pending[k] = False
+        good = k[self._crc_ok(k)]
+        self.crc_ok[good] = self.valid[good] = True
+        self.kind[good] = 1
+        j = self.jj[good]
+        chain = self.lands[good] & self.valid[j]
+        self.next_np[good[chain]] = j[chain]
+        return k
 
     def run(self, k: int, taken: list, parts: list) -> int:
         """Append to ``taken`` (single candidates) and ``parts`` (arrays of them) the run
@@ -577,7 +615,7 @@ def _frames(fh, stats: FrameStats, name: str):
         offs, n_c = w.off, len(w.off)
         # the walk's per-candidate facts, as numpy arrays while the walk rarely leaves its
         # runs, as lists once it steps through many bad candidates (random bytes)
-        facts = (offs, w.length, w.fits, w.known, w.kind)
+        facts = (offs, w.length, w.fits, w.known, w.kind, w.pending)
         steps, kp = 0, -1
         taken: list[int] = []
         parts: list = []
@@ -593,7 +631,7 @@ def _frames(fh, stats: FrameStats, name: str):
             steps += 1
             if steps == 256:
                 facts = tuple(a.tolist() for a in facts)
-            offl, length, fits, known, kind = facts
+            offl, length, fits, known, kind, pending = facts
             if kp < 0:
                 kp = int(np.searchsorted(offs, i))   # the first candidate at or after i
             if kp == n_c or offl[kp] != i:            # no magic byte at i + 8
@@ -605,6 +643,11 @@ def _frames(fh, stats: FrameStats, name: str):
                 _tail(i, n)  # cut off by the end of the file
                 ended = True
                 break
+            if pending[k]:                            # landed on after a resync
+                done = w.settle(k)
+                if kind is not w.kind:                # the facts are lists by now
+                    for j in done.tolist():
+                        kind[j], pending[j] = int(w.kind[j]), False
             if kind[k] == 0:                          # a bad CRC, or an unknown id alone
                 if known[k] and bad_start is None:    # a record where one was due
                     stats.bad_crc += 1
