@@ -175,7 +175,7 @@ def sweep(study, out: str | os.PathLike, *, workers: int | None = None,
     if not isinstance(study, Study):
         A.check_path(study, "study")
     A.check_path(out, "out")
-    A.check_int(workers, "workers", lo=1, hi=1024, optional=True)
+    A.check_int(workers, "workers", lo=1, hi=A.MAX_WORKERS, optional=True)
     A.check_str(dask, "dask", optional=True)
     A.check_bool(resume, "resume")
     if not isinstance(study, Study):

@@ -15,6 +15,17 @@ from typing import Any, Iterable
 
 from .errors import InputError
 
+#: most local worker processes a sweep or search starts: each holds its own interpreter,
+#: JSBSim and solver (about 190 MB), so a mistyped count stops at the argument check
+#: instead of forking until memory runs out
+MAX_WORKERS = 1024
+
+
+def check_sysid(value: Any, name: str) -> int | None:
+    """A MAVLink system id, 1..255 (0 addresses every system: no vehicle sends as 0);
+    None picks the one vehicle that sends positions."""
+    return check_int(value, name, lo=1, hi=255, optional=True)
+
 
 def _got(value: Any) -> str:
     text = repr(value)

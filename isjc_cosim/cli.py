@@ -17,13 +17,15 @@ from .errors import InputError
 
 def _add_fly(sub) -> None:
     from .app.flags import FLY_FLAGS, add_flags
+    from .scenario import MAX_FLIGHT_S
     p = sub.add_parser("fly", help="fly one plan in JSBSim and record the truth telemetry")
     p.add_argument("flightplan", help="QGC WPL 110 .waypoints file, or a library plan name")
     p.add_argument("--out", required=True, help="output .tlog file (required)")
     add_flags(p, FLY_FLAGS)
     p.add_argument("--duration", type=float, default=None,
-                   help="flight time [s] (default: until the plan's last item completes, at "
-                        "most 1 h; after the last item the aircraft loiters about it)")
+                   help=f"flight time [s], in (0, {MAX_FLIGHT_S:g}] (default: until the plan's "
+                        "last item completes, within that bound; after the last item the "
+                        "aircraft loiters about it)")
     p.add_argument("--scenario", default=None,
                    help="scenario TOML for origin and defaults (default: the paper's)")
     p.add_argument("--mavlink-out", default=None,
@@ -42,8 +44,8 @@ def _add_run(sub) -> None:
                    help="truth from a .tlog or a pymavlink connection string instead of JSBSim "
                         "(default: none, JSBSim flies --flightplan)")
     p.add_argument("--eve-sysid", type=int, default=None,
-                   help="MAVLink system id of the E-UAV (default: the one vehicle that sends "
-                        "positions, less ground stations)")
+                   help="MAVLink system id of the E-UAV, 1..255 (default: the one vehicle "
+                        "that sends positions, less ground stations)")
     add_flags(p, SOURCE_FLAGS)
     add_flags(p, RUN_FLAGS[1:])
     p.add_argument("--out", default="out/run", help="output folder (default out/run)")
@@ -60,12 +62,13 @@ def _add_run(sub) -> None:
 
 def _add_sweep(sub) -> None:
     p = sub.add_parser("sweep", help="a grid of runs from a study TOML")
+    from .arguments import MAX_WORKERS
     from .resources import STUDIES_DIR
     names = ", ".join(sorted(f.stem for f in STUDIES_DIR.glob("*.toml")))
     p.add_argument("study", help=f"study TOML, or a library study name ({names})")
     p.add_argument("--out", default=None, help="output folder (default out/<study name>)")
     p.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default: one per CPU)")
+                   help=f"local worker processes, 1..{MAX_WORKERS} (default: one per CPU)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="Dask scheduler, tcp://HOST:PORT (default: none, local processes)")
     p.add_argument("--dask-wait", type=float, default=None, metavar="S",

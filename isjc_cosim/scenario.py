@@ -302,7 +302,7 @@ def parse_anchor(value, key: str = "--eve-anchor") -> Anchor:
         return value
     text = str(value).strip()
     low = text.lower()
-    if low in ("", "none"):
+    if low == "none":
         return Anchor("none")
     if low.startswith("first-fix"):
         rest = text[len("first-fix"):]
@@ -331,7 +331,7 @@ def parse_alt(value, key: str = "--eve-alt"):
         dz = float(value)
     else:
         text = str(value).strip().lower()
-        if text in ("", "anchor"):
+        if text == "anchor":
             return "anchor"
         if text == "home":
             return "home"
@@ -351,7 +351,7 @@ def parse_window(value, key: str = "--eve-window"):
     if isinstance(value, tuple):
         return value
     text = str(value).strip().lower()
-    if text in ("", "auto"):
+    if text == "auto":
         return "auto"
     if text == "all":
         return "all"
@@ -364,7 +364,9 @@ def parse_window(value, key: str = "--eve-window"):
         end = float(b) if b.strip() else math.inf
     except ValueError:
         raise InputError(f"START:END must be numbers of seconds, got {value!r}", key=key) from None
-    if math.isnan(start) or math.isnan(end) or not start < end:
+    if math.isnan(start) or math.isnan(end):
+        raise InputError(f"START:END must be numbers of seconds, got {value!r}", key=key)
+    if not start < end:
         raise InputError(f"window start must come before its end, got {value!r}", key=key)
     return (start, end)
 

@@ -15,10 +15,10 @@ import warnings
 import argparse
 
 from ..mavlink import read_truth
+from ..arguments import check_sysid
 from ..mavlink.live import check_wait
-from ..mavlink.placement import parse_alt, parse_anchor, parse_window
 from ..scenario import load_scenario
-from ..engine.sources import eve_start_enu
+from ..engine.sources import eve_start_enu, placement
 from ..engine.staging import check_file_target, npz_is_ours, write_npz
 
 
@@ -41,19 +41,21 @@ def add_parser(sub) -> None:
     ap.add_argument("source", help=".tlog file or pymavlink connection string (udpin:HOST:PORT, tcp:...)")
     ap.add_argument("--scenario", default=None, help="scenario TOML giving the origin (default: paper)")
     ap.add_argument("--eve-sysid", type=int, default=None,
-                    help="system id of the E-UAV (default: the one vehicle that sends positions)")
+                    help="system id of the E-UAV, 1..255 (default: the one vehicle that sends "
+                         "positions)")
     ap.add_argument("--origin-from-first-fix", action="store_true",
                     help="origin under the first flying fix, z above home (= --anchor "
                          "first-fix:0,0; default off)")
-    ap.add_argument("--anchor", default="none", metavar="none|first-fix[:X,Y[,Z]]|LAT,LON[,ALT]",
+    ap.add_argument("--anchor", default=None, metavar="none|first-fix[:X,Y[,Z]]|LAT,LON[,ALT]",
                     help="place the track (first-fix without a point: the scenario's E-UAV "
-                         "start; default: none)")
-    ap.add_argument("--alt", default="anchor", metavar="anchor|home|DZ",
+                         "start; default: the scenario's eve.anchor, none in the paper's)")
+    ap.add_argument("--alt", default=None, metavar="anchor|home|DZ",
                     help="altitude: as the anchor says, height above home, or that plus DZ [m] "
-                         "(default: anchor)")
-    ap.add_argument("--window", default="auto", metavar="auto|all|START:END",
-                    help="which part of the source's clock [s] (default: auto, the longest "
-                         "gap-free airborne part of any sortie)")
+                         "(default: the scenario's eve.alt, anchor in the paper's)")
+    ap.add_argument("--window", default=None, metavar="auto|all|START:END",
+                    help="which part of the source's clock [s] (default: the scenario's "
+                         "eve.window; auto in the paper's: the longest gap-free airborne "
+                         "part of any sortie)")
     ap.add_argument("--max-gap", type=float, default=5.0,
                     help="longest gap without position [s] (default: 5)")
     ap.add_argument("--timeout", type=float, default=10.0,
@@ -75,6 +77,7 @@ def inspect_command(args) -> int:
                                     (args.duration, "--duration", True),
                                     (args.max_gap, "--max-gap", False)):
         check_wait(value, option, optional=optional)
+    check_sysid(args.eve_sysid, "--eve-sysid")
     sc = load_scenario(args.scenario)
     if args.save_npz is not None:    # before any reading: never replaces what is not ours
         check_file_target(args.save_npz, suffix=".npz", option="--save-npz", ours=npz_is_ours)
@@ -83,8 +86,8 @@ def inspect_command(args) -> int:
         print(f"listening on {args.source}", flush=True)
 
     # parsed here so that an error names the option typed (the reader's name is run's)
-    anchor = parse_anchor(args.anchor, "--anchor")
-    alt, window = parse_alt(args.alt, "--alt"), parse_window(args.window, "--window")
+    anchor, alt, window = placement(sc, args.anchor, args.alt, args.window,
+                                    spell=lambda name: f"--{name}")
     start = eve_start_enu(sc) if anchor.mode == "first-fix" and anchor.target_enu is None else None
     shown = warnings.showwarning
     warnings.showwarning = _show

@@ -17,6 +17,7 @@ import sys
 import time
 import warnings
 
+from ..arguments import check_sysid
 from ..errors import InputError
 from ..mavlink import TelemetryRecorder, read_truth
 from ..mavlink.live import check_wait
@@ -42,8 +43,8 @@ def add_parser(sub) -> None:
     ap.add_argument("--eve-window", default="all", metavar="auto|all|START:END",
                     help="part of the log's clock [s] (default all; auto: its longest sortie)")
     ap.add_argument("--eve-sysid", type=int, default=None,
-                    help="system id of the vehicle (default: the one vehicle that sends "
-                         "positions)")
+                    help="system id of the vehicle, 1..255 (default: the one vehicle that "
+                         "sends positions)")
     ap.add_argument("--max-gap", type=float, default=5.0,
                     help="longest gap without position [s] (default: 5)")
 
@@ -54,6 +55,7 @@ def replay_command(args) -> int:
         raise InputError(f"expected a speed in (0, {MAX_SPEED:g}], got {args.speed:g}",
                          key="--speed")
     window = parse_window(args.eve_window, "--eve-window")
+    check_sysid(args.eve_sysid, "--eve-sysid")
     check_wait(args.max_gap, "--max-gap")        # named as typed, not as the reader's key
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

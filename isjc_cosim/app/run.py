@@ -15,6 +15,7 @@ import warnings
 from pathlib import Path
 
 from .. import results
+from ..arguments import check_sysid
 from ..cosim import simulate
 from ..errors import InputError
 from ..flight.aircraft import resolve_aircraft
@@ -74,11 +75,15 @@ def _replay(states, sc: Scenario, conn: str, stop: threading.Event, home=None) -
 def format_summary(summary: dict, out: Path, figures: bool = True) -> str:
     """A few readable lines for the terminal."""
     s = summary
+    outage = s['secrecy_outage_rate']
+    # the rate is per scheduled user: with nobody scheduled it is undefined, not zero
+    outage = (f"{outage:.3f}" if outage == outage
+              else "n/a (no user scheduled: the rate is per scheduled user)")
     return "\n".join([
         f"isjc-cosim run: scheme {s['scheme']}, MSE_max {s['mse_max']:g}, {s['slots']} slots "
         f"in {s['wall_s']:.1f} s",
         f"  users scheduled per slot   {s['avg_scheduled']:.2f}   securely served (true) "
-        f"{s['avg_secure_true']:.2f}   secrecy outage rate {s['secrecy_outage_rate']:.3f}",
+        f"{s['avg_secure_true']:.2f}   secrecy outage rate {outage}",
         f"  tracking RMSE              position {s['pos_rmse_m']:.2f} m   velocity "
         f"{s['vel_rmse_mps']:.2f} m/s   ANEES {s['anees']:.2f}",
         f"  allocation time per slot   median {s['median_solve_s'] * 1e3:.1f} ms   "
@@ -170,6 +175,7 @@ def run_command(args) -> int:
         if getattr(args, "eve_strict", False):
             raise InputError("checks a recorded or live source: it needs --eve-source",
                              key="--eve-strict")
+    check_sysid(args.eve_sysid, "--eve-sysid")
     if args.slots is not None and args.slots < 2:
         raise InputError(f"expected at least 2 slots (slot 1 initialises the tracker), "
                          f"got {args.slots}", key="--slots")

@@ -15,6 +15,7 @@ from .. import results
 from ..errors import InputError
 from ..study import RUN_ID_COLUMNS, load_study
 from ..engine import staging
+from ..arguments import MAX_WORKERS, check_int
 from ..engine.executors import DASK_WORKER_WAIT_S
 from ..engine.store import Store
 from ..engine.sweep import RunsFailed, record_session, run_sweep
@@ -54,20 +55,25 @@ def _sigint_stops():
         signal.signal(signal.SIGINT, old)
 
 
-def _record_interrupted(out: Path, wall_s: float, args, exc: KeyboardInterrupt) -> None:
-    """The timing of a session a signal stopped (runs stored until then, its wall
-    time), so that a resumed study's page gives the whole wall time; best effort: the
-    signal's exit status stays what it is."""
+def _session_recorder(out: Path, args, t0: float):
+    """The ``on_end`` of :func:`~isjc_cosim.engine.sweep.run_sweep`: this session's timing
+    in ``timing.json``.  A session a signal stopped is recorded too (runs stored until
+    then, its wall time), so that a resumed study's page gives the whole wall time;
+    there it is best effort: the signal's exit status stays what it is."""
     import signal
-    stored = getattr(exc, "runs_stored", None)
-    if stored is None:                  # stopped before any run started
-        return
-    name = signal.Signals(getattr(exc, "signum", int(signal.SIGINT))).name
-    try:
-        record_session(out, wall_s, args, stored, interrupted=name)
-    except (OSError, InputError) as err:
-        print(f"isjc-cosim: warning: the interrupted session's timing was not recorded: {err}",
-              file=sys.stderr)
+
+    def on_end(stored: int, interrupt: BaseException | None) -> None:
+        wall_s = time.monotonic() - t0
+        if interrupt is None:
+            record_session(out, wall_s, args, stored)
+            return
+        name = signal.Signals(getattr(interrupt, "signum", int(signal.SIGINT))).name
+        try:
+            record_session(out, wall_s, args, stored, interrupted=name)
+        except (OSError, InputError) as err:
+            print("isjc-cosim: warning: the interrupted session's timing was not recorded: "
+                  f"{err}", file=sys.stderr)
+    return on_end
 
 
 def sweep_command(args) -> int:
@@ -76,8 +82,7 @@ def sweep_command(args) -> int:
     if args.out is not None:
         staging.check_target(args.out)      # "" is refused, not taken as the default
     out = Path(args.out) if args.out is not None else Path("out") / study.name
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"expected at least 1, got {args.workers}", key="--workers")
+    check_int(args.workers, "--workers", lo=1, hi=MAX_WORKERS, optional=True)
     wait_s = getattr(args, "dask_wait", None)
     if wait_s is not None and not (0 < wait_s <= 86400):
         raise InputError(f"expected seconds in (0, 86400], got {wait_s}", key="--dask-wait")
@@ -92,14 +97,11 @@ def sweep_command(args) -> int:
             runs, slots = run_sweep(study, out, workers=args.workers, dask_address=args.dask,
                                     resume=args.resume, progress=progress,
                                     dask_wait_s=wait_s or DASK_WORKER_WAIT_S,
-                                    given=str(args.study))
+                                    given=str(args.study),
+                                    on_end=_session_recorder(out, args, t0))
     except RunsFailed as exc:
         failed = exc
         runs, slots = exc.tables
-    except KeyboardInterrupt as exc:    # SIGINT, SIGTERM, SIGHUP (cli.Interrupted)
-        _record_interrupted(out, time.monotonic() - t0, args, exc)
-        raise
-    record_session(out, time.monotonic() - t0, args, len(runs))
     from .. import plots         # matplotlib only when a figure is drawn
     written = plots.study_figures(study, runs, slots, out / "figures")
     print(format_study_table(runs))

@@ -25,6 +25,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..arguments import MAX_WORKERS, check_int
 from ..errors import InputError
 from ..flight import maneuvers
 from ..scenario import MAX_SLOTS, Scenario, load_scenario, with_overrides
@@ -45,10 +46,11 @@ def add_parser(sub) -> None:
     add_flags(p, WORST_CASE_FLAGS[:1])
     p.add_argument("--objective", choices=S.OBJECTIVES, default="outage",
                    help="what the search maximises (default outage)")
-    p.add_argument("--budget", type=int, required=True, help="co-simulation runs in all (required)")
+    p.add_argument("--budget", type=int, required=True,
+                   help=f"co-simulation runs in all, 1..{S.MAX_BUDGET:,} (required)")
     add_flags(p, WORST_CASE_FLAGS[1:])
     p.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default: one per CPU)")
+                   help=f"local worker processes, 1..{MAX_WORKERS} (default: one per CPU)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="Dask scheduler, tcp://HOST:PORT (default: none, local processes)")
     p.add_argument("--scenario", default=None, help="scenario TOML (default: the paper's)")
@@ -87,8 +89,7 @@ def run_search(args) -> dict:
     if args.slots is not None and not 2 <= args.slots <= MAX_SLOTS:
         raise InputError(f"expected 2..{MAX_SLOTS} slots (slot 1 initialises the tracker), "
                          f"got {args.slots}", key="--slots")
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"expected at least 1 worker, got {args.workers}", key="--workers")
+    check_int(args.workers, "--workers", lo=1, hi=MAX_WORKERS, optional=True)
     sc = load_scenario(args.scenario)
     over = overrides(args, WORST_CASE_FLAGS)
     if over:

@@ -13,6 +13,7 @@ from typing import Callable
 
 import pandas as pd
 
+from ..arguments import MAX_WORKERS
 from ..errors import InputError
 from ..study import RunSpec
 
@@ -60,8 +61,8 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
                   poll_s=_DASK_POLL_S, watch=watch)
         return
     n = workers or os.cpu_count() or 1
-    if n < 1:
-        raise InputError(f"expected at least 1 worker, got {n}", key="--workers")
+    if not 1 <= n <= MAX_WORKERS:
+        raise InputError(f"expected 1..{MAX_WORKERS} workers, got {n}", key="--workers")
     if n == 1 or len(specs) == 1:
         drain(_InProcess(), specs, run_fn, on_result, failed, in_flight=1)
         return

@@ -29,6 +29,17 @@ FAR_HINT = {"cli": "place it with --eve-anchor first-fix (or LAT,LON[,ALT]; scen
                    "eve.anchor)"}
 
 
+def placement(sc: Scenario, anchor=None, alt=None, window=None,
+              spell=lambda name: f"--eve-{name}"):
+    """(anchor, alt, window) of a recorded source, parsed: each value given, else the
+    scenario's ``eve`` key; an error names the option (``spell(name)``) or the key."""
+    def _opt(value, name, parse):
+        return parse(getattr(sc.eve, name), f"eve.{name}") if value is None else parse(
+            value, spell(name))
+    return (_opt(anchor, "anchor", parse_anchor), _opt(alt, "alt", parse_alt),
+            _opt(window, "window", parse_window))
+
+
 def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
                 duration_s: float | None = None, anchor=None, alt=None, window=None,
                 strict: bool | None = None, via: str = "cli", on_progress=None,
@@ -42,19 +53,13 @@ def read_source(source, sc: Scenario, *, eve_sysid: int | None = None,
     as the caller spells them; ``read_kw`` go to :func:`~isjc_cosim.mavlink.read_truth`
     (``refuse_far_m=None`` only warns about a far source)."""
     ev = sc.eve
-    spell = (lambda name: f"--eve-{name}") if via == "cli" else (lambda name: name)
-
-    def _opt(value, name, parse):  # an option's value, else the scenario's key
-        return parse(getattr(ev, name), f"eve.{name}") if value is None else parse(
-            value, spell(name))
-
-    anchor = _opt(anchor, "anchor", parse_anchor)
+    anchor, alt, window = placement(sc, anchor, alt, window, spell=(
+        (lambda name: f"--eve-{name}") if via == "cli" else (lambda name: name)))
     if read_kw.get("origin_from_first_fix"):
         anchor = parse_anchor("first-fix:0,0")
     start = (eve_start_enu(sc) if anchor.mode == "first-fix" and anchor.target_enu is None
              else None)
-    kw = dict(eve_sysid=eve_sysid, anchor=anchor, alt=_opt(alt, "alt", parse_alt),
-              window=_opt(window, "window", parse_window), start_enu=start,
+    kw = dict(eve_sysid=eve_sysid, anchor=anchor, alt=alt, window=window, start_enu=start,
               strict=ev.strict if strict is None else strict, refuse_far_m=MAX_UNANCHORED_M,
               far_hint=FAR_HINT[via])
     kw.update(read_kw)

@@ -4,9 +4,11 @@ command that calls it: :mod:`isjc_cosim.app.sweep_command`)."""
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 import pandas as pd
 
@@ -23,9 +25,16 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
               resume: bool = False, progress: bool = False,
               rebuild_every_s: float = 30.0,
               dask_wait_s: float = DASK_WORKER_WAIT_S,
-              given: str | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+              given: str | None = None,
+              on_end: Callable[[int, BaseException | None], None] | None = None,
+              ) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run a study into ``out`` and return (runs, slots) tables (``given``: the study as
     the user named it, recorded in ``study.json`` for the results page).
+
+    ``on_end(runs_stored, interrupt)`` is called while the folder is still locked, once
+    the session has stored what it will (``interrupt``: the KeyboardInterrupt of a
+    signal that stopped it, else None), so that what it writes there (the session's
+    timing) cannot interleave with a sweep that takes the folder next.
 
     ``run_fn`` defaults to :func:`isjc_cosim.engine.flights.run_spec`; tests inject their own.
     The output is checked and the Dask cluster (if any) reached before the folder is
@@ -40,9 +49,21 @@ def run_sweep(study: Study, out: str | Path, run_fn: RunFn | None = None, *,
         client = connect_dask(dask_address, dask_wait_s) if dask_address is not None else None
         try:
             store.open(study, resume=resume, given=given)
-            return _sweep_into(store, study, run_fn, workers=workers, client=client,
-                               resume=resume, progress=progress,
-                               rebuild_every_s=rebuild_every_s, dask_wait_s=dask_wait_s)
+            try:
+                tables = _sweep_into(store, study, run_fn, workers=workers, client=client,
+                                     resume=resume, progress=progress,
+                                     rebuild_every_s=rebuild_every_s, dask_wait_s=dask_wait_s)
+            except RunsFailed as exc:
+                if on_end is not None and exc.tables is not None:
+                    on_end(len(exc.tables[0]), None)
+                raise
+            except KeyboardInterrupt as exc:
+                if on_end is not None and getattr(exc, "runs_stored", None) is not None:
+                    on_end(exc.runs_stored, exc)
+                raise
+            if on_end is not None:
+                on_end(len(tables[0]), None)
+            return tables
         finally:
             store.close()
             if client is not None:
@@ -131,7 +152,9 @@ def record_session(out: Path, wall_s: float, args, n_runs: int,
     from .. import provenance
     # the software and the arithmetic that made this session's runs: a page regenerated
     # elsewhere names these, not the versions that drew it
-    sessions.append({"wall_s": round(float(wall_s), 1), "workers": args.workers,
+    # the pool's size as it ran: the default (None) is one process per CPU
+    workers = args.workers if args.workers is not None or args.dask else os.cpu_count() or 1
+    sessions.append({"wall_s": round(float(wall_s), 1), "workers": workers,
                      "dask": args.dask, "runs_stored": int(n_runs),
                      "software": provenance.software(), "machine": provenance.machine()})
     if interrupted is not None:

@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..arguments import check_sysid
 from ..errors import InputError, SourceError
 from ..frames import LocalFrame, ecef_to_geodetic, geodetic_to_ecef
 from .encode import G0, POSITION_MESSAGES
@@ -611,6 +612,7 @@ def read_truth(source, frame: LocalFrame | None = None, *, eve_sysid: int | None
     timeout_s = check_wait(timeout_s, "timeout_s")
     duration_s = check_wait(duration_s, "duration_s", optional=True)
     name = str(source)
+    check_sysid(eve_sysid, "eve_sysid")
     anchor = ORIGIN_AT_FIRST_FIX if origin_from_first_fix else parse_anchor(anchor, "anchor")
     alt = parse_alt(alt, "alt")
     window = parse_window(window, "window")

@@ -96,11 +96,34 @@ def test_missing_file_and_bad_scenario(tmp_path):
 
 @pytest.mark.parametrize("command, option, value", [
     ("inspect", "--anchor", "bogus"), ("inspect", "--window", "5:x"), ("inspect", "--alt", "zz"),
+    ("inspect", "--window", "nan:5"), ("inspect", "--window", ""), ("inspect", "--anchor", " "),
+    ("inspect", "--alt", ""), ("inspect", "--eve-sysid", "0"), ("inspect", "--eve-sysid", "256"),
+    ("replay", "--eve-sysid", "-1"), ("run", "--eve-sysid", "300"),
     ("replay", "--max-gap", "-1")])
 def test_a_bad_value_is_named_by_the_option_typed(capsys, recorded_tlog, command, option, value):
     """inspect and replay name their own options in an error (not run's ``--eve-...``
     names, nor the reader's keyword), with exit 2 before anything is read or sent."""
     from tests.cli_helpers import run_main
     extra = ["--mavlink-out", "udpout:127.0.0.1:9"] if command == "replay" else []
-    rc, _, err = run_main(capsys, command, recorded_tlog("straight"), *extra, option, value)
+    source = [recorded_tlog("straight")]
+    if command == "run":
+        source = ["--eve-source", source[0], "--slots", "2"]
+    rc, _, err = run_main(capsys, command, *source, *extra, option, value)
     assert rc == 2 and f"key '{option}'" in err and "Traceback" not in err, err
+
+
+def test_inspect_places_the_track_by_the_scenarios_eve_keys(capsys, recorded_tlog, tmp_path):
+    """Without --window, inspect reads the scenario's ``eve.window`` (as run does), and a
+    blank key is an error naming it, not the default."""
+    from tests.cli_helpers import run_main
+    sc = tmp_path / "sc.toml"
+    sc.write_text('[eve]\nwindow = "20:40"\n')
+    rc, out, err = run_main(capsys, "inspect", recorded_tlog("straight"), "--scenario", sc)
+    assert rc == 0, err
+    assert "20.000 .. 40.000 s (duration 20.000 s)" in out
+    rc, out, _ = run_main(capsys, "inspect", recorded_tlog("straight"), "--scenario", sc,
+                          "--window", "all")
+    assert rc == 0 and "0.000 .. 92.000 s" in out
+    sc.write_text('[eve]\nwindow = ""\n')
+    rc, _, err = run_main(capsys, "inspect", recorded_tlog("straight"), "--scenario", sc)
+    assert rc == 2 and "key 'eve.window'" in err and "Traceback" not in err, err

@@ -382,3 +382,23 @@ def test_a_failing_run_does_not_stop_the_others(tmp_path, workers):
     assert len(runs) == 4 and 14.0 not in set(runs["mse_max"])
     runs, _ = run_sweep(st, tmp_path / "o", sweep_helpers.fake_run, workers=1, resume=True)
     assert len(runs) == 6
+
+
+def test_the_session_ends_while_the_folder_is_still_locked(tmp_path):
+    """``on_end`` (where the command writes the session's timing) runs before the lock is
+    released, for a finished and for a partly failed sweep: a second sweep of the folder
+    is refused then, so it cannot read and rewrite ``timing.json`` between the two."""
+    from isjc_cosim.engine.sweep import RunsFailed
+    st = _study(seeds=1)
+    seen = []
+
+    def on_end(stored, interrupt):
+        with pytest.raises(InputError, match="being written by another isjc-cosim"):
+            Store(tmp_path / "o").open(st, resume=True)
+        seen.append((stored, interrupt))
+
+    with pytest.raises(RunsFailed):
+        run_sweep(st, tmp_path / "o", sweep_helpers.flaky_run, workers=1, on_end=on_end)
+    run_sweep(st, tmp_path / "o", sweep_helpers.fake_run, workers=1, resume=True, on_end=on_end)
+    assert seen == [(4, None), (6, None)]
+    assert not outputs.lock_path((tmp_path / "o").resolve()).exists()

@@ -153,6 +153,10 @@ def test_flight_names_from_the_scenario_name_file_and_key(tmp_path, capsys):
     ("anchor", "first-fix:0,0,-5", "outside the scenario"),
     ("anchor", "somewhere", "none, first-fix or LAT,LON"),
     ("window", "9:3", "before its end"),
+    ("window", "nan:5", "numbers of seconds"),
+    ("window", "", "auto, all or START:END"),
+    ("anchor", " ", "none, first-fix or LAT,LON"),
+    ("alt", "", "anchor, home"),
     ("window", "soon", "START:END"),
     ("window", "a:b", "numbers of seconds"),
     ("alt", "high", "anchor, home"),
@@ -172,7 +176,8 @@ def test_placement_keys_are_checked_at_load_without_a_recorded_source(tmp_path, 
         Scenario().replace(**{f"eve.{key}": value})
     assert ei.value.key == f"eve.{key}"
     with pytest.raises(InputError) as ei:
-        study_from_dict({"grid": {f"eve.{key}": ["", value]}}, source="s.toml")
+        default = {"anchor": "none", "window": "auto", "alt": "anchor"}[key]
+        study_from_dict({"grid": {f"eve.{key}": [default, value]}}, source="s.toml")
     assert ei.value.key == f"grid.eve.{key}[1]", str(ei.value)
     assert cli.main(["run", str(p), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err

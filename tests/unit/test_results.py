@@ -134,3 +134,18 @@ def test_staged_dir_is_all_or_nothing(tmp_path):
 def test_json_writes_nan_as_null(tmp_path):
     results.write_json(tmp_path / "s.json", {"a": float("nan"), "b": np.int64(3)})
     assert json.loads((tmp_path / "s.json").read_text()) == {"a": None, "b": 3}
+
+
+def test_the_terminal_summary_says_why_an_outage_rate_is_undefined(tmp_path):
+    """A run that scheduled nobody has no secrecy outage rate (it is per scheduled user):
+    the terminal line says so instead of printing nan, and a defined rate prints as a
+    number."""
+    from isjc_cosim.app.run import format_summary
+    s = {"scheme": "isjc", "mse_max": 8.0, "slots": 4, "wall_s": 1.0, "avg_scheduled": 0.0,
+         "avg_secure_true": 0.0, "secrecy_outage_rate": float("nan"), "pos_rmse_m": 1.0,
+         "vel_rmse_mps": 1.0, "anees": 1.0, "median_solve_s": 0.1, "p95_solve_s": 0.2,
+         "deadline_misses": 0}
+    text = format_summary(s, tmp_path)
+    assert "nan" not in text and "n/a (no user scheduled" in text
+    assert "secrecy outage rate 0.250" in format_summary({**s, "secrecy_outage_rate": 0.25},
+                                                          tmp_path)
