@@ -304,6 +304,9 @@ def parse_anchor(value, key: str = "--eve-anchor") -> Anchor:
     low = text.lower()
     if low == "none":
         return Anchor("none")
+    if not low:
+        raise InputError("expected none, first-fix[:X,Y[,Z]] or LAT,LON[,ALT], got a blank "
+                         "value", key=key)
     if low.startswith("first-fix"):
         rest = text[len("first-fix"):]
         if not rest:

@@ -60,7 +60,7 @@ def execute(specs: list[RunSpec], run_fn: RunFn, *, workers: int | None = None,
             drain(dask_client.get_executor(pure=False), specs, run_fn, on_result, failed,
                   poll_s=_DASK_POLL_S, watch=watch)
         return
-    n = workers or os.cpu_count() or 1
+    n = workers or min(os.cpu_count() or 1, MAX_WORKERS)
     if not 1 <= n <= MAX_WORKERS:
         raise InputError(f"expected 1..{MAX_WORKERS} workers, got {n}", key="--workers")
     if n == 1 or len(specs) == 1:

@@ -152,9 +152,10 @@ def record_session(out: Path, wall_s: float, args, n_runs: int,
     from .. import provenance
     # the software and the arithmetic that made this session's runs: a page regenerated
     # elsewhere names these, not the versions that drew it
-    # the pool's size as it ran: the default (None) is one process per CPU
-    workers = args.workers if args.workers is not None or args.dask else os.cpu_count() or 1
-    sessions.append({"wall_s": round(float(wall_s), 1), "workers": workers,
+    # workers as given (None: one per CPU, the page's command repeats what was typed) and
+    # the CPUs the pool had, so that a count beside the cores is seen for what it was
+    sessions.append({"wall_s": round(float(wall_s), 1), "workers": args.workers,
+                     "cpus": os.cpu_count(),
                      "dask": args.dask, "runs_stored": int(n_runs),
                      "software": provenance.software(), "machine": provenance.machine()})
     if interrupted is not None:

@@ -456,7 +456,7 @@ class _Window:
 
     Only the candidates some candidate's record ends at get their CRC here: a stray
     magic byte inside a payload is never the walk's next record, and in a dense log
-    strays are a third of the candidates and over half of the bytes to check (a
+    strays are a quarter of the candidates and over half of the bytes to check (a
     pattern of floats can repeat one every sample).  The walk lands on another
     candidate only when it resynchronises after a bad stretch; ``pending`` marks them,
     and :meth:`settle` checks one when the walk gets there."""

@@ -155,7 +155,7 @@ def test_flight_names_from_the_scenario_name_file_and_key(tmp_path, capsys):
     ("window", "9:3", "before its end"),
     ("window", "nan:5", "numbers of seconds"),
     ("window", "", "auto, all or START:END"),
-    ("anchor", " ", "none, first-fix or LAT,LON"),
+    ("anchor", " ", "none, first-fix[:X,Y[,Z]] or LAT,LON[,ALT], got a blank"),
     ("alt", "", "anchor, home"),
     ("window", "soon", "START:END"),
     ("window", "a:b", "numbers of seconds"),
