@@ -251,7 +251,7 @@ class AllocationParams:
     solver: str = _f("clarabel", choices=("clarabel", "scs"), doc="conic solver")
     deadline_s: float = _f(0.0, lo=0.0, hi=MAX_SLOT_S, unit="s", doc="allocation deadline per slot [s]; 0: system.slot_s - deadline_margin_s")
     deadline_margin_s: float = _f(0.2, lo=0.0, hi=MAX_SLOT_S, unit="s", doc="slot time kept for sensing, tracker update and scoring [s]")
-    solver_threads: int = _f(1, lo=1, hi=64, unit="", seeded=False, doc="threads of each Clarabel solve (its parallel factorisation sums in a thread-count-dependent order, so results depend on this count at the 1e-5 level; 1 runs a two-worker sweep without oversubscribing two cores)")
+    solver_threads: int = _f(1, lo=1, hi=64, unit="", seeded=False, doc="threads of each Clarabel solve (its parallel factorisation sums in a thread-count-dependent order: a large robust model moves at the 1e-5 level with the count; 1 runs a sweep of one worker per core without oversubscribing them)")
     lockstep_iter_s: float = _f(0.03, lo=0.0, lo_open=True, hi=10.0, unit="s", doc="lockstep deadline: calibrated seconds per robust Clarabel iteration")
     warm_start: bool = _f(True, doc="start each slot's de-selection at the previous slot's scheduled count")
     witness: str = _f("zf", choices=("zf", "none"), doc="zf: a verified zero-forcing witness decides feasible sets without the SDR (its beamformers are sent); none: always the SDR")
