@@ -8,6 +8,7 @@ MAVLink source), runs the slot loop and writes ``slots.parquet``, ``summary.json
 
 from __future__ import annotations
 
+import math
 import shutil
 import sys
 import threading
@@ -77,8 +78,8 @@ def format_summary(summary: dict, out: Path, figures: bool = True) -> str:
     s = summary
     outage = s['secrecy_outage_rate']
     # the rate is per scheduled user: with nobody scheduled it is undefined, not zero
-    outage = (f"{outage:.3f}" if outage == outage
-              else "n/a (no user scheduled: the rate is per scheduled user)")
+    outage = ("n/a (no user scheduled: the rate is per scheduled user)" if math.isnan(outage)
+              else f"{outage:.3f}")
     return "\n".join([
         f"isjc-cosim run: scheme {s['scheme']}, MSE_max {s['mse_max']:g}, {s['slots']} slots "
         f"in {s['wall_s']:.1f} s",

@@ -487,7 +487,7 @@ class _Window:
         self.msgid, self.hdr, self.plen = msgid, hdr, plen
         self.sysid = np.where(v2, buf[safe(c + 13)], buf[safe(c + 11)]).astype(np.int64)
         self.compid = np.where(v2, buf[safe(c + 14)], buf[safe(c + 12)]).astype(np.int64)
-        self.data, self.pos, self.limit = data, pos, limit
+        self.data, self.pos = data, pos
         nxt = c + 8 + length
         j = np.searchsorted(c, nxt)
         jj = np.minimum(j, max(len(c) - 1, 0))
@@ -499,7 +499,8 @@ class _Window:
         self.pending = check & ~ends_here
         self._batch = 64
         crc_ok = np.zeros(len(c), dtype=bool)
-        crc_ok[np.flatnonzero(check & ends_here)] = self._crc_ok(np.flatnonzero(check & ends_here))
+        now = np.flatnonzero(check & ends_here)
+        crc_ok[now] = self._crc_good(now)
         self.crc_ok = crc_ok
         follows = (nxt == n) | ((nxt + 8 < n) & ((buf[safe(nxt + 8)] - np.uint8(_V2)) < 2))
         self.unknown_ok = fits & ~known & follows
@@ -512,7 +513,7 @@ class _Window:
         #: the candidates some valid candidate chains to, in order (see :meth:`run`)
         self.targets = np.flatnonzero(np.bincount(self.next_np[chain], minlength=len(c)) > 0)
 
-    def _crc_ok(self, k: np.ndarray) -> np.ndarray:
+    def _crc_good(self, k: np.ndarray) -> np.ndarray:
         """Whether the CRC of each of candidates ``k`` (known ids) is good."""
         c, hdr, plen, buf = self.off[k], self.hdr[k], self.plen[k], self.buf
         got = _x25(self.data, c + 9, hdr - 1 + plen, _EXTRA[self.pos[k]])
@@ -528,7 +529,7 @@ class _Window:
         k = np.flatnonzero(self.pending[k:k + self._batch]) + k
         self._batch = min(self._batch * 2, 1 << 16)
         self.pending[k] = False
-        good = k[self._crc_ok(k)]
+        good = k[self._crc_good(k)]
         self.crc_ok[good] = self.valid[good] = True
         self.kind[good] = 1
         j = self.jj[good]
